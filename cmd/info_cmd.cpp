@@ -1,0 +1,55 @@
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "commands.h"
+#include "skybrick/store/store.h"
+#include "skybrick/store/units.h"
+
+namespace skybrick::cmd {
+
+Runner AddInfo(CLI::App& app) {
+  auto path = std::make_shared<std::string>();
+  auto json = std::make_shared<bool>(false);
+  app.description("Describe a store: dims, levels, statistics, robust range, source.\n"
+                  "Example: skybrick info cube.skyb --json | python3 -m json.tool");
+  app.add_option("STORE", *path, "Store folder")->required();
+  app.add_flag("--json", *json, "Print the whole manifest as JSON");
+  return [path, json]() -> int {
+    auto store = Store::Open(*path);
+    if (!store.ok()) return Fail("info", store.status().message());
+    const Manifest& m = (*store)->manifest();
+    if (*json) {
+      std::cout << ManifestToJson(m, 1);
+      return 0;
+    }
+    int64_t bytes = 0;
+    for (const auto& [rel, e] : m.files) bytes += e.size;
+    std::printf("%s  (%s)\n", (*store)->id().c_str(), (*store)->path().c_str());
+    std::printf("  dims         %lld x %lld x %lld  (%lld voxels), source %s\n",
+                (long long)m.dims.x, (long long)m.dims.y, (long long)m.dims.z,
+                (long long)m.dims.Volume(), m.source_type.c_str());
+    std::printf("  layout       bricks %d^3, shards %dx%dx%d, %zu files, %s\n", m.brick, m.shard_xy,
+                m.shard_xy, m.brick, m.files.size(), FormatBytes(static_cast<double>(bytes)).c_str());
+    std::printf("  levels       %d:", m.level_count());
+    for (const auto& l : m.levels)
+      std::printf(" L%d %lldx%lldx%lld", l.level, (long long)l.dims.x, (long long)l.dims.y,
+                  (long long)l.dims.z);
+    std::printf("\n");
+    const CubeStats& s = m.stats;
+    std::printf("  stats        min %.7g  max %.7g  mean %.7g  std %.7g  sum %.10g\n", s.min, s.max,
+                s.mean, s.std, s.sum);
+    std::printf("  voxels       %lld finite, %lld blank\n", (long long)s.finite, (long long)s.blank);
+    std::printf("  robust range %.7g .. %.7g (0.5 and 99.5 percentiles)\n", m.robust_min,
+                m.robust_max);
+    std::printf("  header       %zu cards\n", m.header_cards.size());
+    for (const char* k : {"source", "created", "skybrick_version"}) {
+      auto it = m.provenance.find(k);
+      if (it != m.provenance.end()) std::printf("  %-12s %s\n", k, it->second.c_str());
+    }
+    return 0;
+  };
+}
+
+}  // namespace skybrick::cmd

@@ -1,0 +1,95 @@
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
+
+#include "commands.h"
+#include "skybrick/ingest/ingest.h"
+#include "skybrick/store/units.h"
+
+namespace skybrick::cmd {
+
+namespace {
+struct IngestArgs {
+  std::string input, output, dims, dtype = "f32", endian = "little", memory = "1GiB";
+  int hdu = -1, stokes = -1, threads = 0, brick = 32, shard = 256;
+  bool force = false, quiet = false;
+};
+
+Result<Index3> ParseDims(const std::string& s) {
+  Index3 d;
+  size_t pos = 0;
+  for (int a = 0; a < 3; ++a) {
+    size_t comma = s.find(',', pos);
+    if ((a < 2) != (comma != std::string::npos))
+      return InvalidArgument("--dims '" + s + "' is not NX,NY,NZ");
+    SKYBRICK_ASSIGN_OR_RETURN(d[a], ParseInt(s.substr(pos, comma - pos), "--dims"));
+    if (d[a] < 1) return InvalidArgument("--dims '" + s + "' must be positive");
+    pos = comma + 1;
+  }
+  return d;
+}
+}  // namespace
+
+Runner AddIngest(CLI::App& app) {
+  auto a = std::make_shared<IngestArgs>();
+  app.description(
+      "Convert a raw or FITS cube into a skybrick store (a folder of OpenVDB files with an exact\n"
+      "max/mean pyramid). INPUT is FITS when it ends in .fits .fit .fts .fz or .gz, else raw.\n"
+      "The input is streamed: peak memory stays under --memory-limit whatever the cube size.\n"
+      "Example: skybrick ingest cube.fits cube.skyb\n"
+      "         skybrick ingest cube.raw cube.skyb --dims 853,384,431 --dtype f32");
+  app.add_option("INPUT", a->input, "Raw or FITS cube")->required();
+  app.add_option("OUTPUT", a->output, "Store folder to create (by convention NAME.skyb)")->required();
+  app.add_option("--dims", a->dims, "Raw only: NX,NY,NZ (x fastest in the file)");
+  app.add_option("--dtype", a->dtype, "Raw only: f32 f64 i16 i32 u8 u16")->capture_default_str();
+  app.add_option("--endian", a->endian, "Raw only: little or big")->capture_default_str();
+  app.add_option("--hdu", a->hdu, "FITS: HDU to read, 0 = primary (default: first with NAXIS>=3)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--stokes", a->stokes, "FITS: index on a Stokes axis longer than 1 (from 0)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--memory-limit", a->memory, "Peak memory to plan for, e.g. 512MiB, 4GiB")
+      ->capture_default_str();
+  app.add_option("--threads", a->threads, "Worker threads (default: all cores)")
+      ->check(CLI::Range(1, 1024));
+  app.add_option("--brick", a->brick, "Brick edge in voxels (multiple of 8)")->capture_default_str();
+  app.add_option("--shard", a->shard, "Shard edge in x and y in voxels (multiple of --brick)")
+      ->capture_default_str();
+  app.add_flag("--force", a->force, "Replace an existing store (only once the new one is complete)");
+  app.add_flag("-q,--quiet", a->quiet, "No progress on stderr");
+  return [a]() -> int {
+    IngestOptions o;
+    o.input = a->input;
+    o.output = a->output;
+    if (!a->dims.empty()) {
+      auto d = ParseDims(a->dims);
+      if (!d.ok()) return Fail("ingest", d.status().message());
+      o.dims = *d;
+    }
+    auto t = ParseRawType(a->dtype);
+    if (!t.ok()) return Fail("ingest", t.status().message());
+    o.dtype = *t;
+    if (a->endian != "little" && a->endian != "big")
+      return Fail("ingest", "--endian '" + a->endian + "' is not little or big");
+    o.big_endian = a->endian == "big";
+    auto mem = ParseSize(a->memory);
+    if (!mem.ok()) return Fail("ingest", "--memory-limit: " + mem.status().message());
+    o.memory_limit = *mem;
+    o.hdu = a->hdu;
+    o.stokes = a->stokes;
+    o.threads = a->threads;
+    o.force = a->force;
+    o.brick = a->brick;
+    o.shard_xy = a->shard;
+    o.progress = !a->quiet;
+    o.command_line = "skybrick ingest " + a->input + " " + a->output;
+    auto r = Ingest(o);
+    if (!r.ok()) return Fail("ingest", r.status().message());
+    if (r->clamped > 0)
+      std::fprintf(stderr, "skybrick ingest: warning: %lld values beyond float range were clamped\n",
+                   static_cast<long long>(r->clamped));
+    return 0;
+  };
+}
+
+}  // namespace skybrick::cmd

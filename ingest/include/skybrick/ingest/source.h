@@ -1,0 +1,60 @@
+// Input cubes: raw binary files and FITS images, read in whole z-planes as float32 with NaN blanks.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "skybrick/store/box.h"
+#include "skybrick/store/status.h"
+
+namespace skybrick {
+
+enum class RawType { kF32, kF64, kI16, kI32, kU8, kU16 };
+Result<RawType> ParseRawType(const std::string& s);  // f32 f64 i16 i32 u8 u16
+int RawTypeBytes(RawType t);
+const char* RawTypeName(RawType t);
+
+struct SourceInfo {
+  Index3 dims;
+  std::string type_name;        // "f32", "fits BITPIX=16", ...
+  int64_t file_bytes = 0;       // size of the input file
+  std::vector<std::string> header_cards;  // FITS only: the image HDU's cards, verbatim
+  std::string description;      // e.g. "HDU 1, axes 1,2,4 (Stokes index 0 on axis 3)"
+};
+
+class VolumeSource {
+ public:
+  virtual ~VolumeSource() = default;
+  virtual const SourceInfo& info() const = 0;
+  // Reads planes [z0, z0 + n) into `out` (n * nx * ny floats, x fastest). Non-finite values and FITS
+  // BLANK become NaN; values beyond float range are clamped to +-FLT_MAX and counted. Not
+  // thread-safe: one reader at a time. Errors: IoError / InvalidArgument naming the file.
+  virtual Status ReadPlanes(int64_t z0, int64_t n, float* out) = 0;
+  // Finite values that were beyond float range and clamped, so far.
+  virtual int64_t clamped() const = 0;
+};
+
+// A raw cube of dims in `type` and byte order. Errors: InvalidArgument when the file size is not
+// nx*ny*nz*bytes (the message says both byte counts); IoError when it cannot be opened.
+Result<std::unique_ptr<VolumeSource>> OpenRawSource(const std::string& path, Index3 dims,
+                                                    RawType type, bool big_endian);
+
+struct FitsOptions {
+  int hdu = -1;             // 0-based HDU number (0 = primary); -1 = the first with NAXIS >= 3
+  int stokes = -1;          // index on a Stokes axis longer than 1; -1 = none given
+  std::string scratch_dir;  // where a .gz input is decompressed (must exist)
+};
+
+// A FITS image through cfitsio: BITPIX 8/16/32/64/-32/-64, BSCALE/BZERO in double, BLANK on integer
+// data, tile-compressed images (.fz), gzip (.gz, decompressed to scratch_dir first), NAXIS 3 or 4 with
+// a length-1 axis or a chosen Stokes plane. Errors: InvalidArgument with one clear sentence.
+Result<std::unique_ptr<VolumeSource>> OpenFitsSource(const std::string& path,
+                                                     const FitsOptions& options);
+
+// Whether a name is read as FITS: .fits .fit .fts .fz .gz (case-insensitive).
+bool IsFitsName(const std::string& path);
+
+}  // namespace skybrick

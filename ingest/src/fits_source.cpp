@@ -1,0 +1,293 @@
+#include <fitsio.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cstring>
+#include <limits>
+
+#include "convert.h"
+#include "skybrick/ingest/source.h"
+
+namespace skybrick {
+
+bool IsFitsName(const std::string& path) {
+  std::string lower = path;
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  for (const char* ext : {".fits", ".fit", ".fts", ".fz", ".gz"}) {
+    const size_t n = std::strlen(ext);
+    if (lower.size() >= n && lower.compare(lower.size() - n, n, ext) == 0) return true;
+  }
+  return false;
+}
+
+namespace {
+
+std::string FitsError(int status) {
+  char text[FLEN_STATUS] = {0};
+  fits_get_errstatus(status, text);
+  std::string msg = text;
+  char line[FLEN_ERRMSG];
+  std::string first;
+  while (fits_read_errmsg(line)) {
+    if (first.empty()) first = line;
+  }
+  if (!first.empty() && first != msg) msg += " (" + first + ")";
+  return msg;
+}
+
+// Streams a gzip file to `dst` with bounded memory (cfitsio would inflate it into memory).
+Status Gunzip(const std::string& src, const std::string& dst) {
+  gzFile in = gzopen(src.c_str(), "rb");
+  if (!in) return IoError("cannot open " + src + ": " + std::strerror(errno));
+  FILE* out = std::fopen(dst.c_str(), "wb");
+  if (!out) {
+    gzclose(in);
+    return IoError("cannot write " + dst + ": " + std::strerror(errno));
+  }
+  std::vector<char> buf(1 << 20);
+  Status st;
+  for (;;) {
+    int n = gzread(in, buf.data(), static_cast<unsigned>(buf.size()));
+    if (n < 0) {
+      int err;
+      st = InvalidArgument(src + " is not a readable gzip file: " + gzerror(in, &err));
+      break;
+    }
+    if (n == 0) break;
+    if (std::fwrite(buf.data(), 1, static_cast<size_t>(n), out) != static_cast<size_t>(n)) {
+      st = IoError("cannot write " + dst + ": " + std::strerror(errno));
+      break;
+    }
+  }
+  gzclose(in);
+  if (std::fclose(out) != 0 && st.ok()) st = IoError("cannot write " + dst);
+  return st;
+}
+
+class FitsSource final : public VolumeSource {
+ public:
+  ~FitsSource() override {
+    int status = 0;
+    if (fptr_) fits_close_file(fptr_, &status);
+    if (!temp_.empty()) ::unlink(temp_.c_str());
+  }
+  const SourceInfo& info() const override { return info_; }
+  int64_t clamped() const override { return clamped_; }
+
+  Status Open(const std::string& path, const FitsOptions& opt) {
+    path_ = path;
+    struct stat st;
+    if (::stat(path.c_str(), &st) != 0) return IoError("cannot open " + path + ": " + std::strerror(errno));
+    info_.file_bytes = st.st_size;
+    std::string open_path = path;
+    std::string lower = path;
+    std::transform(lower.begin(), lower.end(), lower.begin(), ::tolower);
+    if (lower.size() > 3 && lower.compare(lower.size() - 3, 3, ".gz") == 0) {
+      temp_ = (opt.scratch_dir.empty() ? std::string("/tmp") : opt.scratch_dir) + "/input.fits";
+      SKYBRICK_RETURN_IF_ERROR(Gunzip(path, temp_));
+      open_path = temp_;
+    }
+    int status = 0;
+    // The disk-file opener takes the name literally: [ ] or ( ) in a name are not filename syntax.
+    if (fits_open_diskfile(&fptr_, open_path.c_str(), READONLY, &status)) {
+      fptr_ = nullptr;
+      return InvalidArgument(path + " is not a readable FITS file: " + FitsError(status));
+    }
+    int nhdu = 0;
+    fits_get_num_hdus(fptr_, &nhdu, &status);
+    std::string seen;
+    int chosen = -1;
+    for (int h = 0; h < nhdu && status == 0; ++h) {
+      if (opt.hdu >= 0 && h != opt.hdu) continue;
+      int type = 0, naxis = 0;
+      if (fits_movabs_hdu(fptr_, h + 1, &type, &status)) break;
+      if (type != IMAGE_HDU) {
+        seen += " HDU " + std::to_string(h) + " is a table;";
+        continue;
+      }
+      fits_get_img_dim(fptr_, &naxis, &status);
+      if (naxis >= 3) {
+        chosen = h;
+        break;
+      }
+      seen += " HDU " + std::to_string(h) + " has NAXIS=" + std::to_string(naxis) + ";";
+    }
+    if (status) return InvalidArgument(path + " is not a readable FITS file: " + FitsError(status));
+    if (opt.hdu >= nhdu)
+      return InvalidArgument(path + " has " + std::to_string(nhdu) + " HDUs; --hdu " +
+                             std::to_string(opt.hdu) + " does not exist (HDUs count from 0)");
+    if (chosen < 0) {
+      if (!seen.empty()) seen.pop_back();
+      return InvalidArgument(path + " holds no image with NAXIS >= 3 (a cube needs 3 axes):" + seen);
+    }
+    hdu_ = chosen;
+    SKYBRICK_RETURN_IF_ERROR(ReadAxes(opt));
+    SKYBRICK_RETURN_IF_ERROR(ReadHeader());
+    SKYBRICK_RETURN_IF_ERROR(CheckSize(open_path));
+    return Status::Ok();
+  }
+
+  Status ReadPlanes(int64_t z0, int64_t n, float* out) override {
+    const int64_t plane = info_.dims.x * info_.dims.y;
+    // One plane at a time, in double unless the data are plain float32.
+    if (!as_float_) dbuf_.resize(static_cast<size_t>(plane));
+    for (int64_t k = 0; k < n; ++k) {
+      long fpixel[4], lpixel[4], inc[4] = {1, 1, 1, 1};
+      for (int a = 0; a < naxis_; ++a) {
+        fpixel[a] = lpixel[a] = fixed_[a] + 1;
+      }
+      fpixel[axis_[0]] = 1;
+      lpixel[axis_[0]] = static_cast<long>(info_.dims.x);
+      fpixel[axis_[1]] = 1;
+      lpixel[axis_[1]] = static_cast<long>(info_.dims.y);
+      fpixel[axis_[2]] = lpixel[axis_[2]] = static_cast<long>(z0 + k + 1);
+      int status = 0, anynul = 0;
+      float* dst = out + k * plane;
+      if (as_float_) {
+        float nulval = std::numeric_limits<float>::quiet_NaN();
+        fits_read_subset(fptr_, TFLOAT, fpixel, lpixel, inc, &nulval, dst, &anynul, &status);
+      } else {
+        double nulval = std::numeric_limits<double>::quiet_NaN();
+        fits_read_subset(fptr_, TDOUBLE, fpixel, lpixel, inc, &nulval, dbuf_.data(), &anynul,
+                         &status);
+      }
+      if (status)
+        return InvalidArgument("cannot read plane " + std::to_string(z0 + k) + " of " + path_ +
+                               ": " + FitsError(status));
+      if (as_float_) {
+        for (int64_t i = 0; i < plane; ++i)
+          if (!std::isfinite(dst[i])) dst[i] = std::numeric_limits<float>::quiet_NaN();
+      } else {
+        int64_t clamped = 0;
+        for (int64_t i = 0; i < plane; ++i) dst[i] = detail::ToFloat(dbuf_[static_cast<size_t>(i)], &clamped);
+        clamped_ += clamped;
+      }
+    }
+    return Status::Ok();
+  }
+
+ private:
+  Status ReadAxes(const FitsOptions& opt) {
+    int status = 0, bitpix = 0, equiv = 0;
+    long* naxes = naxes_;
+    fits_get_img_param(fptr_, 9, &bitpix, &naxis_, naxes, &status);
+    fits_get_img_equivtype(fptr_, &equiv, &status);
+    if (status) return InvalidArgument(path_ + ": bad image header: " + FitsError(status));
+    if (naxis_ > 4)
+      return InvalidArgument(path_ + " HDU " + std::to_string(hdu_) + " has NAXIS=" +
+                             std::to_string(naxis_) + "; skybrick reads 3-D and 4-D images");
+    for (int a = 0; a < naxis_; ++a)
+      if (naxes[a] < 1)
+        return InvalidArgument(path_ + ": NAXIS" + std::to_string(a + 1) + " = " +
+                               std::to_string(naxes[a]) + " is not a positive length");
+    as_float_ = (equiv == FLOAT_IMG);
+    info_.type_name = "fits BITPIX=" + std::to_string(bitpix);
+    int keep[3];
+    int nkeep = 0;
+    std::fill(fixed_, fixed_ + 4, 0);
+    if (naxis_ == 3) {
+      keep[0] = 0, keep[1] = 1, keep[2] = 2;
+      nkeep = 3;
+      if (opt.stokes > 0) return InvalidArgument(path_ + " has no Stokes axis; drop --stokes");
+    } else {
+      // Four axes: drop the Stokes axis (CTYPEn = 'STOKES') or else a length-1 axis.
+      int drop = -1;
+      for (int a = 0; a < 4; ++a) {
+        char key[16], value[FLEN_VALUE] = {0};
+        std::snprintf(key, sizeof key, "CTYPE%d", a + 1);
+        int s = 0;
+        if (fits_read_key(fptr_, TSTRING, key, value, nullptr, &s) == 0 &&
+            std::strncmp(value, "STOKES", 6) == 0)
+          drop = a;
+      }
+      if (drop < 0)
+        for (int a = 3; a >= 0 && drop < 0; --a)
+          if (naxes[a] == 1) drop = a;
+      if (drop < 0)
+        return InvalidArgument(path_ + " is 4-D (" + std::to_string(naxes[0]) + "x" +
+                               std::to_string(naxes[1]) + "x" + std::to_string(naxes[2]) + "x" +
+                               std::to_string(naxes[3]) +
+                               ") with no Stokes or length-1 axis to drop");
+      const long len = naxes[drop];
+      if (len > 1 && opt.stokes < 0)
+        return InvalidArgument(path_ + ": axis " + std::to_string(drop + 1) + " (Stokes) has " +
+                               std::to_string(len) + " planes; choose one with --stokes N (0.." +
+                               std::to_string(len - 1) + ")");
+      if (opt.stokes >= len)
+        return InvalidArgument("--stokes " + std::to_string(opt.stokes) + " is beyond axis " +
+                               std::to_string(drop + 1) + " of length " + std::to_string(len));
+      fixed_[drop] = std::max(0, opt.stokes);
+      for (int a = 0; a < 4; ++a)
+        if (a != drop) keep[nkeep++] = a;
+      info_.description = "HDU " + std::to_string(hdu_) + ", axis " + std::to_string(drop + 1) +
+                          " fixed at index " + std::to_string(fixed_[drop]);
+    }
+    for (int k = 0; k < 3; ++k) axis_[k] = keep[k];
+    info_.dims = {naxes[keep[0]], naxes[keep[1]], naxes[keep[2]]};
+    if (info_.description.empty()) info_.description = "HDU " + std::to_string(hdu_);
+    return Status::Ok();
+  }
+
+  Status ReadHeader() {
+    int status = 0, nkeys = 0;
+    char* header = nullptr;
+    // For a tile-compressed image this gives the cards of the uncompressed image.
+    if (fits_convert_hdr2str(fptr_, 0, nullptr, 0, &header, &nkeys, &status))
+      return InvalidArgument(path_ + ": cannot read the header: " + FitsError(status));
+    for (int i = 0; i < nkeys; ++i) {
+      std::string card(header + 80 * i, 80);
+      while (!card.empty() && card.back() == ' ') card.pop_back();
+      if (card == "END") continue;
+      info_.header_cards.push_back(card);
+    }
+    fits_free_memory(header, &status);
+    return Status::Ok();
+  }
+
+  // An uncompressed image must hold all its data bytes; catching truncation here means a clear
+  // error before any work instead of a failure at the last plane.
+  Status CheckSize(const std::string& open_path) {
+    int status = 0;
+    if (fits_is_compressed_image(fptr_, &status)) return Status::Ok();
+    LONGLONG head = 0, data = 0, end = 0;
+    int bitpix = 0;
+    fits_get_hduaddrll(fptr_, &head, &data, &end, &status);
+    fits_get_img_type(fptr_, &bitpix, &status);
+    struct stat st;
+    if (status != 0 || ::stat(open_path.c_str(), &st) != 0) return Status::Ok();
+    int64_t voxels = 1;
+    for (int a = 0; a < naxis_; ++a) voxels *= naxes_[a];
+    const int64_t need = data + std::abs(bitpix) / 8 * voxels;
+    if (st.st_size < need)
+      return InvalidArgument(path_ + " is truncated: " + std::to_string(st.st_size) +
+                             " bytes, its header needs " + std::to_string(need));
+    return Status::Ok();
+  }
+
+  std::string path_, temp_;
+  fitsfile* fptr_ = nullptr;
+  int hdu_ = 0, naxis_ = 0;
+  int axis_[3] = {0, 1, 2};
+  long fixed_[4] = {0, 0, 0, 0};
+  long naxes_[9] = {0};
+  bool as_float_ = false;
+  SourceInfo info_;
+  std::vector<double> dbuf_;
+  int64_t clamped_ = 0;
+};
+
+}  // namespace
+
+Result<std::unique_ptr<VolumeSource>> OpenFitsSource(const std::string& path,
+                                                     const FitsOptions& options) {
+  auto src = std::make_unique<FitsSource>();
+  SKYBRICK_RETURN_IF_ERROR(src->Open(path, options));
+  return std::unique_ptr<VolumeSource>(std::move(src));
+}
+
+}  // namespace skybrick

@@ -1,0 +1,279 @@
+#include "skybrick/ingest/ingest.h"
+
+#include <tbb/combinable.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
+
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <filesystem>
+#include <future>
+#include <mutex>
+#include <thread>
+
+#include "skybrick/ingest/progress.h"
+#include "skybrick/lod/pyramid_builder.h"
+#include "skybrick/store/pyramid.h"
+#include "skybrick/store/units.h"
+#include "skybrick/store/writer.h"
+#include "stats.h"
+
+#ifndef SKYBRICK_VERSION
+#define SKYBRICK_VERSION "0.1.0"
+#endif
+
+namespace skybrick {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kFineBins = 65536;
+constexpr int kHistogramBins = 1024;
+
+std::string UtcNow() {
+  std::time_t t = std::time(nullptr);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+  return buf;
+}
+
+// Writes every shard of one brick row of a level, in parallel; records what was written.
+class RowWriter {
+ public:
+  RowWriter(std::string dir, Index3 dims0, int brick, int shard_xy)
+      : dir_(std::move(dir)), dims0_(dims0), brick_(brick), shard_xy_(shard_xy) {}
+
+  Status Write(int level, int64_t row, const std::vector<std::pair<Method, const float*>>& planes,
+               int64_t nplanes) {
+    const LevelGrid grid{LevelDims(dims0_, level), brick_, shard_xy_};
+    const Index3 ns = grid.ShardCount();
+    const Box3 region({0, 0, row * brick_}, {grid.dims.x, grid.dims.y, row * brick_ + nplanes});
+    std::vector<std::pair<Method, DenseView>> views;
+    for (const auto& [m, p] : planes) views.push_back({m, DenseView{p, region}});
+    std::mutex mu;
+    Status first;
+    tbb::parallel_for(int64_t{0}, ns.x * ns.y, [&](int64_t i) {
+      const Index3 s{i % ns.x, i / ns.x, row};
+      auto r = WriteShard(dir_, level, s, grid, views);
+      std::lock_guard<std::mutex> lock(mu);
+      if (!r.ok()) {
+        if (first.ok()) first = r.status();
+        return;
+      }
+      if (!r->relative_path.empty()) {
+        files_[r->relative_path] = r->entry;
+        ++shards_per_level_[level];
+        bytes_ += r->entry.size;
+      }
+    });
+    return first;
+  }
+
+  std::map<std::string, FileEntry>& files() { return files_; }
+  int64_t shards(int level) { return shards_per_level_[level]; }
+  int64_t bytes() const { return bytes_; }
+
+ private:
+  std::string dir_;
+  Index3 dims0_;
+  int brick_, shard_xy_;
+  std::map<std::string, FileEntry> files_;
+  std::map<int, int64_t> shards_per_level_;
+  int64_t bytes_ = 0;
+};
+
+// The second pass: an exact histogram of the finite level-0 values over [min, max], read back
+// from the shards just written (which also proves they decode).
+Status BuildHistogram(const std::string& dir, const std::map<std::string, FileEntry>& files,
+                      const detail::RunningStats& stats, Manifest* m) {
+  m->histogram.counts.assign(kHistogramBins, 0);
+  if (stats.n == 0) {
+    m->histogram.lo = m->histogram.hi = std::nan("");
+    m->robust_min = m->robust_max = std::nan("");
+    return Status::Ok();
+  }
+  const double lo = stats.min, hi = stats.max, span = hi - lo;
+  m->histogram.lo = lo;
+  m->histogram.hi = hi;
+  std::vector<std::string> level0;
+  for (const auto& [rel, e] : files)
+    if (rel.rfind("L0/", 0) == 0) level0.push_back(rel);
+  tbb::combinable<std::vector<int64_t>> fine([] { return std::vector<int64_t>(kFineBins, 0); });
+  std::mutex mu;
+  Status first;
+  tbb::parallel_for(size_t{0}, level0.size(), [&](size_t i) {
+    auto& h = fine.local();
+    Status st = ScanShardValues(dir + "/" + level0[i], Method::kData, [&](const float* v, size_t n) {
+      for (size_t k = 0; k < n; ++k) {
+        int64_t bin = 0;
+        if (span > 0) {
+          const double t = (static_cast<double>(v[k]) - lo) / span * kFineBins;
+          bin = std::min<int64_t>(kFineBins - 1, std::max<int64_t>(0, static_cast<int64_t>(t)));
+        }
+        ++h[static_cast<size_t>(bin)];
+      }
+    });
+    if (!st.ok()) {
+      std::lock_guard<std::mutex> lock(mu);
+      if (first.ok()) first = st;
+    }
+  });
+  SKYBRICK_RETURN_IF_ERROR(first);
+  std::vector<int64_t> total(kFineBins, 0);
+  fine.combine_each([&](const std::vector<int64_t>& h) {
+    for (size_t k = 0; k < h.size(); ++k) total[k] += h[k];
+  });
+  int64_t counted = 0;
+  for (size_t k = 0; k < total.size(); ++k) {
+    m->histogram.counts[k / (kFineBins / kHistogramBins)] += total[k];
+    counted += total[k];
+  }
+  if (counted != stats.n)
+    return DataLoss("the store holds " + std::to_string(counted) + " finite voxels but " +
+                    std::to_string(stats.n) + " were read: a shard was written wrongly");
+  auto percentile = [&](double p) {
+    if (span <= 0) return lo;
+    const double target = p / 100.0 * static_cast<double>(counted);
+    double cum = 0;
+    for (size_t k = 0; k < total.size(); ++k) {
+      const double c = static_cast<double>(total[k]);
+      if (c > 0 && cum + c >= target) {
+        const double frac = (target - cum) / c;
+        return std::min(hi, lo + (static_cast<double>(k) + frac) * span / kFineBins);
+      }
+      cum += c;
+    }
+    return hi;
+  };
+  m->robust_min = percentile(0.5);
+  m->robust_max = percentile(99.5);
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<IngestReport> Ingest(const IngestOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::optional<tbb::global_control> threads;
+  if (o.threads > 0)
+    threads.emplace(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(o.threads));
+  const int nthreads =
+      o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
+  std::error_code ec;
+  if (!fs::is_regular_file(o.input, ec))
+    return fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
+                                   : NotFound("input " + o.input + " does not exist");
+  const bool fits = IsFitsName(o.input);
+  if (fits && o.dims) return InvalidArgument("--dims is for raw input; FITS files carry their own");
+  if (!fits && !o.dims)
+    return InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz) and needs --dims NX,NY,NZ");
+  if (!fits && (o.hdu >= 0 || o.stokes >= 0))
+    return InvalidArgument("--hdu and --stokes are for FITS input");
+
+  SKYBRICK_ASSIGN_OR_RETURN(auto builder, StoreBuilder::Create(o.output, o.force));
+  std::unique_ptr<VolumeSource> source;
+  int input_bpv = 4;
+  if (fits) {
+    FitsOptions fo;
+    fo.hdu = o.hdu;
+    fo.stokes = o.stokes;
+    fo.scratch_dir = builder->dir();
+    SKYBRICK_ASSIGN_OR_RETURN(source, OpenFitsSource(o.input, fo));
+  } else {
+    SKYBRICK_ASSIGN_OR_RETURN(source, OpenRawSource(o.input, *o.dims, o.dtype, o.big_endian));
+    input_bpv = RawTypeBytes(o.dtype);
+  }
+  const SourceInfo& info = source->info();
+  if (fits) input_bpv = std::max<int>(1, static_cast<int>(info.file_bytes / std::max<int64_t>(1, info.dims.Volume())));
+  SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, o.brick, o.shard_xy, input_bpv,
+                                                        o.memory_limit, nthreads));
+  const Index3 dims = info.dims;
+
+  RowWriter writer(builder->dir(), dims, plan.brick, plan.shard_xy);
+  PyramidBuilder pyramid(dims, plan.brick, plan.levels,
+                         [&](int level, int64_t row, const float* mx, const float* mean, int64_t n) {
+                           return writer.Write(level, row, {{Method::kMax, mx}, {Method::kMean, mean}}, n);
+                         });
+  detail::RunningStats stats;
+  Progress progress("ingest", plan.voxels * 4, o.progress);
+  std::vector<std::vector<float>> slabs(static_cast<size_t>(plan.slab_buffers));
+  for (auto& s : slabs) s.resize(static_cast<size_t>(plan.slab_bytes / 4));
+
+  auto read_row = [&](int64_t row, std::vector<float>* slab) {
+    return source->ReadPlanes(plan.RowFirstPlane(row), plan.RowPlanes(row), slab->data());
+  };
+  std::future<Status> next;
+  if (plan.rows > 0) next = std::async(std::launch::deferred, read_row, 0, &slabs[0]);
+  for (int64_t row = 0; row < plan.rows; ++row) {
+    SKYBRICK_RETURN_IF_ERROR(next.get());
+    std::vector<float>& slab = slabs[static_cast<size_t>(row % plan.slab_buffers)];
+    if (row + 1 < plan.rows && plan.slab_buffers == 2)
+      next = std::async(std::launch::async, read_row, row + 1,
+                        &slabs[static_cast<size_t>((row + 1) % 2)]);
+    const int64_t nplanes = plan.RowPlanes(row);
+    tbb::combinable<detail::RunningStats> part;
+    tbb::parallel_for(int64_t{0}, nplanes, [&](int64_t p) {
+      part.local().AddBlock(slab.data() + p * plan.plane_voxels, plan.plane_voxels);
+    });
+    part.combine_each([&](const detail::RunningStats& s) { stats.Merge(s); });
+    Status st0, st1;
+    tbb::parallel_invoke(
+        [&] { st0 = writer.Write(0, row, {{Method::kData, slab.data()}}, nplanes); },
+        [&] { st1 = pyramid.AddLevel0Row(row, slab.data(), nplanes); });
+    SKYBRICK_RETURN_IF_ERROR(st0);
+    SKYBRICK_RETURN_IF_ERROR(st1);
+    if (row + 1 < plan.rows && plan.slab_buffers == 1)
+      next = std::async(std::launch::deferred, read_row, row + 1, &slabs[0]);
+    progress.Update((plan.RowFirstPlane(row) + nplanes) * plan.plane_voxels * 4);
+  }
+  SKYBRICK_RETURN_IF_ERROR(pyramid.Finish());
+
+  Manifest m;
+  m.dims = dims;
+  m.brick = plan.brick;
+  m.shard_xy = plan.shard_xy;
+  m.source_type = info.type_name;
+  for (int l = 0; l < plan.levels; ++l)
+    m.levels.push_back({l, LevelDims(dims, l), writer.shards(l)});
+  m.stats.finite = stats.n;
+  m.stats.blank = stats.blank;
+  if (stats.n > 0) {
+    m.stats.min = stats.min;
+    m.stats.max = stats.max;
+    m.stats.mean = stats.mean;
+    m.stats.sum = stats.sum;
+    m.stats.std = std::sqrt(stats.m2 / static_cast<double>(stats.n));
+  } else {
+    m.stats.min = m.stats.max = m.stats.mean = m.stats.sum = m.stats.std = std::nan("");
+  }
+  SKYBRICK_RETURN_IF_ERROR(BuildHistogram(builder->dir(), writer.files(), stats, &m));
+  m.header_cards = info.header_cards;
+  m.files = writer.files();
+  m.provenance["source"] = fs::absolute(o.input).lexically_normal().string();
+  m.provenance["source_bytes"] = std::to_string(info.file_bytes);
+  m.provenance["source_type"] = info.type_name;
+  m.provenance["source_layout"] = info.description;
+  m.provenance["command"] = o.command_line;
+  m.provenance["skybrick_version"] = SKYBRICK_VERSION;
+  m.provenance["created"] = UtcNow();
+  m.provenance["clamped_values"] = std::to_string(source->clamped());
+  SKYBRICK_RETURN_IF_ERROR(builder->Commit(m));
+
+  IngestReport report;
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  report.store_bytes = writer.bytes();
+  report.clamped = source->clamped();
+  progress.Done(FormatBytes(static_cast<double>(plan.voxels * 4)) + " in " +
+                std::to_string(report.seconds).substr(0, 5) + " s (" +
+                std::to_string(static_cast<int>(static_cast<double>(plan.voxels) * 4 / 1e6 /
+                                                std::max(1e-9, report.seconds))) +
+                " MB/s), store " + FormatBytes(static_cast<double>(report.store_bytes)));
+  report.plan = std::move(plan);
+  report.manifest = std::move(m);
+  return report;
+}
+
+}  // namespace skybrick

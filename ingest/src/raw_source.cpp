@@ -1,0 +1,175 @@
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cfloat>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "convert.h"
+#include "skybrick/ingest/source.h"
+
+namespace skybrick {
+
+Result<RawType> ParseRawType(const std::string& s) {
+  if (s == "f32") return RawType::kF32;
+  if (s == "f64") return RawType::kF64;
+  if (s == "i16") return RawType::kI16;
+  if (s == "i32") return RawType::kI32;
+  if (s == "u8") return RawType::kU8;
+  if (s == "u16") return RawType::kU16;
+  return InvalidArgument("dtype '" + s + "' is not one of f32 f64 i16 i32 u8 u16");
+}
+
+int RawTypeBytes(RawType t) {
+  switch (t) {
+    case RawType::kF32: return 4;
+    case RawType::kF64: return 8;
+    case RawType::kI16: return 2;
+    case RawType::kI32: return 4;
+    case RawType::kU8: return 1;
+    case RawType::kU16: return 2;
+  }
+  return 1;
+}
+
+const char* RawTypeName(RawType t) {
+  switch (t) {
+    case RawType::kF32: return "f32";
+    case RawType::kF64: return "f64";
+    case RawType::kI16: return "i16";
+    case RawType::kI32: return "i32";
+    case RawType::kU8: return "u8";
+    case RawType::kU16: return "u16";
+  }
+  return "?";
+}
+
+namespace {
+
+template <typename T>
+T Load(const unsigned char* p, bool swap) {
+  unsigned char b[sizeof(T)];
+  std::memcpy(b, p, sizeof(T));
+  if (swap)
+    for (size_t i = 0; i < sizeof(T) / 2; ++i) std::swap(b[i], b[sizeof(T) - 1 - i]);
+  T v;
+  std::memcpy(&v, b, sizeof(T));
+  return v;
+}
+
+class RawSource final : public VolumeSource {
+ public:
+  RawSource(int fd, SourceInfo info, RawType type, bool big)
+      : fd_(fd), info_(std::move(info)), type_(type), swap_(big) {}
+  ~RawSource() override { ::close(fd_); }
+  const SourceInfo& info() const override { return info_; }
+  int64_t clamped() const override { return clamped_; }
+
+  Status ReadPlanes(int64_t z0, int64_t n, float* out) override {
+    const int64_t bytes_per = RawTypeBytes(type_);
+    const int64_t count = info_.dims.x * info_.dims.y * n;
+    int64_t offset = z0 * info_.dims.x * info_.dims.y * bytes_per;
+    constexpr int64_t kChunk = int64_t{8} << 20;
+    const bool direct = (type_ == RawType::kF32 && !swap_);
+    if (!direct) buf_.resize(static_cast<size_t>(std::min(kChunk, count * bytes_per)));
+    int64_t done = 0;
+    while (done < count) {
+      const int64_t todo = std::min(count - done, kChunk / bytes_per);
+      unsigned char* dst =
+          direct ? reinterpret_cast<unsigned char*>(out + done) : buf_.data();
+      SKYBRICK_RETURN_IF_ERROR(ReadAt(dst, todo * bytes_per, offset));
+      if (direct) {
+        for (int64_t i = 0; i < todo; ++i)
+          if (!std::isfinite(out[done + i])) out[done + i] = std::numeric_limits<float>::quiet_NaN();
+      } else {
+        Convert(dst, todo, out + done);
+      }
+      offset += todo * bytes_per;
+      done += todo;
+    }
+    return Status::Ok();
+  }
+
+ private:
+  Status ReadAt(unsigned char* dst, int64_t len, int64_t offset) {
+    while (len > 0) {
+      ssize_t r = ::pread(fd_, dst, static_cast<size_t>(len), offset);
+      if (r < 0 && errno == EINTR) continue;
+      if (r < 0) return IoError("cannot read " + info_.description + ": " + std::strerror(errno));
+      if (r == 0) return IoError(info_.description + " ended early (was it truncated while reading?)");
+      dst += r;
+      len -= r;
+      offset += r;
+    }
+    return Status::Ok();
+  }
+
+  void Convert(const unsigned char* src, int64_t n, float* out) {
+    int64_t clamped = 0;
+    switch (type_) {
+      case RawType::kF32:
+        for (int64_t i = 0; i < n; ++i) out[i] = detail::ToFloat(Load<float>(src + 4 * i, swap_), &clamped);
+        break;
+      case RawType::kF64:
+        for (int64_t i = 0; i < n; ++i) out[i] = detail::ToFloat(Load<double>(src + 8 * i, swap_), &clamped);
+        break;
+      case RawType::kI16:
+        for (int64_t i = 0; i < n; ++i) out[i] = static_cast<float>(Load<int16_t>(src + 2 * i, swap_));
+        break;
+      case RawType::kI32:
+        for (int64_t i = 0; i < n; ++i) out[i] = static_cast<float>(Load<int32_t>(src + 4 * i, swap_));
+        break;
+      case RawType::kU8:
+        for (int64_t i = 0; i < n; ++i) out[i] = static_cast<float>(src[i]);
+        break;
+      case RawType::kU16:
+        for (int64_t i = 0; i < n; ++i) out[i] = static_cast<float>(Load<uint16_t>(src + 2 * i, swap_));
+        break;
+    }
+    clamped_ += clamped;
+  }
+
+  int fd_;
+  SourceInfo info_;
+  RawType type_;
+  bool swap_;
+  std::vector<unsigned char> buf_;
+  int64_t clamped_ = 0;
+};
+
+}  // namespace
+
+Result<std::unique_ptr<VolumeSource>> OpenRawSource(const std::string& path, Index3 dims,
+                                                    RawType type, bool big_endian) {
+  for (int a = 0; a < 3; ++a)
+    if (dims[a] < 1 || dims[a] > (int64_t{1} << 31))
+      return InvalidArgument("--dims " + dims.ToString() + " must be positive (and below 2^31)");
+  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return IoError("cannot open " + path + ": " + std::strerror(errno));
+  struct stat st;
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return InvalidArgument(path + " is not a regular file");
+  }
+  const int64_t expected = dims.x * dims.y * dims.z * RawTypeBytes(type);
+  if (st.st_size != expected) {
+    ::close(fd);
+    return InvalidArgument(path + " has " + std::to_string(st.st_size) + " bytes but --dims " +
+                           dims.ToString() + " of " + RawTypeName(type) + " needs " +
+                           std::to_string(expected));
+  }
+  ::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
+  SourceInfo info;
+  info.dims = dims;
+  info.type_name = RawTypeName(type);
+  info.file_bytes = st.st_size;
+  info.description = path;
+  const bool little_host = true;  // x86-64 / aarch64 Linux
+  const bool swap = big_endian == little_host;
+  return std::unique_ptr<VolumeSource>(new RawSource(fd, std::move(info), type, swap));
+}
+
+}  // namespace skybrick

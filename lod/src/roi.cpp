@@ -1,0 +1,53 @@
+#include "skybrick/lod/roi.h"
+
+#include <limits>
+
+namespace skybrick {
+
+Result<Box3> CheckBox(const Box3& box0, Index3 dims, bool clip) {
+  const Box3 cube = Box3::FromDims(dims);
+  if (clip) {
+    Box3 c = box0.Intersect(cube);
+    if (c.IsEmpty())
+      return InvalidArgument("box " + box0.ToString() + " does not overlap the cube (dims " +
+                             dims.ToString() + ")");
+    return c;
+  }
+  if (box0.IsEmpty()) return InvalidArgument("box " + box0.ToString() + " is empty");
+  if (!cube.Contains(box0))
+    return InvalidArgument("box " + box0.ToString() + " is outside the cube (dims " +
+                           dims.ToString() + "); add clip=true to clip it");
+  return box0;
+}
+
+Result<int> ChooseLevel(const Manifest& m, const Box3& box0, int bytes_per_voxel, int64_t budget) {
+  if (budget <= 0) return InvalidArgument("budget " + std::to_string(budget) + " is not positive");
+  int64_t smallest = std::numeric_limits<int64_t>::max();
+  for (int level = 0; level < m.level_count(); ++level) {
+    const int64_t bytes = LevelBoxFromLevel0(box0, level).Volume() * bytes_per_voxel;
+    if (bytes <= budget) return level;
+    smallest = std::min(smallest, bytes);
+  }
+  return OutOfRange("budget " + std::to_string(budget) + " bytes is too small for box " +
+                    box0.ToString() + ": the coarsest level needs " + std::to_string(smallest) +
+                    " bytes");
+}
+
+Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {
+  const Manifest& m = store.manifest();
+  SKYBRICK_ASSIGN_OR_RETURN(Box3 box0, CheckBox(req.box0, m.dims, false));
+  if (req.level < 0 || req.level >= m.level_count())
+    return InvalidArgument("level " + std::to_string(req.level) + " does not exist (levels 0.." +
+                           std::to_string(m.level_count() - 1) + ")");
+  Roi roi;
+  roi.level = req.level;
+  roi.method = req.level == 0 ? Method::kData : req.method;
+  roi.box_level = LevelBoxFromLevel0(box0, req.level);
+  roi.box0 = Level0BoxFromLevel(roi.box_level, req.level, m.dims);
+  roi.values.resize(static_cast<size_t>(roi.box_level.Volume()));
+  SKYBRICK_RETURN_IF_ERROR(
+      store.ReadBox(req.level, roi.method, roi.box_level, roi.values.data(), &roi.stats));
+  return roi;
+}
+
+}  // namespace skybrick

@@ -1,0 +1,63 @@
+// The store manifest (manifest.json): what a store holds, its statistics, header and checksums.
+// The format is documented in docs/store-format.md.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "skybrick/store/box.h"
+#include "skybrick/store/status.h"
+
+namespace skybrick {
+
+constexpr int kStoreFormatVersion = 1;
+constexpr const char* kManifestName = "manifest.json";
+
+// Statistics of the finite level-0 voxels, accumulated in double.
+struct CubeStats {
+  double min = 0, max = 0, mean = 0, std = 0, sum = 0;
+  int64_t finite = 0, blank = 0;
+};
+
+// Histogram of finite level-0 values: bins equal-width over [lo, hi]; the last bin is closed.
+// lo == hi (a constant cube) puts every value in bin 0.
+struct Histogram {
+  double lo = 0, hi = 0;
+  std::vector<int64_t> counts;
+};
+
+struct FileEntry {
+  int64_t size = 0;
+  uint32_t crc32 = 0;  // zlib crc32 of the whole file
+};
+
+struct LevelInfo {
+  int level = 0;
+  Index3 dims;
+  int64_t shards_stored = 0;  // shard files present (blank shards are not stored)
+};
+
+struct Manifest {
+  int format_version = kStoreFormatVersion;
+  Index3 dims;
+  int brick = 32;
+  int shard_xy = 256;
+  std::string source_type;  // f32, f64, i16, i32, u8, u16, or fits BITPIX n
+  std::vector<LevelInfo> levels;
+  CubeStats stats;
+  Histogram histogram;
+  double robust_min = 0, robust_max = 0;  // 0.5 and 99.5 percentiles of finite values
+  std::vector<std::string> header_cards;  // the source FITS header, 80-character cards, verbatim
+  std::map<std::string, std::string> provenance;
+  std::map<std::string, FileEntry> files;  // store-relative path -> size and checksum
+
+  int level_count() const { return static_cast<int>(levels.size()); }
+};
+
+// Serialise and parse. Parse validates shape and ranges; a bad manifest is DataLoss naming the field.
+std::string ManifestToJson(const Manifest& m, int indent = 1);
+Result<Manifest> ManifestFromJson(const std::string& text);
+
+}  // namespace skybrick

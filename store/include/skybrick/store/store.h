@@ -1,0 +1,68 @@
+// Reading a store: open it, describe it, and read any box of any level into a dense float array.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "skybrick/store/box.h"
+#include "skybrick/store/brick_cache.h"
+#include "skybrick/store/manifest.h"
+#include "skybrick/store/pyramid.h"
+#include "skybrick/store/status.h"
+
+namespace skybrick {
+
+struct StoreOptions {
+  // Decoded bricks live here; share one cache between stores to bound a whole process.
+  // Null: the store makes its own cache of default_cache_bytes.
+  std::shared_ptr<BrickCache> cache;
+  int64_t default_cache_bytes = 256ll << 20;
+  // Shard files kept open (each holds its topology, ~100 bytes per 8^3 leaf, in memory).
+  int max_open_shards = 64;
+};
+
+// What one read did. A brick is "touched" when it intersects the box and holds at least one finite
+// voxel; blank bricks cost nothing. "loaded" counts those decoded from disk (cache misses).
+struct ReadStats {
+  int64_t bricks_touched = 0;
+  int64_t bricks_loaded = 0;
+  int64_t shards_opened = 0;
+};
+
+class Store {
+ public:
+  virtual ~Store() = default;
+
+  // Opens the store folder: parses and validates the manifest, checks every listed file exists with
+  // its recorded size. Does not read voxel data. Errors: NotFound (no such folder or not a store),
+  // DataLoss naming the missing, truncated or corrupt file.
+  static Result<std::shared_ptr<Store>> Open(const std::string& path, StoreOptions options = {});
+
+  virtual const Manifest& manifest() const = 0;
+  virtual const std::string& path() const = 0;
+  // The cube id: the folder's name without its extension.
+  virtual const std::string& id() const = 0;
+
+  // Reads `box` (in voxels of `level`, must lie inside that level) of grid `method` into `out`, which
+  // holds box.Volume() floats, x fastest then y then z. Blank voxels become NaN. At level 0 any method
+  // reads the data grid. Reads only bricks that intersect the box. Thread-safe.
+  // Errors: InvalidArgument for a level or box outside the store; DataLoss naming a corrupt shard.
+  virtual Status ReadBox(int level, Method method, const Box3& box, float* out,
+                         ReadStats* stats = nullptr) const = 0;
+
+  // One decoded brick (null when blank). For renderers that sample bricks directly. Thread-safe.
+  virtual Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
+                                                         ReadStats* stats = nullptr) const = 0;
+
+  // Whether the brick holds any finite voxel, from the shard topology (no voxel data is decoded).
+  virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
+                                     ReadStats* stats = nullptr) const = 0;
+
+  virtual CacheStats cache_stats() const = 0;
+};
+
+// The cube id of a store path: "/data/ngc6503.skyb" -> "ngc6503".
+std::string StoreIdFromPath(const std::string& path);
+
+}  // namespace skybrick

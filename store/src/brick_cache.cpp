@@ -1,0 +1,50 @@
+#include "skybrick/store/brick_cache.h"
+
+namespace skybrick {
+
+std::shared_ptr<const Brick> BrickCache::Find(const BrickKey& key) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = index_.find(key);
+  if (it == index_.end()) {
+    ++misses_;
+    return nullptr;
+  }
+  ++hits_;
+  lru_.splice(lru_.begin(), lru_, it->second);
+  return it->second->brick;
+}
+
+void BrickCache::Insert(const BrickKey& key, std::shared_ptr<const Brick> brick) {
+  const int64_t bytes = static_cast<int64_t>(brick->Bytes());
+  std::lock_guard<std::mutex> lock(mu_);
+  if (auto it = index_.find(key); it != index_.end()) {
+    bytes_ -= static_cast<int64_t>(it->second->brick->Bytes());
+    lru_.erase(it->second);
+    index_.erase(it);
+  }
+  if (bytes > capacity_) return;
+  lru_.push_front({key, std::move(brick)});
+  index_[key] = lru_.begin();
+  bytes_ += bytes;
+  while (bytes_ > capacity_ && !lru_.empty()) {
+    const Entry& victim = lru_.back();
+    bytes_ -= static_cast<int64_t>(victim.brick->Bytes());
+    index_.erase(victim.key);
+    lru_.pop_back();
+    ++evictions_;
+  }
+}
+
+CacheStats BrickCache::Stats() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return {bytes_, capacity_, static_cast<int64_t>(lru_.size()), hits_, misses_, evictions_};
+}
+
+void BrickCache::Clear() {
+  std::lock_guard<std::mutex> lock(mu_);
+  lru_.clear();
+  index_.clear();
+  bytes_ = 0;
+}
+
+}  // namespace skybrick

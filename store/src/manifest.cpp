@@ -1,0 +1,207 @@
+#include "skybrick/store/manifest.h"
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "skybrick/store/pyramid.h"
+
+namespace skybrick {
+
+using nlohmann::json;
+
+namespace {
+
+json Dims(Index3 d) { return json::array({d.x, d.y, d.z}); }
+
+// JSON has no NaN: a statistic of a cube without finite voxels is null.
+json Num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+std::string Hex32(uint32_t v) {
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "%08x", v);
+  return buf;
+}
+
+struct Parser {
+  Status status;
+  void Fail(const std::string& field, const std::string& why) {
+    if (status.ok()) status = DataLoss("manifest field '" + field + "' " + why);
+  }
+  const json* Get(const json& j, const char* key, const std::string& path) {
+    if (!j.is_object() || !j.contains(key)) {
+      Fail(path + key, "is missing");
+      return nullptr;
+    }
+    return &j[key];
+  }
+  int64_t Int(const json& j, const char* key, const std::string& path, int64_t lo, int64_t hi) {
+    const json* v = Get(j, key, path);
+    if (!v) return lo;
+    if (!v->is_number_integer()) {
+      Fail(path + key, "is not an integer");
+      return lo;
+    }
+    int64_t x = v->get<int64_t>();
+    if (x < lo || x > hi) Fail(path + key, "= " + std::to_string(x) + " is out of range");
+    return x;
+  }
+  double Double(const json& j, const char* key, const std::string& path) {
+    const json* v = Get(j, key, path);
+    if (!v) return 0;
+    if (v->is_null()) return std::numeric_limits<double>::quiet_NaN();
+    if (!v->is_number()) {
+      Fail(path + key, "is not a number");
+      return 0;
+    }
+    return v->get<double>();
+  }
+  std::string String(const json& j, const char* key, const std::string& path) {
+    const json* v = Get(j, key, path);
+    if (!v) return {};
+    if (!v->is_string()) {
+      Fail(path + key, "is not a string");
+      return {};
+    }
+    return v->get<std::string>();
+  }
+  Index3 Dims3(const json& j, const char* key, const std::string& path) {
+    const json* v = Get(j, key, path);
+    Index3 d{1, 1, 1};
+    if (!v) return d;
+    if (!v->is_array() || v->size() != 3) {
+      Fail(path + key, "is not [nx, ny, nz]");
+      return d;
+    }
+    for (int a = 0; a < 3; ++a) {
+      const json& e = (*v)[static_cast<size_t>(a)];
+      if (!e.is_number_integer() || e.get<int64_t>() < 1 || e.get<int64_t>() > (int64_t{1} << 40)) {
+        Fail(path + key, "has a bad extent");
+        return {1, 1, 1};
+      }
+      d[a] = e.get<int64_t>();
+    }
+    return d;
+  }
+};
+
+}  // namespace
+
+std::string ManifestToJson(const Manifest& m, int indent) {
+  json j;
+  j["format"] = "skybrick-store";
+  j["format_version"] = m.format_version;
+  j["dims"] = Dims(m.dims);
+  j["brick"] = m.brick;
+  j["shard_xy"] = m.shard_xy;
+  j["source_type"] = m.source_type;
+  json levels = json::array();
+  for (const auto& l : m.levels) {
+    json jl;
+    jl["level"] = l.level;
+    jl["dims"] = Dims(l.dims);
+    jl["grids"] = l.level == 0 ? json::array({"data"}) : json::array({"max", "mean"});
+    jl["shards_stored"] = l.shards_stored;
+    levels.push_back(jl);
+  }
+  j["levels"] = levels;
+  const CubeStats& s = m.stats;
+  j["stats"] = {{"min", Num(s.min)}, {"max", Num(s.max)},   {"mean", Num(s.mean)},
+                {"std", Num(s.std)}, {"sum", Num(s.sum)},   {"finite", s.finite},
+                {"blank", s.blank}};
+  j["histogram"] = {{"lo", Num(m.histogram.lo)}, {"hi", Num(m.histogram.hi)},
+                    {"counts", m.histogram.counts}};
+  j["robust_range"] = json::array({Num(m.robust_min), Num(m.robust_max)});
+  j["header"] = m.header_cards;
+  j["provenance"] = m.provenance;
+  json files = json::object();
+  for (const auto& [path, e] : m.files) files[path] = {{"size", e.size}, {"crc32", Hex32(e.crc32)}};
+  j["files"] = files;
+  return j.dump(indent) + "\n";
+}
+
+Result<Manifest> ManifestFromJson(const std::string& text) {
+  json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) return DataLoss("manifest.json is not valid JSON");
+  Parser p;
+  Manifest m;
+  if (p.String(j, "format", "") != "skybrick-store")
+    return DataLoss("manifest.json is not a skybrick store manifest");
+  m.format_version = static_cast<int>(p.Int(j, "format_version", "", 1, 1000));
+  if (p.status.ok() && m.format_version > kStoreFormatVersion)
+    return DataLoss("store format version " + std::to_string(m.format_version) +
+                    " is newer than this skybrick reads (" + std::to_string(kStoreFormatVersion) + ")");
+  m.dims = p.Dims3(j, "dims", "");
+  m.brick = static_cast<int>(p.Int(j, "brick", "", 8, 256));
+  m.shard_xy = static_cast<int>(p.Int(j, "shard_xy", "", 8, 65536));
+  if (p.status.ok() && (m.brick % 8 != 0 || m.shard_xy % m.brick != 0))
+    p.Fail("brick", "must be a multiple of 8 dividing shard_xy");
+  m.source_type = p.String(j, "source_type", "");
+  if (const json* lv = p.Get(j, "levels", ""); lv && lv->is_array()) {
+    for (size_t i = 0; i < lv->size(); ++i) {
+      std::string path = "levels[" + std::to_string(i) + "].";
+      LevelInfo l;
+      l.level = static_cast<int>(p.Int((*lv)[i], "level", path, 0, kMaxLevels));
+      l.dims = p.Dims3((*lv)[i], "dims", path);
+      l.shards_stored = p.Int((*lv)[i], "shards_stored", path, 0, int64_t{1} << 40);
+      if (p.status.ok() && (l.level != static_cast<int>(i) || l.dims != LevelDims(m.dims, l.level)))
+        p.Fail(path + "dims", "do not follow the pyramid convention");
+      m.levels.push_back(l);
+    }
+  } else {
+    p.Fail("levels", "is not an array");
+  }
+  if (p.status.ok() && m.levels.empty()) p.Fail("levels", "is empty");
+  if (const json* st = p.Get(j, "stats", "")) {
+    m.stats.min = p.Double(*st, "min", "stats.");
+    m.stats.max = p.Double(*st, "max", "stats.");
+    m.stats.mean = p.Double(*st, "mean", "stats.");
+    m.stats.std = p.Double(*st, "std", "stats.");
+    m.stats.sum = p.Double(*st, "sum", "stats.");
+    m.stats.finite = p.Int(*st, "finite", "stats.", 0, std::numeric_limits<int64_t>::max());
+    m.stats.blank = p.Int(*st, "blank", "stats.", 0, std::numeric_limits<int64_t>::max());
+  }
+  if (const json* h = p.Get(j, "histogram", "")) {
+    m.histogram.lo = p.Double(*h, "lo", "histogram.");
+    m.histogram.hi = p.Double(*h, "hi", "histogram.");
+    if (const json* c = p.Get(*h, "counts", "histogram."); c && c->is_array()) {
+      for (const auto& e : *c) {
+        if (!e.is_number_integer()) {
+          p.Fail("histogram.counts", "holds a non-integer");
+          break;
+        }
+        m.histogram.counts.push_back(e.get<int64_t>());
+      }
+    }
+  }
+  if (const json* r = p.Get(j, "robust_range", ""); r && r->is_array() && r->size() == 2) {
+    m.robust_min = (*r)[0].is_number() ? (*r)[0].get<double>() : 0.0;
+    m.robust_max = (*r)[1].is_number() ? (*r)[1].get<double>() : 0.0;
+  }
+  if (const json* hd = p.Get(j, "header", ""); hd && hd->is_array()) {
+    for (const auto& c : *hd)
+      if (c.is_string()) m.header_cards.push_back(c.get<std::string>());
+  }
+  if (j.contains("provenance") && j["provenance"].is_object()) {
+    for (auto it = j["provenance"].begin(); it != j["provenance"].end(); ++it)
+      if (it->is_string()) m.provenance[it.key()] = it->get<std::string>();
+  }
+  if (const json* f = p.Get(j, "files", ""); f && f->is_object()) {
+    for (auto it = f->begin(); it != f->end(); ++it) {
+      FileEntry e;
+      e.size = p.Int(*it, "size", "files." + it.key() + ".", 0, int64_t{1} << 50);
+      std::string crc = p.String(*it, "crc32", "files." + it.key() + ".");
+      char* end = nullptr;
+      e.crc32 = static_cast<uint32_t>(std::strtoul(crc.c_str(), &end, 16));
+      if (crc.size() != 8 || *end != '\0') p.Fail("files." + it.key() + ".crc32", "is not 8 hex digits");
+      if (it.key().find("..") != std::string::npos || it.key().empty() || it.key()[0] == '/')
+        p.Fail("files." + it.key(), "is not a store-relative path");
+      m.files[it.key()] = e;
+    }
+  }
+  if (!p.status.ok()) return p.status;
+  return m;
+}
+
+}  // namespace skybrick

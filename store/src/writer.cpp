@@ -1,0 +1,290 @@
+#include "skybrick/store/writer.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <stdio.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <openvdb/io/File.h>
+#include <openvdb/openvdb.h>
+
+#include "vdb.h"
+
+namespace skybrick {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kLeaf = 8;  // OpenVDB's leaf edge (FloatTree is Tree4<float, 5, 4, 3>)
+
+// Gathers one 8^3 leaf block from a dense view (blank outside the view) and adds it to the tree:
+// nothing when blank, a tile when every voxel is finite with identical bits, a leaf otherwise.
+// Returns whether anything was added.
+bool AddLeafBlock(openvdb::FloatTree& tree, const DenseView& view, Index3 origin) {
+  float block[kLeaf * kLeaf * kLeaf];
+  const Index3 vmin = view.region.inclusive_min();
+  const Index3 vshape = view.region.shape();
+  int finite = 0;
+  for (int z = 0; z < kLeaf; ++z) {
+    for (int y = 0; y < kLeaf; ++y) {
+      for (int x = 0; x < kLeaf; ++x) {
+        // OpenVDB leaf buffers are z fastest: offset = (x << 6) | (y << 3) | z.
+        float v = std::numeric_limits<float>::quiet_NaN();
+        const int64_t gx = origin.x + x - vmin.x, gy = origin.y + y - vmin.y,
+                      gz = origin.z + z - vmin.z;
+        if (gx >= 0 && gy >= 0 && gz >= 0 && gx < vshape.x && gy < vshape.y && gz < vshape.z)
+          v = view.values[(gz * vshape.y + gy) * vshape.x + gx];
+        if (std::isfinite(v)) ++finite;
+        block[(x << 6) | (y << 3) | z] = v;
+      }
+    }
+  }
+  if (finite == 0) return false;
+  const openvdb::Coord c(static_cast<openvdb::Int32>(origin.x), static_cast<openvdb::Int32>(origin.y),
+                         static_cast<openvdb::Int32>(origin.z));
+  if (finite == kLeaf * kLeaf * kLeaf) {
+    uint32_t first;
+    std::memcpy(&first, &block[0], 4);
+    bool constant = true;
+    for (int i = 1; i < 512 && constant; ++i) {
+      uint32_t b;
+      std::memcpy(&b, &block[i], 4);
+      constant = (b == first);
+    }
+    if (constant) {
+      tree.addTile(1, c, block[0], true);
+      return true;
+    }
+  }
+  auto* leaf = new openvdb::FloatTree::LeafNodeType(c, 0.f, false);
+  float* data = leaf->buffer().data();
+  for (openvdb::Index i = 0; i < 512; ++i) {
+    if (std::isfinite(block[i])) {
+      data[i] = block[i];
+      leaf->setValueOn(i);
+    } else {
+      data[i] = 0.f;
+    }
+  }
+  tree.addLeaf(leaf);
+  return true;
+}
+
+}  // namespace
+
+Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Index3 shard,
+                                    const LevelGrid& grid,
+                                    const std::vector<std::pair<Method, DenseView>>& views) {
+  detail::InitVdb();
+  const Box3 box = grid.ShardBox(shard);
+  openvdb::GridPtrVec grids;
+  bool any = false;
+  const double voxel = std::ldexp(1.0, level);
+  for (const auto& [method, view] : views) {
+    auto g = openvdb::FloatGrid::create(0.f);
+    g->setName(MethodName(method));
+    auto xform = openvdb::math::Transform::createLinearTransform(voxel);
+    // Voxel (i,j,k) of level L fills [i*2^L, (i+1)*2^L) of level-0 space: its centre is (i+0.5)*2^L.
+    xform->postTranslate(openvdb::Vec3d(0.5 * voxel));
+    g->setTransform(xform);
+    g->insertMeta("skybrick_level", openvdb::Int32Metadata(level));
+    g->insertMeta("skybrick_method", openvdb::StringMetadata(MethodName(method)));
+    auto& tree = g->tree();
+    const Index3 lo = box.inclusive_min(), hi = box.exclusive_max();
+    for (int64_t z = lo.z; z < hi.z; z += kLeaf)
+      for (int64_t y = lo.y; y < hi.y; y += kLeaf)
+        for (int64_t x = lo.x; x < hi.x; x += kLeaf) any |= AddLeafBlock(tree, view, {x, y, z});
+    grids.push_back(g);
+  }
+  ShardWriteResult result;
+  if (!any) return result;
+  result.relative_path = ShardPath(level, shard);
+  const fs::path path = fs::path(store_dir) / result.relative_path;
+  std::error_code ec;
+  fs::create_directories(path.parent_path(), ec);
+  if (ec) return IoError("cannot create folder " + path.parent_path().string() + ": " + ec.message());
+  try {
+    openvdb::io::File file(path.string());
+    file.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
+    openvdb::MetaMap meta;
+    meta.insertMeta("creator", openvdb::StringMetadata("skybrick"));
+    file.write(grids, meta);
+    file.close();
+  } catch (const std::exception& e) {
+    return IoError("cannot write " + path.string() + ": " + e.what());
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(result.entry, ChecksumFile(path.string()));
+  return result;
+}
+
+Status ScanShardValues(const std::string& file, Method method,
+                       const std::function<void(const float*, size_t)>& fn) {
+  detail::InitVdb();
+  try {
+    openvdb::io::File f(file);
+    f.open(/*delayLoad=*/false);
+    auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid(MethodName(method)));
+    if (!grid) return DataLoss(file + ": grid '" + MethodName(method) + "' is not float");
+    float run[512];
+    for (auto it = grid->tree().cbeginLeaf(); it; ++it) {
+      const float* data = it->buffer().data();
+      size_t n = 0;
+      for (auto v = it->cbeginValueOn(); v; ++v) run[n++] = data[v.pos()];
+      fn(run, n);
+    }
+    auto vit = grid->tree().cbeginValueOn();
+    vit.setMaxDepth(openvdb::FloatTree::RootNodeType::LEVEL - 1);
+    for (; vit; ++vit) {
+      std::fill(run, run + 512, *vit);
+      for (openvdb::Index64 left = vit.getVoxelCount(); left > 0;) {
+        const size_t n = static_cast<size_t>(std::min<openvdb::Index64>(left, 512));
+        fn(run, n);
+        left -= n;
+      }
+    }
+  } catch (const std::exception& e) {
+    return DataLoss("store file " + file + " is corrupt: " + e.what());
+  }
+  return Status::Ok();
+}
+
+Result<FileEntry> ChecksumFile(const std::string& path) {
+  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return IoError("cannot read " + path + ": " + std::strerror(errno));
+  FileEntry e;
+  uLong crc = crc32(0L, Z_NULL, 0);
+  std::vector<unsigned char> buf(1 << 20);
+  for (;;) {
+    ssize_t n = ::read(fd, buf.data(), buf.size());
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      std::string err = std::strerror(errno);
+      ::close(fd);
+      return IoError("cannot read " + path + ": " + err);
+    }
+    if (n == 0) break;
+    crc = crc32_z(crc, buf.data(), static_cast<size_t>(n));
+    e.size += n;
+  }
+  ::close(fd);
+  e.crc32 = static_cast<uint32_t>(crc);
+  return e;
+}
+
+namespace {
+
+std::string Hidden(const fs::path& output, const std::string& what, long pid) {
+  return (output.parent_path() / ("." + output.filename().string() + "." + what + "-" +
+                                  std::to_string(pid)))
+      .string();
+}
+
+// Removes ".<name>.partial-<pid>" folders left by killed ingests whose process is gone.
+void RemoveStalePartials(const fs::path& output) {
+  std::error_code ec;
+  const std::string prefix = "." + output.filename().string() + ".partial-";
+  for (const auto& e : fs::directory_iterator(output.parent_path(), ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(prefix, 0) != 0) continue;
+    long pid = std::strtol(name.c_str() + prefix.size(), nullptr, 10);
+    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) == 0 && pid != ::getpid()) continue;
+    fs::remove_all(e.path(), ec);
+  }
+}
+
+bool IsStore(const fs::path& p) {
+  std::error_code ec;
+  return fs::is_directory(p, ec) && fs::is_regular_file(p / kManifestName, ec);
+}
+
+Status WriteFileSynced(const std::string& path, const std::string& text) {
+  int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return IoError("cannot write " + path + ": " + std::strerror(errno));
+  size_t done = 0;
+  while (done < text.size()) {
+    ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      std::string err = std::strerror(errno);
+      ::close(fd);
+      return IoError("cannot write " + path + ": " + err);
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0)
+    return IoError("cannot write " + path + ": " + std::strerror(errno));
+  return Status::Ok();
+}
+
+void SyncDir(const std::string& dir) {
+  int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd >= 0) {
+    ::fsync(fd);
+    ::close(fd);
+  }
+}
+
+}  // namespace
+
+Result<std::unique_ptr<StoreBuilder>> StoreBuilder::Create(const std::string& output_text,
+                                                          bool force) {
+  std::string trimmed = output_text;
+  while (trimmed.size() > 1 && trimmed.back() == '/') trimmed.pop_back();
+  if (trimmed.empty()) return InvalidArgument("output path is empty");
+  fs::path output = fs::absolute(trimmed).lexically_normal();
+  std::error_code ec;
+  if (!fs::is_directory(output.parent_path(), ec))
+    return IoError("folder " + output.parent_path().string() + " does not exist");
+  if (fs::exists(fs::symlink_status(output, ec))) {
+    if (!IsStore(output))
+      return InvalidArgument(output.string() +
+                             " exists and is not a skybrick store; refusing to replace it");
+    if (!force) return AlreadyExists("store " + output.string() + " exists; use --force to replace it");
+  }
+  RemoveStalePartials(output);
+  std::string partial = Hidden(output, "partial", ::getpid());
+  fs::remove_all(partial, ec);
+  if (!fs::create_directory(partial, ec))
+    return IoError("cannot create " + partial + ": " + (ec ? ec.message() : "exists"));
+  return std::unique_ptr<StoreBuilder>(new StoreBuilder(output.string(), partial, force));
+}
+
+StoreBuilder::~StoreBuilder() {
+  if (!committed_) {
+    std::error_code ec;
+    fs::remove_all(partial_, ec);
+  }
+}
+
+Status StoreBuilder::Commit(const Manifest& manifest) {
+  const std::string tmp = partial_ + "/" + kManifestName + ".tmp";
+  SKYBRICK_RETURN_IF_ERROR(WriteFileSynced(tmp, ManifestToJson(manifest)));
+  if (::rename(tmp.c_str(), (partial_ + "/" + kManifestName).c_str()) != 0)
+    return IoError("cannot write the manifest in " + partial_ + ": " + std::strerror(errno));
+  SyncDir(partial_);
+  std::error_code ec;
+  if (fs::exists(fs::symlink_status(output_, ec))) {
+    if (!force_) return AlreadyExists("store " + output_ + " appeared while ingesting; not replaced");
+    // Swap atomically: at every instant OUTPUT is either the old store or the new one.
+    if (::renameat2(AT_FDCWD, partial_.c_str(), AT_FDCWD, output_.c_str(), RENAME_EXCHANGE) != 0)
+      return IoError("cannot replace " + output_ + ": " + std::strerror(errno));
+    committed_ = true;
+    fs::remove_all(partial_, ec);  // now the old store
+  } else {
+    if (::rename(partial_.c_str(), output_.c_str()) != 0)
+      return IoError("cannot create " + output_ + ": " + std::strerror(errno));
+    committed_ = true;
+  }
+  SyncDir(fs::path(output_).parent_path().string());
+  return Status::Ok();
+}
+
+}  // namespace skybrick
