@@ -12,13 +12,21 @@ namespace skybrick::cmd {
 Runner AddInfo(CLI::App& app) {
   auto path = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
+  auto verify = std::make_shared<bool>(false);
   app.description("Describe a store: dims, levels, statistics, robust range, source.\n"
                   "Example: skybrick info cube.skyb --json | python3 -m json.tool");
   app.add_option("STORE", *path, "Store folder")->required();
   app.add_flag("--json", *json, "Print the whole manifest as JSON");
-  return [path, json]() -> int {
+  app.add_flag("--verify", *verify, "Check every file's checksum (reads the whole store)");
+  return [path, json, verify]() -> int {
     auto store = Store::Open(*path);
     if (!store.ok()) return Fail("info", store.status().message());
+    if (*verify) {
+      Status st = (*store)->Verify();
+      if (!st.ok()) return Fail("info", (*store)->path() + ": " + st.message());
+      std::fprintf(stderr, "%s: all %zu files match their checksums\n", (*store)->path().c_str(),
+                   (*store)->manifest().files.size());
+    }
     const Manifest& m = (*store)->manifest();
     if (*json) {
       std::cout << ManifestToJson(m, 1);

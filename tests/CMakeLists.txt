@@ -1,2 +1,26 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
+
+add_library(skybrick_test_util STATIC common/test_util.cpp)
+target_include_directories(skybrick_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(skybrick_test_util PUBLIC skybrick::store GTest::gtest PkgConfig::CFITSIO
+  ZLIB::ZLIB)
+# The real cubes live beside the repository in ../shared/data; the bundled copies in data-samples/.
+set(SKYBRICK_SHARED_DATA "${PROJECT_SOURCE_DIR}/data-samples")
+target_compile_definitions(skybrick_test_util PUBLIC
+  SKYBRICK_BIN="$<TARGET_FILE:skybrick>"
+  SKYBRICK_SHARED_DATA="${SKYBRICK_SHARED_DATA}")
+
+function(skybrick_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE skybrick_test_util skybrick::ingest skybrick::lod
+    skybrick::store PkgConfig::CFITSIO GTest::gtest_main)
+  add_dependencies(${name} skybrick)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endfunction()
+
+skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp)
+skybrick_test(lod_test lod/roi_test.cpp)
+skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
+  ingest/plan_test.cpp)
+skybrick_test(cmd_test cmd/cli_test.cpp)

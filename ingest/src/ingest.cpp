@@ -186,7 +186,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
     SKYBRICK_ASSIGN_OR_RETURN(source, OpenRawSource(o.input, *o.dims, o.dtype, o.big_endian));
     input_bpv = RawTypeBytes(o.dtype);
   }
-  const SourceInfo& info = source->info();
+  const SourceInfo info = source->info();
   if (fits) input_bpv = std::max<int>(1, static_cast<int>(info.file_bytes / std::max<int64_t>(1, info.dims.Volume())));
   SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, o.brick, o.shard_xy, input_bpv,
                                                         o.memory_limit, nthreads));
@@ -259,13 +259,15 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   m.provenance["command"] = o.command_line;
   m.provenance["skybrick_version"] = SKYBRICK_VERSION;
   m.provenance["created"] = UtcNow();
-  m.provenance["clamped_values"] = std::to_string(source->clamped());
+  const int64_t clamped = source->clamped();
+  m.provenance["clamped_values"] = std::to_string(clamped);
+  source.reset();  // removes a decompressed .gz scratch copy from the store folder before commit
   SKYBRICK_RETURN_IF_ERROR(builder->Commit(m));
 
   IngestReport report;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   report.store_bytes = writer.bytes();
-  report.clamped = source->clamped();
+  report.clamped = clamped;
   progress.Done(FormatBytes(static_cast<double>(plan.voxels * 4)) + " in " +
                 std::to_string(report.seconds).substr(0, 5) + " s (" +
                 std::to_string(static_cast<int>(static_cast<double>(plan.voxels) * 4 / 1e6 /

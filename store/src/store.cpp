@@ -16,6 +16,7 @@
 #include <sstream>
 #include <unordered_map>
 
+#include "skybrick/store/writer.h"
 #include "vdb.h"
 
 namespace skybrick {
@@ -208,6 +209,16 @@ class StoreImpl final : public Store {
   const std::string& path() const override { return path_; }
   const std::string& id() const override { return id_; }
   CacheStats cache_stats() const override { return opt_.cache->Stats(); }
+
+  Status Verify() const override {
+    for (const auto& [rel, entry] : m_.files) {
+      auto actual = ChecksumFile(path_ + "/" + rel);
+      if (!actual.ok()) return DataLoss("store file " + rel + " cannot be read: " + actual.status().message());
+      if (actual->size != entry.size || actual->crc32 != entry.crc32)
+        return DataLoss("store file " + rel + " is corrupt: its checksum differs from the manifest");
+    }
+    return Status::Ok();
+  }
 
   Status ReadBox(int level, Method method, const Box3& box, float* out,
                  ReadStats* stats) const override {

@@ -59,6 +59,10 @@ class Store {
   virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
                                      ReadStats* stats = nullptr) const = 0;
 
+  // Recomputes every file's crc32 and compares with the manifest. Reads the whole store.
+  // Errors: DataLoss naming the first file that differs.
+  virtual Status Verify() const = 0;
+
   virtual CacheStats cache_stats() const = 0;
 };
 

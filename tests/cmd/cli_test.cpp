@@ -1,0 +1,168 @@
+// The skybrick executable: exit codes, one-line errors, --force, and a killed ingest.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <thread>
+
+#include "common/test_util.h"
+#include "skybrick/store/store.h"
+
+namespace skybrick {
+namespace {
+
+using testing::RunSkybrick;
+using testing::TempDir;
+
+int Lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+TEST(Cli, when_asked_for_help_then_every_command_answers_with_exit_0) {
+  for (const char* c : {"--help", "ingest --help", "info --help", "roi --help"}) {
+    std::string out;
+    EXPECT_EQ(RunSkybrick(c, nullptr, &out), 0) << c;
+    EXPECT_NE(out.find("Usage"), std::string::npos) << c;
+  }
+}
+
+TEST(Cli, when_usage_is_wrong_then_exit_code_is_2) {
+  std::string err;
+  EXPECT_EQ(RunSkybrick("", &err), 2);
+  EXPECT_EQ(RunSkybrick("frobnicate", &err), 2);
+  EXPECT_EQ(RunSkybrick("ingest onlyone", &err), 2);
+  EXPECT_EQ(RunSkybrick("roi x.skyb --level -3 -o x", &err), 2);
+  EXPECT_EQ(Lines(err), 1) << err;
+}
+
+TEST(Cli, when_input_is_bad_then_exit_1_with_one_line_and_nothing_left) {
+  TempDir t;
+  testing::WriteBytes(t / "junk.fits", std::string(5000, 'x'));
+  testing::WriteBytes(t / "c.raw", std::string(999, '\0'));
+  struct Case {
+    std::string args, needle;
+  } cases[] = {
+      {"ingest " + t / "junk.fits " + t / "a.skyb", "not a readable FITS file"},
+      {"ingest " + t / "c.raw " + t / "a.skyb --dims 10,10,10", "999 bytes"},
+      {"ingest " + t / "c.raw " + t / "a.skyb", "needs --dims"},
+      {"ingest " + t / "missing.fits " + t / "a.skyb", "does not exist"},
+      {"ingest " + t / "c.raw " + t / "a.skyb --dims 10,10,x", "--dims"},
+      {"ingest " + t / "c.raw " + t / "a.skyb --dims 9,111,1 --dtype f16", "dtype 'f16'"},
+      {"ingest " + t / "c.raw " + t / "a.skyb --dims 9,111,1 --dtype u8 --memory-limit lots", "lots"},
+      {"info " + t / "a.skyb", "no store"},
+      {"roi " + t / "a.skyb -o " + t / "x.npy", "no store"},
+  };
+  for (const Case& c : cases) {
+    std::string err;
+    EXPECT_EQ(RunSkybrick(c.args, &err), 1) << c.args;
+    EXPECT_EQ(Lines(err), 1) << c.args << ": " << err;
+    EXPECT_NE(err.find(c.needle), std::string::npos) << c.args << ": " << err;
+  }
+  EXPECT_EQ(testing::ListDir(t.path()), (std::vector<std::string>{"c.raw", "junk.fits"}));
+}
+
+TEST(Cli, when_store_exists_then_ingest_refuses_without_force_and_replaces_with_it) {
+  TempDir t;
+  testing::Cube a = testing::MakeCube({9, 9, 9}, 1);
+  testing::Cube b = testing::MakeCube({9, 9, 9}, 2);
+  testing::WriteRawF32(t / "a.raw", a);
+  testing::WriteRawF32(t / "b.raw", b);
+  ASSERT_EQ(RunSkybrick("ingest -q " + t / "a.raw " + t / "c.skyb --dims 9,9,9"), 0);
+  std::string err;
+  EXPECT_EQ(RunSkybrick("ingest -q " + t / "b.raw " + t / "c.skyb --dims 9,9,9", &err), 1);
+  EXPECT_NE(err.find("--force"), std::string::npos) << err;
+  auto s = Store::Open(t / "c.skyb");
+  EXPECT_EQ(testing::ReadLevel(**s, 0, Method::kData)[0], a.v[0]);
+  ASSERT_EQ(RunSkybrick("ingest -q --force " + t / "b.raw " + t / "c.skyb --dims 9,9,9"), 0);
+  s = Store::Open(t / "c.skyb");
+  EXPECT_EQ(testing::ReadLevel(**s, 0, Method::kData)[0], b.v[0]);
+  // A folder that is not a store is never replaced, even with --force.
+  std::filesystem::create_directory(t / "precious");
+  testing::WriteBytes(t / "precious/thesis.tex", "x");
+  EXPECT_EQ(RunSkybrick("ingest -q --force " + t / "b.raw " + t / "precious --dims 9,9,9", &err), 1);
+  EXPECT_TRUE(testing::Exists(t / "precious/thesis.tex"));
+  EXPECT_EQ(testing::ListDir(t.path()),
+            (std::vector<std::string>{"a.raw", "b.raw", "c.skyb", "precious"}));
+}
+
+TEST(Cli, when_ingest_is_killed_then_no_store_opens_and_the_next_ingest_succeeds) {
+  TempDir t;
+  // 64 MiB of input: long enough to be killed mid-way.
+  testing::Cube c = testing::MakeCube({256, 256, 256}, 3);
+  testing::WriteRawF32(t / "in.raw", c);
+  for (int delay_ms : {30, 120, 300}) {
+    pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      int devnull = open("/dev/null", O_WRONLY);
+      dup2(devnull, 2);
+      execl(SKYBRICK_BIN, SKYBRICK_BIN, "ingest", "-q", (t / "in.raw").c_str(),
+            (t / "c.skyb").c_str(), "--dims", "256,256,256", "--threads", "1", nullptr);
+      _exit(127);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    kill(pid, SIGKILL);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    if (WIFEXITED(status)) {
+      // It finished before the kill: then it must be a complete store; start again.
+      ASSERT_EQ(WEXITSTATUS(status), 0);
+      ASSERT_TRUE(Store::Open(t / "c.skyb").ok());
+      std::filesystem::remove_all(t / "c.skyb");
+      continue;
+    }
+    EXPECT_FALSE(Store::Open(t / "c.skyb").ok()) << "killed after " << delay_ms << " ms";
+    EXPECT_FALSE(testing::Exists(t / "c.skyb"));
+  }
+  std::string err;
+  ASSERT_EQ(RunSkybrick("ingest -q " + t / "in.raw " + t / "c.skyb --dims 256,256,256", &err), 0) << err;
+  auto s = Store::Open(t / "c.skyb");
+  ASSERT_TRUE(s.ok());
+  EXPECT_TRUE((*s)->Verify().ok());
+  // The partial folders of the killed runs are gone.
+  EXPECT_EQ(testing::ListDir(t.path()), (std::vector<std::string>{"c.skyb", "in.raw"}));
+}
+
+TEST(Cli, when_roi_is_written_then_info_and_roi_report_it) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({20, 10, 5}, 4);
+  testing::WriteRawF32(t / "in.raw", c);
+  ASSERT_EQ(RunSkybrick("ingest -q " + t / "in.raw " + t / "c.skyb --dims 20,10,5"), 0);
+  std::string out, err;
+  ASSERT_EQ(RunSkybrick("info " + t / "c.skyb", &err, &out), 0) << err;
+  EXPECT_NE(out.find("20 x 10 x 5"), std::string::npos) << out;
+  ASSERT_EQ(RunSkybrick("info --json --verify " + t / "c.skyb", &err, &out), 0) << err;
+  EXPECT_NE(out.find("\"format\": \"skybrick-store\""), std::string::npos);
+  ASSERT_EQ(RunSkybrick("roi " + t / "c.skyb --box 2:4,0:1,0:1 --level 0 --format f32 -o " +
+                            t / "r.f32", &err), 0) << err;
+  std::string f32 = testing::ReadBytes(t / "r.f32");
+  ASSERT_EQ(f32.size(), 8u);
+  EXPECT_EQ(std::memcmp(f32.data(), &c.v[2], 8), 0);
+  EXPECT_NE(err.find("1 bricks read"), std::string::npos) << err;
+  EXPECT_EQ(RunSkybrick("roi " + t / "c.skyb --box 0:99,0:1,0:1 -o " + t / "r.npy", &err), 1);
+  EXPECT_NE(err.find("0:99,0:1,0:1"), std::string::npos);
+  EXPECT_FALSE(testing::Exists(t / "r.npy"));
+  EXPECT_EQ(RunSkybrick("roi " + t / "c.skyb --budget 0 -o " + t / "r.npy", &err), 1);
+  EXPECT_EQ(RunSkybrick("roi " + t / "c.skyb --budget 10 -o " + t / "r.npy", &err), 1);
+  EXPECT_NE(err.find("too small"), std::string::npos) << err;
+  // A corrupted file is reported by name.
+  auto s = Store::Open(t / "c.skyb");
+  const std::string rel = (*s)->manifest().files.begin()->first;
+  std::string bytes = testing::ReadBytes(t / "c.skyb/" + rel);
+  bytes[bytes.size() / 2] ^= 0x40;
+  testing::WriteBytes(t / "c.skyb/" + rel, bytes);
+  EXPECT_EQ(RunSkybrick("info --verify " + t / "c.skyb", &err), 1);
+  EXPECT_NE(err.find(rel), std::string::npos) << err;
+}
+
+}  // namespace
+}  // namespace skybrick

@@ -1,0 +1,136 @@
+// ROI-LOD: the level a budget picks, the payload's boxes, the bricks read, the encodings.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "common/test_util.h"
+#include "skybrick/ingest/ingest.h"
+#include "skybrick/lod/formats.h"
+#include "skybrick/lod/roi.h"
+
+namespace skybrick {
+namespace {
+
+using testing::TempDir;
+
+class RoiTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    cube_ = testing::MakeCube({50, 40, 30}, 21);
+    testing::WriteRawF32(dir_ / "in.raw", cube_);
+    IngestOptions o;
+    o.input = dir_ / "in.raw";
+    o.output = dir_ / "c.skyb";
+    o.dims = cube_.dims;
+    o.brick = 8;
+    o.shard_xy = 16;
+    o.progress = false;
+    ASSERT_TRUE(Ingest(o).ok());
+    auto s = Store::Open(dir_ / "c.skyb");
+    ASSERT_TRUE(s.ok());
+    store_ = *s;
+  }
+  TempDir dir_;
+  testing::Cube cube_;
+  std::shared_ptr<Store> store_;
+};
+
+TEST_F(RoiTest, when_budget_is_given_then_the_finest_fitting_level_is_chosen) {
+  const Manifest& m = store_->manifest();
+  const Box3 all = Box3::FromDims(m.dims);
+  EXPECT_EQ(*ChooseLevel(m, all, 4, 50 * 40 * 30 * 4), 0);
+  EXPECT_EQ(*ChooseLevel(m, all, 4, 50 * 40 * 30 * 4 - 1), 1);
+  EXPECT_EQ(*ChooseLevel(m, all, 4, 25 * 20 * 15 * 4), 1);
+  EXPECT_EQ(*ChooseLevel(m, all, 1, 25 * 20 * 15), 1);
+  EXPECT_EQ(*ChooseLevel(m, all, 4, 13 * 10 * 8 * 4), 2);
+  auto tiny = ChooseLevel(m, all, 4, 3);
+  ASSERT_FALSE(tiny.ok());
+  EXPECT_EQ(tiny.status().code(), StatusCode::kOutOfRange);
+  // The top level (4 levels: 50 -> 25 -> 13 -> 7) is 7x5x4 voxels = 560 bytes.
+  EXPECT_NE(tiny.status().message().find("560"), std::string::npos) << tiny.status().message();
+  EXPECT_FALSE(ChooseLevel(m, all, 4, 0).ok());
+}
+
+TEST_F(RoiTest, when_reading_at_a_level_then_values_and_boxes_follow_the_convention) {
+  auto roi = ReadRoi(*store_, {Box3({3, 5, 1}, {20, 17, 30}), 1, Method::kMax});
+  ASSERT_TRUE(roi.ok()) << roi.status().message();
+  EXPECT_EQ(roi->box_level, Box3({1, 2, 0}, {10, 9, 15}));
+  EXPECT_EQ(roi->box0, Box3({2, 4, 0}, {20, 18, 30}));
+  testing::RefLevel ref = testing::ReferenceLevel(cube_, 1);
+  const Index3 sh = roi->box_level.shape();
+  for (int64_t z = 0; z < sh.z; ++z)
+    for (int64_t y = 0; y < sh.y; ++y)
+      for (int64_t x = 0; x < sh.x; ++x) {
+        const size_t o = static_cast<size_t>((z * sh.y + y) * sh.x + x);
+        const size_t r = static_cast<size_t>(((z + 0) * ref.dims.y + (y + 2)) * ref.dims.x + (x + 1));
+        ASSERT_EQ(static_cast<double>(roi->values[o]), ref.max[r]);
+      }
+}
+
+TEST_F(RoiTest, when_boxes_vary_then_bricks_read_equals_the_bricks_they_intersect) {
+  struct Case {
+    Box3 box0;
+    int level;
+    int64_t bricks;
+  };
+  // Level 0 bricks are 8^3: x 0..50 -> 7 bricks, y 0..40 -> 5, z 0..30 -> 4.
+  const Case cases[] = {
+      {Box3({0, 0, 0}, {1, 1, 1}), 0, 1},
+      {Box3({7, 7, 7}, {9, 9, 9}), 0, 8},
+      {Box3({0, 0, 0}, {50, 40, 30}), 0, 7 * 5 * 4},
+      {Box3({8, 0, 0}, {16, 8, 8}), 0, 1},
+      {Box3({10, 10, 0}, {30, 11, 1}), 0, 3},
+      {Box3({0, 0, 0}, {50, 40, 30}), 1, 4 * 3 * 2},  // level 1 is 25x20x15
+      {Box3({0, 0, 0}, {16, 16, 16}), 1, 1},
+      {Box3({0, 0, 0}, {50, 40, 30}), 3, 1},
+  };
+  for (const Case& c : cases) {
+    store_ = *Store::Open(dir_ / "c.skyb");  // a fresh cache each time
+    auto roi = ReadRoi(*store_, {c.box0, c.level, Method::kMean});
+    ASSERT_TRUE(roi.ok());
+    EXPECT_EQ(roi->stats.bricks_touched, c.bricks) << c.box0.ToString() << " level " << c.level;
+    EXPECT_EQ(roi->stats.bricks_loaded, c.bricks);
+  }
+}
+
+TEST_F(RoiTest, when_box_is_bad_then_the_error_quotes_it) {
+  auto r = ReadRoi(*store_, {Box3({0, 0, 0}, {51, 40, 30}), 0, Method::kMax});
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("0:51,0:40,0:30"), std::string::npos);
+  EXPECT_FALSE(ReadRoi(*store_, {Box3({5, 0, 0}, {5, 40, 30}), 0, Method::kMax}).ok());
+  EXPECT_FALSE(ReadRoi(*store_, {Box3({0, 0, 0}, {5, 5, 5}), 7, Method::kMax}).ok());
+  auto clipped = CheckBox(Box3({-5, 30, 20}, {10, 99, 31}), {50, 40, 30}, true);
+  ASSERT_TRUE(clipped.ok());
+  EXPECT_EQ(*clipped, Box3({0, 30, 20}, {10, 40, 30}));
+}
+
+TEST(Formats, when_encoding_npy_then_header_is_padded_to_64_and_shape_is_z_y_x) {
+  std::vector<float> v = {1.f, std::nanf(""), -2.f, 3.5f, 0.f, 1e30f};
+  std::string npy = EncodeNpy(v, {3, 2, 1});
+  ASSERT_EQ(npy.substr(0, 6), "\x93NUMPY");
+  const size_t header = 10 + (static_cast<unsigned char>(npy[8]) | static_cast<unsigned char>(npy[9]) << 8);
+  EXPECT_EQ(header % 64, 0u);
+  EXPECT_NE(npy.find("'shape': (1, 2, 3)"), std::string::npos);
+  EXPECT_EQ(npy.size(), header + 24);
+  EXPECT_EQ(std::memcmp(npy.data() + header, v.data(), 24), 0);
+}
+
+TEST(Formats, when_encoding_u8_then_blank_is_0_and_the_range_maps_to_1_to_255) {
+  std::vector<float> v = {std::nanf(""), -1.f, 0.f, 0.5f, 1.f, 2.f};
+  std::string u = EncodeU8(v, 0.0, 1.0);
+  ASSERT_EQ(u.size(), 6u);
+  const auto at = [&](size_t i) { return static_cast<unsigned char>(u[i]); };
+  EXPECT_EQ(at(0), 0);
+  EXPECT_EQ(at(1), 1);
+  EXPECT_EQ(at(2), 1);
+  EXPECT_EQ(at(3), 128);
+  EXPECT_EQ(at(4), 255);
+  EXPECT_EQ(at(5), 255);
+  std::string flat = EncodeU8(v, 0.5, 0.5);
+  EXPECT_EQ(static_cast<unsigned char>(flat[2]), 1);
+  EXPECT_EQ(static_cast<unsigned char>(flat[3]), 255);
+}
+
+}  // namespace
+}  // namespace skybrick

@@ -1,0 +1,103 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "skybrick/store/brick_cache.h"
+#include "skybrick/store/manifest.h"
+#include "skybrick/store/pyramid.h"
+
+namespace skybrick {
+namespace {
+
+Manifest Sample() {
+  Manifest m;
+  m.dims = {40, 30, 20};
+  m.brick = 8;
+  m.shard_xy = 16;
+  m.source_type = "f32";
+  for (int l = 0; l < LevelCount(m.dims, 8); ++l) m.levels.push_back({l, LevelDims(m.dims, l), 1});
+  m.stats = {-1.5, 2.5, 0.25, 0.75, 6000.0, 23000, 1000};
+  m.histogram = {-1.5, 2.5, std::vector<int64_t>(1024, 3)};
+  m.robust_min = -1.2;
+  m.robust_max = 2.2;
+  m.header_cards = {"SIMPLE  =                    T", "HISTORY with 'quotes' and \\ slash"};
+  m.provenance["source"] = "/data/x.fits";
+  m.files["L0/z00000/x0000_y0000.vdb"] = {1234, 0xdeadbeef};
+  return m;
+}
+
+TEST(Manifest, when_written_and_parsed_then_every_field_survives) {
+  const Manifest m = Sample();
+  auto p = ManifestFromJson(ManifestToJson(m));
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  EXPECT_EQ(p->dims, m.dims);
+  EXPECT_EQ(p->level_count(), m.level_count());
+  EXPECT_EQ(p->stats.sum, 6000.0);
+  EXPECT_EQ(p->stats.blank, 1000);
+  EXPECT_EQ(p->histogram.counts, m.histogram.counts);
+  EXPECT_EQ(p->header_cards, m.header_cards);
+  EXPECT_EQ(p->files.at("L0/z00000/x0000_y0000.vdb").crc32, 0xdeadbeefu);
+  EXPECT_EQ(p->robust_max, 2.2);
+}
+
+TEST(Manifest, when_fields_are_missing_or_wrong_then_the_error_names_the_field) {
+  std::string j = ManifestToJson(Sample());
+  auto broken = [&](const std::string& from, const std::string& to) {
+    std::string s = j;
+    size_t at = s.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    s.replace(at, from.size(), to);
+    return ManifestFromJson(s);
+  };
+  EXPECT_FALSE(ManifestFromJson("{not json").ok());
+  auto r = broken("\"brick\": 8", "\"brick\": \"eight\"");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("brick"), std::string::npos);
+  r = broken("\"crc32\": \"deadbeef\"", "\"crc32\": \"xyz\"");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("crc32"), std::string::npos);
+  r = broken("L0/z00000/x0000_y0000.vdb", "../../etc/passwd");
+  ASSERT_FALSE(r.ok());
+  r = broken("\"format_version\": 1", "\"format_version\": 99");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("newer"), std::string::npos);
+}
+
+TEST(Manifest, when_a_cube_has_no_finite_voxel_then_stats_are_null_not_nan) {
+  Manifest m = Sample();
+  m.stats.min = m.stats.max = std::nan("");
+  const std::string j = ManifestToJson(m);
+  EXPECT_EQ(j.find("NaN"), std::string::npos);
+  auto p = ManifestFromJson(j);
+  ASSERT_TRUE(p.ok());
+  EXPECT_TRUE(std::isnan(p->stats.min));
+}
+
+std::shared_ptr<const Brick> MakeBrick(size_t floats) {
+  auto b = std::make_shared<Brick>();
+  b->values.assign(floats, 1.f);
+  return b;
+}
+
+TEST(BrickCache, when_over_budget_then_least_recently_used_bricks_go_first) {
+  const size_t one = MakeBrick(1000)->Bytes();
+  BrickCache cache(static_cast<int64_t>(one * 3));
+  for (int64_t i = 0; i < 3; ++i) cache.Insert({1, 0, 0, i}, MakeBrick(1000));
+  ASSERT_TRUE(cache.Find({1, 0, 0, 0}));  // 0 is now the most recent
+  cache.Insert({1, 0, 0, 3}, MakeBrick(1000));
+  EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
+  EXPECT_FALSE(cache.Find({1, 0, 0, 1}));
+  EXPECT_TRUE(cache.Find({1, 0, 0, 2}));
+  const CacheStats s = cache.Stats();
+  EXPECT_EQ(s.entries, 3);
+  EXPECT_EQ(s.evictions, 1);
+  EXPECT_LE(s.bytes, s.capacity);
+  EXPECT_EQ(s.hits, 3);
+  EXPECT_EQ(s.misses, 1);
+  cache.Insert({1, 0, 0, 9}, MakeBrick(100000));  // larger than the budget: not kept
+  EXPECT_FALSE(cache.Find({1, 0, 0, 9}));
+  EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
+}
+
+}  // namespace
+}  // namespace skybrick

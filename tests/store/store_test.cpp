@@ -1,0 +1,166 @@
+// Reading a store: bricks touched and loaded, the cache budget, concurrency, and damaged files
+// reported by name.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "common/test_util.h"
+#include "skybrick/ingest/ingest.h"
+
+namespace skybrick {
+namespace {
+
+using testing::TempDir;
+
+class StoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    cube_ = testing::MakeCube({40, 36, 20}, 11);
+    // A blank region covering brick (0,0,0) of level 0 exactly (bricks are 8^3).
+    for (int64_t z = 0; z < 8; ++z)
+      for (int64_t y = 0; y < 8; ++y)
+        for (int64_t x = 0; x < 8; ++x) cube_.at(x, y, z) = std::nanf("");
+    testing::WriteRawF32(dir_ / "in.raw", cube_);
+    IngestOptions o;
+    o.input = dir_ / "in.raw";
+    o.output = dir_ / "c.skyb";
+    o.dims = cube_.dims;
+    o.brick = 8;
+    o.shard_xy = 16;
+    o.progress = false;
+    auto r = Ingest(o);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+  }
+  std::string store_path() const { return dir_ / "c.skyb"; }
+  TempDir dir_;
+  testing::Cube cube_;
+};
+
+TEST_F(StoreTest, when_reading_a_box_then_only_intersecting_stored_bricks_are_touched) {
+  auto s = Store::Open(store_path());
+  ASSERT_TRUE(s.ok());
+  // x 4..20 spans bricks 0..2, y 0..8 brick 0, z 0..8 brick 0: three bricks, (0,0,0) blank.
+  std::vector<float> out(16 * 8 * 8);
+  ReadStats st;
+  ASSERT_TRUE((*s)->ReadBox(0, Method::kData, Box3({4, 0, 0}, {20, 8, 8}), out.data(), &st).ok());
+  EXPECT_EQ(st.bricks_touched, 2);
+  EXPECT_EQ(st.bricks_loaded, 2);
+  for (int64_t z = 0; z < 8; ++z)
+    for (int64_t y = 0; y < 8; ++y)
+      for (int64_t x = 4; x < 20; ++x) {
+        const float v = out[static_cast<size_t>((z * 8 + y) * 16 + (x - 4))];
+        const float ref = cube_.at(x, y, z);
+        if (std::isnan(ref)) EXPECT_TRUE(std::isnan(v));
+        else EXPECT_EQ(v, ref);
+      }
+  ReadStats again;
+  ASSERT_TRUE((*s)->ReadBox(0, Method::kData, Box3({4, 0, 0}, {20, 8, 8}), out.data(), &again).ok());
+  EXPECT_EQ(again.bricks_touched, 2);
+  EXPECT_EQ(again.bricks_loaded, 0) << "second read comes from the cache";
+}
+
+TEST_F(StoreTest, when_cache_is_smaller_than_the_data_then_bricks_are_decoded_again_correctly) {
+  StoreOptions opt;
+  opt.cache = std::make_shared<BrickCache>(3 * (8 * 8 * 8 * 4 + 200));
+  auto s = Store::Open(store_path(), opt);
+  ASSERT_TRUE(s.ok());
+  for (int pass = 0; pass < 3; ++pass) {
+    auto l0 = testing::ReadLevel(**s, 0, Method::kData);
+    for (size_t i = 0; i < l0.size(); ++i) {
+      if (std::isnan(cube_.v[i])) ASSERT_TRUE(std::isnan(l0[i]));
+      else ASSERT_EQ(l0[i], cube_.v[i]) << "pass " << pass << " voxel " << i;
+    }
+    EXPECT_LE((*s)->cache_stats().bytes, (*s)->cache_stats().capacity);
+  }
+  EXPECT_GT((*s)->cache_stats().evictions, 0);
+}
+
+TEST_F(StoreTest, when_many_threads_read_then_each_gets_the_same_values_as_a_serial_read) {
+  auto s = Store::Open(store_path());
+  ASSERT_TRUE(s.ok());
+  const auto serial = testing::ReadLevel(**s, 1, Method::kMean);
+  std::vector<std::thread> threads;
+  std::atomic<int> bad{0};
+  for (int t = 0; t < 8; ++t)
+    threads.emplace_back([&] {
+      for (int k = 0; k < 5; ++k) {
+        auto fresh = Store::Open(store_path());
+        auto v = testing::ReadLevel(**fresh, 1, Method::kMean);
+        if (std::memcmp(v.data(), serial.data(), v.size() * 4) != 0) ++bad;
+        auto w = testing::ReadLevel(**s, 1, Method::kMean);
+        if (std::memcmp(w.data(), serial.data(), w.size() * 4) != 0) ++bad;
+      }
+    });
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(bad.load(), 0);
+}
+
+TEST_F(StoreTest, when_a_request_is_outside_the_store_then_it_is_invalid_argument) {
+  auto s = Store::Open(store_path());
+  std::vector<float> out(1000);
+  EXPECT_EQ((*s)->ReadBox(9, Method::kMax, Box3({0, 0, 0}, {1, 1, 1}), out.data()).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ((*s)->ReadBox(0, Method::kData, Box3({0, 0, 0}, {41, 1, 1}), out.data()).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ((*s)->ReadBox(0, Method::kData, Box3({3, 0, 0}, {3, 1, 1}), out.data()).code(),
+            StatusCode::kInvalidArgument);
+}
+
+std::string FirstShard(const Store& s) { return s.manifest().files.begin()->first; }
+
+TEST_F(StoreTest, when_a_file_is_missing_then_open_names_it) {
+  std::string rel;
+  {
+    auto s = Store::Open(store_path());
+    rel = FirstShard(**s);
+  }
+  std::filesystem::remove(store_path() + "/" + rel);
+  auto s = Store::Open(store_path());
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(s.status().message().find(rel + " is missing"), std::string::npos) << s.status().message();
+}
+
+TEST_F(StoreTest, when_a_file_is_truncated_then_open_names_it) {
+  auto s0 = Store::Open(store_path());
+  const std::string rel = FirstShard(**s0);
+  std::filesystem::resize_file(store_path() + "/" + rel, 100);
+  auto s = Store::Open(store_path());
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find(rel + " is truncated"), std::string::npos) << s.status().message();
+}
+
+TEST_F(StoreTest, when_a_file_is_corrupted_in_place_then_verify_and_reads_name_it) {
+  auto s0 = Store::Open(store_path());
+  const std::string rel = FirstShard(**s0);
+  const std::string full = store_path() + "/" + rel;
+  std::string bytes = testing::ReadBytes(full);
+  // Flip bytes in the header region: the topology no longer parses.
+  for (size_t i = 0; i < 16 && i < bytes.size(); ++i) bytes[i] = static_cast<char>(~bytes[i]);
+  testing::WriteBytes(full, bytes);
+  auto s = Store::Open(store_path());
+  ASSERT_TRUE(s.ok()) << "same size: open does not read voxel data";
+  Status v = (*s)->Verify();
+  ASSERT_FALSE(v.ok());
+  EXPECT_NE(v.message().find(rel), std::string::npos) << v.message();
+  std::vector<float> out(40 * 36 * 20);
+  Status r = (*s)->ReadBox(0, Method::kData, Box3::FromDims({40, 36, 20}), out.data());
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.code(), StatusCode::kDataLoss);
+  EXPECT_NE(r.message().find(rel), std::string::npos) << r.message();
+}
+
+TEST_F(StoreTest, when_opening_a_folder_that_is_not_a_store_then_not_found) {
+  EXPECT_EQ(Store::Open(dir_ / "nothing").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(Store::Open(dir_.path()).status().code(), StatusCode::kNotFound);
+  testing::WriteBytes(store_path() + "/manifest.json", "{\"format\": \"skybrick-store\"}");
+  auto s = Store::Open(store_path());
+  EXPECT_EQ(s.status().code(), StatusCode::kDataLoss);
+}
+
+}  // namespace
+}  // namespace skybrick
