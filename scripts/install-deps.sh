@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs what skybrick needs to build, test and benchmark on Debian 12, as root (or via sudo).
+# Idempotent: packages already present are not downloaded again.
+set -euo pipefail
+
+packages=(
+  build-essential cmake ninja-build pkg-config git
+  libopenvdb-dev libboost-iostreams-dev libtbb-dev
+  libcfitsio-dev wcslib-dev libzfp-dev
+  libcpp-httplib-dev libopenimageio-dev
+  nlohmann-json3-dev libcli11-dev zlib1g-dev
+  libgtest-dev
+  # Used by tests and benchmarks: reading .npy / FITS back, timing with peak RSS.
+  python3-numpy python3-astropy time
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: everything is installed"
+  exit 0
+fi
+
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO="sudo"
+echo "install-deps: installing ${missing[*]}"
+$SUDO apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+echo "install-deps: done"
