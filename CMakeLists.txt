@@ -35,6 +35,7 @@ add_subdirectory(store)
 add_subdirectory(lod)
 add_subdirectory(ingest)
 add_subdirectory(cmd)
+add_subdirectory(bench)
 
 if(SKYBRICK_BUILD_TESTS)
   enable_testing()

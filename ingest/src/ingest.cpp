@@ -101,6 +101,7 @@ Status BuildHistogram(const std::string& dir, const std::map<std::string, FileEn
   std::vector<std::string> level0;
   for (const auto& [rel, e] : files)
     if (rel.rfind("L0/", 0) == 0) level0.push_back(rel);
+  const double scale = span > 0 ? kFineBins / span : 0.0;
   tbb::combinable<std::vector<int64_t>> fine([] { return std::vector<int64_t>(kFineBins, 0); });
   std::mutex mu;
   Status first;
@@ -108,11 +109,8 @@ Status BuildHistogram(const std::string& dir, const std::map<std::string, FileEn
     auto& h = fine.local();
     Status st = ScanShardValues(dir + "/" + level0[i], Method::kData, [&](const float* v, size_t n) {
       for (size_t k = 0; k < n; ++k) {
-        int64_t bin = 0;
-        if (span > 0) {
-          const double t = (static_cast<double>(v[k]) - lo) / span * kFineBins;
-          bin = std::min<int64_t>(kFineBins - 1, std::max<int64_t>(0, static_cast<int64_t>(t)));
-        }
+        const double t = (static_cast<double>(v[k]) - lo) * scale;
+        const int64_t bin = std::min<int64_t>(kFineBins - 1, std::max<int64_t>(0, static_cast<int64_t>(t)));
         ++h[static_cast<size_t>(bin)];
       }
     });

@@ -81,12 +81,8 @@ class RawSource final : public VolumeSource {
       unsigned char* dst =
           direct ? reinterpret_cast<unsigned char*>(out + done) : buf_.data();
       SKYBRICK_RETURN_IF_ERROR(ReadAt(dst, todo * bytes_per, offset));
-      if (direct) {
-        for (int64_t i = 0; i < todo; ++i)
-          if (!std::isfinite(out[done + i])) out[done + i] = std::numeric_limits<float>::quiet_NaN();
-      } else {
-        Convert(dst, todo, out + done);
-      }
+      // Native float32 is used as read: every consumer treats any non-finite value as blank.
+      if (!direct) Convert(dst, todo, out + done);
       offset += todo * bytes_per;
       done += todo;
     }

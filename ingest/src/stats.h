@@ -13,27 +13,36 @@ struct RunningStats {
   double min = std::numeric_limits<double>::infinity();
   double max = -std::numeric_limits<double>::infinity();
 
-  // Two passes over a block in cache: sum, then squared deviations from the block mean, so the
-  // variance does not cancel catastrophically.
+  // One pass over a block with the first finite value as a shift, so the variance does not
+  // cancel catastrophically (the shifted-data algorithm); blocks then merge exactly by Chan's rule.
   void AddBlock(const float* v, int64_t count) {
     RunningStats b;
-    for (int64_t i = 0; i < count; ++i) {
-      const float x = v[i];
-      if (!std::isfinite(x)) {
-        ++b.blank;
-        continue;
-      }
-      ++b.n;
-      b.sum += x;
-      b.min = x < b.min ? x : b.min;
-      b.max = x > b.max ? x : b.max;
-    }
-    if (b.n > 0) {
-      b.mean = b.sum / static_cast<double>(b.n);
-      for (int64_t i = 0; i < count; ++i) {
+    int64_t i = 0;
+    while (i < count && !std::isfinite(v[i])) ++i;
+    b.blank = i;
+    if (i < count) {
+      const double k = v[i];
+      double s1 = 0, s2 = 0;
+      float lo = v[i], hi = v[i];
+      int64_t n = 0;
+      for (; i < count; ++i) {
         const float x = v[i];
-        if (std::isfinite(x)) b.m2 += (x - b.mean) * (x - b.mean);
+        if (!std::isfinite(x)) continue;
+        const double d = static_cast<double>(x) - k;
+        s1 += d;
+        s2 += d * d;
+        lo = x < lo ? x : lo;
+        hi = x > hi ? x : hi;
+        ++n;
       }
+      b.blank = count - n;
+      b.n = n;
+      b.min = lo;
+      b.max = hi;
+      const double dn = static_cast<double>(n);
+      b.mean = k + s1 / dn;
+      b.sum = k * dn + s1;
+      b.m2 = std::max(0.0, s2 - s1 * s1 / dn);
     }
     Merge(b);
   }

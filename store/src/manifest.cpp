@@ -116,7 +116,7 @@ std::string ManifestToJson(const Manifest& m, int indent) {
   j["header"] = m.header_cards;
   j["provenance"] = m.provenance;
   json files = json::object();
-  for (const auto& [path, e] : m.files) files[path] = {{"size", e.size}, {"crc32", Hex32(e.crc32)}};
+  for (const auto& [path, e] : m.files) files[path] = {{"size", e.size}, {"crc32c", Hex32(e.crc32c)}};
   j["files"] = files;
   return j.dump(indent) + "\n";
 }
@@ -191,10 +191,10 @@ Result<Manifest> ManifestFromJson(const std::string& text) {
     for (auto it = f->begin(); it != f->end(); ++it) {
       FileEntry e;
       e.size = p.Int(*it, "size", "files." + it.key() + ".", 0, int64_t{1} << 50);
-      std::string crc = p.String(*it, "crc32", "files." + it.key() + ".");
+      std::string crc = p.String(*it, "crc32c", "files." + it.key() + ".");
       char* end = nullptr;
-      e.crc32 = static_cast<uint32_t>(std::strtoul(crc.c_str(), &end, 16));
-      if (crc.size() != 8 || *end != '\0') p.Fail("files." + it.key() + ".crc32", "is not 8 hex digits");
+      e.crc32c = static_cast<uint32_t>(std::strtoul(crc.c_str(), &end, 16));
+      if (crc.size() != 8 || *end != '\0') p.Fail("files." + it.key() + ".crc32c", "is not 8 hex digits");
       if (it.key().find("..") != std::string::npos || it.key().empty() || it.key()[0] == '/')
         p.Fail("files." + it.key(), "is not a store-relative path");
       m.files[it.key()] = e;

@@ -214,7 +214,7 @@ class StoreImpl final : public Store {
     for (const auto& [rel, entry] : m_.files) {
       auto actual = ChecksumFile(path_ + "/" + rel);
       if (!actual.ok()) return DataLoss("store file " + rel + " cannot be read: " + actual.status().message());
-      if (actual->size != entry.size || actual->crc32 != entry.crc32)
+      if (actual->size != entry.size || actual->crc32c != entry.crc32c)
         return DataLoss("store file " + rel + " is corrupt: its checksum differs from the manifest");
     }
     return Status::Ok();

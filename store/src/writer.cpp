@@ -5,7 +5,6 @@
 #include <stdio.h>
 #include <sys/stat.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include <cerrno>
 #include <cmath>
@@ -15,6 +14,7 @@
 #include <openvdb/io/File.h>
 #include <openvdb/openvdb.h>
 
+#include "skybrick/store/checksum.h"
 #include "vdb.h"
 
 namespace skybrick {
@@ -27,23 +27,29 @@ constexpr int kLeaf = 8;  // OpenVDB's leaf edge (FloatTree is Tree4<float, 5, 4
 
 // Gathers one 8^3 leaf block from a dense view (blank outside the view) and adds it to the tree:
 // nothing when blank, a tile when every voxel is finite with identical bits, a leaf otherwise.
-// Returns whether anything was added.
+// Returns whether anything was added. The source is walked row by row (x fastest) and scattered
+// into OpenVDB's z-fastest leaf order, which stays in L1.
 bool AddLeafBlock(openvdb::FloatTree& tree, const DenseView& view, Index3 origin) {
-  float block[kLeaf * kLeaf * kLeaf];
+  alignas(64) float block[kLeaf * kLeaf * kLeaf];
+  uint64_t mask[kLeaf] = {0};  // OpenVDB's NodeMask<3> words: word x holds bit (y << 3 | z)
   const Index3 vmin = view.region.inclusive_min();
   const Index3 vshape = view.region.shape();
+  const int64_t ox = origin.x - vmin.x, oy = origin.y - vmin.y, oz = origin.z - vmin.z;
+  const bool inside = ox >= 0 && oy >= 0 && oz >= 0 && ox + kLeaf <= vshape.x &&
+                      oy + kLeaf <= vshape.y && oz + kLeaf <= vshape.z;
   int finite = 0;
   for (int z = 0; z < kLeaf; ++z) {
     for (int y = 0; y < kLeaf; ++y) {
+      const int64_t gy = oy + y, gz = oz + z;
+      const bool row_in = inside || (gy >= 0 && gz >= 0 && gy < vshape.y && gz < vshape.z);
+      const float* row = row_in ? view.values + (gz * vshape.y + gy) * vshape.x + ox : nullptr;
       for (int x = 0; x < kLeaf; ++x) {
-        // OpenVDB leaf buffers are z fastest: offset = (x << 6) | (y << 3) | z.
         float v = std::numeric_limits<float>::quiet_NaN();
-        const int64_t gx = origin.x + x - vmin.x, gy = origin.y + y - vmin.y,
-                      gz = origin.z + z - vmin.z;
-        if (gx >= 0 && gy >= 0 && gz >= 0 && gx < vshape.x && gy < vshape.y && gz < vshape.z)
-          v = view.values[(gz * vshape.y + gy) * vshape.x + gx];
-        if (std::isfinite(v)) ++finite;
-        block[(x << 6) | (y << 3) | z] = v;
+        if (row && (inside || (ox + x >= 0 && ox + x < vshape.x))) v = row[x];
+        const bool ok = std::isfinite(v);
+        finite += ok;
+        mask[x] |= static_cast<uint64_t>(ok) << ((y << 3) | z);
+        block[(x << 6) | (y << 3) | z] = ok ? v : 0.f;
       }
     }
   }
@@ -65,17 +71,79 @@ bool AddLeafBlock(openvdb::FloatTree& tree, const DenseView& view, Index3 origin
     }
   }
   auto* leaf = new openvdb::FloatTree::LeafNodeType(c, 0.f, false);
-  float* data = leaf->buffer().data();
-  for (openvdb::Index i = 0; i < 512; ++i) {
-    if (std::isfinite(block[i])) {
-      data[i] = block[i];
-      leaf->setValueOn(i);
-    } else {
-      data[i] = 0.f;
-    }
-  }
+  std::memcpy(leaf->buffer().data(), block, sizeof block);
+  auto& vm = leaf->getValueMask();
+  for (int w = 0; w < kLeaf; ++w) vm.template getWord<uint64_t>(static_cast<openvdb::Index>(w)) = mask[w];
   tree.addLeaf(leaf);
   return true;
+}
+
+// A seekable output buffer (OpenVDB patches grid offsets after writing them) that keeps its
+// capacity between shards, so writing a shard allocates and faults in no new memory.
+class MemoryStreamBuf : public std::streambuf {
+ public:
+  void Reset() { size_ = pos_ = 0; }
+  const char* data() const { return buf_.data(); }
+  size_t size() const { return size_; }
+
+ protected:
+  std::streamsize xsputn(const char* s, std::streamsize n) override {
+    const size_t end = pos_ + static_cast<size_t>(n);
+    if (end > buf_.size()) buf_.resize(std::max(end, buf_.size() * 3 / 2 + 4096));
+    std::memcpy(buf_.data() + pos_, s, static_cast<size_t>(n));
+    pos_ = end;
+    size_ = std::max(size_, pos_);
+    return n;
+  }
+  int_type overflow(int_type c) override {
+    if (c == traits_type::eof()) return traits_type::not_eof(c);
+    const char ch = traits_type::to_char_type(c);
+    xsputn(&ch, 1);
+    return c;
+  }
+  pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
+    const off_type base = dir == std::ios_base::beg   ? 0
+                          : dir == std::ios_base::cur ? static_cast<off_type>(pos_)
+                                                      : static_cast<off_type>(size_);
+    const off_type p = base + off;
+    if (p < 0) return pos_type(off_type(-1));
+    pos_ = static_cast<size_t>(p);
+    return pos_type(p);
+  }
+  pos_type seekpos(pos_type p, std::ios_base::openmode m) override {
+    return seekoff(off_type(p), std::ios_base::beg, m);
+  }
+
+ private:
+  std::vector<char> buf_;
+  size_t size_ = 0, pos_ = 0;
+};
+
+// io::File::write is an ofstream around Archive::write(os, grids, seekable=true, meta); this is the
+// same call on a memory buffer, so the file is byte-identical and its checksum needs no re-read.
+class MemoryArchive : public openvdb::io::Archive {
+ public:
+  void WriteTo(std::ostream& os, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta) {
+    write(os, grids, /*seekable=*/true, meta);
+  }
+};
+
+Status WriteWhole(const std::string& path, const char* data, size_t size) {
+  int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return IoError("cannot write " + path + ": " + std::strerror(errno));
+  size_t done = 0;
+  while (done < size) {
+    ssize_t n = ::write(fd, data + done, size - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      std::string err = n < 0 ? std::strerror(errno) : "short write";
+      ::close(fd);
+      return IoError("cannot write " + path + ": " + err);
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::close(fd) != 0) return IoError("cannot write " + path + ": " + std::strerror(errno));
+  return Status::Ok();
 }
 
 }  // namespace
@@ -111,17 +179,23 @@ Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Ind
   std::error_code ec;
   fs::create_directories(path.parent_path(), ec);
   if (ec) return IoError("cannot create folder " + path.parent_path().string() + ": " + ec.message());
+  thread_local MemoryStreamBuf buffer;
+  buffer.Reset();
   try {
-    openvdb::io::File file(path.string());
-    file.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
+    std::ostream os(&buffer);
+    MemoryArchive archive;
+    archive.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
     openvdb::MetaMap meta;
     meta.insertMeta("creator", openvdb::StringMetadata("skybrick"));
-    file.write(grids, meta);
-    file.close();
+    openvdb::GridCPtrVec cgrids(grids.begin(), grids.end());
+    archive.WriteTo(os, cgrids, meta);
+    if (!os) return IoError("cannot encode " + path.string());
   } catch (const std::exception& e) {
-    return IoError("cannot write " + path.string() + ": " + e.what());
+    return IoError("cannot encode " + path.string() + ": " + e.what());
   }
-  SKYBRICK_ASSIGN_OR_RETURN(result.entry, ChecksumFile(path.string()));
+  SKYBRICK_RETURN_IF_ERROR(WriteWhole(path.string(), buffer.data(), buffer.size()));
+  result.entry.size = static_cast<int64_t>(buffer.size());
+  result.entry.crc32c = Crc32c(0, buffer.data(), buffer.size());
   return result;
 }
 
@@ -160,7 +234,7 @@ Result<FileEntry> ChecksumFile(const std::string& path) {
   int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return IoError("cannot read " + path + ": " + std::strerror(errno));
   FileEntry e;
-  uLong crc = crc32(0L, Z_NULL, 0);
+  uint32_t crc = 0;
   std::vector<unsigned char> buf(1 << 20);
   for (;;) {
     ssize_t n = ::read(fd, buf.data(), buf.size());
@@ -171,11 +245,11 @@ Result<FileEntry> ChecksumFile(const std::string& path) {
       return IoError("cannot read " + path + ": " + err);
     }
     if (n == 0) break;
-    crc = crc32_z(crc, buf.data(), static_cast<size_t>(n));
+    crc = Crc32c(crc, buf.data(), static_cast<size_t>(n));
     e.size += n;
   }
   ::close(fd);
-  e.crc32 = static_cast<uint32_t>(crc);
+  e.crc32c = crc;
   return e;
 }
 

@@ -154,7 +154,7 @@ TEST(Extremes, when_histogram_is_built_then_it_counts_every_finite_voxel_in_the_
   std::vector<int64_t> ref(1024, 0);
   for (float v : c.v) {
     if (!std::isfinite(v)) continue;
-    const double f = (static_cast<double>(v) - h.lo) / (h.hi - h.lo) * 65536;
+    const double f = (static_cast<double>(v) - h.lo) * (65536 / (h.hi - h.lo));
     ref[static_cast<size_t>(std::min<int64_t>(65535, static_cast<int64_t>(f)) / 64)]++;
   }
   EXPECT_EQ(h.counts, ref);

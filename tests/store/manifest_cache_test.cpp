@@ -3,6 +3,9 @@
 #include <cmath>
 
 #include "skybrick/store/brick_cache.h"
+#include "skybrick/store/checksum.h"
+
+#include <string>
 #include "skybrick/store/manifest.h"
 #include "skybrick/store/pyramid.h"
 
@@ -36,7 +39,7 @@ TEST(Manifest, when_written_and_parsed_then_every_field_survives) {
   EXPECT_EQ(p->stats.blank, 1000);
   EXPECT_EQ(p->histogram.counts, m.histogram.counts);
   EXPECT_EQ(p->header_cards, m.header_cards);
-  EXPECT_EQ(p->files.at("L0/z00000/x0000_y0000.vdb").crc32, 0xdeadbeefu);
+  EXPECT_EQ(p->files.at("L0/z00000/x0000_y0000.vdb").crc32c, 0xdeadbeefu);
   EXPECT_EQ(p->robust_max, 2.2);
 }
 
@@ -53,9 +56,9 @@ TEST(Manifest, when_fields_are_missing_or_wrong_then_the_error_names_the_field) 
   auto r = broken("\"brick\": 8", "\"brick\": \"eight\"");
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("brick"), std::string::npos);
-  r = broken("\"crc32\": \"deadbeef\"", "\"crc32\": \"xyz\"");
+  r = broken("\"crc32c\": \"deadbeef\"", "\"crc32c\": \"xyz\"");
   ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("crc32"), std::string::npos);
+  EXPECT_NE(r.status().message().find("crc32c"), std::string::npos);
   r = broken("L0/z00000/x0000_y0000.vdb", "../../etc/passwd");
   ASSERT_FALSE(r.ok());
   r = broken("\"format_version\": 1", "\"format_version\": 99");
@@ -99,5 +102,22 @@ TEST(BrickCache, when_over_budget_then_least_recently_used_bricks_go_first) {
   EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
 }
 
+}  // namespace
+}  // namespace skybrick
+
+namespace skybrick {
+namespace {
+TEST(Checksum, when_computing_crc32c_then_it_matches_the_published_check_values) {
+  // RFC 3720 B.4 and the standard "123456789" check value.
+  EXPECT_EQ(Crc32c(0, "123456789", 9), 0xE3069283u);
+  std::string zeros(32, '\0');
+  EXPECT_EQ(Crc32c(0, zeros.data(), zeros.size()), 0x8A9136AAu);
+  std::string ones(32, '\xff');
+  EXPECT_EQ(Crc32c(0, ones.data(), ones.size()), 0x62A8AB43u);
+  // Split computation equals one pass.
+  std::string text = "the quick brown fox jumps over the lazy dog, twice over";
+  EXPECT_EQ(Crc32c(Crc32c(0, text.data(), 13), text.data() + 13, text.size() - 13),
+            Crc32c(0, text.data(), text.size()));
+}
 }  // namespace
 }  // namespace skybrick

@@ -29,8 +29,8 @@ class VolumeSource {
  public:
   virtual ~VolumeSource() = default;
   virtual const SourceInfo& info() const = 0;
-  // Reads planes [z0, z0 + n) into `out` (n * nx * ny floats, x fastest). Non-finite values and FITS
-  // BLANK become NaN; values beyond float range are clamped to +-FLT_MAX and counted. Not
+  // Reads planes [z0, z0 + n) into `out` (n * nx * ny floats, x fastest). Non-finite values are
+  // blank (FITS BLANK becomes NaN; a native float32 +-Inf may stay Inf: still blank downstream); values beyond float range are clamped to +-FLT_MAX and counted. Not
   // thread-safe: one reader at a time. Errors: IoError / InvalidArgument naming the file.
   virtual Status ReadPlanes(int64_t z0, int64_t n, float* out) = 0;
   // Finite values that were beyond float range and clamped, so far.

@@ -30,7 +30,7 @@ struct Histogram {
 
 struct FileEntry {
   int64_t size = 0;
-  uint32_t crc32 = 0;  // zlib crc32 of the whole file
+  uint32_t crc32c = 0;  // CRC-32C of the whole file (checksum.h)
 };
 
 struct LevelInfo {

@@ -59,7 +59,7 @@ class Store {
   virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
                                      ReadStats* stats = nullptr) const = 0;
 
-  // Recomputes every file's crc32 and compares with the manifest. Reads the whole store.
+  // Recomputes every file's CRC-32C and compares with the manifest. Reads the whole store.
   // Errors: DataLoss naming the first file that differs.
   virtual Status Verify() const = 0;
 

@@ -40,7 +40,7 @@ Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Ind
 Status ScanShardValues(const std::string& file, Method method,
                        const std::function<void(const float* values, size_t n)>& fn);
 
-// zlib crc32 and size of a whole file.
+// CRC-32C and size of a whole file.
 Result<FileEntry> ChecksumFile(const std::string& path);
 
 // A store being written: a hidden sibling folder ".<name>.partial-<pid>" that becomes OUTPUT only in
