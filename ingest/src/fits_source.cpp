@@ -132,20 +132,19 @@ class FitsSource final : public VolumeSource {
     return Status::Ok();
   }
 
-  Status ReadPlanes(int64_t z0, int64_t n, float* out) override {
-    const int64_t plane = info_.dims.x * info_.dims.y;
+  Status ReadBox(const Box3& box, float* out) override {
+    const Index3 lo = box.inclusive_min(), hi = box.exclusive_max(), sh = box.shape();
+    const int64_t plane = sh.x * sh.y;
     // One plane at a time, in double unless the data are plain float32.
     if (!as_float_) dbuf_.resize(static_cast<size_t>(plane));
-    for (int64_t k = 0; k < n; ++k) {
+    for (int64_t k = 0; k < sh.z; ++k) {
       long fpixel[4], lpixel[4], inc[4] = {1, 1, 1, 1};
-      for (int a = 0; a < naxis_; ++a) {
-        fpixel[a] = lpixel[a] = fixed_[a] + 1;
-      }
-      fpixel[axis_[0]] = 1;
-      lpixel[axis_[0]] = static_cast<long>(info_.dims.x);
-      fpixel[axis_[1]] = 1;
-      lpixel[axis_[1]] = static_cast<long>(info_.dims.y);
-      fpixel[axis_[2]] = lpixel[axis_[2]] = static_cast<long>(z0 + k + 1);
+      for (int a = 0; a < naxis_; ++a) fpixel[a] = lpixel[a] = fixed_[a] + 1;
+      fpixel[axis_[0]] = static_cast<long>(lo.x + 1);
+      lpixel[axis_[0]] = static_cast<long>(hi.x);
+      fpixel[axis_[1]] = static_cast<long>(lo.y + 1);
+      lpixel[axis_[1]] = static_cast<long>(hi.y);
+      fpixel[axis_[2]] = lpixel[axis_[2]] = static_cast<long>(lo.z + k + 1);
       int status = 0, anynul = 0;
       float* dst = out + k * plane;
       if (as_float_) {
@@ -157,12 +156,9 @@ class FitsSource final : public VolumeSource {
                          &status);
       }
       if (status)
-        return InvalidArgument("cannot read plane " + std::to_string(z0 + k) + " of " + path_ +
+        return InvalidArgument("cannot read plane " + std::to_string(lo.z + k) + " of " + path_ +
                                ": " + FitsError(status));
-      if (as_float_) {
-        for (int64_t i = 0; i < plane; ++i)
-          if (!std::isfinite(dst[i])) dst[i] = std::numeric_limits<float>::quiet_NaN();
-      } else {
+      if (!as_float_) {
         int64_t clamped = 0;
         for (int64_t i = 0; i < plane; ++i) dst[i] = detail::ToFloat(dbuf_[static_cast<size_t>(i)], &clamped);
         clamped_ += clamped;

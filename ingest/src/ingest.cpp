@@ -18,6 +18,7 @@
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/units.h"
 #include "skybrick/store/writer.h"
+#include "scratch.h"
 #include "stats.h"
 
 #ifndef SKYBRICK_VERSION
@@ -46,17 +47,20 @@ class RowWriter {
   RowWriter(std::string dir, Index3 dims0, int brick, int shard_xy)
       : dir_(std::move(dir)), dims0_(dims0), brick_(brick), shard_xy_(shard_xy) {}
 
-  Status Write(int level, int64_t row, const std::vector<std::pair<Method, const float*>>& planes,
-               int64_t nplanes) {
+  // Writes the shards of brick row `row` of `level` that `region` (global voxels of the level; its z
+  // range is the row's planes) covers. The region starts on a shard boundary in x and y.
+  Status Write(int level, int64_t row, const Box3& region,
+               const std::vector<std::pair<Method, const float*>>& planes) {
     const LevelGrid grid{LevelDims(dims0_, level), brick_, shard_xy_};
-    const Index3 ns = grid.ShardCount();
-    const Box3 region({0, 0, row * brick_}, {grid.dims.x, grid.dims.y, row * brick_ + nplanes});
+    const Index3 lo = region.inclusive_min(), hi = region.exclusive_max();
+    const int64_t sx0 = lo.x / shard_xy_, sy0 = lo.y / shard_xy_;
+    const int64_t nsx = (hi.x - 1) / shard_xy_ - sx0 + 1, nsy = (hi.y - 1) / shard_xy_ - sy0 + 1;
     std::vector<std::pair<Method, DenseView>> views;
     for (const auto& [m, p] : planes) views.push_back({m, DenseView{p, region}});
     std::mutex mu;
     Status first;
-    tbb::parallel_for(int64_t{0}, ns.x * ns.y, [&](int64_t i) {
-      const Index3 s{i % ns.x, i / ns.x, row};
+    tbb::parallel_for(int64_t{0}, nsx * nsy, [&](int64_t i) {
+      const Index3 s{sx0 + i % nsx, sy0 + i / nsx, row};
       auto r = WriteShard(dir_, level, s, grid, views);
       std::lock_guard<std::mutex> lock(mu);
       if (!r.ok()) {
@@ -186,48 +190,100 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   }
   const SourceInfo info = source->info();
   if (fits) input_bpv = std::max<int>(1, static_cast<int>(info.file_bytes / std::max<int64_t>(1, info.dims.Volume())));
-  SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, o.brick, o.shard_xy, input_bpv,
-                                                        o.memory_limit, nthreads));
+  PlanOptions po;
+  po.brick = o.brick;
+  po.shard_xy = o.shard_xy;
+  po.input_bytes_per_voxel = input_bpv;
+  po.memory_limit = o.memory_limit;
+  po.threads = nthreads;
+  po.force_column = o.force_column;
+  SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, po));
   const Index3 dims = info.dims;
 
   RowWriter writer(builder->dir(), dims, plan.brick, plan.shard_xy);
-  PyramidBuilder pyramid(dims, plan.brick, plan.levels,
-                         [&](int level, int64_t row, const float* mx, const float* mean, int64_t n) {
-                           return writer.Write(level, row, {{Method::kMax, mx}, {Method::kMean, mean}}, n);
-                         });
   detail::RunningStats stats;
-  Progress progress("ingest", plan.voxels * 4, o.progress);
-  std::vector<std::vector<float>> slabs(static_cast<size_t>(plan.slab_buffers));
-  for (auto& s : slabs) s.resize(static_cast<size_t>(plan.slab_bytes / 4));
-
-  auto read_row = [&](int64_t row, std::vector<float>* slab) {
-    return source->ReadPlanes(plan.RowFirstPlane(row), plan.RowPlanes(row), slab->data());
+  int64_t total_work = plan.voxels * 4, work_done = 0;
+  for (const StagePlan& st : plan.stages)
+    if (st.base_level > 0) total_work += st.base_dims.Volume() * kAccRecordBytes;
+  Progress progress("ingest", total_work, o.progress);
+  auto sink = [&](int level, int64_t row, const Box3& region, const float* mx, const float* mean,
+                  int64_t) {
+    return writer.Write(level, row, region, {{Method::kMax, mx}, {Method::kMean, mean}});
   };
-  std::future<Status> next;
-  if (plan.rows > 0) next = std::async(std::launch::deferred, read_row, 0, &slabs[0]);
-  for (int64_t row = 0; row < plan.rows; ++row) {
-    SKYBRICK_RETURN_IF_ERROR(next.get());
-    std::vector<float>& slab = slabs[static_cast<size_t>(row % plan.slab_buffers)];
-    if (row + 1 < plan.rows && plan.slab_buffers == 2)
-      next = std::async(std::launch::async, read_row, row + 1,
-                        &slabs[static_cast<size_t>((row + 1) % 2)]);
-    const int64_t nplanes = plan.RowPlanes(row);
-    tbb::combinable<detail::RunningStats> part;
-    tbb::parallel_for(int64_t{0}, nplanes, [&](int64_t p) {
-      part.local().AddBlock(slab.data() + p * plan.plane_voxels, plan.plane_voxels);
-    });
-    part.combine_each([&](const detail::RunningStats& s) { stats.Merge(s); });
-    Status st0, st1;
-    tbb::parallel_invoke(
-        [&] { st0 = writer.Write(0, row, {{Method::kData, slab.data()}}, nplanes); },
-        [&] { st1 = pyramid.AddLevel0Row(row, slab.data(), nplanes); });
-    SKYBRICK_RETURN_IF_ERROR(st0);
-    SKYBRICK_RETURN_IF_ERROR(st1);
-    if (row + 1 < plan.rows && plan.slab_buffers == 1)
-      next = std::async(std::launch::deferred, read_row, row + 1, &slabs[0]);
-    progress.Update((plan.RowFirstPlane(row) + nplanes) * plan.plane_voxels * 4);
+  std::unique_ptr<detail::AccScratch> in_scratch;
+  for (const StagePlan& stage : plan.stages) {
+    std::unique_ptr<detail::AccScratch> out_scratch;
+    if (stage.spill) {
+      SKYBRICK_ASSIGN_OR_RETURN(
+          out_scratch, detail::AccScratch::Create(
+                           builder->dir() + "/scratch-L" + std::to_string(stage.top_level + 1) + ".acc",
+                           LevelDims(dims, stage.top_level + 1)));
+    }
+    SpillSink spill;
+    if (out_scratch)
+      spill = [&](int, int64_t z, Index3 origin, const AccPlane& plane) {
+        return out_scratch->WritePlane(z, origin, plane);
+      };
+    std::vector<std::vector<float>> slabs;
+    if (stage.base_level == 0) {
+      slabs.resize(static_cast<size_t>(stage.slab_buffers));
+      for (auto& sl : slabs) sl.resize(static_cast<size_t>(plan.slab_bytes / 4));
+    }
+    for (int64_t cy = 0; cy < stage.columns.y; ++cy) {
+      for (int64_t cx = 0; cx < stage.columns.x; ++cx) {
+        const Box3 col = stage.ColumnBox(cx, cy);
+        PyramidColumn pc{stage.base_level, col.shape(), col.inclusive_min(), stage.top_level,
+                         stage.spill};
+        PyramidBuilder pyramid(pc, plan.brick, sink, spill);
+        if (stage.base_level > 0) {
+          AccPlane plane;
+          for (int64_t z = 0; z < stage.base_dims.z; ++z) {
+            SKYBRICK_RETURN_IF_ERROR(in_scratch->ReadPlane(z, col, &plane));
+            SKYBRICK_RETURN_IF_ERROR(pyramid.AddAccPlane(plane));
+            work_done += col.shape().x * col.shape().y * kAccRecordBytes;
+            progress.Update(work_done);
+          }
+          SKYBRICK_RETURN_IF_ERROR(pyramid.Finish());
+          continue;
+        }
+        const Index3 c0 = col.inclusive_min(), c1 = col.exclusive_max();
+        auto read_row = [&](int64_t row, std::vector<float>* slab) {
+          const Box3 b({c0.x, c0.y, plan.RowFirstPlane(row)},
+                       {c1.x, c1.y, plan.RowFirstPlane(row) + plan.RowPlanes(row)});
+          return source->ReadBox(b, slab->data());
+        };
+        const int64_t plane_voxels = col.shape().x * col.shape().y;
+        std::future<Status> next = std::async(std::launch::deferred, read_row, 0, &slabs[0]);
+        for (int64_t row = 0; row < plan.rows; ++row) {
+          SKYBRICK_RETURN_IF_ERROR(next.get());
+          std::vector<float>& slab = slabs[static_cast<size_t>(row % stage.slab_buffers)];
+          if (row + 1 < plan.rows && stage.slab_buffers == 2)
+            next = std::async(std::launch::async, read_row, row + 1,
+                              &slabs[static_cast<size_t>((row + 1) % 2)]);
+          const int64_t nplanes = plan.RowPlanes(row);
+          tbb::combinable<detail::RunningStats> part;
+          tbb::parallel_for(int64_t{0}, nplanes, [&](int64_t p) {
+            part.local().AddBlock(slab.data() + p * plane_voxels, plane_voxels);
+          });
+          part.combine_each([&](const detail::RunningStats& s) { stats.Merge(s); });
+          const Box3 region({c0.x, c0.y, plan.RowFirstPlane(row)},
+                            {c1.x, c1.y, plan.RowFirstPlane(row) + nplanes});
+          Status st0, st1;
+          tbb::parallel_invoke([&] { st0 = writer.Write(0, row, region, {{Method::kData, slab.data()}}); },
+                               [&] { st1 = pyramid.AddFloatRow(slab.data(), nplanes); });
+          SKYBRICK_RETURN_IF_ERROR(st0);
+          SKYBRICK_RETURN_IF_ERROR(st1);
+          if (row + 1 < plan.rows && stage.slab_buffers == 1)
+            next = std::async(std::launch::deferred, read_row, row + 1, &slabs[0]);
+          work_done += plane_voxels * nplanes * 4;
+          progress.Update(work_done);
+        }
+        SKYBRICK_RETURN_IF_ERROR(pyramid.Finish());
+      }
+    }
+    in_scratch = std::move(out_scratch);
   }
-  SKYBRICK_RETURN_IF_ERROR(pyramid.Finish());
+  in_scratch.reset();
 
   Manifest m;
   m.dims = dims;

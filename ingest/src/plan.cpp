@@ -10,37 +10,61 @@ int64_t IngestPlan::RowPlanes(int64_t row) const {
   return std::min<int64_t>(brick, dims.z - row * brick);
 }
 
-Result<IngestPlan> PlanIngest(Index3 dims, int brick, int shard_xy, int input_bytes_per_voxel,
-                              int64_t memory_limit, int threads) {
+Box3 StagePlan::ColumnBox(int64_t cx, int64_t cy) const {
+  const Index3 lo{cx * column, cy * column, 0};
+  return Box3(lo, {lo.x + column, lo.y + column, base_dims.z}).Intersect(Box3::FromDims(base_dims));
+}
+
+namespace {
+
+constexpr int64_t kFixedBytes = int64_t{80} << 20;  // libraries, thread stacks, small tables
+
+// Fills the memory estimate of a stage whose column is `w` x `h` base voxels.
+void EstimateStage(StagePlan* s, int64_t w, int64_t h, const PlanOptions& o) {
+  const int64_t nz = s->base_dims.z;
+  if (s->base_level == 0) {
+    s->input_bytes = s->slab_buffers * w * h * std::min<int64_t>(o.brick, nz) * 4 +
+                     (o.input_bytes_per_voxel != 4 ? (int64_t{8} << 20) : 0);
+  } else {
+    s->input_bytes = w * h * (kAccRecordBytes + 24);  // the packed rows and the unpacked plane
+  }
+  PyramidColumn c{s->base_level, {w, h, nz}, {0, 0, 0}, s->top_level, s->spill};
+  s->pyramid_bytes = PyramidBuilder::MemoryBytes(c, o.brick);
+  // A shard under construction: its trees (~1.1x the voxels per grid, two grids above level 0) and
+  // its encoded bytes (~1x), per building thread.
+  const int64_t shard_voxels = std::min<int64_t>(o.shard_xy, w) * std::min<int64_t>(o.shard_xy, h) *
+                               std::min<int64_t>(o.brick, nz);
+  s->shard_build_bytes = shard_voxels * 4 * 44 / 10 * std::max(1, o.threads);
+  s->estimated_peak_bytes = s->input_bytes + s->pyramid_bytes + s->shard_build_bytes + kFixedBytes;
+}
+
+}  // namespace
+
+Result<IngestPlan> PlanIngest(Index3 dims, const PlanOptions& o) {
   for (int a = 0; a < 3; ++a)
     if (dims[a] < 1 || dims[a] > (int64_t{1} << 31))
       return InvalidArgument("dims " + dims.ToString() + " must each be 1..2^31");
-  if (brick < 8 || brick > 256 || brick % 8 != 0)
-    return InvalidArgument("brick " + std::to_string(brick) + " must be a multiple of 8 in 8..256");
-  if (shard_xy < brick || shard_xy % brick != 0 || shard_xy > 8192)
-    return InvalidArgument("shard " + std::to_string(shard_xy) + " must be a multiple of brick " +
-                           std::to_string(brick) + " up to 8192");
+  if (o.brick < 8 || o.brick > 256 || o.brick % 8 != 0)
+    return InvalidArgument("brick " + std::to_string(o.brick) + " must be a multiple of 8 in 8..256");
+  if (o.shard_xy < o.brick || o.shard_xy % o.brick != 0 || o.shard_xy > 8192)
+    return InvalidArgument("shard " + std::to_string(o.shard_xy) + " must be a multiple of brick " +
+                           std::to_string(o.brick) + " up to 8192");
+  if (o.force_column < 0 || o.force_column % o.shard_xy != 0)
+    return InvalidArgument("column " + std::to_string(o.force_column) +
+                           " must be a positive multiple of the shard size " + std::to_string(o.shard_xy));
   IngestPlan p;
   p.dims = dims;
-  p.brick = brick;
-  p.shard_xy = shard_xy;
-  p.levels = LevelCount(dims, brick);
+  p.brick = o.brick;
+  p.shard_xy = o.shard_xy;
+  p.levels = LevelCount(dims, o.brick);
   p.plane_voxels = dims.x * dims.y;
-  if (dims.z > (int64_t{1} << 62) / p.plane_voxels / 8)
+  if (dims.z > (int64_t{1} << 60) / p.plane_voxels / kAccRecordBytes)
     return InvalidArgument("dims " + dims.ToString() + " overflow 64-bit sizes");
   p.voxels = p.plane_voxels * dims.z;
-  p.input_bytes = p.voxels * input_bytes_per_voxel;
-  p.rows = (dims.z + brick - 1) / brick;
-  p.slab_bytes = p.plane_voxels * std::min<int64_t>(brick, dims.z) * 4;
-  p.pyramid_bytes = PyramidBuilder::MemoryBytes(dims, brick, p.levels);
-  // A shard under construction: its tree (about 1.1x its voxels) per building thread.
-  const int64_t shard_voxels =
-      std::min<int64_t>(shard_xy, dims.x) * std::min<int64_t>(shard_xy, dims.y) *
-      std::min<int64_t>(brick, dims.z);
-  p.shard_build_bytes = shard_voxels * 4 * 11 / 10 * std::max(1, threads);
-  p.fixed_bytes = int64_t{80} << 20;
+  p.input_bytes = p.voxels * o.input_bytes_per_voxel;
+  p.rows = (dims.z + o.brick - 1) / o.brick;
   for (int l = 0; l < p.levels; ++l) {
-    LevelGrid g{LevelDims(dims, l), brick, shard_xy};
+    LevelGrid g{LevelDims(dims, l), o.brick, o.shard_xy};
     LevelPlan lp;
     lp.dims = g.dims;
     lp.shards = g.ShardCount();
@@ -49,18 +73,65 @@ Result<IngestPlan> PlanIngest(Index3 dims, int brick, int shard_xy, int input_by
     lp.brick_count = lp.bricks.Volume();
     p.level_plans.push_back(lp);
   }
-  for (p.slab_buffers = 2; p.slab_buffers >= 1; --p.slab_buffers) {
-    p.estimated_peak_bytes = p.slab_buffers * p.slab_bytes + p.pyramid_bytes +
-                             p.shard_build_bytes + p.fixed_bytes;
-    if (p.estimated_peak_bytes <= memory_limit) return p;
+  const int top = p.levels - 1;
+  int base = 0;
+  while (true) {
+    StagePlan s;
+    s.base_level = base;
+    s.base_dims = LevelDims(dims, base);
+    const int64_t wide = std::max(s.base_dims.x, s.base_dims.y);
+    const bool forced = base == 0 && o.force_column > 0 && o.force_column < wide;
+    // One column: the whole plane, every remaining level.
+    bool placed = false;
+    if (!forced) {
+      for (s.slab_buffers = 2; s.slab_buffers >= 1 && !placed; --s.slab_buffers) {
+        s.column = wide;
+        s.top_level = top;
+        s.spill = false;
+        EstimateStage(&s, s.base_dims.x, s.base_dims.y, o);
+        placed = s.estimated_peak_bytes <= o.memory_limit;
+        if (placed) break;
+      }
+    }
+    // Columns of shard_xy * 2^k base voxels: levels base..base+k are written, base+k+1 spills.
+    for (int k = 20; k >= 0 && !placed; --k) {
+      const int64_t t = int64_t{o.shard_xy} << k;
+      if (forced ? t != o.force_column : t >= wide) continue;
+      if (base + k >= top) continue;  // would write every level: that is the one-column case
+      s.column = t;
+      s.top_level = base + k;
+      s.spill = true;
+      for (s.slab_buffers = 2; s.slab_buffers >= 1 && !placed; --s.slab_buffers) {
+        EstimateStage(&s, std::min(t, s.base_dims.x), std::min(t, s.base_dims.y), o);
+        placed = s.estimated_peak_bytes <= o.memory_limit;
+        if (placed) break;
+      }
+    }
+    if (!placed) {
+      StagePlan least = s;
+      least.slab_buffers = 1;
+      least.spill = true;
+      least.top_level = base;
+      EstimateStage(&least, std::min<int64_t>(o.shard_xy, s.base_dims.x),
+                    std::min<int64_t>(o.shard_xy, s.base_dims.y), o);
+      return ResourceExhausted("ingesting a " + dims.ToString() + " cube needs at least " +
+                               FormatBytes(static_cast<double>(least.estimated_peak_bytes)) +
+                               " of memory with shards of " + std::to_string(o.shard_xy) +
+                               "; the memory limit is " +
+                               FormatBytes(static_cast<double>(o.memory_limit)) +
+                               ": raise --memory-limit or lower --shard");
+    }
+    s.columns = {(s.base_dims.x + s.column - 1) / s.column, (s.base_dims.y + s.column - 1) / s.column, 1};
+    if (s.spill) s.spill_file_bytes = LevelDims(dims, s.top_level + 1).Volume() * kAccRecordBytes;
+    p.estimated_peak_bytes = std::max(p.estimated_peak_bytes, s.estimated_peak_bytes);
+    if (base == 0)
+      p.slab_bytes = std::min(s.column, s.base_dims.x) * std::min(s.column, s.base_dims.y) *
+                     std::min<int64_t>(o.brick, dims.z) * 4;
+    p.stages.push_back(s);
+    if (!s.spill) break;
+    base = s.top_level + 1;
   }
-  p.slab_buffers = 1;
-  return ResourceExhausted(
-      "a " + dims.ToString() + " cube needs about " +
-      FormatBytes(static_cast<double>(p.estimated_peak_bytes)) +
-      " to stream (its x-y planes are " + FormatBytes(static_cast<double>(p.plane_voxels * 4)) +
-      " each, read " + std::to_string(brick) + " at a time); the memory limit is " +
-      FormatBytes(static_cast<double>(memory_limit)) + ": raise --memory-limit");
+  return p;
 }
 
 }  // namespace skybrick

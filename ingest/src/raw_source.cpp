@@ -68,10 +68,25 @@ class RawSource final : public VolumeSource {
   const SourceInfo& info() const override { return info_; }
   int64_t clamped() const override { return clamped_; }
 
-  Status ReadPlanes(int64_t z0, int64_t n, float* out) override {
+  Status ReadBox(const Box3& box, float* out) override {
+    const Index3 d = info_.dims;
+    const Index3 lo = box.inclusive_min(), sh = box.shape();
+    const int64_t bpv = RawTypeBytes(type_);
+    if (sh.x == d.x && sh.y == d.y) return ReadContiguous(lo.z * d.x * d.y * bpv, sh.Volume(), out);
+    // A column of the cube: one read per row segment.
+    for (int64_t z = 0; z < sh.z; ++z)
+      for (int64_t y = 0; y < sh.y; ++y) {
+        const int64_t offset = (((lo.z + z) * d.y + (lo.y + y)) * d.x + lo.x) * bpv;
+        SKYBRICK_RETURN_IF_ERROR(ReadContiguous(offset, sh.x, out + (z * sh.y + y) * sh.x));
+      }
+    return Status::Ok();
+  }
+
+  void SetRandomAccess() { ::posix_fadvise(fd_, 0, 0, POSIX_FADV_RANDOM); }
+
+ private:
+  Status ReadContiguous(int64_t offset, int64_t count, float* out) {
     const int64_t bytes_per = RawTypeBytes(type_);
-    const int64_t count = info_.dims.x * info_.dims.y * n;
-    int64_t offset = z0 * info_.dims.x * info_.dims.y * bytes_per;
     constexpr int64_t kChunk = int64_t{8} << 20;
     const bool direct = (type_ == RawType::kF32 && !swap_);
     if (!direct) buf_.resize(static_cast<size_t>(std::min(kChunk, count * bytes_per)));
@@ -89,7 +104,6 @@ class RawSource final : public VolumeSource {
     return Status::Ok();
   }
 
- private:
   Status ReadAt(unsigned char* dst, int64_t len, int64_t offset) {
     while (len > 0) {
       ssize_t r = ::pread(fd_, dst, static_cast<size_t>(len), offset);

@@ -7,81 +7,101 @@
 
 namespace skybrick {
 
-PyramidBuilder::PyramidBuilder(Index3 dims0, int brick, int levels, LevelRowSink sink)
-    : dims0_(dims0), brick_(brick), levels_(levels), sink_(std::move(sink)) {
-  lv_.resize(static_cast<size_t>(levels));
-  for (int l = 1; l < levels; ++l) {
-    Level& L = lv_[static_cast<size_t>(l)];
-    L.dims = LevelDims(dims0, l);
+namespace {
+Index3 Shift(Index3 v, int by) { return {v.x >> by, v.y >> by, v.z >> by}; }
+}  // namespace
+
+PyramidBuilder::PyramidBuilder(PyramidColumn column, int brick, LevelRowSink sink, SpillSink spill)
+    : col_(column),
+      brick_(brick),
+      first_(column.base_level == 0 ? 1 : column.base_level),
+      sink_(std::move(sink)),
+      spill_(std::move(spill)) {
+  for (int l = first_; l <= col_.top_level; ++l) {
+    Level L;
+    L.dims = LevelDims(col_.dims, l - col_.base_level);
+    L.origin = Shift(col_.offset, l - col_.base_level);
     const size_t n = static_cast<size_t>(L.dims.x * L.dims.y * std::min<int64_t>(brick, L.dims.z));
     L.row_max.resize(n);
     L.row_mean.resize(n);
+    lv_.push_back(std::move(L));
   }
+  spill_dims_z_ = LevelDims(col_.dims, col_.top_level + 1 - col_.base_level).z;
 }
 
-int64_t PyramidBuilder::MemoryBytes(Index3 dims0, int brick, int levels) {
+int64_t PyramidBuilder::MemoryBytes(const PyramidColumn& c, int brick) {
   int64_t total = 0;
-  for (int l = 1; l < levels; ++l) {
-    const Index3 d = LevelDims(dims0, l);
+  const int first = c.base_level == 0 ? 1 : c.base_level;
+  const int64_t acc = static_cast<int64_t>(sizeof(float) + sizeof(double) + sizeof(int64_t));
+  for (int l = first; l <= c.top_level + (c.spill ? 1 : 0); ++l) {
+    const Index3 d = LevelDims(c.dims, l - c.base_level);
     const int64_t plane = d.x * d.y;
-    total += plane * std::min<int64_t>(brick, d.z) * 8;                  // row of max + mean
-    total += plane * static_cast<int64_t>(sizeof(float) + 2 * 8) * 2;    // pending + incoming
+    if (l <= c.top_level) total += plane * std::min<int64_t>(brick, d.z) * 8;  // row max + mean
+    total += plane * acc * 2;  // a pending plane and the one being reduced into
   }
   return total;
 }
 
-Status PyramidBuilder::AddLevel0Row(int64_t row, const float* planes, int64_t nplanes) {
-  (void)row;
-  if (levels_ < 2) return Status::Ok();
-  const int64_t plane = dims0_.x * dims0_.y;
+Status PyramidBuilder::AddFloatRow(const float* planes, int64_t nplanes) {
+  if (col_.top_level < 1 && !col_.spill) return Status::Ok();
+  const int64_t plane = col_.dims.x * col_.dims.y;
   for (int64_t p = 0; p < nplanes; p += 2) {
     const float* p1 = (p + 1 < nplanes) ? planes + (p + 1) * plane : nullptr;
-    ReduceFloatPlanes(planes + p * plane, p1, dims0_.x, dims0_.y, &scratch_);
-    SKYBRICK_RETURN_IF_ERROR(PushPlane(1, scratch_));
+    ReduceFloatPlanes(planes + p * plane, p1, col_.dims.x, col_.dims.y, &scratch_);
+    SKYBRICK_RETURN_IF_ERROR(col_.top_level >= 1 ? PushPlane(1, scratch_) : Reduced(0, scratch_));
   }
   return Status::Ok();
 }
 
+Status PyramidBuilder::AddAccPlane(AccPlane& plane) { return PushPlane(col_.base_level, plane); }
+
+// `up` is the reduction of level `level`'s planes: the next level's plane.
+Status PyramidBuilder::Reduced(int level, AccPlane& up) {
+  if (level + 1 <= col_.top_level) return PushPlane(level + 1, up);
+  if (!col_.spill) return Status::Ok();
+  const int64_t z = spill_next_z_++;
+  return spill_(level + 1, z, Shift(col_.offset, level + 1 - col_.base_level), up);
+}
+
 Status PyramidBuilder::PushPlane(int level, AccPlane& plane) {
-  Level& L = lv_[static_cast<size_t>(level)];
+  Level& L = At(level);
   const int64_t n = L.dims.x * L.dims.y;
-  const int64_t slot = L.planes_in_row;
-  FinalizePlane(plane, L.row_max.data() + slot * n, L.row_mean.data() + slot * n);
+  FinalizePlane(plane, L.row_max.data() + L.planes_in_row * n, L.row_mean.data() + L.planes_in_row * n);
   ++L.planes_in_row;
   const int64_t z = L.next_z++;
-  if (L.planes_in_row == brick_ || z + 1 == L.dims.z) SKYBRICK_RETURN_IF_ERROR(FlushRow(level));
-  if (level + 1 >= levels_) return Status::Ok();
+  if (L.planes_in_row == brick_ || z + 1 == L.dims.z) {
+    const Box3 region({L.origin.x, L.origin.y, L.row * brick_},
+                      {L.origin.x + L.dims.x, L.origin.y + L.dims.y, L.row * brick_ + L.planes_in_row});
+    Status st = sink_(level, L.row, region, L.row_max.data(), L.row_mean.data(), L.planes_in_row);
+    ++L.row;
+    L.planes_in_row = 0;
+    SKYBRICK_RETURN_IF_ERROR(st);
+  }
+  if (level == col_.top_level && !col_.spill) return Status::Ok();
   if (z % 2 == 0) {
-    if (z + 1 == L.dims.z) {  // odd count of planes: the last block has one plane
+    if (z + 1 == L.dims.z) {  // an odd number of planes: the last block has one plane
       AccPlane up;
       ReduceAccPlanes(plane, nullptr, &up);
-      return PushPlane(level + 1, up);
+      return Reduced(level, up);
     }
     std::swap(L.pending, plane);
-    L.has_pending = true;
     return Status::Ok();
   }
   AccPlane up;
   ReduceAccPlanes(L.pending, &plane, &up);
-  L.has_pending = false;
-  return PushPlane(level + 1, up);
-}
-
-Status PyramidBuilder::FlushRow(int level) {
-  Level& L = lv_[static_cast<size_t>(level)];
-  Status st = sink_(level, L.row, L.row_max.data(), L.row_mean.data(), L.planes_in_row);
-  ++L.row;
-  L.planes_in_row = 0;
-  return st;
+  return Reduced(level, up);
 }
 
 Status PyramidBuilder::Finish() {
-  for (int l = 1; l < levels_; ++l) {
-    const Level& L = lv_[static_cast<size_t>(l)];
+  for (int l = first_; l <= col_.top_level; ++l) {
+    const Level& L = At(l);
     if (L.next_z != L.dims.z)
       return Internal("pyramid level " + std::to_string(l) + " received " +
                       std::to_string(L.next_z) + " of " + std::to_string(L.dims.z) + " planes");
   }
+  if (col_.spill && spill_next_z_ != spill_dims_z_)
+    return Internal("pyramid spill level received " + std::to_string(spill_next_z_) + " of " +
+                    std::to_string(spill_dims_z_) + " planes");
   return Status::Ok();
 }
 

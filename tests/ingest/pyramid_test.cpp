@@ -16,7 +16,7 @@ using testing::TempDir;
 
 // Ingests `c` as raw float32 and checks level 0 bit for bit and every level against the reference:
 // max exactly, mean within 1e-6 relative.
-void CheckRoundTripAndPyramid(const Cube& c, int brick = 8, int shard = 16) {
+void CheckRoundTripAndPyramid(const Cube& c, int brick = 8, int shard = 16, int64_t column = 0) {
   TempDir t;
   testing::WriteRawF32(t / "in.raw", c);
   IngestOptions o;
@@ -25,6 +25,7 @@ void CheckRoundTripAndPyramid(const Cube& c, int brick = 8, int shard = 16) {
   o.dims = c.dims;
   o.brick = brick;
   o.shard_xy = shard;
+  o.force_column = column;
   o.progress = false;
   auto r = Ingest(o);
   ASSERT_TRUE(r.ok()) << r.status().message();
@@ -102,6 +103,30 @@ TEST(Pyramid, when_nan_regions_of_many_shapes_then_means_count_only_finite_voxel
 
 TEST(Pyramid, when_brick_and_shard_are_defaults_then_a_multi_shard_cube_matches_reference) {
   CheckRoundTripAndPyramid(testing::MakeCube({70, 65, 67}, 6), 32, 64);
+}
+
+TEST(Pyramid, when_planes_are_ingested_in_columns_then_every_level_still_matches_reference) {
+  // Columns of 16 (one shard) and 32 voxels, on a cube whose width is not a multiple of either,
+  // so stage 0 writes levels 0..k, spills level k+1, and later stages finish the pyramid.
+  Cube c = testing::MakeCube({75, 53, 37}, 8, -10.f, 10.f);
+  for (int64_t z = 0; z < 37; ++z)
+    for (int64_t y = 0; y < 53; ++y)
+      for (int64_t x = 0; x < 75; ++x)
+        if ((x > 20 && x < 40 && y > 10 && y < 30) || z == 5) c.at(x, y, z) = std::nanf("");
+  CheckRoundTripAndPyramid(c, 8, 16, 16);
+  CheckRoundTripAndPyramid(c, 8, 16, 32);
+}
+
+TEST(Pyramid, when_columns_are_forced_then_the_plan_really_has_several_stages) {
+  PlanOptions o;
+  o.brick = 8;
+  o.shard_xy = 16;
+  o.force_column = 16;
+  auto p = PlanIngest({75, 53, 37}, o);
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  ASSERT_GE(p->stages.size(), 2u);
+  EXPECT_EQ(p->stages[0].columns, (Index3{5, 4, 1}));
+  EXPECT_EQ(p->stages[0].top_level, 0);
 }
 
 }  // namespace

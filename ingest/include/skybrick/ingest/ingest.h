@@ -23,6 +23,7 @@ struct IngestOptions {
   bool force = false;
   int brick = 32;
   int shard_xy = 256;
+  int64_t force_column = 0;  // expert/testing: stage-0 column edge (multiple of shard_xy), 0 = auto
   bool progress = true;
   std::string command_line;  // recorded in the provenance
 };

@@ -32,7 +32,11 @@ class VolumeSource {
   // Reads planes [z0, z0 + n) into `out` (n * nx * ny floats, x fastest). Non-finite values are
   // blank (FITS BLANK becomes NaN; a native float32 +-Inf may stay Inf: still blank downstream); values beyond float range are clamped to +-FLT_MAX and counted. Not
   // thread-safe: one reader at a time. Errors: IoError / InvalidArgument naming the file.
-  virtual Status ReadPlanes(int64_t z0, int64_t n, float* out) = 0;
+  virtual Status ReadPlanes(int64_t z0, int64_t n, float* out) {
+    return ReadBox(Box3({0, 0, z0}, {info().dims.x, info().dims.y, z0 + n}), out);
+  }
+  // Reads any box inside the cube into `out` (box.Volume() floats, x fastest), same conversions.
+  virtual Status ReadBox(const Box3& box, float* out) = 0;
   // Finite values that were beyond float range and clamped, so far.
   virtual int64_t clamped() const = 0;
 };

@@ -1,0 +1,34 @@
+// Private to ingest/: a scratch cube of exact accumulators, the hand-over between ingest stages.
+// Record layout (kAccRecordBytes = 24, native byte order): float max, 4 bytes padding, int64 count,
+// double sum. The file lives in the partial store folder and is removed when done.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "skybrick/lod/reduce.h"
+#include "skybrick/store/box.h"
+#include "skybrick/store/status.h"
+
+namespace skybrick::detail {
+
+class AccScratch {
+ public:
+  static Result<std::unique_ptr<AccScratch>> Create(const std::string& path, Index3 dims);
+  ~AccScratch();
+  const Index3& dims() const { return dims_; }
+  // Writes a plane of accumulators covering x-y from `origin` at plane z.
+  Status WritePlane(int64_t z, Index3 origin, const AccPlane& plane);
+  // Reads the x-y extent of `box` at plane z.
+  Status ReadPlane(int64_t z, const Box3& box, AccPlane* out);
+
+ private:
+  AccScratch(std::string path, int fd, Index3 dims) : path_(std::move(path)), fd_(fd), dims_(dims) {}
+  std::string path_;
+  int fd_;
+  Index3 dims_;
+  std::vector<unsigned char> row_;
+};
+
+}  // namespace skybrick::detail
