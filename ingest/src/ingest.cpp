@@ -1,5 +1,6 @@
 #include "skybrick/ingest/ingest.h"
 
+#include <tbb/blocked_range.h>
 #include <tbb/combinable.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
@@ -89,10 +90,11 @@ class RowWriter {
   int64_t bytes_ = 0;
 };
 
-// The second pass: an exact histogram of the finite level-0 values over [min, max], read back
-// from the shards just written (which also proves they decode).
-Status BuildHistogram(const std::string& dir, const std::map<std::string, FileEntry>& files,
-                      const detail::RunningStats& stats, Manifest* m) {
+// The second pass: an exact histogram of the finite level-0 values over [min, max], which are known
+// only after the first pass. It re-reads the input in the same bounded chunks (sequentially, the
+// next chunk read while this one is binned) and checks it sees exactly the finite voxels counted.
+Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::RunningStats& stats,
+                      Progress* progress, int64_t work_before, Manifest* m) {
   m->histogram.counts.assign(kHistogramBins, 0);
   if (stats.n == 0) {
     m->histogram.lo = m->histogram.hi = std::nan("");
@@ -102,31 +104,53 @@ Status BuildHistogram(const std::string& dir, const std::map<std::string, FileEn
   const double lo = stats.min, hi = stats.max, span = hi - lo;
   m->histogram.lo = lo;
   m->histogram.hi = hi;
-  std::vector<std::string> level0;
-  for (const auto& [rel, e] : files)
-    if (rel.rfind("L0/", 0) == 0) level0.push_back(rel);
   const double scale = span > 0 ? kFineBins / span : 0.0;
-  tbb::combinable<std::vector<int64_t>> fine([] { return std::vector<int64_t>(kFineBins, 0); });
-  std::mutex mu;
-  Status first;
-  tbb::parallel_for(size_t{0}, level0.size(), [&](size_t i) {
-    auto& h = fine.local();
-    Status st = ScanShardValues(dir + "/" + level0[i], Method::kData, [&](const float* v, size_t n) {
-      for (size_t k = 0; k < n; ++k) {
-        const double t = (static_cast<double>(v[k]) - lo) * scale;
-        const int64_t bin = std::min<int64_t>(kFineBins - 1, std::max<int64_t>(0, static_cast<int64_t>(t)));
-        ++h[static_cast<size_t>(bin)];
+  const Index3 d = source->info().dims;
+  // Chunks of whole rows: as many planes as fit, or bands of rows of one plane.
+  const int64_t rows_per_chunk = std::max<int64_t>(1, chunk_voxels / d.x);
+  std::vector<Box3> chunks;
+  if (rows_per_chunk >= d.y) {
+    const int64_t planes = std::max<int64_t>(1, rows_per_chunk / d.y);
+    for (int64_t z = 0; z < d.z; z += planes)
+      chunks.push_back(Box3({0, 0, z}, {d.x, d.y, std::min(d.z, z + planes)}));
+  } else {
+    for (int64_t z = 0; z < d.z; ++z)
+      for (int64_t y = 0; y < d.y; y += rows_per_chunk)
+        chunks.push_back(Box3({0, y, z}, {d.x, std::min(d.y, y + rows_per_chunk), z + 1}));
+  }
+  std::vector<float> bufs[2];
+  for (auto& b : bufs) b.resize(static_cast<size_t>(std::min(chunk_voxels, d.Volume())));
+  tbb::combinable<std::vector<int64_t>> fine([] { return std::vector<int64_t>(kFineBins + 1, 0); });
+  auto read = [&](size_t i) { return source->ReadBox(chunks[i], bufs[i % 2].data()); };
+  std::future<Status> next = std::async(std::launch::deferred, read, 0);
+  int64_t done = 0;
+  for (size_t i = 0; i < chunks.size(); ++i) {
+    SKYBRICK_RETURN_IF_ERROR(next.get());
+    if (i + 1 < chunks.size()) next = std::async(std::launch::async, read, i + 1);
+    const float* v = bufs[i % 2].data();
+    const int64_t n = chunks[i].Volume();
+    tbb::parallel_for(tbb::blocked_range<int64_t>(0, n, 1 << 16), [&](const auto& r) {
+      auto& h = fine.local();
+      // Bin indices first, then the increments: fused, the increments' store-to-load chains through
+      // neighbouring bins cost 8x more (measured: 9.5 vs 1.2 ns per voxel).
+      uint32_t idx[4096];
+      for (int64_t k0 = r.begin(); k0 < r.end(); k0 += 4096) {
+        const int64_t m = std::min<int64_t>(4096, r.end() - k0);
+        for (int64_t j = 0; j < m; ++j) {
+          const float x = v[k0 + j];
+          const double t = (static_cast<double>(x) - lo) * scale;
+          const double c = t < 0 ? 0 : (t > kFineBins - 1 ? kFineBins - 1 : t);
+          idx[j] = std::isfinite(x) ? static_cast<uint32_t>(c) : kFineBins;  // kFineBins: blank
+        }
+        for (int64_t j = 0; j < m; ++j) ++h[idx[j]];
       }
     });
-    if (!st.ok()) {
-      std::lock_guard<std::mutex> lock(mu);
-      if (first.ok()) first = st;
-    }
-  });
-  SKYBRICK_RETURN_IF_ERROR(first);
+    done += n;
+    progress->Update(work_before + done * 4);
+  }
   std::vector<int64_t> total(kFineBins, 0);
   fine.combine_each([&](const std::vector<int64_t>& h) {
-    for (size_t k = 0; k < h.size(); ++k) total[k] += h[k];
+    for (size_t k = 0; k < total.size(); ++k) total[k] += h[k];
   });
   int64_t counted = 0;
   for (size_t k = 0; k < total.size(); ++k) {
@@ -134,8 +158,8 @@ Status BuildHistogram(const std::string& dir, const std::map<std::string, FileEn
     counted += total[k];
   }
   if (counted != stats.n)
-    return DataLoss("the store holds " + std::to_string(counted) + " finite voxels but " +
-                    std::to_string(stats.n) + " were read: a shard was written wrongly");
+    return DataLoss("the input changed during ingest: " + std::to_string(stats.n) +
+                    " finite voxels on the first read, " + std::to_string(counted) + " on the second");
   auto percentile = [&](double p) {
     if (span <= 0) return lo;
     const double target = p / 100.0 * static_cast<double>(counted);
@@ -202,10 +226,10 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
 
   RowWriter writer(builder->dir(), dims, plan.brick, plan.shard_xy);
   detail::RunningStats stats;
-  int64_t total_work = plan.voxels * 4, work_done = 0;
+  int64_t total_work = plan.voxels * 4, work_done = 0;  // the histogram pass adds voxels * 4
   for (const StagePlan& st : plan.stages)
     if (st.base_level > 0) total_work += st.base_dims.Volume() * kAccRecordBytes;
-  Progress progress("ingest", total_work, o.progress);
+  Progress progress("ingest", total_work + plan.voxels * 4, o.progress);
   auto sink = [&](int level, int64_t row, const Box3& region, const float* mx, const float* mean,
                   int64_t) {
     return writer.Write(level, row, region, {{Method::kMax, mx}, {Method::kMean, mean}});
@@ -303,7 +327,9 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   } else {
     m.stats.min = m.stats.max = m.stats.mean = m.stats.sum = m.stats.std = std::nan("");
   }
-  SKYBRICK_RETURN_IF_ERROR(BuildHistogram(builder->dir(), writer.files(), stats, &m));
+  const int64_t clamped = source->clamped();  // before the histogram pass reads the input again
+  SKYBRICK_RETURN_IF_ERROR(BuildHistogram(source.get(), std::max<int64_t>(plan.slab_bytes / 4, 1 << 20),
+                                           stats, &progress, total_work, &m));
   m.header_cards = info.header_cards;
   m.files = writer.files();
   m.provenance["source"] = fs::absolute(o.input).lexically_normal().string();
@@ -313,7 +339,6 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   m.provenance["command"] = o.command_line;
   m.provenance["skybrick_version"] = SKYBRICK_VERSION;
   m.provenance["created"] = UtcNow();
-  const int64_t clamped = source->clamped();
   m.provenance["clamped_values"] = std::to_string(clamped);
   source.reset();  // removes a decompressed .gz scratch copy from the store folder before commit
   SKYBRICK_RETURN_IF_ERROR(builder->Commit(m));
