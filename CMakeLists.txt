@@ -34,6 +34,7 @@ endif()
 add_subdirectory(store)
 add_subdirectory(lod)
 add_subdirectory(ingest)
+add_subdirectory(httpd)
 add_subdirectory(cmd)
 add_subdirectory(bench)
 

@@ -13,6 +13,7 @@ using Runner = std::function<int()>;
 Runner AddIngest(CLI::App& app);
 Runner AddInfo(CLI::App& app);
 Runner AddRoi(CLI::App& app);
+Runner AddServe(CLI::App& app);
 
 // "skybrick <cmd>: error: <message>" on stderr; returns 1.
 int Fail(const std::string& command, const std::string& message);

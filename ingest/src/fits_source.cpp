@@ -223,7 +223,10 @@ class FitsSource final : public VolumeSource {
       info_.description = "HDU " + std::to_string(hdu_) + ", axis " + std::to_string(drop + 1) +
                           " fixed at index " + std::to_string(fixed_[drop]);
     }
-    for (int k = 0; k < 3; ++k) axis_[k] = keep[k];
+    for (int k = 0; k < 3; ++k) {
+      axis_[k] = keep[k];
+      info_.axes[k] = keep[k] + 1;
+    }
     info_.dims = {naxes[keep[0]], naxes[keep[1]], naxes[keep[2]]};
     if (info_.description.empty()) info_.description = "HDU " + std::to_string(hdu_);
     return Status::Ok();

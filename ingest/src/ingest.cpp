@@ -331,6 +331,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   SKYBRICK_RETURN_IF_ERROR(BuildHistogram(source.get(), std::max<int64_t>(plan.slab_bytes / 4, 1 << 20),
                                            stats, &progress, total_work, &m));
   m.header_cards = info.header_cards;
+  for (int a = 0; a < 3; ++a) m.axes[a] = info.axes[a];
   m.files = writer.files();
   m.provenance["source"] = fs::absolute(o.input).lexically_normal().string();
   m.provenance["source_bytes"] = std::to_string(info.file_bytes);

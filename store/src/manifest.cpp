@@ -114,6 +114,7 @@ std::string ManifestToJson(const Manifest& m, int indent) {
                     {"counts", m.histogram.counts}};
   j["robust_range"] = json::array({Num(m.robust_min), Num(m.robust_max)});
   j["header"] = m.header_cards;
+  j["axes"] = json::array({m.axes[0], m.axes[1], m.axes[2]});
   j["provenance"] = m.provenance;
   json files = json::object();
   for (const auto& [path, e] : m.files) files[path] = {{"size", e.size}, {"crc32c", Hex32(e.crc32c)}};
@@ -182,6 +183,18 @@ Result<Manifest> ManifestFromJson(const std::string& text) {
   if (const json* hd = p.Get(j, "header", ""); hd && hd->is_array()) {
     for (const auto& c : *hd)
       if (c.is_string()) m.header_cards.push_back(c.get<std::string>());
+  }
+  if (j.contains("axes")) {
+    const json& ax = j["axes"];
+    if (!ax.is_array() || ax.size() != 3) {
+      p.Fail("axes", "is not [a1, a2, a3]");
+    } else {
+      for (int a = 0; a < 3; ++a) {
+        const json& e = ax[static_cast<size_t>(a)];
+        if (!e.is_number_integer() || e.get<int>() < 1 || e.get<int>() > 999) p.Fail("axes", "has a bad axis number");
+        else m.axes[a] = e.get<int>();
+      }
+    }
   }
   if (j.contains("provenance") && j["provenance"].is_object()) {
     for (auto it = j["provenance"].begin(); it != j["provenance"].end(); ++it)

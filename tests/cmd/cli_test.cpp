@@ -40,7 +40,7 @@ TEST(Cli, when_usage_is_wrong_then_exit_code_is_2) {
   EXPECT_EQ(RunSkybrick("", &err), 2);
   EXPECT_EQ(RunSkybrick("frobnicate", &err), 2);
   EXPECT_EQ(RunSkybrick("ingest onlyone", &err), 2);
-  EXPECT_EQ(RunSkybrick("roi x.skyb --level -3 -o x", &err), 2);
+  EXPECT_EQ(RunSkybrick("roi x.skyb --frobnicate -o x", &err), 2);
   EXPECT_EQ(Lines(err), 1) << err;
 }
 

@@ -22,7 +22,8 @@ struct SourceInfo {
   std::string type_name;        // "f32", "fits BITPIX=16", ...
   int64_t file_bytes = 0;       // size of the input file
   std::vector<std::string> header_cards;  // FITS only: the image HDU's cards, verbatim
-  std::string description;      // e.g. "HDU 1, axes 1,2,4 (Stokes index 0 on axis 3)"
+  std::string description;      // e.g. "HDU 1, axis 3 fixed at index 0"
+  int axes[3] = {1, 2, 3};      // FITS axis numbers (1-based) of x, y, z
 };
 
 class VolumeSource {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <array>
 #include <map>
 #include <string>
 #include <vector>
@@ -50,6 +51,7 @@ struct Manifest {
   Histogram histogram;
   double robust_min = 0, robust_max = 0;  // 0.5 and 99.5 percentiles of finite values
   std::vector<std::string> header_cards;  // the source FITS header, 80-character cards, verbatim
+  int axes[3] = {1, 2, 3};  // the source FITS axis numbers of x, y and z
   std::map<std::string, std::string> provenance;
   std::map<std::string, FileEntry> files;  // store-relative path -> size and checksum
 

@@ -1,0 +1,80 @@
+#include <pthread.h>
+#include <signal.h>
+
+#include <cstdio>
+#include <thread>
+
+#include "commands.h"
+#include "skybrick/httpd/server.h"
+#include "skybrick/store/units.h"
+
+namespace skybrick::cmd {
+
+namespace {
+struct ServeArgs {
+  std::vector<std::string> paths;
+  std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", cors;
+  int port = 8080, threads = 0;
+  bool quiet = false;
+};
+}  // namespace
+
+Runner AddServe(CLI::App& app) {
+  auto a = std::make_shared<ServeArgs>();
+  app.description(
+      "Serve stores over HTTP: ROI-LOD extraction (npy, fits, f32, u8, zfp), cube metadata,\n"
+      "Prometheus metrics. SIGINT or SIGTERM stops it cleanly. See docs/http-api.md.\n"
+      "Example: skybrick serve stores/ --port 8080\n"
+      "         curl -o cut.fits 'http://127.0.0.1:8080/api/v1/cubes/ID/roi?box=0:64,0:64,0:30&level=0&format=fits'");
+  app.add_option("STORE_OR_FOLDER", a->paths, "Stores, or folders holding stores")->required();
+  app.add_option("--bind", a->bind, "Address to listen on")->capture_default_str();
+  app.add_option("--port", a->port, "Port (0 = any free port)")->capture_default_str()->check(CLI::Range(0, 65535));
+  app.add_option("--cache", a->cache, "Decoded-brick cache shared by all requests")->capture_default_str();
+  app.add_option("--threads", a->threads, "Request threads (default 2 x cores, at least 8)")->check(CLI::Range(1, 1024));
+  app.add_option("--max-budget", a->max_budget, "Largest ROI budget or payload; above gets 413")->capture_default_str();
+  app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
+  app.add_flag("-q,--quiet", a->quiet, "No access log");
+  return [a]() -> int {
+    ServerOptions o;
+    o.bind = a->bind;
+    o.port = a->port;
+    o.threads = a->threads;
+    o.cors_origin = a->cors;
+    o.access_log = !a->quiet;
+    auto cache = ParseSize(a->cache);
+    if (!cache.ok()) return Fail("serve", "--cache: " + cache.status().message());
+    o.cache_bytes = *cache;
+    auto mb = ParseSize(a->max_budget);
+    if (!mb.ok()) return Fail("serve", "--max-budget: " + mb.status().message());
+    o.max_budget = *mb;
+    // Signals are taken by one thread with sigwait; every other thread has them blocked.
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set, nullptr);
+    auto server = Server::Create(a->paths, o);
+    if (!server.ok()) return Fail("serve", server.status().message());
+    Status st = (*server)->Bind();
+    if (!st.ok()) return Fail("serve", st.message());
+    if ((*server)->cube_count() == 0)
+      std::fprintf(stderr, "skybrick serve: warning: no stores found in the paths given\n");
+    std::fprintf(stderr, "skybrick serve: %zu cube%s on http://%s:%d/ (Ctrl-C stops)\n",
+                 (*server)->cube_count(), (*server)->cube_count() == 1 ? "" : "s", o.bind.c_str(),
+                 (*server)->port());
+    Server* s = server->get();
+    std::thread waiter([set, s]() mutable {
+      int sig = 0;
+      sigwait(&set, &sig);
+      std::fprintf(stderr, "skybrick serve: %s, stopping\n", sig == SIGINT ? "SIGINT" : "SIGTERM");
+      s->Stop();
+    });
+    s->Run();
+    // Run returned: stopped by a signal, or the listener failed. Wake the waiter if needed.
+    pthread_kill(waiter.native_handle(), SIGTERM);
+    waiter.join();
+    return 0;
+  };
+}
+
+}  // namespace skybrick::cmd

@@ -1,0 +1,43 @@
+// `skybrick serve`: the HTTP API over a set of stores (see docs/http-api.md).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "skybrick/store/status.h"
+
+namespace skybrick {
+
+struct ServerOptions {
+  std::string bind = "127.0.0.1";
+  int port = 8080;               // 0: pick a free port (see Server::port)
+  int threads = 0;               // request threads; 0 = 2 x cores, at least 8
+  int64_t cache_bytes = int64_t{1} << 30;  // one decoded-brick cache shared by all requests
+  int64_t max_budget = int64_t{512} << 20; // larger ROI budgets and payloads get 413
+  std::string cors_origin;       // Access-Control-Allow-Origin; empty = "*" on loopback, none else
+  bool access_log = true;        // one line per request on stderr
+};
+
+class Server {
+ public:
+  // Opens every store named, and every store inside the folders named (a store is a folder with a
+  // manifest.json). Errors: NotFound for a path that is neither; InvalidArgument for two stores
+  // with one id; DataLoss naming a broken store.
+  static Result<std::unique_ptr<Server>> Create(const std::vector<std::string>& paths,
+                                                const ServerOptions& options);
+  virtual ~Server() = default;
+
+  // Binds the listening socket. Errors: IoError saying the address and port.
+  virtual Status Bind() = 0;
+  // The bound port (after Bind).
+  virtual int port() const = 0;
+  // Serves until Stop(); returns once in-flight requests have finished.
+  virtual void Run() = 0;
+  // Thread-safe; may be called from any thread.
+  virtual void Stop() = 0;
+  virtual size_t cube_count() const = 0;
+};
+
+}  // namespace skybrick

@@ -1,0 +1,425 @@
+#include "skybrick/httpd/server.h"
+
+#include <httplib.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "http_status.h"
+#include "metrics.h"
+#include "openapi.h"
+#include "skybrick/lod/roi_request.h"
+#include "skybrick/lod/wcs_summary.h"
+#include "skybrick/store/checksum.h"
+#include "skybrick/store/store.h"
+#include "skybrick/store/units.h"
+
+namespace skybrick {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+struct Cube {
+  std::shared_ptr<Store> store;
+  std::string fingerprint;  // changes when the store does (part of every ETag)
+  std::string description;  // GET /api/v1/cubes/{id}, prebuilt
+};
+
+json Dims(Index3 d) { return json::array({d.x, d.y, d.z}); }
+json Num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+std::string Describe(const Store& s) {
+  const Manifest& m = s.manifest();
+  json j;
+  j["id"] = s.id();
+  j["dims"] = Dims(m.dims);
+  j["brick"] = m.brick;
+  j["source_type"] = m.source_type;
+  json levels = json::array();
+  for (const auto& l : m.levels) levels.push_back({{"level", l.level}, {"dims", Dims(l.dims)}});
+  j["levels"] = levels;
+  j["stats"] = {{"min", Num(m.stats.min)}, {"max", Num(m.stats.max)}, {"mean", Num(m.stats.mean)},
+                {"std", Num(m.stats.std)}, {"sum", Num(m.stats.sum)}, {"finite", m.stats.finite},
+                {"blank", m.stats.blank}};
+  j["robust_range"] = json::array({Num(m.robust_min), Num(m.robust_max)});
+  j["header"] = m.header_cards;
+  const WcsSummary w = SummariseWcs(m);
+  if (w.valid) {
+    json axes = json::array();
+    for (const auto& a : w.axes)
+      axes.push_back({{"ctype", a.ctype}, {"cunit", a.cunit}, {"crval", a.crval},
+                      {"cdelt", a.cdelt}, {"crpix", a.crpix}});
+    j["wcs"] = {{"axes", axes}, {"celestial", w.celestial}, {"specsys", w.specsys},
+                {"restfrq", w.restfrq > 0 ? json(w.restfrq) : json(nullptr)}};
+  } else {
+    j["wcs"] = nullptr;
+    j["wcs_message"] = w.message;
+  }
+  return j.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
+std::string Hex64(uint64_t v) {
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", static_cast<unsigned long long>(v));
+  return b;
+}
+
+std::string Fingerprint(const Store& s) {
+  const std::string text = ManifestToJson(s.manifest(), -1);
+  const uint32_t a = Crc32c(0, text.data(), text.size());
+  const uint32_t b = Crc32c(0x9e3779b9u, text.data(), text.size());
+  return Hex64((uint64_t{a} << 32) | b);
+}
+
+bool IsLoopback(const std::string& host) {
+  return host == "127.0.0.1" || host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+// The parameters a route accepts, taken from the query or a JSON body; anything else is an error.
+Result<std::map<std::string, std::string>> Params(const httplib::Request& req,
+                                                  const std::vector<std::string>& allowed) {
+  std::map<std::string, std::string> out;
+  auto accept = [&](const std::string& k, const std::string& v) -> Status {
+    if (std::find(allowed.begin(), allowed.end(), k) == allowed.end())
+      return InvalidArgument("unknown parameter '" + k + "'");
+    if (!out.emplace(k, v).second) return InvalidArgument("parameter '" + k + "' is given twice");
+    if (v.find('\0') != std::string::npos) return InvalidArgument("parameter '" + k + "' holds NUL");
+    return Status::Ok();
+  };
+  for (const auto& [k, v] : req.params) SKYBRICK_RETURN_IF_ERROR(accept(k, v));
+  if (req.method == "POST" && !req.body.empty()) {
+    json j = json::parse(req.body, nullptr, false);
+    if (j.is_discarded() || !j.is_object()) return InvalidArgument("the request body is not a JSON object");
+    for (auto it = j.begin(); it != j.end(); ++it) {
+      std::string v;
+      if (it->is_string()) v = it->get<std::string>();
+      else if (it->is_number() || it->is_boolean()) v = it->dump();
+      else if (it->is_array()) {  // [x0,x1,y0,y1,...] is allowed for boxes: join with commas
+        for (const auto& e : *it) v += (v.empty() ? "" : ",") + (e.is_string() ? e.get<std::string>() : e.dump());
+      } else {
+        return InvalidArgument("parameter '" + it.key() + "' must be a string, number or array");
+      }
+      SKYBRICK_RETURN_IF_ERROR(accept(it.key(), v));
+    }
+  }
+  return out;
+}
+
+std::optional<std::string> Opt(const std::map<std::string, std::string>& p, const char* k) {
+  auto it = p.find(k);
+  if (it == p.end()) return std::nullopt;
+  return it->second;
+}
+
+class ServerImpl final : public Server {
+ public:
+  explicit ServerImpl(ServerOptions o) : opt_(std::move(o)) {
+    cache_ = std::make_shared<BrickCache>(opt_.cache_bytes);
+    if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
+  }
+
+  Status AddStore(const std::string& path) {
+    StoreOptions so;
+    so.cache = cache_;
+    so.max_open_shards = 256;
+    SKYBRICK_ASSIGN_OR_RETURN(auto store, Store::Open(path, so));
+    const std::string id = store->id();
+    if (cubes_.count(id))
+      return InvalidArgument("two stores have the id '" + id + "': " + cubes_[id].store->path() +
+                             " and " + path);
+    Cube c;
+    c.store = store;
+    c.fingerprint = Fingerprint(*store);
+    c.description = Describe(*store);
+    cubes_[id] = std::move(c);
+    return Status::Ok();
+  }
+
+  size_t cube_count() const override { return cubes_.size(); }
+  int port() const override { return port_; }
+
+  Status Bind() override {
+    Setup();
+    if (opt_.port == 0) {
+      port_ = svr_.bind_to_any_port(opt_.bind);
+    } else {
+      port_ = svr_.bind_to_port(opt_.bind, opt_.port) ? opt_.port : -1;
+    }
+    if (port_ <= 0)
+      return IoError("cannot listen on " + opt_.bind + ":" + std::to_string(opt_.port) +
+                     " (in use, or not an address of this machine)");
+    return Status::Ok();
+  }
+
+  void Run() override { svr_.listen_after_bind(); }
+  void Stop() override { svr_.stop(); }
+
+ private:
+  using Req = httplib::Request;
+  using Res = httplib::Response;
+
+  void Reply(Res& res, const Status& st) {
+    const int code = detail::HttpStatusOf(st.code());
+    res.status = code;
+    if (code == 503) res.set_header("Retry-After", "1");
+    res.set_content(detail::ErrorJson(code, st.message()), "application/json");
+  }
+  void Json(Res& res, const std::string& body) { res.set_content(body, "application/json"); }
+
+  // Stable answers carry an ETag; If-None-Match that matches gets 304 without a body.
+  bool NotModified(const Req& req, Res& res, const std::string& etag) {
+    res.set_header("ETag", etag);
+    res.set_header("Cache-Control", "public, max-age=86400");
+    if (req.has_header("If-None-Match")) {
+      const std::string inm = req.get_header_value("If-None-Match");
+      if (inm == etag || inm == "*" || inm.find(etag) != std::string::npos) {
+        res.status = 304;
+        return true;
+      }
+    }
+    return false;
+  }
+
+  // The cube named in the path. A bad id is 400 (and never becomes a path), an unknown one 404.
+  const Cube* FindCube(const std::string& id, Res& res) {
+    if (id.empty() || id == "." || id.find("..") != std::string::npos ||
+        id.find('/') != std::string::npos || id.find('\\') != std::string::npos ||
+        id.find('\0') != std::string::npos) {
+      Reply(res, InvalidArgument("cube id '" + std::string(id.c_str()) + "' is not valid"));
+      return nullptr;
+    }
+    auto it = cubes_.find(id);
+    if (it == cubes_.end()) {
+      Reply(res, NotFound("no cube '" + id + "'; GET /api/v1/cubes lists them"));
+      return nullptr;
+    }
+    return &it->second;
+  }
+
+  static std::string RouteOf(const Req& req) {
+    const std::string& p = req.path;
+    if (p.rfind("/api/v1/cubes/", 0) == 0) {
+      if (p.size() > 4 && p.compare(p.size() - 4, 4, "/roi") == 0) return "/api/v1/cubes/{id}/roi";
+      if (p.size() > 7 && p.compare(p.size() - 7, 7, "/render") == 0) return "/api/v1/cubes/{id}/render";
+      return "/api/v1/cubes/{id}";
+    }
+    if (p == "/healthz" || p == "/metrics" || p == "/api/v1/cubes" || p == "/api/v1/openapi.json") return p;
+    return "other";
+  }
+
+  void HandleRoi(const Req& req, Res& res) {
+    const Cube* cube = FindCube(req.matches[1], res);
+    if (!cube) return;
+    auto params = Params(req, {"box", "budget", "level", "method", "format", "tolerance", "vmin",
+                               "vmax", "clip"});
+    if (!params.ok()) return Reply(res, params.status());
+    RoiParams q;
+    q.box = Opt(*params, "box");
+    q.budget = Opt(*params, "budget");
+    q.level = Opt(*params, "level");
+    q.method = Opt(*params, "method");
+    q.format = Opt(*params, "format");
+    q.tolerance = Opt(*params, "tolerance");
+    q.vmin = Opt(*params, "vmin");
+    q.vmax = Opt(*params, "vmax");
+    q.clip = Opt(*params, "clip");
+    RoiLimits limits;
+    limits.max_budget = opt_.max_budget;
+    const Store& store = *cube->store;
+    auto plan = PlanRoi(store.manifest(), q, limits);
+    if (!plan.ok()) return Reply(res, plan.status());
+    const std::string key = RoiPlanKey(*plan);
+    const std::string etag =
+        "\"" + cube->fingerprint + "-" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
+    const Box3 box_level = LevelBoxFromLevel0(plan->box0, plan->level);
+    const Box3 covered = Level0BoxFromLevel(box_level, plan->level, store.manifest().dims);
+    res.set_header("X-Skybrick-Level", std::to_string(plan->level));
+    res.set_header("X-Skybrick-Shape", box_level.shape().ToString());
+    res.set_header("X-Skybrick-Box", covered.ToString());
+    res.set_header("X-Skybrick-Method", MethodName(plan->method));
+    if (NotModified(req, res, etag)) return;
+    auto payload = ExecuteRoi(store, *plan);
+    if (!payload.ok()) return Reply(res, payload.status());
+    metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
+    res.set_header("X-Skybrick-Bricks-Read", std::to_string(payload->roi.stats.bricks_touched));
+    res.set_header("X-Skybrick-Bricks-Decoded", std::to_string(payload->roi.stats.bricks_loaded));
+    res.set_header("Content-Disposition", "attachment; filename=\"" + store.id() + "_L" +
+                                              std::to_string(plan->level) + "." +
+                                              RoiFormatName(plan->format) + "\"");
+    auto body = std::make_shared<std::string>(std::move(payload->bytes));
+    res.set_content_provider(body->size(), RoiContentType(plan->format),
+                             [body](size_t offset, size_t length, httplib::DataSink& sink) {
+                               sink.write(body->data() + offset, length);
+                               return true;
+                             });
+  }
+
+  std::string MetricsText() {
+    const CacheStats c = cache_->Stats();
+    std::string s;
+    auto gauge = [&](const char* name, const char* help, const char* type, int64_t v) {
+      s += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " " + type + "\n" +
+           name + " " + std::to_string(v) + "\n";
+    };
+    gauge("skybrick_cache_bytes", "Decoded bricks held in the cache.", "gauge", c.bytes);
+    gauge("skybrick_cache_capacity_bytes", "The cache's byte budget.", "gauge", c.capacity);
+    gauge("skybrick_cache_entries", "Bricks in the cache.", "gauge", c.entries);
+    gauge("skybrick_cache_hits_total", "Brick lookups found in the cache.", "counter", c.hits);
+    gauge("skybrick_cache_misses_total", "Brick lookups not in the cache.", "counter", c.misses);
+    gauge("skybrick_cache_evictions_total", "Bricks evicted to stay in budget.", "counter", c.evictions);
+    gauge("skybrick_requests_in_flight", "Requests being served.", "gauge", inflight_.load());
+    gauge("skybrick_cubes", "Cubes served.", "gauge", static_cast<int64_t>(cubes_.size()));
+    return metrics_.Render(s);
+  }
+
+  void Setup() {
+    const int threads = opt_.threads > 0
+                            ? opt_.threads
+                            : std::max(8, 2 * static_cast<int>(std::thread::hardware_concurrency()));
+    svr_.new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<size_t>(threads)); };
+    svr_.set_read_timeout(10);
+    svr_.set_write_timeout(30);
+    svr_.set_keep_alive_timeout(5);
+    svr_.set_payload_max_length(1 << 20);
+    svr_.set_tcp_nodelay(true);
+    svr_.set_pre_routing_handler([this](const Req& req, Res& res) {
+      start_ = std::chrono::steady_clock::now();
+      ++inflight_;
+      if (!opt_.cors_origin.empty()) {
+        res.set_header("Access-Control-Allow-Origin", opt_.cors_origin);
+        res.set_header("Access-Control-Expose-Headers",
+                       "ETag, Content-Disposition, X-Skybrick-Level, X-Skybrick-Shape, "
+                       "X-Skybrick-Box, X-Skybrick-Bricks-Read, X-Skybrick-Bricks-Decoded, "
+                       "X-Skybrick-Method, X-Skybrick-Render-Ms");
+        if (opt_.cors_origin != "*") res.set_header("Vary", "Origin");
+      }
+      res.set_header("X-Content-Type-Options", "nosniff");
+      (void)req;
+      return httplib::Server::HandlerResponse::Unhandled;
+    });
+    svr_.set_logger([this](const Req& req, const Res& res) {
+      const double secs =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+      --inflight_;
+      metrics_.Observe(RouteOf(req), res.status, secs);
+      if (opt_.access_log) {
+        std::string target = req.path;
+        if (!req.params.empty()) {
+          target += "?";
+          bool first = true;
+          for (const auto& [k, v] : req.params) {
+            target += (first ? "" : "&") + k + "=" + v;
+            first = false;
+          }
+        }
+        for (char& ch : target)
+          if (static_cast<unsigned char>(ch) < 0x20 || ch == '"') ch = '?';
+        std::fprintf(stderr, "%s \"%s %s\" %d %zu %.1fms\n", req.remote_addr.c_str(),
+                     req.method.c_str(), target.c_str(), res.status,
+                     res.content_length_ ? res.content_length_ : res.body.size(), secs * 1e3);
+      }
+    });
+    svr_.set_exception_handler([this](const Req&, Res& res, std::exception_ptr ep) {
+      std::string what = "unknown exception";
+      try {
+        if (ep) std::rethrow_exception(ep);
+      } catch (const std::exception& e) {
+        what = e.what();
+      } catch (...) {
+      }
+      Reply(res, Internal("internal error: " + what));
+    });
+    svr_.set_error_handler([this](const Req& req, Res& res) {
+      if (!res.body.empty() || res.status == 304) return;
+      if (res.status == 404) Reply(res, NotFound("no route " + req.method + " " + req.path));
+      else if (res.status == 413) Reply(res, OutOfRange("the request is larger than this server accepts"));
+      else if (res.status == 414) {
+        res.set_content(detail::ErrorJson(414, "the request URI is too long"), "application/json");
+      } else if (res.status >= 400) {
+        res.set_content(detail::ErrorJson(res.status, "bad request"), "application/json");
+      }
+    });
+    svr_.Options(R"(.*)", [this](const Req&, Res& res) {
+      res.status = 204;
+      if (!opt_.cors_origin.empty()) {
+        res.set_header("Access-Control-Allow-Methods", "GET, POST, OPTIONS");
+        res.set_header("Access-Control-Allow-Headers", "Content-Type, If-None-Match, Authorization");
+        res.set_header("Access-Control-Max-Age", "600");
+      }
+    });
+    svr_.Get("/healthz", [this](const Req&, Res& res) { Json(res, "{\"status\":\"ok\"}\n"); });
+    svr_.Get("/metrics", [this](const Req&, Res& res) {
+      res.set_content(MetricsText(), "text/plain; version=0.0.4");
+    });
+    svr_.Get("/api/v1/openapi.json", [this](const Req&, Res& res) { Json(res, detail::OpenApiJson()); });
+    svr_.Get("/api/v1/cubes", [this](const Req& req, Res& res) {
+      auto p = Params(req, {});
+      if (!p.ok()) return Reply(res, p.status());
+      json list = json::array();
+      for (const auto& [id, c] : cubes_) {
+        const Manifest& m = c.store->manifest();
+        list.push_back({{"id", id}, {"dims", Dims(m.dims)}, {"levels", m.level_count()}});
+      }
+      Json(res, json{{"cubes", list}}.dump());
+    });
+    svr_.Get(R"(/api/v1/cubes/([^/]+))", [this](const Req& req, Res& res) {
+      const Cube* cube = FindCube(req.matches[1], res);
+      if (!cube) return;
+      auto p = Params(req, {});
+      if (!p.ok()) return Reply(res, p.status());
+      if (NotModified(req, res, "\"" + cube->fingerprint + "\"")) return;
+      Json(res, cube->description);
+    });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
+    svr_.Post(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
+  }
+
+  ServerOptions opt_;
+  std::shared_ptr<BrickCache> cache_;
+  std::map<std::string, Cube> cubes_;
+  httplib::Server svr_;
+  int port_ = -1;
+  detail::Metrics metrics_;
+  std::atomic<int64_t> inflight_{0};
+  static thread_local std::chrono::steady_clock::time_point start_;
+};
+
+thread_local std::chrono::steady_clock::time_point ServerImpl::start_;
+
+bool IsStoreDir(const fs::path& p) {
+  std::error_code ec;
+  return fs::is_directory(p, ec) && fs::is_regular_file(p / kManifestName, ec);
+}
+
+}  // namespace
+
+Result<std::unique_ptr<Server>> Server::Create(const std::vector<std::string>& paths,
+                                               const ServerOptions& options) {
+  auto server = std::make_unique<ServerImpl>(options);
+  for (const std::string& path : paths) {
+    std::error_code ec;
+    if (IsStoreDir(path)) {
+      SKYBRICK_RETURN_IF_ERROR(server->AddStore(path));
+      continue;
+    }
+    if (!fs::is_directory(path, ec)) return NotFound(path + " is neither a store nor a folder");
+    std::vector<std::string> found;
+    for (const auto& e : fs::directory_iterator(path, ec)) {
+      const std::string name = e.path().filename().string();
+      if (name.empty() || name[0] == '.') continue;  // partial and hidden folders
+      if (IsStoreDir(e.path())) found.push_back(e.path().string());
+    }
+    std::sort(found.begin(), found.end());
+    for (const auto& f : found) SKYBRICK_RETURN_IF_ERROR(server->AddStore(f));
+  }
+  return std::unique_ptr<Server>(std::move(server));
+}
+
+}  // namespace skybrick

@@ -1,0 +1,448 @@
+// The HTTP server end to end: a real server on an ephemeral port, a real client.
+#include <fitsio.h>
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <wcslib/wcs.h>
+#include <wcslib/wcshdr.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstring>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <thread>
+
+#include "common/test_util.h"
+#include "skybrick/httpd/server.h"
+#include "skybrick/ingest/ingest.h"
+#include "skybrick/lod/roi.h"
+#include "skybrick/lod/zfp_format.h"
+
+namespace skybrick {
+namespace {
+
+using nlohmann::json;
+using testing::TempDir;
+
+class ServerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    cube_ = new testing::Cube(testing::MakeCube({50, 40, 30}, 31, -1.f, 5.f));
+    for (int64_t z = 0; z < 30; ++z)
+      for (int64_t x = 0; x < 10; ++x) cube_->at(x, 3, z) = std::nanf("");  // blank runs
+    testing::WriteRawF32(*dir_ / "in.raw", *cube_);
+    IngestOptions o;
+    o.input = *dir_ / "in.raw";
+    o.output = *dir_ / "stores/synth.skyb";
+    o.dims = cube_->dims;
+    o.brick = 8;
+    o.shard_xy = 16;
+    o.progress = false;
+    std::filesystem::create_directories(*dir_ / "stores");
+    ASSERT_TRUE(Ingest(o).ok());
+    o = IngestOptions();
+    o.input = std::string(SKYBRICK_SHARED_DATA) + "/l1448_13co.fits";
+    o.output = *dir_ / "stores/l1448.skyb";
+    o.progress = false;
+    ASSERT_TRUE(Ingest(o).ok());
+    ServerOptions so;
+    so.port = 0;
+    so.access_log = false;
+    so.max_budget = 4 << 20;
+    auto s = Server::Create({*dir_ / "stores"}, so);
+    ASSERT_TRUE(s.ok()) << s.status().message();
+    server_ = s->release();
+    ASSERT_TRUE(server_->Bind().ok());
+    thread_ = new std::thread([] { server_->Run(); });
+  }
+  static void TearDownTestSuite() {
+    server_->Stop();
+    thread_->join();
+    delete thread_;
+    delete server_;
+    delete cube_;
+    delete dir_;
+  }
+  static httplib::Client Client() {
+    httplib::Client c("127.0.0.1", server_->port());
+    c.set_read_timeout(30);
+    return c;
+  }
+  static json Json(const httplib::Result& r) { return json::parse(r->body); }
+  // Every error is JSON {"error": {"status": N, "message": ...}} with the same status.
+  static void ExpectError(const httplib::Result& r, int status, const std::string& needle) {
+    ASSERT_TRUE(r) << "no response";
+    EXPECT_EQ(r->status, status) << r->body;
+    json j = json::parse(r->body, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << r->body;
+    EXPECT_EQ(j["error"]["status"], status);
+    EXPECT_NE(j["error"]["message"].get<std::string>().find(needle), std::string::npos) << r->body;
+  }
+  static std::vector<float> NpyValues(const std::string& npy, size_t* header = nullptr) {
+    const size_t h = 10 + (static_cast<unsigned char>(npy[8]) | static_cast<unsigned char>(npy[9]) << 8);
+    if (header) *header = h;
+    std::vector<float> v((npy.size() - h) / 4);
+    std::memcpy(v.data(), npy.data() + h, v.size() * 4);
+    return v;
+  }
+
+  static TempDir* dir_;
+  static testing::Cube* cube_;
+  static Server* server_;
+  static std::thread* thread_;
+};
+TempDir* ServerTest::dir_;
+testing::Cube* ServerTest::cube_;
+Server* ServerTest::server_;
+std::thread* ServerTest::thread_;
+
+TEST_F(ServerTest, when_asking_for_health_cubes_and_a_cube_then_json_describes_them) {
+  auto c = Client();
+  auto h = c.Get("/healthz");
+  ASSERT_TRUE(h);
+  EXPECT_EQ(h->body, "{\"status\":\"ok\"}\n");
+  auto list = Json(c.Get("/api/v1/cubes"));
+  ASSERT_EQ(list["cubes"].size(), 2u);
+  EXPECT_EQ(list["cubes"][0]["id"], "l1448");
+  EXPECT_EQ(list["cubes"][1]["id"], "synth");
+  EXPECT_EQ(list["cubes"][1]["dims"], json::array({50, 40, 30}));
+  EXPECT_EQ(list["cubes"][1]["levels"], 4);
+  auto d = Json(c.Get("/api/v1/cubes/l1448"));
+  EXPECT_EQ(d["dims"], json::array({105, 105, 53}));
+  EXPECT_EQ(d["levels"].size(), 3u);
+  EXPECT_EQ(d["stats"]["finite"], 105 * 105 * 53);
+  EXPECT_EQ(d["wcs"]["axes"][0]["ctype"], "RA---SFL");
+  EXPECT_EQ(d["wcs"]["axes"][2]["ctype"], "VOPT");
+  EXPECT_TRUE(d["wcs"]["celestial"].get<bool>());
+  EXPECT_GT(d["header"].size(), 20u);
+  auto api = Json(c.Get("/api/v1/openapi.json"));
+  EXPECT_EQ(api["openapi"], "3.0.3");
+  EXPECT_TRUE(api["paths"].contains("/api/v1/cubes/{id}/roi"));
+}
+
+TEST_F(ServerTest, when_reading_npy_then_values_and_headers_match_a_direct_read) {
+  auto c = Client();
+  auto r = c.Get("/api/v1/cubes/synth/roi?box=3:20,1:17,2:29&level=1&method=mean");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Level"), "1");
+  // Level-1 box: x 1:10, y 0:9, z 1:15 (rounded outwards), covering level-0 2:20, 0:18, 2:30.
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Shape"), "9,9,14");
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Box"), "2:20,0:18,2:30");
+  EXPECT_EQ(r->get_header_value("Content-Type"), "application/x-npy");
+  size_t h = 0;
+  auto v = NpyValues(r->body, &h);
+  EXPECT_NE(r->body.substr(0, h).find("'shape': (14, 9, 9)"), std::string::npos);
+  testing::RefLevel ref = testing::ReferenceLevel(*cube_, 1);
+  for (int64_t z = 0; z < 14; ++z)
+    for (int64_t y = 0; y < 9; ++y)
+      for (int64_t x = 0; x < 9; ++x) {
+        const double e = ref.mean[static_cast<size_t>(((z + 1) * ref.dims.y + y) * ref.dims.x + x + 1)];
+        const float g = v[static_cast<size_t>((z * 9 + y) * 9 + x)];
+        if (std::isnan(e)) ASSERT_TRUE(std::isnan(g));
+        else ASSERT_NEAR(g, e, 1e-6 * std::max(1.0, std::abs(e)));
+      }
+}
+
+TEST_F(ServerTest, when_boxes_vary_then_bricks_read_header_counts_exactly_the_intersected_bricks) {
+  auto c = Client();
+  struct Case {
+    const char* query;
+    int bricks;
+  } cases[] = {
+      {"box=0:1,0:1,0:1&level=0", 1},
+      {"box=7:9,7:9,7:9&level=0", 8},
+      {"box=0:50,0:40,0:30&level=0", 7 * 5 * 4},
+      {"box=10:30,10:11,0:1&level=0", 3},
+      {"level=1", 4 * 3 * 2},
+      {"level=3", 1},
+      {"budget=2000", 1},  // the top level, 7x5x4 x 4 bytes = 560
+  };
+  for (const Case& k : cases) {
+    auto r = c.Get(std::string("/api/v1/cubes/synth/roi?") + k.query);
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 200) << k.query << ": " << r->body;
+    EXPECT_EQ(r->get_header_value("X-Skybrick-Bricks-Read"), std::to_string(k.bricks)) << k.query;
+  }
+}
+
+TEST_F(ServerTest, when_budget_is_given_then_the_finest_fitting_level_answers) {
+  auto c = Client();
+  auto r = c.Get("/api/v1/cubes/synth/roi?budget=240000");  // level 0 is exactly 240000 bytes
+  ASSERT_EQ(r->status, 200);
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Level"), "0");
+  r = c.Get("/api/v1/cubes/synth/roi?budget=239999");
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Level"), "1");
+  r = c.Get("/api/v1/cubes/synth/roi?budget=60000&format=u8");
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Level"), "0");
+  EXPECT_EQ(r->body.size(), 60000u);
+  ExpectError(c.Get("/api/v1/cubes/synth/roi?budget=100"), 413, "560");
+  ExpectError(c.Get("/api/v1/cubes/synth/roi?budget=5MiB"), 413, "limit");
+}
+
+TEST_F(ServerTest, when_format_is_fits_then_the_file_verifies_and_its_wcs_matches_level_0_blocks) {
+  auto c = Client();
+  const char* queries[] = {"box=10:90,5:100,3:50&level=0", "box=10:90,5:100,3:50&level=1",
+                           "level=2&method=mean", "box=33:34,40:41,0:53&level=0"};
+  // The source WCS.
+  std::string src_hdr;
+  int nsrc = 0;
+  {
+    fitsfile* f = nullptr;
+    int status = 0;
+    const std::string path = std::string(SKYBRICK_SHARED_DATA) + "/l1448_13co.fits";
+    fits_open_diskfile(&f, path.c_str(), READONLY, &status);
+    char* hdr = nullptr;
+    fits_hdr2str(f, 0, nullptr, 0, &hdr, &nsrc, &status);
+    src_hdr.assign(hdr, static_cast<size_t>(nsrc) * 80);
+    fits_free_memory(hdr, &status);
+    fits_close_file(f, &status);
+    ASSERT_EQ(status, 0);
+  }
+  for (const char* q : queries) {
+    auto r = c.Get(std::string("/api/v1/cubes/l1448/roi?format=fits&") + q);
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 200) << q << ": " << r->body;
+    EXPECT_EQ(r->get_header_value("Content-Type"), "application/fits");
+    const int level = std::stoi(r->get_header_value("X-Skybrick-Level"));
+    const Box3 box0 = *Box3::Parse(r->get_header_value("X-Skybrick-Box"));
+    // cfitsio: opens, checksums verify, shape is right.
+    fitsfile* f = nullptr;
+    int status = 0;
+    std::string bytes = r->body;
+    void* mem = bytes.data();
+    size_t size = bytes.size();
+    fits_open_memfile(&f, "cut.fits", READONLY, &mem, &size, 0, nullptr, &status);
+    ASSERT_EQ(status, 0) << q;
+    int dataok = 0, hduok = 0;
+    fits_verify_chksum(f, &dataok, &hduok, &status);
+    EXPECT_EQ(dataok, 1) << q;
+    EXPECT_EQ(hduok, 1) << q;
+    long naxes[3] = {0, 0, 0};
+    int naxis = 0, bitpix = 0;
+    fits_get_img_param(f, 3, &bitpix, &naxis, naxes, &status);
+    EXPECT_EQ(bitpix, -32);
+    EXPECT_EQ(naxis, 3);
+    EXPECT_EQ(std::to_string(naxes[0]) + "," + std::to_string(naxes[1]) + "," + std::to_string(naxes[2]),
+              r->get_header_value("X-Skybrick-Shape"));
+    char* hdr = nullptr;
+    int nout = 0;
+    fits_hdr2str(f, 0, nullptr, 0, &hdr, &nout, &status);
+    std::string out_hdr(hdr, static_cast<size_t>(nout) * 80);
+    fits_free_memory(hdr, &status);
+    fits_close_file(f, &status);
+    EXPECT_EQ(out_hdr.find("DATAMIN"), out_hdr.rfind("DATAMIN")) << "one DATAMIN card";
+    // wcslib: each output voxel centre maps to the world position of its level-0 block's centre.
+    int nrej = 0, nw1 = 0, nw2 = 0;
+    struct wcsprm *w1 = nullptr, *w2 = nullptr;
+    ASSERT_EQ(wcspih(src_hdr.data(), nsrc, WCSHDR_all, 0, &nrej, &nw1, &w1), 0);
+    ASSERT_EQ(wcspih(out_hdr.data(), nout, WCSHDR_all, 0, &nrej, &nw2, &w2), 0);
+    ASSERT_GE(nw2, 1) << q;
+    ASSERT_EQ(wcsset(w1), 0);
+    ASSERT_EQ(wcsset(w2), 0);
+    const double b = std::ldexp(1.0, level);
+    double worst = 0;
+    for (long k = 0; k < naxes[2]; k += std::max(1L, naxes[2] / 5))
+      for (long j = 0; j < naxes[1]; j += std::max(1L, naxes[1] / 5))
+        for (long i = 0; i < naxes[0]; i += std::max(1L, naxes[0] / 5)) {
+          double p_out[3] = {i + 1.0, j + 1.0, k + 1.0};
+          double p_src[3] = {box0.inclusive_min().x + (i + 0.5) * b + 0.5,
+                             box0.inclusive_min().y + (j + 0.5) * b + 0.5,
+                             box0.inclusive_min().z + (k + 0.5) * b + 0.5};
+          double img[3], phi, theta, w_out[3], w_src[3];
+          int stat = 0;
+          ASSERT_EQ(wcsp2s(w2, 1, 3, p_out, img, &phi, &theta, w_out, &stat), 0);
+          ASSERT_EQ(wcsp2s(w1, 1, 3, p_src, img, &phi, &theta, w_src, &stat), 0);
+          for (int a = 0; a < 3; ++a) {
+            const double scale = a < 2 ? 1.0 : std::max(1.0, std::abs(w_src[a]));  // deg; m/s
+            worst = std::max(worst, std::abs(w_out[a] - w_src[a]) / scale);
+          }
+        }
+    EXPECT_LT(worst, 1e-9) << q;
+    wcsvfree(&nw1, &w1);
+    wcsvfree(&nw2, &w2);
+  }
+}
+
+TEST_F(ServerTest, when_format_is_zfp_then_errors_stay_within_tolerance_and_blanks_return) {
+  auto c = Client();
+  auto ref = c.Get("/api/v1/cubes/synth/roi?level=0&format=f32");
+  ASSERT_EQ(ref->status, 200);
+  std::vector<float> truth(ref->body.size() / 4);
+  std::memcpy(truth.data(), ref->body.data(), ref->body.size());
+  for (double tol : {0.5, 1e-2, 1e-4, 0.0}) {
+    auto r = c.Get("/api/v1/cubes/synth/roi?level=0&format=zfp&tolerance=" + std::to_string(tol));
+    ASSERT_EQ(r->status, 200) << r->body;
+    auto d = DecodeZfp(r->body);
+    ASSERT_TRUE(d.ok()) << d.status().message();
+    EXPECT_EQ(d->shape, (Index3{50, 40, 30}));
+    ASSERT_EQ(d->values.size(), truth.size());
+    double worst = 0;
+    int64_t blank_mismatch = 0;
+    for (size_t i = 0; i < truth.size(); ++i) {
+      if (std::isnan(truth[i])) {
+        blank_mismatch += !std::isnan(d->values[i]);
+        continue;
+      }
+      blank_mismatch += std::isnan(d->values[i]);
+      worst = std::max(worst, std::abs(static_cast<double>(d->values[i]) - truth[i]));
+    }
+    EXPECT_EQ(blank_mismatch, 0) << tol;
+    if (tol == 0) {
+      EXPECT_TRUE(d->reversible);
+      for (size_t i = 0; i < truth.size(); ++i)
+        if (!std::isnan(truth[i])) ASSERT_EQ(std::memcmp(&d->values[i], &truth[i], 4), 0);
+    } else {
+      EXPECT_LE(worst, tol) << tol;
+    }
+  }
+  ExpectError(c.Get("/api/v1/cubes/synth/roi?format=zfp&tolerance=-1"), 400, "-1");
+  ExpectError(c.Get("/api/v1/cubes/synth/roi?format=npy&tolerance=1"), 400, "tolerance");
+}
+
+TEST_F(ServerTest, when_input_is_bad_then_4xx_json_quotes_the_value) {
+  auto c = Client();
+  const std::string roi = "/api/v1/cubes/synth/roi?";
+  ExpectError(c.Get(roi + "box=1:2,3"), 400, "1:2,3");
+  ExpectError(c.Get(roi + "box=5:2,0:1,0:1"), 400, "reversed");
+  ExpectError(c.Get(roi + "box=3:3,0:1,0:1"), 400, "empty");
+  ExpectError(c.Get(roi + "box=0:51,0:1,0:1"), 400, "0:51,0:1,0:1");
+  ExpectError(c.Get(roi + "box=-5:5,0:1,0:1"), 400, "outside");
+  auto clipped = c.Get(roi + "box=-5:5,0:1,0:1&clip=true&level=0");
+  EXPECT_EQ(clipped->status, 200);
+  EXPECT_EQ(clipped->get_header_value("X-Skybrick-Box"), "0:5,0:1,0:1");
+  ExpectError(c.Get(roi + "budget=0"), 400, "budget");
+  ExpectError(c.Get(roi + "budget=-10"), 400, "-10");
+  ExpectError(c.Get(roi + "budget=lots"), 400, "lots");
+  ExpectError(c.Get(roi + "budget=99999999999999999999"), 400, "99999999999999999999");
+  ExpectError(c.Get(roi + "level=9"), 400, "level 9");
+  ExpectError(c.Get(roi + "level=one"), 400, "one");
+  ExpectError(c.Get(roi + "method=median"), 400, "median");
+  ExpectError(c.Get(roi + "format=png"), 400, "png");
+  ExpectError(c.Get(roi + "level=0&budget=1000"), 400, "not both");
+  ExpectError(c.Get(roi + "frobnicate=1"), 400, "frobnicate");
+  ExpectError(c.Get(roi + "level=0&level=1"), 400, "twice");
+  ExpectError(c.Get("/api/v1/cubes/nosuch/roi"), 404, "nosuch");
+  ExpectError(c.Get("/api/v1/cubes/nosuch"), 404, "nosuch");
+  ExpectError(c.Get("/api/v1/cubes/../roi"), 400, "not valid");
+  ExpectError(c.Get("/api/v1/cubes/%2e%2e/roi"), 400, "not valid");
+  ExpectError(c.Get("/api/v1/cubes/..%2fstores/roi"), 404, "no route");  // decodes to a/b: no route
+  ExpectError(c.Get("/api/v1/cubes/syn%00th/roi"), 400, "not valid");
+  ExpectError(c.Get("/no/such/route"), 404, "no route");
+  ExpectError(c.Post("/api/v1/cubes/synth/roi", "{not json", "application/json"), 400, "JSON");
+  ExpectError(c.Post("/api/v1/cubes/synth/roi", "[1,2]", "application/json"), 400, "JSON");
+  auto post = c.Post("/api/v1/cubes/synth/roi", R"({"box": "0:8,0:8,0:8", "level": 0, "format": "f32"})",
+                     "application/json");
+  ASSERT_EQ(post->status, 200) << post->body;
+  EXPECT_EQ(post->body.size(), 8u * 8 * 8 * 4);
+}
+
+TEST_F(ServerTest, when_etag_matches_then_304_and_cors_headers_are_present) {
+  auto c = Client();
+  auto r = c.Get("/api/v1/cubes/synth/roi?level=2");
+  ASSERT_EQ(r->status, 200);
+  const std::string etag = r->get_header_value("ETag");
+  ASSERT_FALSE(etag.empty());
+  EXPECT_EQ(r->get_header_value("Access-Control-Allow-Origin"), "*");
+  EXPECT_NE(r->get_header_value("Access-Control-Expose-Headers").find("X-Skybrick-Level"), std::string::npos);
+  EXPECT_NE(r->get_header_value("Cache-Control").find("max-age"), std::string::npos);
+  auto again = c.Get("/api/v1/cubes/synth/roi?level=2", {{"If-None-Match", etag}});
+  EXPECT_EQ(again->status, 304);
+  EXPECT_TRUE(again->body.empty());
+  auto other = c.Get("/api/v1/cubes/synth/roi?level=1", {{"If-None-Match", etag}});
+  EXPECT_EQ(other->status, 200);
+  EXPECT_NE(other->get_header_value("ETag"), etag);
+  auto pre = c.Options("/api/v1/cubes/synth/roi");
+  EXPECT_EQ(pre->status, 204);
+  EXPECT_NE(pre->get_header_value("Access-Control-Allow-Methods").find("GET"), std::string::npos);
+}
+
+TEST_F(ServerTest, when_thousands_of_random_queries_arrive_then_each_gets_an_answer_and_the_server_lives) {
+  auto c = Client();
+  std::mt19937 rng(42);
+  const char* keys[] = {"box", "budget", "level", "method", "format", "tolerance", "vmin", "vmax",
+                        "clip", "x", "", "%00", "box%5B%5D"};
+  const char* vals[] = {"0:1,0:1,0:1", "1:0,0:1,0:1", "-1", "0", "1e99", "NaN", "inf", "%00",
+                        "%ff%fe", "max", "mean", "zfp", "fits", "u8", "10MB", "0:99999999999,0:1,0:1",
+                        "::,,::", "%2e%2e", "true", "-0", "9223372036854775807", "", "a=b", "%"};
+  int bad = 0, fine = 0;
+  for (int i = 0; i < 3000; ++i) {
+    std::string q;
+    const int n = static_cast<int>(rng() % 4);
+    for (int k = 0; k < n; ++k) {
+      q += (k ? "&" : "");
+      q += keys[rng() % (sizeof keys / sizeof *keys)];
+      q += "=";
+      q += vals[rng() % (sizeof vals / sizeof *vals)];
+    }
+    if (rng() % 5 == 0) {  // raw random bytes, percent-encoded
+      q += "&";
+      for (int k = 0; k < 12; ++k) {
+        char b[4];
+        std::snprintf(b, sizeof b, "%%%02X", static_cast<unsigned>(rng() % 256));
+        q += b;
+      }
+    }
+    auto r = c.Get("/api/v1/cubes/synth/roi?" + q);
+    ASSERT_TRUE(r) << "no answer to " << q;
+    if (r->status == 200) {
+      ++fine;
+    } else {
+      ASSERT_GE(r->status, 400) << q;
+      ASSERT_LT(r->status, 500) << q << ": " << r->body;
+      ASSERT_FALSE(json::parse(r->body, nullptr, false).is_discarded()) << q;
+      ++bad;
+    }
+  }
+  EXPECT_GT(bad, 1000);
+  EXPECT_GT(fine, 10);
+  EXPECT_EQ(c.Get("/healthz")->status, 200);
+}
+
+TEST_F(ServerTest, when_32_clients_mix_requests_then_each_gets_the_same_bytes_as_serially) {
+  const std::vector<std::string> paths = {
+      "/api/v1/cubes/synth/roi?level=0",          "/api/v1/cubes/synth/roi?level=1&method=mean",
+      "/api/v1/cubes/synth/roi?box=5:45,5:35,0:30&level=0&format=f32",
+      "/api/v1/cubes/l1448/roi?level=0&format=fits", "/api/v1/cubes/l1448/roi?budget=50000&format=zfp&tolerance=0.01",
+      "/api/v1/cubes/l1448", "/api/v1/cubes/synth/roi?format=u8&level=0"};
+  std::vector<std::string> serial;
+  {
+    auto c = Client();
+    for (const auto& p : paths) serial.push_back(c.Get(p)->body);
+  }
+  std::atomic<int> mismatches{0}, failures{0};
+  std::vector<std::thread> clients;
+  for (int t = 0; t < 32; ++t)
+    clients.emplace_back([&, t] {
+      auto c = Client();
+      for (int k = 0; k < 20; ++k) {
+        const size_t i = static_cast<size_t>((t * 7 + k * 3) % static_cast<int>(paths.size()));
+        auto r = c.Get(paths[i]);
+        if (!r || r->status != 200) ++failures;
+        else if (r->body != serial[i]) {
+          ++mismatches;
+          ADD_FAILURE() << "differs: " << paths[i];
+        }
+      }
+    });
+  for (auto& t : clients) t.join();
+  EXPECT_EQ(failures.load(), 0);
+  EXPECT_EQ(mismatches.load(), 0);
+}
+
+TEST_F(ServerTest, when_metrics_are_scraped_then_requests_cache_and_bricks_are_counted) {
+  auto c = Client();
+  c.Get("/api/v1/cubes/synth/roi?level=0");
+  auto m = c.Get("/metrics");
+  ASSERT_EQ(m->status, 200);
+  EXPECT_NE(m->body.find("skybrick_requests_total{route=\"/api/v1/cubes/{id}/roi\",status=\"200\"}"),
+            std::string::npos);
+  EXPECT_NE(m->body.find("skybrick_request_duration_seconds_bucket{route=\"/api/v1/cubes/{id}/roi\",le=\"+Inf\"}"),
+            std::string::npos);
+  EXPECT_NE(m->body.find("skybrick_cache_hits_total"), std::string::npos);
+  EXPECT_NE(m->body.find("skybrick_bricks_read_total"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace skybrick
