@@ -12,6 +12,8 @@ packages=(
   libgtest-dev
   # Used by tests and benchmarks: reading .npy / FITS back, timing with peak RSS.
   python3-numpy python3-astropy time
+  # FITS cutouts are checked with HEASARC's fitsverify; wrk drives the HTTP benchmarks.
+  fitsverify wrk
 )
 
 missing=()

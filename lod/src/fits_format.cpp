@@ -161,20 +161,27 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
   // CHECKSUM is computed with the placeholder '0000000000000000' and replaced by the encoded
   // complement, so the whole HDU sums to -0. ("&" keeps each card's undated comment.)
   unsigned long datasum = 0, hdusum = 0;
+  fits_flush_file(f, &status);  // the sums are read back through the file: write the buffers out
   fits_get_chksum(f, &datasum, &hdusum, &status);
   const std::string ds = std::to_string(datasum);
   fits_modify_key_str(f, "DATASUM", ds.c_str(), "&", &status);
+  fits_flush_file(f, &status);
   fits_get_chksum(f, &datasum, &hdusum, &status);
   char ascii[17] = {0};
   fits_encode_chksum(hdusum, TRUE, ascii);
   fits_modify_key_str(f, "CHECKSUM", ascii, "&", &status);
+  // The memory file's buffer is larger than the file; the file ends where its one HDU ends.
+  LONGLONG head = 0, data_start = 0, data_end = 0;
+  fits_get_hduaddrll(f, &head, &data_start, &data_end, &status);
   fits_close_file(f, &status);
   if (status) {
     char text[FLEN_STATUS];
     fits_get_errstatus(status, text);
     return Internal(std::string("cannot build the FITS cutout: ") + text);
   }
-  return std::string(static_cast<const char*>(mem.ptr), mem.size);
+  if (data_end <= 0 || static_cast<size_t>(data_end) > mem.size || data_end % 2880 != 0)
+    return Internal("the FITS cutout has an unexpected size " + std::to_string(data_end));
+  return std::string(static_cast<const char*>(mem.ptr), static_cast<size_t>(data_end));
 }
 
 }  // namespace skybrick

@@ -5,6 +5,10 @@
 #include <wcslib/wcs.h>
 #include <wcslib/wcshdr.h>
 
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -184,7 +188,8 @@ TEST_F(ServerTest, when_budget_is_given_then_the_finest_fitting_level_answers) {
 TEST_F(ServerTest, when_format_is_fits_then_the_file_verifies_and_its_wcs_matches_level_0_blocks) {
   auto c = Client();
   const char* queries[] = {"box=10:90,5:100,3:50&level=0", "box=10:90,5:100,3:50&level=1",
-                           "level=2&method=mean", "box=33:34,40:41,0:53&level=0"};
+                           "level=2&method=mean", "box=33:34,40:41,0:53&level=0",
+                           "box=0:1,0:1,0:1&level=0", "box=104:105,0:105,52:53&level=1"};
   // The source WCS.
   std::string src_hdr;
   int nsrc = 0;
@@ -223,6 +228,7 @@ TEST_F(ServerTest, when_format_is_fits_then_the_file_verifies_and_its_wcs_matche
     int naxis = 0, bitpix = 0;
     fits_get_img_param(f, 3, &bitpix, &naxis, naxes, &status);
     EXPECT_EQ(bitpix, -32);
+    EXPECT_EQ(r->body.size() % 2880, 0u);
     EXPECT_EQ(naxis, 3);
     EXPECT_EQ(std::to_string(naxes[0]) + "," + std::to_string(naxes[1]) + "," + std::to_string(naxes[2]),
               r->get_header_value("X-Skybrick-Shape"));
@@ -233,6 +239,15 @@ TEST_F(ServerTest, when_format_is_fits_then_the_file_verifies_and_its_wcs_matche
     fits_free_memory(hdr, &status);
     fits_close_file(f, &status);
     EXPECT_EQ(out_hdr.find("DATAMIN"), out_hdr.rfind("DATAMIN")) << "one DATAMIN card";
+    // HEASARC's fitsverify (cfitsio's own checker), when installed: 0 errors, 0 warnings.
+    if (std::system("command -v fitsverify >/dev/null 2>&1") == 0) {
+      const std::string file = *dir_ / "cut.fits";
+      testing::WriteBytes(file, r->body);
+      std::string log = *dir_ / "fitsverify.log";
+      std::system(("fitsverify -q " + file + " > " + log + " 2>&1").c_str());
+      const std::string text = testing::ReadBytes(log);
+      EXPECT_NE(text.find("verification OK"), std::string::npos) << q << ": " << text;
+    }
     // wcslib: each output voxel centre maps to the world position of its level-0 block's centre.
     int nrej = 0, nw1 = 0, nw2 = 0;
     struct wcsprm *w1 = nullptr, *w2 = nullptr;
@@ -429,6 +444,42 @@ TEST_F(ServerTest, when_32_clients_mix_requests_then_each_gets_the_same_bytes_as
   for (auto& t : clients) t.join();
   EXPECT_EQ(failures.load(), 0);
   EXPECT_EQ(mismatches.load(), 0);
+}
+
+TEST(Serve, when_sigterm_arrives_then_serve_stops_cleanly_with_exit_0) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({16, 16, 16}, 5);
+  testing::WriteRawF32(t / "in.raw", c);
+  ASSERT_EQ(testing::RunSkybrick("ingest -q " + t / "in.raw " + t / "c.skyb --dims 16,16,16"), 0);
+  pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string log = t / "serve.log";
+    freopen(log.c_str(), "w", stderr);
+    execl(SKYBRICK_BIN, SKYBRICK_BIN, "serve", (t / "c.skyb").c_str(), "--port", "0", nullptr);
+    _exit(127);
+  }
+  // Wait for the "on http://127.0.0.1:PORT/" line, then ask it something and stop it.
+  int port = 0;
+  for (int i = 0; i < 200 && port == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    const std::string log = testing::ReadBytes(t / "serve.log");
+    const size_t at = log.find("http://127.0.0.1:");
+    if (at != std::string::npos) port = std::atoi(log.c_str() + at + 17);
+  }
+  ASSERT_GT(port, 0) << testing::ReadBytes(t / "serve.log");
+  httplib::Client cli("127.0.0.1", port);
+  auto r = cli.Get("/api/v1/cubes/c/roi?level=0");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200);
+  kill(pid, SIGTERM);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  const std::string log = testing::ReadBytes(t / "serve.log");
+  EXPECT_NE(log.find("\"GET /api/v1/cubes/c/roi?level=0\" 200"), std::string::npos) << log;
+  EXPECT_NE(log.find("SIGTERM, stopping"), std::string::npos) << log;
 }
 
 TEST_F(ServerTest, when_metrics_are_scraped_then_requests_cache_and_bricks_are_counted) {
