@@ -12,8 +12,9 @@ out="$here/out/http-$(date +%Y%m%d-%H%M).md"
 port=18431
 base="http://127.0.0.1:$port/api/v1/cubes"
 drop() { sync; echo 3 > /proc/sys/vm/drop_caches; }
-start() {  # start CACHE
-  "$bin/cmd/skybrick" serve "$work/stores" --port $port --cache "$1" -q 2>"$work/serve.log" &
+start() {  # start CACHE [more serve options]
+  local cache=$1; shift
+  "$bin/cmd/skybrick" serve "$work/stores" --port $port --cache "$cache" -q "$@" 2>"$work/serve.log" &
   server=$!
   for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && return; sleep 0.05; done
   echo "server did not start" >&2; cat "$work/serve.log" >&2; exit 1
@@ -69,7 +70,8 @@ for name in c512 c1024; do
   stop
 done
 
-# Sustained random boxes and budgets with a 256 MiB cache: RSS sampled every 2 s.
+# Sustained random boxes and budgets with a 256 MiB cache, 64 MiB of open shards per store and
+# 256 MiB for answers in flight: RSS sampled every 2 s.
 cat > "$work/random.lua" <<'LUA'
 math.randomseed(7)
 local budgets = {"100KB", "1MB", "5MB", "20MB"}
@@ -81,7 +83,7 @@ request = function()
   return wrk.format("GET", path)
 end
 LUA
-start 256MiB
+start 256MiB --max-inflight 256MiB --shard-memory 64MiB
 wrk -t2 -c32 -d40s -s "$work/random.lua" "http://127.0.0.1:$port" > "$work/random.txt" 2>&1 &
 w=$!
 peak=0
@@ -97,8 +99,8 @@ errs=$(curl -s "http://127.0.0.1:$port/metrics" | awk '/^skybrick_requests_total
 stop
 {
 echo
-echo "Sustained random ROI requests on c1024 (40 s, 32 clients, --cache 256MiB):"
-echo "$(awk '/Requests\/sec/ {print "requests/s " $2}' "$work/random.txt"), non-200 answers: $errs,"
-echo "RSS every 2 s (MiB):$samples; peak $peak MiB = 256 MiB cache + $((peak - 256)) MiB."
+echo "Sustained random ROI requests on c1024 (40 s, 32 clients; --cache 256MiB, --shard-memory 64MiB,"
+echo "--max-inflight 256MiB): $(awk '/Requests\/sec/ {print "requests/s " $2}' "$work/random.txt"), non-200 answers: $errs."
+echo "RSS every 2 s (MiB):$samples; peak $peak MiB against the bound 256 + 2 x 64 + 256 = 640 MiB plus the base."
 } | tee -a "$out"
 echo "written $out" >&2

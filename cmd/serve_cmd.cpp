@@ -13,7 +13,8 @@ namespace skybrick::cmd {
 namespace {
 struct ServeArgs {
   std::vector<std::string> paths;
-  std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", cors;
+  std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", max_inflight = "2GiB",
+              shard_memory = "64MiB", cors;
   int port = 8080, threads = 0;
   bool quiet = false;
 };
@@ -32,6 +33,12 @@ Runner AddServe(CLI::App& app) {
   app.add_option("--cache", a->cache, "Decoded-brick cache shared by all requests")->capture_default_str();
   app.add_option("--threads", a->threads, "Request threads (default 2 x cores, at least 8)")->check(CLI::Range(1, 1024));
   app.add_option("--max-budget", a->max_budget, "Largest ROI budget or payload; above gets 413")->capture_default_str();
+  app.add_option("--max-inflight", a->max_inflight,
+                 "Memory for answers being built at once; beyond it requests wait, then get 503")
+      ->capture_default_str();
+  app.add_option("--shard-memory", a->shard_memory,
+                 "Per store: open shard files' topology and mapped pages before they are closed")
+      ->capture_default_str();
   app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
   app.add_flag("-q,--quiet", a->quiet, "No access log");
   return [a]() -> int {
@@ -47,6 +54,12 @@ Runner AddServe(CLI::App& app) {
     auto mb = ParseSize(a->max_budget);
     if (!mb.ok()) return Fail("serve", "--max-budget: " + mb.status().message());
     o.max_budget = *mb;
+    auto mi = ParseSize(a->max_inflight);
+    if (!mi.ok()) return Fail("serve", "--max-inflight: " + mi.status().message());
+    o.max_inflight_bytes = *mi;
+    auto sm = ParseSize(a->shard_memory);
+    if (!sm.ok()) return Fail("serve", "--shard-memory: " + sm.status().message());
+    o.max_open_shard_bytes = *sm;
     // Signals are taken by one thread with sigwait; every other thread has them blocked.
     sigset_t set;
     sigemptyset(&set);

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "admission.h"
 #include "http_status.h"
 #include "metrics.h"
 #include "openapi.h"
@@ -120,7 +121,7 @@ std::optional<std::string> Opt(const std::map<std::string, std::string>& p, cons
 
 class ServerImpl final : public Server {
  public:
-  explicit ServerImpl(ServerOptions o) : opt_(std::move(o)) {
+  explicit ServerImpl(ServerOptions o) : opt_(std::move(o)), inflight_bytes_(opt_.max_inflight_bytes) {
     cache_ = std::make_shared<BrickCache>(opt_.cache_bytes);
     if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
   }
@@ -129,6 +130,7 @@ class ServerImpl final : public Server {
     StoreOptions so;
     so.cache = cache_;
     so.max_open_shards = 256;
+    so.max_open_shard_bytes = opt_.max_open_shard_bytes;
     SKYBRICK_ASSIGN_OR_RETURN(auto store, Store::Open(path, so));
     const std::string id = store->id();
     if (cubes_.count(id))
@@ -245,6 +247,16 @@ class ServerImpl final : public Server {
     res.set_header("X-Skybrick-Box", covered.ToString());
     res.set_header("X-Skybrick-Method", MethodName(plan->method));
     if (NotModified(req, res, etag)) return;
+    // Peak memory while encoding: the values plus the encoded bytes, plus the format's own copies.
+    const int64_t factor = plan->format == RoiFormat::kZfp ? 4 : plan->format == RoiFormat::kFits ? 3 : 2;
+    const int64_t need = plan->payload_bytes * factor + (64 << 10);
+    if (need > inflight_bytes_.capacity())
+      return Reply(res, OutOfRange("this answer needs " + std::to_string(need) +
+                                   " bytes while it is built, above this server's in-flight limit of " +
+                                   std::to_string(inflight_bytes_.capacity())));
+    if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
+      return Reply(res, ResourceExhausted("the server is busy with other large answers; retry shortly"));
+    detail::Reservation hold(&inflight_bytes_, need);
     auto payload = ExecuteRoi(store, *plan);
     if (!payload.ok()) return Reply(res, payload.status());
     metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
@@ -276,6 +288,15 @@ class ServerImpl final : public Server {
     gauge("skybrick_cache_evictions_total", "Bricks evicted to stay in budget.", "counter", c.evictions);
     gauge("skybrick_requests_in_flight", "Requests being served.", "gauge", inflight_.load());
     gauge("skybrick_cubes", "Cubes served.", "gauge", static_cast<int64_t>(cubes_.size()));
+    gauge("skybrick_inflight_bytes", "Bytes reserved by answers being built.", "gauge", inflight_bytes_.used());
+    int64_t shards = 0, shard_bytes = 0;
+    for (const auto& [id, c] : cubes_) {
+      const OpenShardStats o = c.store->open_shard_stats();
+      shards += o.shards;
+      shard_bytes += o.bytes;
+    }
+    gauge("skybrick_open_shards", "Shard files open.", "gauge", shards);
+    gauge("skybrick_open_shard_bytes", "Topology and touched mapped bytes of open shards.", "gauge", shard_bytes);
     return metrics_.Render(s);
   }
 
@@ -388,6 +409,7 @@ class ServerImpl final : public Server {
   int port_ = -1;
   detail::Metrics metrics_;
   std::atomic<int64_t> inflight_{0};
+  detail::ByteBudget inflight_bytes_;
   static thread_local std::chrono::steady_clock::time_point start_;
 };
 

@@ -104,8 +104,13 @@ class Shard {
       return DataLoss("store file " + rel_ + " is corrupt: " + e.what());
     }
     consumed_[g][static_cast<size_t>(local)] = 1;
+    bytes_ += static_cast<int64_t>(b) * b * b * 4;
     return true;
   }
+
+  // Topology of the grids read so far plus the mapped file bytes decoding touched: what this shard
+  // costs in RSS while open.
+  int64_t Bytes() const { return bytes_.load(); }
 
   Result<bool> IsOccupied(Method method, Index3 brick) {
     std::lock_guard<std::mutex> lock(mu_);
@@ -129,6 +134,7 @@ class Shard {
       grids_[g] = openvdb::gridPtrCast<openvdb::FloatGrid>(file_->readGrid(MethodName(method)));
       if (!grids_[g])
         return DataLoss("store file " + rel_ + ": grid '" + MethodName(method) + "' is not float");
+      bytes_ += static_cast<int64_t>(grids_[g]->tree().memUsage());
     } catch (const std::exception& e) {
       return DataLoss("store file " + rel_ + " is corrupt: " + e.what());
     }
@@ -169,6 +175,7 @@ class Shard {
   std::unique_ptr<openvdb::io::File> file_;
   openvdb::FloatGrid::Ptr grids_[3];
   std::vector<uint8_t> occupied_[3], consumed_[3];
+  std::atomic<int64_t> bytes_{0};
 };
 
 class StoreImpl final : public Store {
@@ -209,6 +216,16 @@ class StoreImpl final : public Store {
   const std::string& path() const override { return path_; }
   const std::string& id() const override { return id_; }
   CacheStats cache_stats() const override { return opt_.cache->Stats(); }
+
+  OpenShardStats open_shard_stats() const override {
+    std::lock_guard<std::mutex> lock(shards_mu_);
+    OpenShardStats s;
+    for (const auto& e : shard_lru_) {
+      ++s.shards;
+      s.bytes += e.second->Bytes();
+    }
+    return s;
+  }
 
   Status Verify() const override {
     for (const auto& [rel, entry] : m_.files) {
@@ -341,6 +358,10 @@ class StoreImpl final : public Store {
     SKYBRICK_ASSIGN_OR_RETURN(auto shard, GetShard(level, s, stats));
     auto out = std::make_shared<Brick>();
     SKYBRICK_ASSIGN_OR_RETURN(bool stored, shard->Decode(method, brick, out.get()));
+    {
+      std::lock_guard<std::mutex> lock(shards_mu_);
+      TrimShards();
+    }
     if (!stored) return std::shared_ptr<const Brick>();
     ++stats->bricks_touched;
     ++stats->bricks_loaded;
@@ -358,6 +379,20 @@ class StoreImpl final : public Store {
     out->finite_count = n;
     opt_.cache->Insert(key, out);
     return std::shared_ptr<const Brick>(out);
+  }
+
+  // Closes least recently used shards beyond the count or byte limit (never the newest). A shard
+  // still in use by a reader stays alive through its shared_ptr until that read ends.
+  void TrimShards() const {
+    int64_t bytes = 0;
+    for (const auto& e : shard_lru_) bytes += e.second->Bytes();
+    while (shard_lru_.size() > 1 &&
+           (static_cast<int>(shard_lru_.size()) > std::max(1, opt_.max_open_shards) ||
+            bytes > opt_.max_open_shard_bytes)) {
+      bytes -= shard_lru_.back().second->Bytes();
+      shard_index_.erase(shard_lru_.back().first);
+      shard_lru_.pop_back();
+    }
   }
 
   Result<std::shared_ptr<Shard>> GetShard(int level, Index3 s, ReadStats* stats) const {
@@ -380,10 +415,7 @@ class StoreImpl final : public Store {
     if (it != shard_index_.end()) return it->second->second;  // another thread won the race
     shard_lru_.emplace_front(key, shard);
     shard_index_[key] = shard_lru_.begin();
-    while (static_cast<int>(shard_lru_.size()) > std::max(1, opt_.max_open_shards)) {
-      shard_index_.erase(shard_lru_.back().first);
-      shard_lru_.pop_back();
-    }
+    TrimShards();
     return shard;
   }
 

@@ -18,8 +18,11 @@ struct StoreOptions {
   // Null: the store makes its own cache of default_cache_bytes.
   std::shared_ptr<BrickCache> cache;
   int64_t default_cache_bytes = 256ll << 20;
-  // Shard files kept open (each holds its topology, ~100 bytes per 8^3 leaf, in memory).
+  // Shard files kept open. An open shard holds its topology in memory and the pages of its
+  // memory-mapped file that decoding touched (both count in the process's RSS); shards are closed,
+  // least recently used first, to keep either limit.
   int max_open_shards = 64;
+  int64_t max_open_shard_bytes = int64_t{64} << 20;
 };
 
 // What one read did. A brick is "touched" when it intersects the box and holds at least one finite
@@ -29,6 +32,12 @@ struct ReadStats {
   int64_t bricks_loaded = 0;
   int64_t shards_opened = 0;
 };
+
+// What a store holds open, for metrics.
+struct OpenShardStats {
+  int64_t shards = 0;
+  int64_t bytes = 0;  // topology plus touched mapped bytes, estimated
+}; 
 
 class Store {
  public:
@@ -64,6 +73,7 @@ class Store {
   virtual Status Verify() const = 0;
 
   virtual CacheStats cache_stats() const = 0;
+  virtual OpenShardStats open_shard_stats() const = 0;
 };
 
 // The cube id of a store path: "/data/ngc6503.skyb" -> "ngc6503".
