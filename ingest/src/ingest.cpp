@@ -118,17 +118,8 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
       for (int64_t y = 0; y < d.y; y += rows_per_chunk)
         chunks.push_back(Box3({0, y, z}, {d.x, std::min(d.y, y + rows_per_chunk), z + 1}));
   }
-  std::vector<float> bufs[2];
-  for (auto& b : bufs) b.resize(static_cast<size_t>(std::min(chunk_voxels, d.Volume())));
   tbb::combinable<std::vector<int64_t>> fine([] { return std::vector<int64_t>(kFineBins + 1, 0); });
-  auto read = [&](size_t i) { return source->ReadBox(chunks[i], bufs[i % 2].data()); };
-  std::future<Status> next = std::async(std::launch::deferred, read, 0);
-  int64_t done = 0;
-  for (size_t i = 0; i < chunks.size(); ++i) {
-    SKYBRICK_RETURN_IF_ERROR(next.get());
-    if (i + 1 < chunks.size()) next = std::async(std::launch::async, read, i + 1);
-    const float* v = bufs[i % 2].data();
-    const int64_t n = chunks[i].Volume();
+  auto bin = [&](const float* v, int64_t n) {
     tbb::parallel_for(tbb::blocked_range<int64_t>(0, n, 1 << 16), [&](const auto& r) {
       auto& h = fine.local();
       // Bin indices first, then the increments: fused, the increments' store-to-load chains through
@@ -145,8 +136,29 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
         for (int64_t j = 0; j < m; ++j) ++h[idx[j]];
       }
     });
-    done += n;
-    progress->Update(work_before + done * 4);
+  };
+  if (const float* mapped = source->MappedFloats()) {
+    // Native float32: bin straight from the page cache, chunk by chunk, without copying.
+    const int64_t total_voxels = d.Volume();
+    for (int64_t at = 0; at < total_voxels; at += chunk_voxels) {
+      const int64_t n = std::min(chunk_voxels, total_voxels - at);
+      bin(mapped + at, n);
+      source->ReleaseMapped(at, n);
+      progress->Update(work_before + (at + n) * 4);
+    }
+  } else {
+    std::vector<float> bufs[2];
+    for (auto& b : bufs) b.resize(static_cast<size_t>(std::min(chunk_voxels, d.Volume())));
+    auto read = [&](size_t i) { return source->ReadBox(chunks[i], bufs[i % 2].data()); };
+    std::future<Status> next = std::async(std::launch::deferred, read, 0);
+    int64_t done = 0;
+    for (size_t i = 0; i < chunks.size(); ++i) {
+      SKYBRICK_RETURN_IF_ERROR(next.get());
+      if (i + 1 < chunks.size()) next = std::async(std::launch::async, read, i + 1);
+      bin(bufs[i % 2].data(), chunks[i].Volume());
+      done += chunks[i].Volume();
+      progress->Update(work_before + done * 4);
+    }
   }
   std::vector<int64_t> total(kFineBins, 0);
   fine.combine_each([&](const std::vector<int64_t>& h) {

@@ -1,4 +1,5 @@
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -64,7 +65,29 @@ class RawSource final : public VolumeSource {
  public:
   RawSource(int fd, SourceInfo info, RawType type, bool big)
       : fd_(fd), info_(std::move(info)), type_(type), swap_(big) {}
-  ~RawSource() override { ::close(fd_); }
+  ~RawSource() override {
+    if (map_) ::munmap(map_, static_cast<size_t>(info_.file_bytes));
+    ::close(fd_);
+  }
+
+  const float* MappedFloats() override {
+    if (type_ != RawType::kF32 || swap_ || info_.file_bytes == 0) return nullptr;
+    if (!map_) {
+      void* p = ::mmap(nullptr, static_cast<size_t>(info_.file_bytes), PROT_READ, MAP_SHARED, fd_, 0);
+      if (p == MAP_FAILED) return nullptr;
+      ::madvise(p, static_cast<size_t>(info_.file_bytes), MADV_SEQUENTIAL);
+      map_ = p;
+    }
+    return static_cast<const float*>(map_);
+  }
+
+  void ReleaseMapped(int64_t first, int64_t count) override {
+    if (!map_) return;
+    const int64_t page = ::sysconf(_SC_PAGESIZE);
+    const int64_t lo = first * 4 / page * page;
+    const int64_t hi = std::min<int64_t>(info_.file_bytes, (first + count) * 4);
+    if (hi > lo) ::madvise(static_cast<char*>(map_) + lo, static_cast<size_t>(hi - lo), MADV_DONTNEED);
+  }
   const SourceInfo& info() const override { return info_; }
   int64_t clamped() const override { return clamped_; }
 
@@ -143,6 +166,7 @@ class RawSource final : public VolumeSource {
   }
 
   int fd_;
+  void* map_ = nullptr;
   SourceInfo info_;
   RawType type_;
   bool swap_;
