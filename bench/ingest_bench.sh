@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Ingest benchmark: generated float32 cubes of 0.5, 2 and 8 GiB, raw and FITS, page cache warm and
 # cold; ingest MB/s, peak RSS, store size against input size, beside `cat` of the same file.
+# Each figure is the median of 3 runs (1 for 8 GiB), every run after `sync`.
 #   bench/ingest_bench.sh [WORKDIR] [SIZES...]     sizes: 0.5 2 8 (GiB), default all
 # Needs root for the cold runs (drop_caches); prints a Markdown table to stdout and bench/out/.
 set -euo pipefail
@@ -27,7 +28,7 @@ dims_for() {
 }
 
 {
-echo "| cube | input | cache | cat MB/s | ingest s | ingest MB/s | peak RSS MiB | store / input |"
+echo "| cube | input | cache | cat MB/s | ingest s (median) | ingest MB/s | peak RSS MiB | store / input |"
 echo "|---|---|---|---|---|---|---|---|"
 } | tee "$out"
 
@@ -37,14 +38,23 @@ for size in "${sizes[@]}"; do
     in="$work/cube-$size.$kind"
     "$bin/bench/gen_cube" "$nx" "$ny" "$nz" "$in"
     bytes=$(stat -c %s "$in")
+    sync  # the generator's writeback must not run into the first measurement
+    repeats=3
+    [ "$size" = 8 ] && repeats=1
     for cache in warm cold; do
       if [ "$cache" = cold ]; then can_drop || continue; drop; else cat "$in" >/dev/null; fi
       read -r cat_s _ <<<"$(secs cat "$in")"
-      if [ "$cache" = cold ]; then drop; else cat "$in" >/dev/null; fi
-      rm -rf "$work/s.skyb"
       extra=()
       [ "$kind" = raw ] && extra=(--dims "$nx,$ny,$nz")
-      read -r ing_s rss_kb <<<"$(secs "$bin/cmd/skybrick" ingest -q "$in" "$work/s.skyb" "${extra[@]}")"
+      runs=""
+      for _ in $(seq $repeats); do
+        rm -rf "$work/s.skyb"
+        sync  # the previous run's store writeback must not run into this one
+        if [ "$cache" = cold ]; then drop; else cat "$in" >/dev/null; fi
+        read -r one rss_kb <<<"$(secs "$bin/cmd/skybrick" ingest -q "$in" "$work/s.skyb" "${extra[@]}")"
+        runs="$runs $one"
+      done
+      ing_s=$(tr ' ' '\n' <<<"$runs" | grep . | sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}')
       store=$(du -sb "$work/s.skyb" | cut -f1)
       awk -v c="${nx}x${ny}x${nz} ($size GiB)" -v k="$kind" -v ca="$cache" -v b="$bytes" \
           -v cs="$cat_s" -v is="$ing_s" -v r="$rss_kb" -v st="$store" 'BEGIN {

@@ -14,6 +14,7 @@ Runner AddIngest(CLI::App& app);
 Runner AddInfo(CLI::App& app);
 Runner AddRoi(CLI::App& app);
 Runner AddServe(CLI::App& app);
+Runner AddRender(CLI::App& app);
 
 // "skybrick <cmd>: error: <message>" on stderr; returns 1.
 int Fail(const std::string& command, const std::string& message);

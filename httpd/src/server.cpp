@@ -15,6 +15,7 @@
 #include "metrics.h"
 #include "openapi.h"
 #include "skybrick/lod/roi_request.h"
+#include "skybrick/render/render_params.h"
 #include "skybrick/lod/wcs_summary.h"
 #include "skybrick/store/checksum.h"
 #include "skybrick/store/store.h"
@@ -273,6 +274,43 @@ class ServerImpl final : public Server {
                              });
   }
 
+  void HandleRender(const Req& req, Res& res) {
+    const Cube* cube = FindCube(req.matches[1], res);
+    if (!cube) return;
+    auto params = Params(req, RenderParamNames());
+    if (!params.ok()) return Reply(res, params.status());
+    const Store& store = *cube->store;
+    auto parsed = ParseRenderParams(store.manifest(), *params);
+    if (!parsed.ok()) return Reply(res, parsed.status());
+    std::string key;
+    for (const auto& [k, v] : *params) key += k + "=" + v + "&";
+    const std::string etag =
+        "\"" + cube->fingerprint + "-r" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
+    if (NotModified(req, res, etag)) return;
+    const int64_t pixels = int64_t{parsed->request.camera.width} * parsed->request.camera.height;
+    const int64_t need = pixels * 16 * 2 + (1 << 20);
+    if (need > inflight_bytes_.capacity())
+      return Reply(res, OutOfRange("this image needs " + std::to_string(need) +
+                                   " bytes while it is built, above this server's in-flight limit"));
+    if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
+      return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
+    detail::Reservation hold(&inflight_bytes_, need);
+    RenderStats stats;
+    auto image = Render(store, parsed->request, &stats);
+    if (!image.ok()) return Reply(res, image.status());
+    auto bytes = EncodeImage(*image, parsed->format);
+    if (!bytes.ok()) return Reply(res, bytes.status());
+    metrics_.AddBricks(stats.bricks_read, 0);
+    res.set_header("X-Skybrick-Level", std::to_string(stats.level));
+    res.set_header("X-Skybrick-Bricks-Read", std::to_string(stats.bricks_read));
+    res.set_header("X-Skybrick-Bricks-Skipped", std::to_string(stats.bricks_skipped));
+    char ms[32];
+    std::snprintf(ms, sizeof ms, "%.1f", stats.ms);
+    res.set_header("X-Skybrick-Render-Ms", ms);
+    const char* type = parsed->format == "png" ? "image/png" : parsed->format == "jpeg" ? "image/jpeg" : "image/x-exr";
+    res.set_content(*bytes, type);
+  }
+
   std::string MetricsText() {
     const CacheStats c = cache_->Stats();
     std::string s;
@@ -318,7 +356,7 @@ class ServerImpl final : public Server {
         res.set_header("Access-Control-Expose-Headers",
                        "ETag, Content-Disposition, X-Skybrick-Level, X-Skybrick-Shape, "
                        "X-Skybrick-Box, X-Skybrick-Bricks-Read, X-Skybrick-Bricks-Decoded, "
-                       "X-Skybrick-Method, X-Skybrick-Render-Ms");
+                       "X-Skybrick-Method, X-Skybrick-Render-Ms, X-Skybrick-Bricks-Skipped");
         if (opt_.cors_origin != "*") res.set_header("Vary", "Origin");
       }
       res.set_header("X-Content-Type-Options", "nosniff");
@@ -400,6 +438,8 @@ class ServerImpl final : public Server {
     });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
     svr_.Post(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
+    svr_.Post(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
   }
 
   ServerOptions opt_;

@@ -482,6 +482,31 @@ TEST(Serve, when_sigterm_arrives_then_serve_stops_cleanly_with_exit_0) {
   EXPECT_NE(log.find("SIGTERM, stopping"), std::string::npos) << log;
 }
 
+TEST_F(ServerTest, when_a_render_is_asked_then_an_image_comes_back_with_its_headers) {
+  auto c = Client();
+  auto r = c.Get("/api/v1/cubes/l1448/render?width=64&height=48&mode=mip&colormap=inferno");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  EXPECT_EQ(r->get_header_value("Content-Type"), "image/png");
+  EXPECT_EQ(r->body.substr(1, 3), "PNG");
+  EXPECT_FALSE(r->get_header_value("X-Skybrick-Level").empty());
+  EXPECT_NE(r->get_header_value("X-Skybrick-Bricks-Read"), "");
+  EXPECT_NE(r->get_header_value("X-Skybrick-Render-Ms"), "");
+  auto again = c.Get("/api/v1/cubes/l1448/render?width=64&height=48&mode=mip&colormap=inferno",
+                     {{"If-None-Match", r->get_header_value("ETag")}});
+  EXPECT_EQ(again->status, 304);
+  auto post = c.Post("/api/v1/cubes/l1448/render", R"({"width": 32, "height": 32, "format": "exr", "opacity": 0.2})",
+                     "application/json");
+  ASSERT_EQ(post->status, 200) << post->body;
+  EXPECT_EQ(post->body.substr(0, 4), std::string("\x76\x2f\x31\x01", 4));
+  ExpectError(c.Get("/api/v1/cubes/l1448/render?mode=xray"), 400, "xray");
+  ExpectError(c.Get("/api/v1/cubes/l1448/render?width=0"), 400, "width");
+  ExpectError(c.Get("/api/v1/cubes/l1448/render?width=5000&height=5000"), 400, "pixels");
+  ExpectError(c.Get("/api/v1/cubes/l1448/render?eye=1,2,3&center=1,2,3"), 400, "same point");
+  ExpectError(c.Get("/api/v1/cubes/l1448/render?crop=0:200,0:1,0:1"), 400, "crop");
+  ExpectError(c.Post("/api/v1/cubes/l1448/render", "not json", "application/json"), 400, "JSON");
+}
+
 TEST_F(ServerTest, when_metrics_are_scraped_then_requests_cache_and_bricks_are_counted) {
   auto c = Client();
   c.Get("/api/v1/cubes/synth/roi?level=0");

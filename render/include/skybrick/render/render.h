@@ -1,0 +1,57 @@
+// HQ rendering: a CPU ray caster over the store's bricks (composite emission-absorption or MIP),
+// at the level the image's pixels can show, skipping bricks that cannot contribute.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "skybrick/render/camera.h"
+#include "skybrick/render/transfer.h"
+#include "skybrick/store/store.h"
+
+namespace skybrick {
+
+enum class RenderMode { kComposite, kMip };
+
+constexpr int kMaxImageSide = 8192;
+constexpr int64_t kMaxImagePixels = int64_t{4096} * 4096;
+
+struct RenderRequest {
+  CameraParams camera;
+  RenderMode mode = RenderMode::kComposite;
+  TransferFunction tf;
+  std::optional<Box3> crop;  // level-0 voxels; default the whole cube
+  int level = -1;            // -1: auto, the coarsest level whose voxels are no larger than a pixel
+                             // where the volume is nearest the eye
+  double step = 0.5;         // in voxels of the chosen level
+  double termination = 1e-3; // composite: stop when transmittance falls below this
+  Method method = Method::kMax;  // pyramid used above level 0
+};
+
+struct RenderStats {
+  int level = 0;
+  int64_t bricks_read = 0;     // distinct stored bricks decoded or taken from the cache
+  int64_t bricks_skipped = 0;  // stored bricks in view that the transfer function made invisible
+  int64_t samples = 0;
+  double ms = 0;
+};
+
+struct Image {
+  int width = 0, height = 0;
+  std::vector<float> rgba;  // row-major from the top, 4 floats a pixel, linear [0, 1]
+};
+
+// Errors: InvalidArgument for bad parameters (image size, step, crop, level); DataLoss from the
+// store. Thread-safe; uses the TBB arena for tiles. The image does not depend on the thread count.
+Result<Image> Render(const Store& store, const RenderRequest& request, RenderStats* stats);
+
+// The level `auto` picks for this request (exposed for tests and the viewer).
+Result<int> AutoLevel(const Store& store, const RenderRequest& request, const Camera& camera);
+
+// PNG and JPEG are 8-bit sRGB-less (values * 255); EXR keeps the floats. Errors: InvalidArgument
+// for an unknown format, Internal when OpenImageIO fails.
+Result<std::string> EncodeImage(const Image& image, const std::string& format);
+
+}  // namespace skybrick

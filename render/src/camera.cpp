@@ -1,0 +1,101 @@
+#include "skybrick/render/camera.h"
+
+#include <cmath>
+
+#include "skybrick/store/units.h"
+
+namespace skybrick {
+
+double Dot(const Vec3& a, const Vec3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+Vec3 Cross(const Vec3& a, const Vec3& b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+double Length(const Vec3& a) { return std::sqrt(Dot(a, a)); }
+Vec3 Normalize(const Vec3& a) {
+  const double l = Length(a);
+  return l > 0 ? a * (1.0 / l) : a;
+}
+
+Result<Vec3> ParseVec3(const std::string& text, const std::string& what) {
+  Vec3 v;
+  double* out[3] = {&v.x, &v.y, &v.z};
+  size_t pos = 0;
+  for (int a = 0; a < 3; ++a) {
+    const size_t comma = text.find(',', pos);
+    if ((a < 2) != (comma != std::string::npos))
+      return InvalidArgument(what + " '" + text + "' is not x,y,z");
+    SKYBRICK_ASSIGN_OR_RETURN(*out[a], ParseDouble(text.substr(pos, comma - pos), what));
+    pos = comma + 1;
+  }
+  return v;
+}
+
+Result<Camera> Camera::Make(const CameraParams& p, const Box3& frame0) {
+  if (p.width < 1 || p.height < 1 || p.width > 8192 || p.height > 8192)
+    return InvalidArgument("image size " + std::to_string(p.width) + "x" + std::to_string(p.height) +
+                           " must be 1..8192 on each side");
+  for (int a = 0; a < 3; ++a)
+    if (!(p.scale[a] > 0) || !std::isfinite(p.scale[a]))
+      return InvalidArgument("scale must be positive on every axis");
+  Camera c;
+  c.width_ = p.width;
+  c.height_ = p.height;
+  c.aspect_ = static_cast<double>(p.width) / p.height;
+  c.scale_ = p.scale;
+  const Index3 lo = frame0.inclusive_min(), hi = frame0.exclusive_max();
+  const Vec3 blo{static_cast<double>(lo.x) * p.scale.x, static_cast<double>(lo.y) * p.scale.y,
+                 static_cast<double>(lo.z) * p.scale.z};
+  const Vec3 bhi{static_cast<double>(hi.x) * p.scale.x, static_cast<double>(hi.y) * p.scale.y,
+                 static_cast<double>(hi.z) * p.scale.z};
+  const Vec3 mid = (blo + bhi) * 0.5;
+  const double radius = std::max(1e-9, 0.5 * Length(bhi - blo));
+  if (p.ortho) {
+    if (!(*p.ortho > 0) || !std::isfinite(*p.ortho)) return InvalidArgument("ortho must be a positive height");
+    c.ortho_ = *p.ortho;
+  } else {
+    if (!(p.fov_deg > 0 && p.fov_deg < 180)) return InvalidArgument("fov must be in (0, 180) degrees");
+    c.tan_half_ = std::tan(p.fov_deg * M_PI / 360.0);
+  }
+  c.center_ = p.center.value_or(mid);
+  Vec3 up = p.up.value_or(Vec3{0, 0, 1});
+  if (p.eye) {
+    c.eye_ = *p.eye;
+  } else {
+    const Vec3 dir = Normalize(Vec3{1, -2, 1.5});
+    double dist;
+    if (p.ortho) {
+      dist = 3 * radius;
+    } else {
+      const double half_min = std::atan(c.tan_half_ * std::min(1.0, c.aspect_));
+      dist = radius / std::sin(half_min);
+    }
+    c.eye_ = c.center_ + dir * dist;
+  }
+  const Vec3 f = c.center_ - c.eye_;
+  if (!(Length(f) > 0)) return InvalidArgument("eye and center are the same point");
+  c.forward_ = Normalize(f);
+  const Vec3 r = Cross(c.forward_, up);
+  if (!(Length(r) > 1e-12 * Length(up))) return InvalidArgument("up is parallel to the view direction");
+  c.right_ = Normalize(r);
+  c.true_up_ = Cross(c.right_, c.forward_);
+  return c;
+}
+
+void Camera::Ray(int i, int j, Vec3* origin, Vec3* direction) const {
+  const double u = (2.0 * (i + 0.5) / width_ - 1.0) * aspect_;
+  const double v = 1.0 - 2.0 * (j + 0.5) / height_;
+  if (ortho_ > 0) {
+    *origin = eye_ + (right_ * u + true_up_ * v) * (0.5 * ortho_);
+    *direction = forward_;
+  } else {
+    *origin = eye_;
+    *direction = Normalize(forward_ + (right_ * u + true_up_ * v) * tan_half_);
+  }
+}
+
+double Camera::PixelSize(double distance) const {
+  if (ortho_ > 0) return ortho_ / height_;
+  return 2.0 * distance * tan_half_ / height_;
+}
+
+}  // namespace skybrick

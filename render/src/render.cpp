@@ -1,0 +1,367 @@
+#include "skybrick/render/render.h"
+
+#include <tbb/blocked_range2d.h>
+#include <tbb/parallel_for.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <mutex>
+
+#include "skybrick/store/pyramid.h"
+
+namespace skybrick {
+
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+constexpr int kTile = 16;
+
+int Log2(int v) {
+  int l = 0;
+  while ((1 << (l + 1)) <= v) ++l;
+  return l;
+}
+
+// The bricks of one level that the crop box touches, decoded on first use by whichever tile needs
+// them, with a conservative value bound per brick (the max over the brick and its 26 neighbours,
+// from a coarser max level) so that whole bricks can be skipped without being decoded.
+class BrickTable {
+ public:
+  BrickTable(const Store& store, int level, Method method, const Box3& crop_level)
+      : store_(store), level_(level), method_(method) {
+    const Manifest& m = store.manifest();
+    grid_ = LevelGrid{m.levels[static_cast<size_t>(level)].dims, m.brick, m.shard_xy};
+    crop_ = crop_level;
+    const int b = m.brick;
+    lo_ = {crop_level.inclusive_min().x / b, crop_level.inclusive_min().y / b, crop_level.inclusive_min().z / b};
+    hi_ = {(crop_level.exclusive_max().x - 1) / b + 1, (crop_level.exclusive_max().y - 1) / b + 1,
+           (crop_level.exclusive_max().z - 1) / b + 1};
+    n_ = {hi_.x - lo_.x, hi_.y - lo_.y, hi_.z - lo_.z};
+    const size_t count = static_cast<size_t>(n_.Volume());
+    bricks_.resize(count);
+    once_ = std::vector<std::once_flag>(count);
+    bound_.assign(count, kNaN);
+  }
+
+  // Reads the coarse max level and fills the dilated bounds. Errors from the store.
+  Status LoadBounds() {
+    const Manifest& m = store_.manifest();
+    const int top = m.level_count() - 1;
+    const int c = std::min(top, level_ + Log2(m.brick));
+    const int shift = c - level_;  // a level-c voxel covers 2^shift level voxels
+    const Index3 cd = m.levels[static_cast<size_t>(c)].dims;
+    const int b = m.brick;
+    const Box3 cbox = LevelBoxFromLevel0(
+        Level0BoxFromLevel(Box3({lo_.x * b, lo_.y * b, lo_.z * b}, {hi_.x * b, hi_.y * b, hi_.z * b}),
+                           level_, m.dims),
+        c);
+    const Box3 cclip = cbox.Intersect(Box3::FromDims(cd));
+    std::vector<float> coarse(static_cast<size_t>(cclip.Volume()));
+    SKYBRICK_RETURN_IF_ERROR(store_.ReadBox(c, c == 0 ? Method::kData : Method::kMax, cclip, coarse.data()));
+    const Index3 cs = cclip.shape(), co = cclip.inclusive_min();
+    std::vector<float> own(bound_.size(), kNaN);
+    for (int64_t z = 0; z < n_.z; ++z)
+      for (int64_t y = 0; y < n_.y; ++y)
+        for (int64_t x = 0; x < n_.x; ++x) {
+          // Level-c voxels covering brick (lo + x, ...).
+          float mx = kNaN;
+          const Index3 bi{lo_.x + x, lo_.y + y, lo_.z + z};
+          Index3 v0, v1;
+          for (int a = 0; a < 3; ++a) {
+            v0[a] = std::max<int64_t>(co[a], (bi[a] * b) >> shift);
+            v1[a] = std::min<int64_t>(co[a] + cs[a], (((bi[a] + 1) * b - 1) >> shift) + 1);
+          }
+          for (int64_t k = v0.z; k < v1.z; ++k)
+            for (int64_t j = v0.y; j < v1.y; ++j)
+              for (int64_t i = v0.x; i < v1.x; ++i) {
+                const float v = coarse[static_cast<size_t>(((k - co.z) * cs.y + (j - co.y)) * cs.x + (i - co.x))];
+                if (v == v && !(v <= mx)) mx = v;
+              }
+          own[Index(x, y, z)] = mx;
+        }
+    for (int64_t z = 0; z < n_.z; ++z)
+      for (int64_t y = 0; y < n_.y; ++y)
+        for (int64_t x = 0; x < n_.x; ++x) {
+          float mx = kNaN;
+          for (int dz = -1; dz <= 1; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) {
+                const int64_t X = x + dx, Y = y + dy, Z = z + dz;
+                if (X < 0 || Y < 0 || Z < 0 || X >= n_.x || Y >= n_.y || Z >= n_.z) continue;
+                const float v = own[Index(X, Y, Z)];
+                if (v == v && !(v <= mx)) mx = v;
+              }
+          bound_[Index(x, y, z)] = mx;
+        }
+    return Status::Ok();
+  }
+
+  // The value of voxel (i, j, k) of the level; NaN outside the crop or blank.
+  float Voxel(int64_t i, int64_t j, int64_t k) {
+    if (i < crop_.inclusive_min().x || j < crop_.inclusive_min().y || k < crop_.inclusive_min().z ||
+        i >= crop_.exclusive_max().x || j >= crop_.exclusive_max().y || k >= crop_.exclusive_max().z)
+      return kNaN;
+    const int b = grid_.brick;
+    const size_t e = Index(i / b - lo_.x, j / b - lo_.y, k / b - lo_.z);
+    const Brick* brick = Get(e);
+    if (!brick) return kNaN;
+    return brick->values[static_cast<size_t>(((k % b) * b + (j % b)) * b + (i % b))];
+  }
+
+  // Trilinear at continuous level coordinates p (voxel centres at i + 0.5), renormalised over the
+  // finite neighbours so blanks never spread NaN; NaN when all eight are blank.
+  float Sample(double px, double py, double pz) {
+    const double ux = px - 0.5, uy = py - 0.5, uz = pz - 0.5;
+    const double fx0 = std::floor(ux), fy0 = std::floor(uy), fz0 = std::floor(uz);
+    const int64_t i0 = static_cast<int64_t>(fx0), j0 = static_cast<int64_t>(fy0), k0 = static_cast<int64_t>(fz0);
+    const double fx = ux - fx0, fy = uy - fy0, fz = uz - fz0;
+    double sum = 0, wsum = 0;
+    for (int c = 0; c < 8; ++c) {
+      const int dx = c & 1, dy = (c >> 1) & 1, dz = c >> 2;
+      const double w = (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy) * (dz ? fz : 1 - fz);
+      if (w == 0) continue;
+      const float v = Voxel(i0 + dx, j0 + dy, k0 + dz);
+      if (v != v) continue;
+      sum += w * v;
+      wsum += w;
+    }
+    return wsum > 0 ? static_cast<float>(sum / wsum) : kNaN;
+  }
+
+  // The brick containing continuous point p, as an index into the table, or -1 outside.
+  int64_t BrickAt(double px, double py, double pz) const {
+    const int b = grid_.brick;
+    const int64_t x = static_cast<int64_t>(std::floor(px / b)) - lo_.x;
+    const int64_t y = static_cast<int64_t>(std::floor(py / b)) - lo_.y;
+    const int64_t z = static_cast<int64_t>(std::floor(pz / b)) - lo_.z;
+    if (x < 0 || y < 0 || z < 0 || x >= n_.x || y >= n_.y || z >= n_.z) return -1;
+    return static_cast<int64_t>(Index(x, y, z));
+  }
+  float Bound(int64_t e) const { return bound_[static_cast<size_t>(e)]; }
+  // The box of table entry e in level coordinates.
+  void EntryBox(int64_t e, double lo[3], double hi[3]) const {
+    const int b = grid_.brick;
+    const int64_t x = e % n_.x, y = (e / n_.x) % n_.y, z = e / (n_.x * n_.y);
+    const int64_t idx[3] = {lo_.x + x, lo_.y + y, lo_.z + z};
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = static_cast<double>(idx[a] * b);
+      hi[a] = static_cast<double>((idx[a] + 1) * b);
+    }
+  }
+
+  int64_t loaded() const { return loaded_.load(); }
+  int64_t size() const { return static_cast<int64_t>(bricks_.size()); }
+  Status error() {
+    std::lock_guard<std::mutex> lock(err_mu_);
+    return err_;
+  }
+
+ private:
+  size_t Index(int64_t x, int64_t y, int64_t z) const {
+    return static_cast<size_t>((z * n_.y + y) * n_.x + x);
+  }
+  const Brick* Get(size_t e) {
+    std::call_once(once_[e], [&] {
+      const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
+                    z = static_cast<int64_t>(e) / (n_.x * n_.y);
+      auto r = store_.ReadBrick(level_, method_, {lo_.x + x, lo_.y + y, lo_.z + z});
+      if (!r.ok()) {
+        std::lock_guard<std::mutex> lock(err_mu_);
+        if (err_.ok()) err_ = r.status();
+        return;
+      }
+      bricks_[e] = *r;
+      if (bricks_[e]) ++loaded_;
+    });
+    return bricks_[e].get();
+  }
+
+  const Store& store_;
+  int level_;
+  Method method_;
+  LevelGrid grid_;
+  Box3 crop_;
+  Index3 lo_, hi_, n_;
+  std::vector<std::shared_ptr<const Brick>> bricks_;
+  std::vector<std::once_flag> once_;
+  std::vector<float> bound_;
+  std::atomic<int64_t> loaded_{0};
+  std::mutex err_mu_;
+  Status err_;
+};
+
+// Ray-box slab test: the parameter interval of o + t d inside [lo, hi]; false when it misses.
+bool Clip(const double o[3], const double d[3], const double lo[3], const double hi[3], double* t0,
+          double* t1) {
+  double a = 0, b = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 3; ++k) {
+    if (d[k] == 0) {
+      if (o[k] < lo[k] || o[k] >= hi[k]) return false;
+      continue;
+    }
+    double u = (lo[k] - o[k]) / d[k], v = (hi[k] - o[k]) / d[k];
+    if (u > v) std::swap(u, v);
+    a = std::max(a, u);
+    b = std::min(b, v);
+  }
+  *t0 = a;
+  *t1 = b;
+  return b > a;
+}
+
+}  // namespace
+
+Result<int> AutoLevel(const Store& store, const RenderRequest& req, const Camera& cam) {
+  const Manifest& m = store.manifest();
+  const Box3 crop = req.crop.value_or(Box3::FromDims(m.dims));
+  // Display-space distance from the eye to the nearest point of the crop box.
+  const Vec3& s = cam.scale();
+  double d2 = 0;
+  for (int a = 0; a < 3; ++a) {
+    const double lo = static_cast<double>(crop.inclusive_min()[a]) * s[a];
+    const double hi = static_cast<double>(crop.exclusive_max()[a]) * s[a];
+    const double e = cam.eye()[a];
+    const double gap = e < lo ? lo - e : (e > hi ? e - hi : 0);
+    d2 += gap * gap;
+  }
+  const double footprint = cam.PixelSize(std::sqrt(d2));
+  const double voxel = std::max({s.x, s.y, s.z});  // a level-0 voxel's largest display extent
+  int level = 0;
+  while (level + 1 < m.level_count() && std::ldexp(voxel, level + 1) <= footprint) ++level;
+  return level;
+}
+
+Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* stats) {
+  const auto start = std::chrono::steady_clock::now();
+  const Manifest& m = store.manifest();
+  if (static_cast<int64_t>(req.camera.width) * req.camera.height > kMaxImagePixels)
+    return InvalidArgument("image " + std::to_string(req.camera.width) + "x" +
+                           std::to_string(req.camera.height) + " has more than " +
+                           std::to_string(kMaxImagePixels) + " pixels");
+  if (!(req.step >= 0.01 && req.step <= 64)) return InvalidArgument("step must be in [0.01, 64] voxels");
+  if (!(req.termination >= 0 && req.termination < 1)) return InvalidArgument("termination must be in [0, 1)");
+  Box3 crop = Box3::FromDims(m.dims);
+  if (req.crop) {
+    if (req.crop->IsEmpty() || !Box3::FromDims(m.dims).Contains(*req.crop))
+      return InvalidArgument("crop " + req.crop->ToString() + " is empty or outside the cube (dims " +
+                             m.dims.ToString() + ")");
+    crop = *req.crop;
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(Camera cam, Camera::Make(req.camera, crop));
+  int level = req.level;
+  if (level < 0) {
+    SKYBRICK_ASSIGN_OR_RETURN(level, AutoLevel(store, req, cam));
+  } else if (level >= m.level_count()) {
+    return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
+                           std::to_string(m.level_count() - 1) + ")");
+  }
+  const Method method = level == 0 ? Method::kData : req.method;
+  const double f = std::ldexp(1.0, level);
+  const Box3 crop_level = LevelBoxFromLevel0(crop, level);
+  BrickTable table(store, level, method, crop_level);
+  SKYBRICK_RETURN_IF_ERROR(table.LoadBounds());
+  const TransferFunction& tf = req.tf;
+  const double clear_t = tf.TransparentBelow();
+  const bool mip = req.mode == RenderMode::kMip;
+  // The crop in level coordinates, exact (not rounded to level voxels).
+  double blo[3], bhi[3];
+  for (int a = 0; a < 3; ++a) {
+    blo[a] = static_cast<double>(crop.inclusive_min()[a]) / f;
+    bhi[a] = static_cast<double>(crop.exclusive_max()[a]) / f;
+  }
+  Image img;
+  img.width = cam.width();
+  img.height = cam.height();
+  img.rgba.assign(static_cast<size_t>(img.width) * img.height * 4, 0.f);
+  std::atomic<int64_t> samples{0};
+  std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
+  tbb::parallel_for(
+      tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
+        int64_t local_samples = 0;
+        for (int j = r.rows().begin(); j != r.rows().end(); ++j)
+          for (int i = r.cols().begin(); i != r.cols().end(); ++i) {
+            Vec3 o, d;
+            cam.Ray(i, j, &o, &d);
+            const Vec3& s = cam.scale();
+            // Display -> level-0 voxel space -> level space.
+            const double o0[3] = {o.x / s.x, o.y / s.y, o.z / s.z};
+            const double d0[3] = {d.x / s.x, d.y / s.y, d.z / s.z};
+            const double oL[3] = {o0[0] / f, o0[1] / f, o0[2] / f};
+            const double dL[3] = {d0[0] / f, d0[1] / f, d0[2] / f};
+            const double len0 = std::sqrt(d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]);
+            const double lenL = len0 / f;
+            float* px = &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4];
+            double t0, t1;
+            double rgb[3] = {0, 0, 0}, trans = 1;
+            float best = kNaN;
+            if (Clip(oL, dL, blo, bhi, &t0, &t1) && lenL > 0) {
+              const double dt = req.step / lenL;
+              const int64_t n = static_cast<int64_t>(std::ceil((t1 - t0) / dt));
+              for (int64_t k = 0; k < n; ++k) {
+                const double ta = t0 + static_cast<double>(k) * dt, tb = std::min(t1, ta + dt), tm = 0.5 * (ta + tb);
+                const double p[3] = {oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]};
+                const int64_t e = table.BrickAt(p[0], p[1], p[2]);
+                const float bound = e >= 0 ? table.Bound(e) : kNaN;
+                const bool invisible = bound != bound ||
+                                       (mip ? (best == best && bound <= best)
+                                            : tf.Normalize(bound) <= clear_t);
+                if (invisible) {
+                  if (e < 0) continue;
+                  skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
+                  double lo[3], hi[3], a, b;
+                  table.EntryBox(e, lo, hi);
+                  if (!Clip(oL, dL, lo, hi, &a, &b)) continue;
+                  // Next sample whose midpoint lies beyond this brick.
+                  const int64_t next = static_cast<int64_t>(std::ceil((b - t0) / dt - 0.5));
+                  k = std::max(k, next - 1);
+                  continue;
+                }
+                ++local_samples;
+                const float v = table.Sample(p[0], p[1], p[2]);
+                if (v != v) continue;
+                if (mip) {
+                  if (!(v <= best)) best = v;
+                  continue;
+                }
+                const double t = tf.Normalize(v);
+                const double a_unit = tf.Opacity(t);
+                if (a_unit <= 0) continue;
+                const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
+                const double alpha = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell);
+                float c[3];
+                tf.Color(t, c);
+                for (int q = 0; q < 3; ++q) rgb[q] += trans * alpha * c[q];
+                trans *= 1.0 - alpha;
+                if (trans < req.termination) break;
+              }
+            }
+            if (mip) {
+              if (best == best) {
+                float c[3];
+                tf.Color(tf.Normalize(best), c);
+                px[0] = c[0], px[1] = c[1], px[2] = c[2], px[3] = 1;
+              } else {
+                px[0] = tf.background[0], px[1] = tf.background[1], px[2] = tf.background[2], px[3] = 0;
+              }
+            } else {
+              for (int q = 0; q < 3; ++q) px[q] = static_cast<float>(rgb[q] + trans * tf.background[q]);
+              px[3] = static_cast<float>(1 - trans);
+            }
+          }
+        samples += local_samples;
+      });
+  SKYBRICK_RETURN_IF_ERROR(table.error());
+  if (stats) {
+    stats->level = level;
+    stats->bricks_read = table.loaded();
+    stats->bricks_skipped = 0;
+    for (const auto& s : skipped) stats->bricks_skipped += s.load();
+    stats->samples = samples.load();
+    stats->ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  }
+  return img;
+}
+
+}  // namespace skybrick

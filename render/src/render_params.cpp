@@ -1,0 +1,94 @@
+#include "skybrick/render/render_params.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "skybrick/store/units.h"
+
+namespace skybrick {
+
+const std::vector<std::string>& RenderParamNames() {
+  static const std::vector<std::string> names = {
+      "width", "height", "eye",  "center", "up",      "fov",   "ortho", "scale",      "mode",
+      "colormap", "vmin", "vmax", "stretch", "opacity", "background", "crop", "level", "step",
+      "termination", "method", "format"};
+  return names;
+}
+
+Result<ParsedRender> ParseRenderParams(const Manifest& m, const std::map<std::string, std::string>& p) {
+  ParsedRender out;
+  RenderRequest& r = out.request;
+  r.tf.vmin = m.robust_min;
+  r.tf.vmax = m.robust_max;
+  if (!std::isfinite(r.tf.vmin) || !std::isfinite(r.tf.vmax)) r.tf.vmin = r.tf.vmax = 0;
+  auto get = [&](const char* k) -> const std::string* {
+    auto it = p.find(k);
+    return it == p.end() ? nullptr : &it->second;
+  };
+  for (const auto& [k, v] : p)
+    if (std::find(RenderParamNames().begin(), RenderParamNames().end(), k) == RenderParamNames().end())
+      return InvalidArgument("unknown render parameter '" + k + "'");
+  auto integer = [&](const char* k, int lo, int hi, int* dst) -> Status {
+    if (const std::string* v = get(k)) {
+      SKYBRICK_ASSIGN_OR_RETURN(int64_t x, ParseInt(*v, k));
+      if (x < lo || x > hi)
+        return InvalidArgument(std::string(k) + " " + *v + " must be in " + std::to_string(lo) + ".." +
+                               std::to_string(hi));
+      *dst = static_cast<int>(x);
+    }
+    return Status::Ok();
+  };
+  SKYBRICK_RETURN_IF_ERROR(integer("width", 1, kMaxImageSide, &r.camera.width));
+  SKYBRICK_RETURN_IF_ERROR(integer("height", 1, kMaxImageSide, &r.camera.height));
+  if (static_cast<int64_t>(r.camera.width) * r.camera.height > kMaxImagePixels)
+    return InvalidArgument("image " + std::to_string(r.camera.width) + "x" +
+                           std::to_string(r.camera.height) + " is larger than " +
+                           std::to_string(kMaxImagePixels) + " pixels");
+  if (const std::string* v = get("eye")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.eye, ParseVec3(*v, "eye")); }
+  if (const std::string* v = get("center")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.center, ParseVec3(*v, "center")); }
+  if (const std::string* v = get("up")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.up, ParseVec3(*v, "up")); }
+  if (const std::string* v = get("scale")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.scale, ParseVec3(*v, "scale")); }
+  if (const std::string* v = get("fov")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.fov_deg, ParseDouble(*v, "fov")); }
+  if (const std::string* v = get("ortho")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.ortho, ParseDouble(*v, "ortho")); }
+  if (const std::string* v = get("mode")) {
+    if (*v == "composite") r.mode = RenderMode::kComposite;
+    else if (*v == "mip") r.mode = RenderMode::kMip;
+    else return InvalidArgument("mode '" + *v + "' is not composite or mip");
+  }
+  r.method = r.mode == RenderMode::kMip ? Method::kMax : Method::kMean;
+  if (const std::string* v = get("method")) { SKYBRICK_ASSIGN_OR_RETURN(r.method, ParseMethod(*v)); }
+  if (const std::string* v = get("colormap")) { SKYBRICK_ASSIGN_OR_RETURN(r.tf.colormap, ParseColormap(*v)); }
+  if (const std::string* v = get("stretch")) { SKYBRICK_ASSIGN_OR_RETURN(r.tf.stretch, ParseStretch(*v)); }
+  if (const std::string* v = get("vmin")) { SKYBRICK_ASSIGN_OR_RETURN(r.tf.vmin, ParseDouble(*v, "vmin")); }
+  if (const std::string* v = get("vmax")) { SKYBRICK_ASSIGN_OR_RETURN(r.tf.vmax, ParseDouble(*v, "vmax")); }
+  if (r.tf.vmin > r.tf.vmax) return InvalidArgument("vmin is above vmax");
+  if (const std::string* v = get("opacity")) { SKYBRICK_ASSIGN_OR_RETURN(r.tf.opacity, ParseOpacity(*v)); }
+  if (const std::string* v = get("background")) {
+    SKYBRICK_ASSIGN_OR_RETURN(Vec3 bg, ParseVec3(*v, "background"));
+    for (int a = 0; a < 3; ++a) {
+      if (bg[a] < 0 || bg[a] > 1) return InvalidArgument("background '" + *v + "' must be r,g,b in [0, 1]");
+      r.tf.background[a] = static_cast<float>(bg[a]);
+    }
+  }
+  if (const std::string* v = get("crop")) { SKYBRICK_ASSIGN_OR_RETURN(r.crop, Box3::Parse(*v)); }
+  if (const std::string* v = get("level")) {
+    if (*v != "auto") {
+      SKYBRICK_ASSIGN_OR_RETURN(int64_t l, ParseInt(*v, "level"));
+      if (l < 0 || l >= m.level_count())
+        return InvalidArgument("level " + *v + " does not exist (levels 0.." + std::to_string(m.level_count() - 1) + ", or auto)");
+      r.level = static_cast<int>(l);
+    }
+  }
+  if (const std::string* v = get("step")) { SKYBRICK_ASSIGN_OR_RETURN(r.step, ParseDouble(*v, "step")); }
+  if (!(r.step >= 0.01 && r.step <= 64)) return InvalidArgument("step must be in [0.01, 64] voxels");
+  if (const std::string* v = get("termination")) { SKYBRICK_ASSIGN_OR_RETURN(r.termination, ParseDouble(*v, "termination")); }
+  if (!(r.termination >= 0 && r.termination < 1)) return InvalidArgument("termination must be in [0, 1)");
+  if (const std::string* v = get("format")) {
+    if (*v != "png" && *v != "jpeg" && *v != "jpg" && *v != "exr")
+      return InvalidArgument("format '" + *v + "' is not png, jpeg or exr");
+    out.format = *v == "jpg" ? "jpeg" : *v;
+  }
+  return out;
+}
+
+}  // namespace skybrick

@@ -1,0 +1,305 @@
+// The ray caster against closed forms and edge cases.
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "common/test_util.h"
+#include "skybrick/ingest/ingest.h"
+#include "skybrick/render/render.h"
+#include "skybrick/render/render_params.h"
+
+namespace skybrick {
+namespace {
+
+using testing::Cube;
+using testing::TempDir;
+
+std::shared_ptr<Store> Make(const TempDir& t, const Cube& c, const std::string& name = "c") {
+  testing::WriteRawF32(t / (name + ".raw"), c);
+  IngestOptions o;
+  o.input = t / (name + ".raw");
+  o.output = t / (name + ".skyb");
+  o.dims = c.dims;
+  o.brick = 8;
+  o.shard_xy = 16;
+  o.progress = false;
+  EXPECT_TRUE(Ingest(o).ok());
+  auto s = Store::Open(o.output);
+  EXPECT_TRUE(s.ok());
+  return *s;
+}
+
+const float* Pixel(const Image& img, int i, int j) {
+  return &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4];
+}
+
+TEST(Render, when_a_uniform_box_is_composited_then_it_matches_beer_lambert_for_every_step) {
+  TempDir t;
+  Cube c{{40, 40, 40}, std::vector<float>(64000, 1.f)};
+  auto s = Make(t, c);
+  const double a = 0.05, expect = 1 - std::pow(1 - a, 40.0);
+  for (double step : {0.1, 0.25, 0.5, 1.0, 1.5, 2.0}) {
+    RenderRequest r;
+    r.camera.width = 9;
+    r.camera.height = 9;
+    r.camera.eye = Vec3{-10, 20, 20};  // rays exactly along +x: zero y and z components
+    r.camera.center = Vec3{20, 20, 20};
+    r.camera.up = Vec3{0, 0, 1};
+    r.camera.ortho = 10.0;
+    r.tf.vmin = 0;
+    r.tf.vmax = 1;
+    r.tf.opacity = {{0, 0}, {1, a}};
+    r.level = 0;
+    r.step = step;
+    r.termination = 0;
+    RenderStats st;
+    auto img = Render(*s, r, &st);
+    ASSERT_TRUE(img.ok()) << img.status().message();
+    for (int j = 0; j < 9; ++j)
+      for (int i = 0; i < 9; ++i) {
+        EXPECT_NEAR(Pixel(*img, i, j)[3], expect, 1e-3) << "step " << step;
+        EXPECT_NEAR(Pixel(*img, i, j)[0], expect, 1e-3) << "grey at t=1 is white";
+      }
+  }
+}
+
+TEST(Render, when_one_voxel_is_bright_then_mip_shows_its_value_at_its_pixel_and_nowhere_else) {
+  TempDir t;
+  Cube c{{33, 33, 33}, std::vector<float>(33 * 33 * 33, 0.f)};
+  c.at(16, 16, 16) = 10.f;
+  auto s = Make(t, c);
+  RenderRequest r;
+  r.mode = RenderMode::kMip;
+  r.camera.width = 33;
+  r.camera.height = 33;
+  r.camera.eye = Vec3{16.5, 16.5, -50};  // along +z
+  r.camera.center = Vec3{16.5, 16.5, 16.5};
+  r.camera.up = Vec3{0, 1, 0};
+  r.camera.ortho = 33.0;
+  r.tf.vmin = 0;
+  r.tf.vmax = 10;
+  r.level = 0;
+  r.step = 1.0;  // samples at voxel centres along z
+  RenderStats st;
+  auto img = Render(*s, r, &st);
+  ASSERT_TRUE(img.ok()) << img.status().message();
+  int bright = 0;
+  for (int j = 0; j < 33; ++j)
+    for (int i = 0; i < 33; ++i) {
+      const float* p = Pixel(*img, i, j);
+      ASSERT_FALSE(std::isnan(p[0]));
+      if (i == 16 && j == 16) {
+        EXPECT_FLOAT_EQ(p[0], 1.f);
+        ++bright;
+      } else {
+        EXPECT_EQ(p[0], 0.f) << i << "," << j;
+      }
+      EXPECT_EQ(p[3], 1.f);
+    }
+  EXPECT_EQ(bright, 1);
+}
+
+RenderRequest Basic(int w, int h) {
+  RenderRequest r;
+  r.camera.width = w;
+  r.camera.height = h;
+  r.tf.vmin = 0;
+  r.tf.vmax = 1;
+  r.tf.opacity = {{0, 0}, {1, 0.2}};
+  return r;
+}
+
+bool AllFinite(const Image& img) {
+  for (float v : img.rgba)
+    if (!std::isfinite(v)) return false;
+  return true;
+}
+
+TEST(Render, when_the_view_is_unusual_then_there_is_no_nan_and_pixels_are_as_expected) {
+  TempDir t;
+  Cube c = testing::MakeCube({24, 20, 16}, 3, 0.f, 1.f);
+  auto s = Make(t, c);
+  // Eye inside the volume.
+  RenderRequest in = Basic(32, 24);
+  in.camera.eye = Vec3{12, 10, 8};
+  in.camera.center = Vec3{20, 10, 8};
+  auto a = Render(*s, in, nullptr);
+  ASSERT_TRUE(a.ok()) << a.status().message();
+  EXPECT_TRUE(AllFinite(*a));
+  EXPECT_GT(Pixel(*a, 16, 12)[3], 0.5f);
+  // Eye behind the volume, looking away: background only.
+  RenderRequest away = Basic(16, 16);
+  away.camera.eye = Vec3{-30, 10, 8};
+  away.camera.center = Vec3{-60, 10, 8};
+  away.tf.background[0] = 0.25f;
+  auto b = Render(*s, away, nullptr);
+  ASSERT_TRUE(b.ok());
+  for (int k = 0; k < 16 * 16; ++k) {
+    EXPECT_EQ(b->rgba[static_cast<size_t>(k) * 4], 0.25f);
+    EXPECT_EQ(b->rgba[static_cast<size_t>(k) * 4 + 3], 0.f);
+  }
+  // A crop box: only its voxels are drawn; outside it is background.
+  RenderRequest crop = Basic(40, 40);
+  crop.crop = Box3({0, 0, 0}, {4, 20, 16});
+  crop.camera.eye = Vec3{12, 10, 60};
+  crop.camera.center = Vec3{12, 10, 8};
+  crop.camera.up = Vec3{0, 1, 0};
+  crop.camera.ortho = 30.0;
+  auto cr = Render(*s, crop, nullptr);
+  ASSERT_TRUE(cr.ok());
+  EXPECT_TRUE(AllFinite(*cr));
+  int covered = 0;
+  for (int k = 0; k < 40 * 40; ++k) covered += cr->rgba[static_cast<size_t>(k) * 4 + 3] > 0;
+  EXPECT_GT(covered, 0);
+  EXPECT_LT(covered, 40 * 40 / 3) << "a 4-voxel-wide crop covers a thin strip";
+  // vmin == vmax: a step function, still finite.
+  RenderRequest flat = Basic(8, 8);
+  flat.tf.vmin = flat.tf.vmax = 0.5;
+  auto f = Render(*s, flat, nullptr);
+  ASSERT_TRUE(f.ok());
+  EXPECT_TRUE(AllFinite(*f));
+  // 1x1 and the largest image (the cube small in view: most rays miss).
+  auto one = Render(*s, Basic(1, 1), nullptr);
+  ASSERT_TRUE(one.ok());
+  EXPECT_TRUE(AllFinite(*one));
+  RenderRequest big = Basic(4096, 4096);
+  big.camera.eye = Vec3{12, 10, 5000};
+  big.camera.center = Vec3{12, 10, 8};
+  big.camera.up = Vec3{0, 1, 0};
+  big.mode = RenderMode::kMip;
+  auto g = Render(*s, big, nullptr);
+  ASSERT_TRUE(g.ok()) << g.status().message();
+  EXPECT_TRUE(AllFinite(*g));
+  EXPECT_FALSE(Render(*s, Basic(4097, 4096), nullptr).ok());
+}
+
+TEST(Render, when_the_cube_is_all_blank_then_the_image_is_background_and_no_brick_is_read) {
+  TempDir t;
+  Cube c{{16, 16, 16}, std::vector<float>(4096, std::nanf(""))};
+  auto s = Make(t, c);
+  RenderRequest r = Basic(20, 20);
+  r.tf.background[2] = 0.5f;
+  RenderStats st;
+  auto img = Render(*s, r, &st);
+  ASSERT_TRUE(img.ok()) << img.status().message();
+  for (int k = 0; k < 400; ++k) {
+    EXPECT_EQ(img->rgba[static_cast<size_t>(k) * 4 + 2], 0.5f);
+    EXPECT_EQ(img->rgba[static_cast<size_t>(k) * 4 + 3], 0.f);
+  }
+  EXPECT_EQ(st.bricks_read, 0);
+}
+
+TEST(Render, when_bricks_are_below_the_transparent_range_then_they_are_skipped_unread) {
+  TempDir t;
+  Cube c = testing::MakeCube({64, 32, 32}, 4, 0.f, 1.f);
+  for (int64_t z = 0; z < 32; ++z)
+    for (int64_t y = 0; y < 32; ++y)
+      for (int64_t x = 0; x < 40; ++x) c.at(x, y, z) = -5.f;
+  auto s = Make(t, c);
+  RenderRequest r = Basic(64, 48);
+  r.level = 0;
+  r.tf.opacity = {{0, 0}, {0.1, 0}, {1, 0.3}};  // t <= 0.1 is transparent: -5 never shows
+  RenderStats st;
+  auto img = Render(*s, r, &st);
+  ASSERT_TRUE(img.ok());
+  // 8x4x4 bricks of 8^3; x-columns 0-4 hold -5, 5-7 data. Column 4 borders the data (its bound
+  // sees it), so it is sampled, and its samples near x = 32 fetch voxels of column 3: columns 3-7
+  // are decoded (5 x 16 bricks); columns 0-2 never are.
+  EXPECT_EQ(st.bricks_read, 80);
+  EXPECT_GE(st.bricks_skipped, 1);
+  // Making -5 faintly visible forces every brick to be decoded.
+  RenderRequest all = r;
+  all.tf.opacity = {{0, 0.0001}, {1, 0.3}};
+  RenderStats st2;
+  ASSERT_TRUE(Render(*s, all, &st2).ok());
+  EXPECT_EQ(st2.bricks_read, 128);
+  EXPECT_EQ(st2.bricks_skipped, 0);
+}
+
+TEST(Render, when_the_thread_count_changes_then_the_image_is_identical) {
+  TempDir t;
+  Cube c = testing::MakeCube({40, 36, 28}, 5, -0.2f, 1.f);
+  auto s = Make(t, c);
+  std::vector<std::vector<float>> images;
+  for (int threads : {1, 2, 8}) {
+    for (RenderMode mode : {RenderMode::kComposite, RenderMode::kMip}) {
+      tbb::task_arena arena(threads);
+      std::vector<float> px;
+      arena.execute([&] {
+        RenderRequest r = Basic(96, 64);
+        r.mode = mode;
+        auto img = Render(*s, r, nullptr);
+        ASSERT_TRUE(img.ok());
+        px = img->rgba;
+      });
+      images.push_back(px);
+    }
+  }
+  for (size_t k = 2; k < images.size(); ++k)
+    EXPECT_EQ(std::memcmp(images[k].data(), images[k % 2].data(), images[k].size() * 4), 0) << k;
+}
+
+TEST(Render, when_level_is_auto_then_a_far_view_picks_a_coarser_level) {
+  TempDir t;
+  Cube c = testing::MakeCube({64, 64, 64}, 6);
+  auto s = Make(t, c);
+  RenderRequest near = Basic(512, 512);
+  RenderStats a, b;
+  ASSERT_TRUE(Render(*s, near, &a).ok());
+  RenderRequest far = Basic(32, 32);
+  ASSERT_TRUE(Render(*s, far, &b).ok());
+  EXPECT_EQ(a.level, 0);
+  EXPECT_GT(b.level, a.level);
+}
+
+TEST(RenderParams, when_parameters_are_bad_then_the_error_quotes_them) {
+  Manifest m;
+  m.dims = {10, 10, 10};
+  m.levels = {{0, {10, 10, 10}, 1}};
+  auto bad = [&](std::map<std::string, std::string> p, const std::string& needle) {
+    auto r = ParseRenderParams(m, p);
+    ASSERT_FALSE(r.ok()) << needle;
+    EXPECT_NE(r.status().message().find(needle), std::string::npos) << r.status().message();
+  };
+  bad({{"width", "0"}}, "width");
+  bad({{"width", "99999"}}, "99999");
+  bad({{"eye", "1,2"}}, "1,2");
+  bad({{"mode", "xray"}}, "xray");
+  bad({{"colormap", "jet"}}, "jet");
+  bad({{"stretch", "cube"}}, "cube");
+  bad({{"opacity", "2"}}, "2");
+  bad({{"opacity", "0.5:0.1,0.2:0.3"}}, "increasing");
+  bad({{"level", "5"}}, "level 5");
+  bad({{"step", "0"}}, "step");
+  bad({{"format", "gif"}}, "gif");
+  bad({{"vmin", "2"}, {"vmax", "1"}}, "vmin");
+  bad({{"bogus", "1"}}, "bogus");
+  auto ok = ParseRenderParams(m, {{"mode", "mip"}, {"level", "auto"}, {"opacity", "0:0,0.5:0.2,1:0.9"}});
+  ASSERT_TRUE(ok.ok()) << ok.status().message();
+  EXPECT_EQ(ok->request.mode, RenderMode::kMip);
+  EXPECT_EQ(ok->request.method, Method::kMax);
+  EXPECT_EQ(ok->request.tf.opacity.size(), 3u);
+}
+
+TEST(Render, when_encoded_then_png_jpeg_and_exr_have_their_signatures) {
+  Image img;
+  img.width = 3;
+  img.height = 2;
+  img.rgba = {1, 0, 0, 1, 0, 1, 0, 1, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0.5f, 0.5f, 0.5f, 1};
+  auto png = EncodeImage(img, "png");
+  ASSERT_TRUE(png.ok()) << png.status().message();
+  EXPECT_EQ(png->substr(1, 3), "PNG");
+  auto jpg = EncodeImage(img, "jpeg");
+  ASSERT_TRUE(jpg.ok()) << jpg.status().message();
+  EXPECT_EQ(static_cast<unsigned char>((*jpg)[0]), 0xFF);
+  EXPECT_EQ(static_cast<unsigned char>((*jpg)[1]), 0xD8);
+  auto exr = EncodeImage(img, "exr");
+  ASSERT_TRUE(exr.ok()) << exr.status().message();
+  EXPECT_EQ(exr->substr(0, 4), std::string("\x76\x2f\x31\x01", 4));
+  EXPECT_FALSE(EncodeImage(img, "gif").ok());
+}
+
+}  // namespace
+}  // namespace skybrick
