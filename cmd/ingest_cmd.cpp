@@ -52,7 +52,7 @@ Runner AddIngest(CLI::App& app) {
       ->capture_default_str();
   app.add_option("--threads", a->threads, "Worker threads (default: all cores)")
       ->check(CLI::Range(1, 1024));
-  app.add_option("--brick", a->brick, "Brick edge in voxels (multiple of 8)")->capture_default_str();
+  app.add_option("--brick", a->brick, "Brick edge in voxels (a power of two, 8..256)")->capture_default_str();
   app.add_option("--shard", a->shard, "Shard edge in x and y in voxels (multiple of --brick)")
       ->capture_default_str();
   app.add_flag("--force", a->force, "Replace an existing store (only once the new one is complete)");

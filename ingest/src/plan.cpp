@@ -44,8 +44,8 @@ Result<IngestPlan> PlanIngest(Index3 dims, const PlanOptions& o) {
   for (int a = 0; a < 3; ++a)
     if (dims[a] < 1 || dims[a] > (int64_t{1} << 31))
       return InvalidArgument("dims " + dims.ToString() + " must each be 1..2^31");
-  if (o.brick < 8 || o.brick > 256 || o.brick % 8 != 0)
-    return InvalidArgument("brick " + std::to_string(o.brick) + " must be a multiple of 8 in 8..256");
+  if (o.brick < 8 || o.brick > 256 || (o.brick & (o.brick - 1)) != 0)
+    return InvalidArgument("brick " + std::to_string(o.brick) + " must be a power of two in 8..256");
   if (o.shard_xy < o.brick || o.shard_xy % o.brick != 0 || o.shard_xy > 8192)
     return InvalidArgument("shard " + std::to_string(o.shard_xy) + " must be a multiple of brick " +
                            std::to_string(o.brick) + " up to 8192");

@@ -35,13 +35,16 @@ class BrickTable {
     grid_ = LevelGrid{m.levels[static_cast<size_t>(level)].dims, m.brick, m.shard_xy};
     crop_ = crop_level;
     const int b = m.brick;
+    shift_ = Log2(b);  // bricks are powers of two (checked at ingest and in the manifest)
+    mask_ = b - 1;
     lo_ = {crop_level.inclusive_min().x / b, crop_level.inclusive_min().y / b, crop_level.inclusive_min().z / b};
     hi_ = {(crop_level.exclusive_max().x - 1) / b + 1, (crop_level.exclusive_max().y - 1) / b + 1,
            (crop_level.exclusive_max().z - 1) / b + 1};
     n_ = {hi_.x - lo_.x, hi_.y - lo_.y, hi_.z - lo_.z};
     const size_t count = static_cast<size_t>(n_.Volume());
     bricks_.resize(count);
-    once_ = std::vector<std::once_flag>(count);
+    ptr_ = std::vector<std::atomic<const Brick*>>(count);
+    done_ = std::vector<std::atomic<uint8_t>>(count);
     bound_.assign(count, kNaN);
   }
 
@@ -103,11 +106,11 @@ class BrickTable {
     if (i < crop_.inclusive_min().x || j < crop_.inclusive_min().y || k < crop_.inclusive_min().z ||
         i >= crop_.exclusive_max().x || j >= crop_.exclusive_max().y || k >= crop_.exclusive_max().z)
       return kNaN;
-    const int b = grid_.brick;
-    const size_t e = Index(i / b - lo_.x, j / b - lo_.y, k / b - lo_.z);
+    const size_t e = Index((i >> shift_) - lo_.x, (j >> shift_) - lo_.y, (k >> shift_) - lo_.z);
     const Brick* brick = Get(e);
     if (!brick) return kNaN;
-    return brick->values[static_cast<size_t>(((k % b) * b + (j % b)) * b + (i % b))];
+    return brick->values[static_cast<size_t>((((k & mask_) << shift_) + (j & mask_)) << shift_) +
+                         static_cast<size_t>(i & mask_)];
   }
 
   // Trilinear at continuous level coordinates p (voxel centres at i + 0.5), renormalised over the
@@ -117,6 +120,24 @@ class BrickTable {
     const double fx0 = std::floor(ux), fy0 = std::floor(uy), fz0 = std::floor(uz);
     const int64_t i0 = static_cast<int64_t>(fx0), j0 = static_cast<int64_t>(fy0), k0 = static_cast<int64_t>(fz0);
     const double fx = ux - fx0, fy = uy - fy0, fz = uz - fz0;
+    const int64_t b = int64_t{1} << shift_;
+    // Fast path: all eight neighbours inside one brick and inside the crop.
+    if (i0 >= crop_.inclusive_min().x && j0 >= crop_.inclusive_min().y && k0 >= crop_.inclusive_min().z &&
+        i0 + 1 < crop_.exclusive_max().x && j0 + 1 < crop_.exclusive_max().y &&
+        k0 + 1 < crop_.exclusive_max().z && (i0 & mask_) != mask_ && (j0 & mask_) != mask_ &&
+        (k0 & mask_) != mask_) {
+      const Brick* brick = Get(Index((i0 >> shift_) - lo_.x, (j0 >> shift_) - lo_.y, (k0 >> shift_) - lo_.z));
+      if (!brick) return kNaN;
+      const float* v = brick->values.data() + ((((k0 & mask_) << shift_) + (j0 & mask_)) << shift_) + (i0 & mask_);
+      const float c[8] = {v[0], v[1], v[b], v[b + 1], v[b * b], v[b * b + 1], v[b * b + b], v[b * b + b + 1]};
+      if (c[0] == c[0] && c[1] == c[1] && c[2] == c[2] && c[3] == c[3] && c[4] == c[4] &&
+          c[5] == c[5] && c[6] == c[6] && c[7] == c[7]) {
+        const double x00 = c[0] + (c[1] - c[0]) * fx, x10 = c[2] + (c[3] - c[2]) * fx;
+        const double x01 = c[4] + (c[5] - c[4]) * fx, x11 = c[6] + (c[7] - c[6]) * fx;
+        const double y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
+        return static_cast<float>(y0 + (y1 - y0) * fz);
+      }
+    }
     double sum = 0, wsum = 0;
     for (int c = 0; c < 8; ++c) {
       const int dx = c & 1, dy = (c >> 1) & 1, dz = c >> 2;
@@ -132,10 +153,9 @@ class BrickTable {
 
   // The brick containing continuous point p, as an index into the table, or -1 outside.
   int64_t BrickAt(double px, double py, double pz) const {
-    const int b = grid_.brick;
-    const int64_t x = static_cast<int64_t>(std::floor(px / b)) - lo_.x;
-    const int64_t y = static_cast<int64_t>(std::floor(py / b)) - lo_.y;
-    const int64_t z = static_cast<int64_t>(std::floor(pz / b)) - lo_.z;
+    const int64_t x = (static_cast<int64_t>(std::floor(px)) >> shift_) - lo_.x;
+    const int64_t y = (static_cast<int64_t>(std::floor(py)) >> shift_) - lo_.y;
+    const int64_t z = (static_cast<int64_t>(std::floor(pz)) >> shift_) - lo_.z;
     if (x < 0 || y < 0 || z < 0 || x >= n_.x || y >= n_.y || z >= n_.z) return -1;
     return static_cast<int64_t>(Index(x, y, z));
   }
@@ -162,19 +182,24 @@ class BrickTable {
   size_t Index(int64_t x, int64_t y, int64_t z) const {
     return static_cast<size_t>((z * n_.y + y) * n_.x + x);
   }
+  // The decoded brick of entry e (null when blank), decoded by the first caller. The fast path is
+  // one acquire load: this runs for every sample.
   const Brick* Get(size_t e) {
-    std::call_once(once_[e], [&] {
-      const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
-                    z = static_cast<int64_t>(e) / (n_.x * n_.y);
-      auto r = store_.ReadBrick(level_, method_, {lo_.x + x, lo_.y + y, lo_.z + z});
-      if (!r.ok()) {
-        std::lock_guard<std::mutex> lock(err_mu_);
-        if (err_.ok()) err_ = r.status();
-        return;
-      }
+    if (done_[e].load(std::memory_order_acquire)) return ptr_[e].load(std::memory_order_relaxed);
+    std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
+    if (done_[e].load(std::memory_order_relaxed)) return ptr_[e].load(std::memory_order_relaxed);
+    const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
+                  z = static_cast<int64_t>(e) / (n_.x * n_.y);
+    auto r = store_.ReadBrick(level_, method_, {lo_.x + x, lo_.y + y, lo_.z + z});
+    if (!r.ok()) {
+      std::lock_guard<std::mutex> elock(err_mu_);
+      if (err_.ok()) err_ = r.status();
+    } else {
       bricks_[e] = *r;
       if (bricks_[e]) ++loaded_;
-    });
+    }
+    ptr_[e].store(bricks_[e].get(), std::memory_order_relaxed);
+    done_[e].store(1, std::memory_order_release);
     return bricks_[e].get();
   }
 
@@ -183,9 +208,14 @@ class BrickTable {
   Method method_;
   LevelGrid grid_;
   Box3 crop_;
+  int shift_ = 5;
+  int64_t mask_ = 31;
   Index3 lo_, hi_, n_;
+  static constexpr size_t kStripes = 64;
   std::vector<std::shared_ptr<const Brick>> bricks_;
-  std::vector<std::once_flag> once_;
+  std::vector<std::atomic<const Brick*>> ptr_;
+  std::vector<std::atomic<uint8_t>> done_;
+  std::mutex load_mu_[kStripes];
   std::vector<float> bound_;
   std::atomic<int64_t> loaded_{0};
   std::mutex err_mu_;
@@ -276,6 +306,24 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   img.height = cam.height();
   img.rgba.assign(static_cast<size_t>(img.width) * img.height * 4, 0.f);
   std::atomic<int64_t> samples{0};
+  // Composite lookup table over the linear normalised value u = (v - vmin) / (vmax - vmin): the
+  // colour and the opacity of a whole segment of `step` voxels, stretch included (linear between
+  // entries). The last, shorter segment of a ray uses the exact formula.
+  constexpr int kLut = 4096;
+  const bool use_lut = !mip && tf.vmax > tf.vmin;
+  const double full_len = req.step * f;  // a whole segment in level-0 voxels
+  std::vector<float> lut_rgb(use_lut ? (kLut + 1) * 3 : 0), lut_alpha(use_lut ? kLut + 1 : 0);
+  if (use_lut) {
+    for (int q = 0; q <= kLut; ++q) {
+      const double v = tf.vmin + (tf.vmax - tf.vmin) * q / kLut;
+      const double t = tf.Normalize(v);
+      tf.Color(t, &lut_rgb[static_cast<size_t>(q) * 3]);
+      const double a = tf.Opacity(t);
+      lut_alpha[static_cast<size_t>(q)] =
+          static_cast<float>(a >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a, full_len));
+    }
+  }
+  const double lut_scale = use_lut ? kLut / (tf.vmax - tf.vmin) : 0;
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
@@ -325,13 +373,24 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                   if (!(v <= best)) best = v;
                   continue;
                 }
-                const double t = tf.Normalize(v);
-                const double a_unit = tf.Opacity(t);
-                if (a_unit <= 0) continue;
                 const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
-                const double alpha = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell);
+                double alpha;
                 float c[3];
-                tf.Color(t, c);
+                if (use_lut && ell >= full_len * (1 - 1e-9)) {
+                  const double u = std::min<double>(kLut, std::max(0.0, (v - tf.vmin) * lut_scale));
+                  const int q = std::min(kLut - 1, static_cast<int>(u));
+                  const float w = static_cast<float>(u - q);
+                  alpha = lut_alpha[static_cast<size_t>(q)] * (1 - w) + lut_alpha[static_cast<size_t>(q) + 1] * w;
+                  if (alpha <= 0) continue;
+                  for (int z = 0; z < 3; ++z)
+                    c[z] = lut_rgb[static_cast<size_t>(q) * 3 + z] * (1 - w) + lut_rgb[(static_cast<size_t>(q) + 1) * 3 + z] * w;
+                } else {
+                  const double t = tf.Normalize(v);
+                  const double a_unit = tf.Opacity(t);
+                  if (a_unit <= 0) continue;
+                  alpha = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell);
+                  tf.Color(t, c);
+                }
                 for (int q = 0; q < 3; ++q) rgb[q] += trans * alpha * c[q];
                 trans *= 1.0 - alpha;
                 if (trans < req.termination) break;

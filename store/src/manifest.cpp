@@ -136,8 +136,8 @@ Result<Manifest> ManifestFromJson(const std::string& text) {
   m.dims = p.Dims3(j, "dims", "");
   m.brick = static_cast<int>(p.Int(j, "brick", "", 8, 256));
   m.shard_xy = static_cast<int>(p.Int(j, "shard_xy", "", 8, 65536));
-  if (p.status.ok() && (m.brick % 8 != 0 || m.shard_xy % m.brick != 0))
-    p.Fail("brick", "must be a multiple of 8 dividing shard_xy");
+  if (p.status.ok() && ((m.brick & (m.brick - 1)) != 0 || m.shard_xy % m.brick != 0))
+    p.Fail("brick", "must be a power of two dividing shard_xy");
   m.source_type = p.String(j, "source_type", "");
   if (const json* lv = p.Get(j, "levels", ""); lv && lv->is_array()) {
     for (size_t i = 0; i < lv->size(); ++i) {

@@ -87,7 +87,7 @@ TEST(Plan, when_the_8gib_benchmark_cube_is_planned_then_it_fits_the_default_limi
 TEST(Plan, when_sizes_are_bad_then_invalid_argument) {
   EXPECT_FALSE(PlanIngest({0, 1, 1}, Opt(1 << 30)).ok());
   PlanOptions o = Opt(1 << 30);
-  o.brick = 12;
+  o.brick = 24;  // a multiple of 8 but not a power of two
   EXPECT_FALSE(PlanIngest({10, 10, 10}, o).ok());
   o = Opt(1 << 30);
   o.shard_xy = 48;

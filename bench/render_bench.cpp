@@ -1,0 +1,50 @@
+// Times renders in one process: the first (decoding bricks) and the median of warm repeats.
+//   render_bench STORE [--repeat N] [--name value ...]   (render parameters as for skybrick render)
+#include <algorithm>
+#include <cstdio>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "skybrick/render/render_params.h"
+#include "skybrick/store/store.h"
+
+using namespace skybrick;
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: render_bench STORE [--repeat N] [--name value ...]\n");
+    return 2;
+  }
+  int repeat = 5;
+  std::map<std::string, std::string> params;
+  for (int i = 2; i + 1 < argc; i += 2) {
+    std::string k = argv[i];
+    if (k.rfind("--", 0) == 0) k = k.substr(2);
+    if (k == "repeat") repeat = std::atoi(argv[i + 1]);
+    else params[k] = argv[i + 1];
+  }
+  StoreOptions so;
+  so.cache = std::make_shared<BrickCache>(int64_t{4} << 30);
+  so.max_open_shard_bytes = int64_t{1} << 30;
+  auto store = Store::Open(argv[1], so);
+  if (!store.ok()) return std::fprintf(stderr, "%s\n", store.status().message().c_str()), 1;
+  auto parsed = ParseRenderParams((*store)->manifest(), params);
+  if (!parsed.ok()) return std::fprintf(stderr, "%s\n", parsed.status().message().c_str()), 1;
+  std::vector<double> warm;
+  RenderStats first;
+  for (int i = 0; i <= repeat; ++i) {
+    RenderStats st;
+    auto img = Render(**store, parsed->request, &st);
+    if (!img.ok()) return std::fprintf(stderr, "%s\n", img.status().message().c_str()), 1;
+    if (i == 0) first = st;
+    else warm.push_back(st.ms);
+  }
+  std::sort(warm.begin(), warm.end());
+  std::printf("{\"level\":%d,\"first_ms\":%.1f,\"warm_ms\":%.1f,\"bricks_read\":%lld,\"skipped\":%lld,"
+              "\"samples\":%lld,\"ns_per_sample\":%.1f}\n",
+              first.level, first.ms, warm.empty() ? 0 : warm[warm.size() / 2],
+              (long long)first.bricks_read, (long long)first.bricks_skipped, (long long)first.samples,
+              warm.empty() ? 0 : warm[warm.size() / 2] * 1e6 / std::max<int64_t>(1, first.samples) * 2);
+  return 0;
+}
