@@ -347,14 +347,29 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
             if (Clip(oL, dL, blo, bhi, &t0, &t1) && lenL > 0) {
               const double dt = req.step / lenL;
               const int64_t n = static_cast<int64_t>(std::ceil((t1 - t0) / dt));
+              // The brick of the current sample and the ray parameter where the ray leaves it: the
+              // lookup and the visibility test run once per brick crossed, not once per sample.
+              int64_t cur = -2;
+              double cur_exit = -1;
+              float cur_bound = kNaN;
+              bool cur_clear = false;  // composite: the brick's bound maps to zero opacity
               for (int64_t k = 0; k < n; ++k) {
                 const double ta = t0 + static_cast<double>(k) * dt, tb = std::min(t1, ta + dt), tm = 0.5 * (ta + tb);
                 const double p[3] = {oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]};
-                const int64_t e = table.BrickAt(p[0], p[1], p[2]);
-                const float bound = e >= 0 ? table.Bound(e) : kNaN;
-                const bool invisible = bound != bound ||
-                                       (mip ? (best == best && bound <= best)
-                                            : tf.Normalize(bound) <= clear_t);
+                if (!(tm < cur_exit)) {
+                  cur = table.BrickAt(p[0], p[1], p[2]);
+                  cur_bound = cur >= 0 ? table.Bound(cur) : kNaN;
+                  cur_clear = !mip && cur_bound == cur_bound && tf.Normalize(cur_bound) <= clear_t;
+                  cur_exit = tm;  // at least this sample; extended below when inside the table
+                  if (cur >= 0) {
+                    double lo[3], hi[3], a, b;
+                    table.EntryBox(cur, lo, hi);
+                    if (Clip(oL, dL, lo, hi, &a, &b)) cur_exit = b;
+                  }
+                }
+                const int64_t e = cur;
+                const float bound = cur_bound;
+                const bool invisible = bound != bound || (mip ? (best == best && bound <= best) : cur_clear);
                 if (invisible) {
                   if (e < 0) continue;
                   skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
