@@ -3,8 +3,8 @@ include(GoogleTest)
 
 add_library(skybrick_test_util STATIC common/test_util.cpp)
 target_include_directories(skybrick_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(skybrick_test_util PUBLIC skybrick::store GTest::gtest PkgConfig::CFITSIO
-  ZLIB::ZLIB)
+target_link_libraries(skybrick_test_util PUBLIC skybrick::ingest skybrick::store GTest::gtest
+  PkgConfig::CFITSIO ZLIB::ZLIB)
 # The real cubes live beside the repository in ../shared/data; the bundled copies in data-samples/.
 set(SKYBRICK_SHARED_DATA "${PROJECT_SOURCE_DIR}/data-samples")
 target_compile_definitions(skybrick_test_util PUBLIC

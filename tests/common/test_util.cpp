@@ -1,5 +1,7 @@
 #include "test_util.h"
 
+#include "skybrick/ingest/ingest.h"
+
 #include <fitsio.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -54,6 +56,22 @@ std::string ReadBytes(const std::string& path) {
 
 void WriteRawF32(const std::string& path, const Cube& c) {
   WriteBytes(path, std::string(reinterpret_cast<const char*>(c.v.data()), c.v.size() * 4));
+}
+
+std::string IngestCube(const std::string& dir, const Cube& c, const std::string& name, int brick,
+                       int shard, int64_t column) {
+  IngestOptions o;
+  o.input = dir + "/" + name + ".raw";
+  o.output = dir + "/" + name + ".skyb";
+  WriteRawF32(o.input, c);
+  o.dims = c.dims;
+  o.brick = brick;
+  o.shard_xy = shard;
+  o.force_column = column;
+  o.progress = false;
+  auto r = Ingest(o);
+  EXPECT_TRUE(r.ok()) << r.status().message();
+  return o.output;
 }
 
 void WriteFits(const std::string& path, const FitsSpec& spec, const std::vector<double>& stored) {

@@ -40,6 +40,12 @@ struct Cube {
 Cube MakeCube(Index3 dims, uint32_t seed, float lo = -1, float hi = 1);
 
 void WriteRawF32(const std::string& path, const Cube& c);
+
+// Writes `c` as raw float32 beside the store and ingests it to `dir/name.skyb` with small bricks
+// (8) and shards (16) by default, so that small cubes still have several bricks, shards and levels.
+// Returns the store path; a failed ingest fails the test.
+std::string IngestCube(const std::string& dir, const Cube& c, const std::string& name = "c",
+                       int brick = 8, int shard = 16, int64_t column = 0);
 void WriteBytes(const std::string& path, const std::string& bytes);
 std::string ReadBytes(const std::string& path);
 

@@ -14,18 +14,8 @@ namespace {
 using testing::Cube;
 using testing::TempDir;
 
-std::shared_ptr<Store> IngestCube(const TempDir& t, const Cube& c, int brick = 8) {
-  testing::WriteRawF32(t / "in.raw", c);
-  IngestOptions o;
-  o.input = t / "in.raw";
-  o.output = t / "c.skyb";
-  o.dims = c.dims;
-  o.brick = brick;
-  o.shard_xy = 16;
-  o.progress = false;
-  auto r = Ingest(o);
-  EXPECT_TRUE(r.ok()) << r.status().message();
-  auto s = Store::Open(t / "c.skyb");
+std::shared_ptr<Store> IngestCube(const TempDir& t, const Cube& c) {
+  auto s = Store::Open(testing::IngestCube(t.path(), c));
   EXPECT_TRUE(s.ok()) << s.status().message();
   return s.ok() ? *s : nullptr;
 }

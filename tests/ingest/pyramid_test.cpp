@@ -18,17 +18,7 @@ using testing::TempDir;
 // max exactly, mean within 1e-6 relative.
 void CheckRoundTripAndPyramid(const Cube& c, int brick = 8, int shard = 16, int64_t column = 0) {
   TempDir t;
-  testing::WriteRawF32(t / "in.raw", c);
-  IngestOptions o;
-  o.input = t / "in.raw";
-  o.output = t / "c.skyb";
-  o.dims = c.dims;
-  o.brick = brick;
-  o.shard_xy = shard;
-  o.force_column = column;
-  o.progress = false;
-  auto r = Ingest(o);
-  ASSERT_TRUE(r.ok()) << r.status().message();
+  testing::IngestCube(t.path(), c, "c", brick, shard, column);
   auto s = Store::Open(t / "c.skyb");
   ASSERT_TRUE(s.ok()) << s.status().message();
   const Manifest& m = (*s)->manifest();

@@ -18,15 +18,7 @@ class RoiTest : public ::testing::Test {
  protected:
   void SetUp() override {
     cube_ = testing::MakeCube({50, 40, 30}, 21);
-    testing::WriteRawF32(dir_ / "in.raw", cube_);
-    IngestOptions o;
-    o.input = dir_ / "in.raw";
-    o.output = dir_ / "c.skyb";
-    o.dims = cube_.dims;
-    o.brick = 8;
-    o.shard_xy = 16;
-    o.progress = false;
-    ASSERT_TRUE(Ingest(o).ok());
+    testing::IngestCube(dir_.path(), cube_);
     auto s = Store::Open(dir_ / "c.skyb");
     ASSERT_TRUE(s.ok());
     store_ = *s;

@@ -16,17 +16,8 @@ namespace {
 using testing::Cube;
 using testing::TempDir;
 
-std::shared_ptr<Store> Make(const TempDir& t, const Cube& c, const std::string& name = "c") {
-  testing::WriteRawF32(t / (name + ".raw"), c);
-  IngestOptions o;
-  o.input = t / (name + ".raw");
-  o.output = t / (name + ".skyb");
-  o.dims = c.dims;
-  o.brick = 8;
-  o.shard_xy = 16;
-  o.progress = false;
-  EXPECT_TRUE(Ingest(o).ok());
-  auto s = Store::Open(o.output);
+std::shared_ptr<Store> Make(const TempDir& t, const Cube& c) {
+  auto s = Store::Open(testing::IngestCube(t.path(), c));
   EXPECT_TRUE(s.ok());
   return *s;
 }

@@ -24,16 +24,7 @@ class StoreTest : public ::testing::Test {
     for (int64_t z = 0; z < 8; ++z)
       for (int64_t y = 0; y < 8; ++y)
         for (int64_t x = 0; x < 8; ++x) cube_.at(x, y, z) = std::nanf("");
-    testing::WriteRawF32(dir_ / "in.raw", cube_);
-    IngestOptions o;
-    o.input = dir_ / "in.raw";
-    o.output = dir_ / "c.skyb";
-    o.dims = cube_.dims;
-    o.brick = 8;
-    o.shard_xy = 16;
-    o.progress = false;
-    auto r = Ingest(o);
-    ASSERT_TRUE(r.ok()) << r.status().message();
+    testing::IngestCube(dir_.path(), cube_);
   }
   std::string store_path() const { return dir_ / "c.skyb"; }
   TempDir dir_;
