@@ -74,6 +74,12 @@ std::string IngestCube(const std::string& dir, const Cube& c, const std::string&
   return o.output;
 }
 
+std::shared_ptr<Store> IngestAndOpen(const std::string& dir, const Cube& c) {
+  auto s = Store::Open(IngestCube(dir, c));
+  EXPECT_TRUE(s.ok()) << s.status().message();
+  return s.ok() ? *s : nullptr;
+}
+
 void WriteFits(const std::string& path, const FitsSpec& spec, const std::vector<double>& stored) {
   int status = 0;
   fitsfile* f = nullptr;

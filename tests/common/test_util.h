@@ -46,6 +46,8 @@ void WriteRawF32(const std::string& path, const Cube& c);
 // Returns the store path; a failed ingest fails the test.
 std::string IngestCube(const std::string& dir, const Cube& c, const std::string& name = "c",
                        int brick = 8, int shard = 16, int64_t column = 0);
+// IngestCube, then opens the store (null, with a test failure, when either fails).
+std::shared_ptr<Store> IngestAndOpen(const std::string& dir, const Cube& c);
 void WriteBytes(const std::string& path, const std::string& bytes);
 std::string ReadBytes(const std::string& path);
 

@@ -14,11 +14,7 @@ namespace {
 using testing::Cube;
 using testing::TempDir;
 
-std::shared_ptr<Store> IngestCube(const TempDir& t, const Cube& c) {
-  auto s = Store::Open(testing::IngestCube(t.path(), c));
-  EXPECT_TRUE(s.ok()) << s.status().message();
-  return s.ok() ? *s : nullptr;
-}
+std::shared_ptr<Store> IngestCube(const TempDir& t, const Cube& c) { return testing::IngestAndOpen(t.path(), c); }
 
 TEST(Extremes, when_a_block_is_all_negative_then_its_max_is_that_negative_value) {
   TempDir t;

@@ -16,11 +16,7 @@ namespace {
 using testing::Cube;
 using testing::TempDir;
 
-std::shared_ptr<Store> Make(const TempDir& t, const Cube& c) {
-  auto s = Store::Open(testing::IngestCube(t.path(), c));
-  EXPECT_TRUE(s.ok());
-  return *s;
-}
+std::shared_ptr<Store> Make(const TempDir& t, const Cube& c) { return testing::IngestAndOpen(t.path(), c); }
 
 const float* Pixel(const Image& img, int i, int j) {
   return &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4];
