@@ -2,7 +2,7 @@
 # Ingest benchmark: generated float32 cubes of 0.5, 2 and 8 GiB, raw and FITS, page cache warm and
 # cold; ingest MB/s, peak RSS, store size against input size, beside `cat` of the same file.
 # Each figure is the median of 3 runs (1 for 8 GiB), every run after `sync`.
-#   bench/ingest_bench.sh [WORKDIR] [SIZES...]     sizes: 0.5 2 8 (GiB), default all
+#   [KINDS="raw fits"] bench/ingest_bench.sh [WORKDIR] [SIZES...]   sizes: 0.5 2 8 (GiB), default all
 # Needs root for the cold runs (drop_caches); prints a Markdown table to stdout and bench/out/.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -34,7 +34,7 @@ echo "|---|---|---|---|---|---|---|---|"
 
 for size in "${sizes[@]}"; do
   read -r nx ny nz <<<"$(dims_for "$size")"
-  for kind in raw fits; do
+  for kind in ${KINDS:-raw fits}; do
     in="$work/cube-$size.$kind"
     "$bin/bench/gen_cube" "$nx" "$ny" "$nz" "$in"
     bytes=$(stat -c %s "$in")

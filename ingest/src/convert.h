@@ -4,6 +4,7 @@
 #include <cfloat>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 
 namespace skybrick::detail {
@@ -20,6 +21,17 @@ inline float ToFloat(double v, int64_t* clamped) {
     return -FLT_MAX;
   }
   return static_cast<float>(v);
+}
+
+// Big-endian float32 to native: a byte swap, nothing else (NaN and Inf stay as they are, which
+// every consumer treats as blank). Vectorises.
+inline void SwapFloats(const unsigned char* src, int64_t n, float* out) {
+  for (int64_t i = 0; i < n; ++i) {
+    uint32_t w;
+    std::memcpy(&w, src + 4 * i, 4);
+    w = __builtin_bswap32(w);
+    std::memcpy(out + i, &w, 4);
+  }
 }
 
 }  // namespace skybrick::detail

@@ -1,4 +1,5 @@
 #include <fitsio.h>
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -73,6 +74,7 @@ class FitsSource final : public VolumeSource {
  public:
   ~FitsSource() override {
     int status = 0;
+    if (direct_fd_ >= 0) ::close(direct_fd_);
     if (fptr_) fits_close_file(fptr_, &status);
     if (!temp_.empty()) ::unlink(temp_.c_str());
   }
@@ -129,10 +131,12 @@ class FitsSource final : public VolumeSource {
     SKYBRICK_RETURN_IF_ERROR(ReadAxes(opt));
     SKYBRICK_RETURN_IF_ERROR(ReadHeader());
     SKYBRICK_RETURN_IF_ERROR(CheckSize(open_path));
+    SetUpDirect(open_path);
     return Status::Ok();
   }
 
   Status ReadBox(const Box3& box, float* out) override {
+    if (direct_fd_ >= 0) return ReadDirect(box, out);
     const Index3 lo = box.inclusive_min(), hi = box.exclusive_max(), sh = box.shape();
     const int64_t plane = sh.x * sh.y;
     // One plane at a time, in double unless the data are plain float32.
@@ -248,6 +252,61 @@ class FitsSource final : public VolumeSource {
     return Status::Ok();
   }
 
+  // Uncompressed, unscaled BITPIX -32 data whose x, y, z are FITS axes 1, 2, 3 (a dropped 4th axis
+  // is fine) are one contiguous big-endian float32 array: read it straight from the file and
+  // byte-swap, instead of through cfitsio's general path (which costs about 30 % of ingest).
+  void SetUpDirect(const std::string& open_path) {
+    int status = 0, bitpix = 0;
+    if (fits_is_compressed_image(fptr_, &status) || status) return;
+    fits_get_img_type(fptr_, &bitpix, &status);
+    double bscale = 1, bzero = 0;
+    int s1 = 0, s2 = 0;
+    fits_read_key(fptr_, TDOUBLE, "BSCALE", &bscale, nullptr, &s1);
+    fits_read_key(fptr_, TDOUBLE, "BZERO", &bzero, nullptr, &s2);
+    if (status || bitpix != -32 || bscale != 1 || bzero != 0) return;
+    if (axis_[0] != 0 || axis_[1] != 1 || axis_[2] != 2) return;
+    LONGLONG head = 0, data = 0, end = 0;
+    fits_get_hduaddrll(fptr_, &head, &data, &end, &status);
+    if (status) return;
+    const int fd = ::open(open_path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return;
+    ::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
+    direct_fd_ = fd;
+    // A dropped 4th axis at index s puts the cube s * nx*ny*nz values into the data unit.
+    direct_offset_ = data + (naxis_ == 4 ? fixed_[3] : 0) * info_.dims.Volume() * 4;
+  }
+
+  Status ReadDirect(const Box3& box, float* out) {
+    const Index3 d = info_.dims, lo = box.inclusive_min(), sh = box.shape();
+    const bool whole_rows = sh.x == d.x && sh.y == d.y;
+    const int64_t run = whole_rows ? sh.Volume() : sh.x;  // values per contiguous read
+    buf_.resize(static_cast<size_t>(std::min<int64_t>(run, int64_t{2} << 20)) * 4);
+    auto read_run = [&](int64_t first_value, int64_t n, float* dst) -> Status {
+      for (int64_t done = 0; done < n;) {
+        const int64_t m = std::min<int64_t>(n - done, static_cast<int64_t>(buf_.size() / 4));
+        int64_t off = direct_offset_ + (first_value + done) * 4, left = m * 4;
+        unsigned char* p = buf_.data();
+        while (left > 0) {
+          const ssize_t r = ::pread(direct_fd_, p, static_cast<size_t>(left), off);
+          if (r < 0 && errno == EINTR) continue;
+          if (r <= 0) return IoError("cannot read " + path_ + (r < 0 ? std::string(": ") + std::strerror(errno) : " (it ended early)"));
+          p += r;
+          left -= r;
+          off += r;
+        }
+        detail::SwapFloats(buf_.data(), m, dst + done);
+        done += m;
+      }
+      return Status::Ok();
+    };
+    if (whole_rows) return read_run(lo.z * d.x * d.y, sh.Volume(), out);
+    for (int64_t z = 0; z < sh.z; ++z)
+      for (int64_t y = 0; y < sh.y; ++y)
+        SKYBRICK_RETURN_IF_ERROR(read_run(((lo.z + z) * d.y + lo.y + y) * d.x + lo.x, sh.x,
+                                          out + (z * sh.y + y) * sh.x));
+    return Status::Ok();
+  }
+
   // An uncompressed image must hold all its data bytes; catching truncation here means a clear
   // error before any work instead of a failure at the last plane.
   Status CheckSize(const std::string& open_path) {
@@ -277,6 +336,9 @@ class FitsSource final : public VolumeSource {
   bool as_float_ = false;
   SourceInfo info_;
   std::vector<double> dbuf_;
+  int direct_fd_ = -1;
+  int64_t direct_offset_ = 0;
+  std::vector<unsigned char> buf_;
   int64_t clamped_ = 0;
 };
 

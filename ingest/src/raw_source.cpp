@@ -143,8 +143,8 @@ class RawSource final : public VolumeSource {
   void Convert(const unsigned char* src, int64_t n, float* out) {
     int64_t clamped = 0;
     switch (type_) {
-      case RawType::kF32:
-        for (int64_t i = 0; i < n; ++i) out[i] = detail::ToFloat(Load<float>(src + 4 * i, swap_), &clamped);
+      case RawType::kF32:  // only reached byte-swapped: a float32 is never out of float range
+        detail::SwapFloats(src, n, out);
         break;
       case RawType::kF64:
         for (int64_t i = 0; i < n; ++i) out[i] = detail::ToFloat(Load<double>(src + 8 * i, swap_), &clamped);
