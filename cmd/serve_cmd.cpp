@@ -3,6 +3,7 @@
 
 #include <cstdio>
 #include <thread>
+#include <tuple>
 
 #include "commands.h"
 #include "skybrick/httpd/server.h"
@@ -48,18 +49,14 @@ Runner AddServe(CLI::App& app) {
     o.threads = a->threads;
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
-    auto cache = ParseSize(a->cache);
-    if (!cache.ok()) return Fail("serve", "--cache: " + cache.status().message());
-    o.cache_bytes = *cache;
-    auto mb = ParseSize(a->max_budget);
-    if (!mb.ok()) return Fail("serve", "--max-budget: " + mb.status().message());
-    o.max_budget = *mb;
-    auto mi = ParseSize(a->max_inflight);
-    if (!mi.ok()) return Fail("serve", "--max-inflight: " + mi.status().message());
-    o.max_inflight_bytes = *mi;
-    auto sm = ParseSize(a->shard_memory);
-    if (!sm.ok()) return Fail("serve", "--shard-memory: " + sm.status().message());
-    o.max_open_shard_bytes = *sm;
+    for (const auto& [flag, text, dst] : {std::tuple{"--cache", &a->cache, &o.cache_bytes},
+                                          std::tuple{"--max-budget", &a->max_budget, &o.max_budget},
+                                          std::tuple{"--max-inflight", &a->max_inflight, &o.max_inflight_bytes},
+                                          std::tuple{"--shard-memory", &a->shard_memory, &o.max_open_shard_bytes}}) {
+      auto bytes = ParseSize(*text);
+      if (!bytes.ok()) return Fail("serve", std::string(flag) + ": " + bytes.status().message());
+      *dst = *bytes;
+    }
     // Signals are taken by one thread with sigwait; every other thread has them blocked.
     sigset_t set;
     sigemptyset(&set);

@@ -373,11 +373,9 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 if (invisible) {
                   if (e < 0) continue;
                   skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
-                  double lo[3], hi[3], a, b;
-                  table.EntryBox(e, lo, hi);
-                  if (!Clip(oL, dL, lo, hi, &a, &b)) continue;
-                  // Next sample whose midpoint lies beyond this brick.
-                  const int64_t next = static_cast<int64_t>(std::ceil((b - t0) / dt - 0.5));
+                  // Next sample whose midpoint lies beyond this brick (cur_exit is where the ray
+                  // leaves it).
+                  const int64_t next = static_cast<int64_t>(std::ceil((cur_exit - t0) / dt - 0.5));
                   k = std::max(k, next - 1);
                   continue;
                 }
