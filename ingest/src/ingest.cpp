@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <future>
@@ -119,7 +120,8 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
         chunks.push_back(Box3({0, y, z}, {d.x, std::min(d.y, y + rows_per_chunk), z + 1}));
   }
   tbb::combinable<std::vector<int64_t>> fine([] { return std::vector<int64_t>(kFineBins + 1, 0); });
-  auto bin = [&](const float* v, int64_t n) {
+  auto bin = [&](const void* data, bool swapped, int64_t n) {
+    const auto* bytes = static_cast<const unsigned char*>(data);
     tbb::parallel_for(tbb::blocked_range<int64_t>(0, n, 1 << 16), [&](const auto& r) {
       auto& h = fine.local();
       // Bin indices first, then the increments: fused, the increments' store-to-load chains through
@@ -128,7 +130,11 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
       for (int64_t k0 = r.begin(); k0 < r.end(); k0 += 4096) {
         const int64_t m = std::min<int64_t>(4096, r.end() - k0);
         for (int64_t j = 0; j < m; ++j) {
-          const float x = v[k0 + j];
+          uint32_t w;
+          std::memcpy(&w, bytes + 4 * (k0 + j), 4);
+          if (swapped) w = __builtin_bswap32(w);
+          float x;
+          std::memcpy(&x, &w, 4);
           const double t = (static_cast<double>(x) - lo) * scale;
           const double c = t < 0 ? 0 : (t > kFineBins - 1 ? kFineBins - 1 : t);
           idx[j] = std::isfinite(x) ? static_cast<uint32_t>(c) : kFineBins;  // kFineBins: blank
@@ -137,12 +143,13 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
       }
     });
   };
-  if (const float* mapped = source->MappedFloats()) {
-    // Native float32: bin straight from the page cache, chunk by chunk, without copying.
+  bool swapped = false;
+  if (const void* mapped = source->MappedFloats(&swapped)) {
+    // Contiguous float32: bin straight from the page cache, chunk by chunk, without copying.
     const int64_t total_voxels = d.Volume();
     for (int64_t at = 0; at < total_voxels; at += chunk_voxels) {
       const int64_t n = std::min(chunk_voxels, total_voxels - at);
-      bin(mapped + at, n);
+      bin(static_cast<const unsigned char*>(mapped) + 4 * at, swapped, n);
       source->ReleaseMapped(at, n);
       progress->Update(work_before + (at + n) * 4);
     }
@@ -155,7 +162,7 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
     for (size_t i = 0; i < chunks.size(); ++i) {
       SKYBRICK_RETURN_IF_ERROR(next.get());
       if (i + 1 < chunks.size()) next = std::async(std::launch::async, read, i + 1);
-      bin(bufs[i % 2].data(), chunks[i].Volume());
+      bin(bufs[i % 2].data(), false, chunks[i].Volume());
       done += chunks[i].Volume();
       progress->Update(work_before + done * 4);
     }

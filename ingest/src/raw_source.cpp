@@ -70,15 +70,16 @@ class RawSource final : public VolumeSource {
     ::close(fd_);
   }
 
-  const float* MappedFloats() override {
-    if (type_ != RawType::kF32 || swap_ || info_.file_bytes == 0) return nullptr;
+  const void* MappedFloats(bool* byte_swapped) override {
+    if (type_ != RawType::kF32 || info_.file_bytes == 0) return nullptr;
+    *byte_swapped = swap_;
     if (!map_) {
       void* p = ::mmap(nullptr, static_cast<size_t>(info_.file_bytes), PROT_READ, MAP_SHARED, fd_, 0);
       if (p == MAP_FAILED) return nullptr;
       ::madvise(p, static_cast<size_t>(info_.file_bytes), MADV_SEQUENTIAL);
       map_ = p;
     }
-    return static_cast<const float*>(map_);
+    return map_;
   }
 
   void ReleaseMapped(int64_t first, int64_t count) override {

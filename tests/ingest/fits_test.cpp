@@ -306,5 +306,55 @@ TEST(Raw, when_dtype_and_endianness_vary_then_values_convert_exactly) {
   EXPECT_EQ(l1[3], -0.f);
 }
 
+// The histogram pass bins straight from a memory map for every contiguous float32 input (native
+// raw, byte-swapped raw, unscaled FITS BITPIX -32); each must give what the copying path gives.
+TEST(Raw, when_float32_is_mapped_in_either_byte_order_or_fits_then_histograms_agree) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({33, 17, 9}, 5, -4.f, 11.f);
+  c.at(3, 4, 5) = std::nanf("");
+  c.at(0, 0, 0) = -INFINITY;
+  testing::WriteRawF32(t / "le.raw", c);
+  std::string be = testing::ReadBytes(t / "le.raw");
+  for (size_t i = 0; i < be.size(); i += 4) std::swap(be[i], be[i + 3]), std::swap(be[i + 1], be[i + 2]);
+  testing::WriteBytes(t / "be.raw", be);
+  testing::FitsSpec spec;
+  spec.naxes = {33, 17, 9};
+  testing::WriteFits(t / "c.fits", spec, std::vector<double>(c.v.begin(), c.v.end()));
+  IngestOptions o;
+  o.dims = c.dims;
+  o.brick = 8;
+  o.shard_xy = 16;
+  o.progress = false;
+  std::vector<Manifest> m;
+  for (const char* name : {"le.raw", "be.raw", "c.fits"}) {
+    o.input = t / name;
+    o.output = t / (std::string(name) + ".skyb");
+    o.big_endian = std::string(name) == "be.raw";
+    if (std::string(name) == "c.fits") o.dims.reset();
+    auto r = Ingest(o);
+    ASSERT_TRUE(r.ok()) << name << ": " << r.status().message();
+    auto s = Store::Open(o.output);
+    ASSERT_TRUE(s.ok());
+    m.push_back((*s)->manifest());
+  }
+  // The reference: bin every finite voxel directly.
+  std::vector<int64_t> ref(1024, 0);
+  const Histogram& h = m[0].histogram;
+  for (float v : c.v) {
+    if (!std::isfinite(v)) continue;
+    const double f = (static_cast<double>(v) - h.lo) * (65536 / (h.hi - h.lo));
+    ref[static_cast<size_t>(std::min<int64_t>(65535, static_cast<int64_t>(f)) / 64)]++;
+  }
+  EXPECT_EQ(m[0].stats.finite, 33 * 17 * 9 - 2);
+  for (const Manifest& x : m) {
+    EXPECT_EQ(x.histogram.counts, ref);
+    EXPECT_EQ(x.histogram.lo, h.lo);
+    EXPECT_EQ(x.histogram.hi, h.hi);
+    EXPECT_EQ(x.robust_min, m[0].robust_min);
+    EXPECT_EQ(x.robust_max, m[0].robust_max);
+    EXPECT_EQ(x.stats.finite, m[0].stats.finite);
+  }
+}
+
 }  // namespace
 }  // namespace skybrick

@@ -40,10 +40,15 @@ class VolumeSource {
   virtual Status ReadBox(const Box3& box, float* out) = 0;
   // Finite values that were beyond float range and clamped, so far.
   virtual int64_t clamped() const = 0;
-  // The whole cube as float32 in place (a read-only memory map), when the input is native
-  // float32 raw; null otherwise. Valid while the source lives. Lets a pass that only reads values
-  // skip copying them.
-  virtual const float* MappedFloats() { return nullptr; }
+  // The whole cube as float32 in place (a read-only memory map), when the input is float32 stored
+  // contiguously in x, y, z order (raw float32 of either byte order; unscaled, uncompressed FITS
+  // BITPIX -32); null otherwise. *byte_swapped says whether each value's 4 bytes must be reversed
+  // to read it on this host. Valid while the source lives. Lets a pass that only reads values skip
+  // copying them.
+  virtual const void* MappedFloats(bool* byte_swapped) {
+    (void)byte_swapped;
+    return nullptr;
+  }
   // Drops mapped voxels [first, first + count) from this process's memory (the page cache keeps
   // them), so a pass over the map keeps RSS at one chunk.
   virtual void ReleaseMapped(int64_t first, int64_t count) { (void)first, (void)count; }
