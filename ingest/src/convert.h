@@ -34,4 +34,13 @@ inline void SwapFloats(const unsigned char* src, int64_t n, float* out) {
   }
 }
 
+inline void SwapFloatsInPlace(float* v, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) {
+    uint32_t w;
+    std::memcpy(&w, v + i, 4);
+    w = __builtin_bswap32(w);
+    std::memcpy(v + i, &w, 4);
+  }
+}
+
 }  // namespace skybrick::detail

@@ -303,13 +303,14 @@ class FitsSource final : public VolumeSource {
   Status ReadDirect(const Box3& box, float* out) {
     const Index3 d = info_.dims, lo = box.inclusive_min(), sh = box.shape();
     const bool whole_rows = sh.x == d.x && sh.y == d.y;
-    const int64_t run = whole_rows ? sh.Volume() : sh.x;  // values per contiguous read
-    buf_.resize(static_cast<size_t>(std::min<int64_t>(run, int64_t{2} << 20)) * 4);
+    // Read straight into the output and byte-swap in place, in pieces small enough to stay in
+    // cache between the read and the swap.
+    constexpr int64_t kPiece = int64_t{128} << 10;  // values
     auto read_run = [&](int64_t first_value, int64_t n, float* dst) -> Status {
       for (int64_t done = 0; done < n;) {
-        const int64_t m = std::min<int64_t>(n - done, static_cast<int64_t>(buf_.size() / 4));
+        const int64_t m = std::min<int64_t>(n - done, kPiece);
         int64_t off = direct_offset_ + (first_value + done) * 4, left = m * 4;
-        unsigned char* p = buf_.data();
+        auto* p = reinterpret_cast<unsigned char*>(dst + done);
         while (left > 0) {
           const ssize_t r = ::pread(direct_fd_, p, static_cast<size_t>(left), off);
           if (r < 0 && errno == EINTR) continue;
@@ -318,7 +319,7 @@ class FitsSource final : public VolumeSource {
           left -= r;
           off += r;
         }
-        detail::SwapFloats(buf_.data(), m, dst + done);
+        detail::SwapFloatsInPlace(dst + done, m);
         done += m;
       }
       return Status::Ok();
@@ -364,7 +365,6 @@ class FitsSource final : public VolumeSource {
   int64_t direct_offset_ = 0;
   void* map_ = nullptr;
   size_t map_bytes_ = 0;
-  std::vector<unsigned char> buf_;
   int64_t clamped_ = 0;
 };
 
