@@ -171,6 +171,17 @@ class BrickTable {
     }
   }
 
+  // Whether every voxel of entry e's brick and of its 26 neighbours' nearest layer lies inside the
+  // crop, so that samples in the brick need no crop test.
+  bool Interior(int64_t e) const {
+    const int64_t b = grid_.brick;
+    const int64_t idx[3] = {lo_.x + e % n_.x, lo_.y + (e / n_.x) % n_.y, lo_.z + e / (n_.x * n_.y)};
+    for (int a = 0; a < 3; ++a)
+      if (idx[a] * b < crop_.inclusive_min()[a] || (idx[a] + 1) * b > crop_.exclusive_max()[a]) return false;
+    return true;
+  }
+  int brick() const { return grid_.brick; }
+
   int64_t loaded() const { return loaded_.load(); }
   int64_t size() const { return static_cast<int64_t>(bricks_.size()); }
   Status error() {
@@ -178,10 +189,6 @@ class BrickTable {
     return err_;
   }
 
- private:
-  size_t Index(int64_t x, int64_t y, int64_t z) const {
-    return static_cast<size_t>((z * n_.y + y) * n_.x + x);
-  }
   // The decoded brick of entry e (null when blank), decoded by the first caller. The fast path is
   // one acquire load: this runs for every sample.
   const Brick* Get(size_t e) {
@@ -203,6 +210,10 @@ class BrickTable {
     return bricks_[e].get();
   }
 
+ private:
+  size_t Index(int64_t x, int64_t y, int64_t z) const {
+    return static_cast<size_t>((z * n_.y + y) * n_.x + x);
+  }
   const Store& store_;
   int level_;
   Method method_;
@@ -323,7 +334,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
           static_cast<float>(a >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a, full_len));
     }
   }
-  const double lut_scale = use_lut ? kLut / (tf.vmax - tf.vmin) : 0;
+  const float lut_scale_f = use_lut ? static_cast<float>(kLut / (tf.vmax - tf.vmin)) : 0.f;
+  const float vmin_f = static_cast<float>(tf.vmin);
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
@@ -347,66 +359,103 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
             if (Clip(oL, dL, blo, bhi, &t0, &t1) && lenL > 0) {
               const double dt = req.step / lenL;
               const int64_t n = static_cast<int64_t>(std::ceil((t1 - t0) / dt));
-              // The brick of the current sample and the ray parameter where the ray leaves it: the
-              // lookup and the visibility test run once per brick crossed, not once per sample.
-              int64_t cur = -2;
-              double cur_exit = -1;
-              float cur_bound = kNaN;
-              bool cur_clear = false;  // composite: the brick's bound maps to zero opacity
-              for (int64_t k = 0; k < n; ++k) {
-                const double ta = t0 + static_cast<double>(k) * dt, tb = std::min(t1, ta + dt), tm = 0.5 * (ta + tb);
-                const double p[3] = {oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]};
-                if (!(tm < cur_exit)) {
-                  cur = table.BrickAt(p[0], p[1], p[2]);
-                  cur_bound = cur >= 0 ? table.Bound(cur) : kNaN;
-                  cur_clear = !mip && cur_bound == cur_bound && tf.Normalize(cur_bound) <= clear_t;
-                  cur_exit = tm;  // at least this sample; extended below when inside the table
-                  if (cur >= 0) {
-                    double lo[3], hi[3], a, b;
-                    table.EntryBox(cur, lo, hi);
-                    if (Clip(oL, dL, lo, hi, &a, &b)) cur_exit = b;
+              // The ray is marched one brick at a time: the samples whose midpoints lie in a
+              // brick are found from where the ray leaves it, and the brick's lookup, its
+              // visibility test and its pointer are taken once for all of them.
+              const int b = table.brick();
+              const float fmask = static_cast<float>(b - 1);
+              int64_t k = 0;
+              bool done = false;
+              while (k < n && !done) {
+                const double tm0 = t0 + (static_cast<double>(k) + 0.5) * dt;
+                const double p0[3] = {oL[0] + tm0 * dL[0], oL[1] + tm0 * dL[1], oL[2] + tm0 * dL[2]};
+                const int64_t e = table.BrickAt(p0[0], p0[1], p0[2]);
+                int64_t kend = k + 1;
+                double lo[3] = {0, 0, 0}, hi[3], ea, eb;
+                if (e >= 0) {
+                  table.EntryBox(e, lo, hi);
+                  if (Clip(oL, dL, lo, hi, &ea, &eb)) {
+                    // Samples k' < (eb - t0) / dt - 0.5 have their midpoints before the exit.
+                    const double last = std::ceil((eb - t0) / dt - 0.5);
+                    if (last > static_cast<double>(kend)) kend = std::min<int64_t>(n, static_cast<int64_t>(last));
                   }
                 }
-                const int64_t e = cur;
-                const float bound = cur_bound;
-                const bool invisible = bound != bound || (mip ? (best == best && bound <= best) : cur_clear);
+                const float bound = e >= 0 ? table.Bound(e) : kNaN;
+                const bool invisible =
+                    bound != bound || (mip ? (best == best && bound <= best) : tf.Normalize(bound) <= clear_t);
                 if (invisible) {
-                  if (e < 0) continue;
-                  skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
-                  // Next sample whose midpoint lies beyond this brick (cur_exit is where the ray
-                  // leaves it).
-                  const int64_t next = static_cast<int64_t>(std::ceil((cur_exit - t0) / dt - 0.5));
-                  k = std::max(k, next - 1);
+                  if (e >= 0) skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
+                  k = kend;
                   continue;
                 }
-                ++local_samples;
-                const float v = table.Sample(p[0], p[1], p[2]);
-                if (v != v) continue;
-                if (mip) {
-                  if (!(v <= best)) best = v;
-                  continue;
+                const Brick* brick = table.Get(static_cast<size_t>(e));
+                const float* vals = brick ? brick->values.data() : nullptr;
+                // Fast samples need all eight neighbours inside this brick and inside the crop.
+                const bool inside_crop = table.Interior(e);
+                const int64_t bb = int64_t{b} * b;
+                for (; k < kend; ++k) {
+                  const bool last_seg = k == n - 1;
+                  const double ta = t0 + static_cast<double>(k) * dt;
+                  const double tb = last_seg ? t1 : ta + dt;
+                  const double tm = 0.5 * (ta + tb);
+                  ++local_samples;
+                  // Local coordinates in the brick, voxel centres at integers.
+                  const float ux = static_cast<float>(oL[0] + tm * dL[0] - lo[0] - 0.5);
+                  const float uy = static_cast<float>(oL[1] + tm * dL[1] - lo[1] - 0.5);
+                  const float uz = static_cast<float>(oL[2] + tm * dL[2] - lo[2] - 0.5);
+                  float v;
+                  if (inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fmask && uy < fmask && uz < fmask) {
+                    if (!vals) continue;  // a blank brick away from its faces
+                    const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
+                    const float fx = ux - static_cast<float>(i0), fy = uy - static_cast<float>(j0),
+                                fz = uz - static_cast<float>(k0);
+                    const float* c = vals + (static_cast<int64_t>(k0) * b + j0) * b + i0;
+                    const float c0 = c[0], c1 = c[1], c2 = c[b], c3 = c[b + 1], c4 = c[bb], c5 = c[bb + 1],
+                                c6 = c[bb + b], c7 = c[bb + b + 1];
+                    if (c0 == c0 && c1 == c1 && c2 == c2 && c3 == c3 && c4 == c4 && c5 == c5 && c6 == c6 &&
+                        c7 == c7) {
+                      const float x00 = c0 + (c1 - c0) * fx, x10 = c2 + (c3 - c2) * fx;
+                      const float x01 = c4 + (c5 - c4) * fx, x11 = c6 + (c7 - c6) * fx;
+                      const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
+                      v = y0 + (y1 - y0) * fz;
+                    } else {
+                      v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
+                    }
+                  } else {
+                    v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
+                  }
+                  if (v != v) continue;
+                  if (mip) {
+                    if (!(v <= best)) best = v;
+                    continue;
+                  }
+                  double alpha;
+                  float c[3];
+                  if (use_lut && !last_seg) {
+                    const float u = std::min<float>(kLut, std::max(0.0f, (v - vmin_f) * lut_scale_f));
+                    const int q = std::min(kLut - 1, static_cast<int>(u));
+                    const float w = u - static_cast<float>(q);
+                    const float* a = &lut_alpha[static_cast<size_t>(q)];
+                    const float af = a[0] + (a[1] - a[0]) * w;
+                    if (af <= 0) continue;
+                    alpha = af;
+                    const float* rgb_q = &lut_rgb[static_cast<size_t>(q) * 3];
+                    for (int z = 0; z < 3; ++z) c[z] = rgb_q[z] + (rgb_q[z + 3] - rgb_q[z]) * w;
+                  } else {
+                    const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
+                    const double t = tf.Normalize(v);
+                    const double a_unit = tf.Opacity(t);
+                    if (a_unit <= 0) continue;
+                    alpha = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell);
+                    tf.Color(t, c);
+                  }
+                  for (int q = 0; q < 3; ++q) rgb[q] += trans * alpha * c[q];
+                  trans *= 1.0 - alpha;
+                  if (trans < req.termination) {
+                    done = true;
+                    break;
+                  }
                 }
-                const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
-                double alpha;
-                float c[3];
-                if (use_lut && ell >= full_len * (1 - 1e-9)) {
-                  const double u = std::min<double>(kLut, std::max(0.0, (v - tf.vmin) * lut_scale));
-                  const int q = std::min(kLut - 1, static_cast<int>(u));
-                  const float w = static_cast<float>(u - q);
-                  alpha = lut_alpha[static_cast<size_t>(q)] * (1 - w) + lut_alpha[static_cast<size_t>(q) + 1] * w;
-                  if (alpha <= 0) continue;
-                  for (int z = 0; z < 3; ++z)
-                    c[z] = lut_rgb[static_cast<size_t>(q) * 3 + z] * (1 - w) + lut_rgb[(static_cast<size_t>(q) + 1) * 3 + z] * w;
-                } else {
-                  const double t = tf.Normalize(v);
-                  const double a_unit = tf.Opacity(t);
-                  if (a_unit <= 0) continue;
-                  alpha = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell);
-                  tf.Color(t, c);
-                }
-                for (int q = 0; q < 3; ++q) rgb[q] += trans * alpha * c[q];
-                trans *= 1.0 - alpha;
-                if (trans < req.termination) break;
               }
             }
             if (mip) {
