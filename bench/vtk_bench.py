@@ -8,7 +8,7 @@ MODE is composite or mip. The camera is skybrick's default (docs/rendering.md): 
 centre, eye along (1, -2, 1.5) at the distance where the bounding sphere fits the smaller field of
 view (30 degrees vertical), up = +z. Voxel (i, j, k) is centred at (i + 0.5, j + 0.5, k + 0.5).
 Colour: grey from VMIN to VMAX; opacity: 0 at VMIN rising linearly to 0.05 per voxel at VMAX
-(skybrick's default), sample distance 0.5 voxel. Prints one JSON line: setup_ms (loading into
+(skybrick's default; opaque for MIP, which VTK weights by opacity), sample distance 0.5 voxel. Prints one JSON line: setup_ms (loading into
 VTK), first_ms and warm_ms (median of 3).
 """
 import json
@@ -47,8 +47,12 @@ def main():
     color.AddRGBPoint(vmin, 0, 0, 0)
     color.AddRGBPoint(vmax, 1, 1, 1)
     opacity = vtk.vtkPiecewiseFunction()
-    opacity.AddPoint(vmin, 0.0)
-    opacity.AddPoint(vmax, 0.05)
+    if mode == "mip":  # VTK multiplies the maximum's colour by its opacity: keep it opaque
+        opacity.AddPoint(vmin, 1.0)
+        opacity.AddPoint(vmax, 1.0)
+    else:
+        opacity.AddPoint(vmin, 0.0)
+        opacity.AddPoint(vmax, 0.05)
     prop = vtk.vtkVolumeProperty()
     prop.SetColor(color)
     prop.SetScalarOpacity(opacity)

@@ -18,6 +18,12 @@ namespace {
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr int kTile = 16;
 
+// floor(x) as an integer, for |x| < 2^62, without a libm call.
+inline int64_t FloorInt(double x) {
+  const int64_t i = static_cast<int64_t>(x);
+  return i - (static_cast<double>(i) > x);
+}
+
 int Log2(int v) {
   int l = 0;
   while ((1 << (l + 1)) <= v) ++l;
@@ -117,9 +123,9 @@ class BrickTable {
   // finite neighbours so blanks never spread NaN; NaN when all eight are blank.
   float Sample(double px, double py, double pz) {
     const double ux = px - 0.5, uy = py - 0.5, uz = pz - 0.5;
-    const double fx0 = std::floor(ux), fy0 = std::floor(uy), fz0 = std::floor(uz);
-    const int64_t i0 = static_cast<int64_t>(fx0), j0 = static_cast<int64_t>(fy0), k0 = static_cast<int64_t>(fz0);
-    const double fx = ux - fx0, fy = uy - fy0, fz = uz - fz0;
+    const int64_t i0 = FloorInt(ux), j0 = FloorInt(uy), k0 = FloorInt(uz);
+    const double fx = ux - static_cast<double>(i0), fy = uy - static_cast<double>(j0),
+                 fz = uz - static_cast<double>(k0);
     const int64_t b = int64_t{1} << shift_;
     // Fast path: all eight neighbours inside one brick and inside the crop.
     if (i0 >= crop_.inclusive_min().x && j0 >= crop_.inclusive_min().y && k0 >= crop_.inclusive_min().z &&
@@ -151,23 +157,28 @@ class BrickTable {
     return wsum > 0 ? static_cast<float>(sum / wsum) : kNaN;
   }
 
-  // The brick containing continuous point p, as an index into the table, or -1 outside.
+  // The brick that samples at continuous point p use, as an index into the table, or -1 outside.
+  // Samples belong to the brick holding their lower trilinear neighbour floor(p - 0.5), so only
+  // samples in a brick's last half voxel on each axis reach into the next brick; a point in the
+  // table's first half voxel (whose lower neighbour is outside) belongs to the first brick.
   int64_t BrickAt(double px, double py, double pz) const {
-    const int64_t x = (static_cast<int64_t>(std::floor(px)) >> shift_) - lo_.x;
-    const int64_t y = (static_cast<int64_t>(std::floor(py)) >> shift_) - lo_.y;
-    const int64_t z = (static_cast<int64_t>(std::floor(pz)) >> shift_) - lo_.z;
-    if (x < 0 || y < 0 || z < 0 || x >= n_.x || y >= n_.y || z >= n_.z) return -1;
+    const int64_t x = std::max<int64_t>(0, (FloorInt(px - 0.5) >> shift_) - lo_.x);
+    const int64_t y = std::max<int64_t>(0, (FloorInt(py - 0.5) >> shift_) - lo_.y);
+    const int64_t z = std::max<int64_t>(0, (FloorInt(pz - 0.5) >> shift_) - lo_.z);
+    if (x >= n_.x || y >= n_.y || z >= n_.z) return -1;
     return static_cast<int64_t>(Index(x, y, z));
   }
   float Bound(int64_t e) const { return bound_[static_cast<size_t>(e)]; }
-  // The box of table entry e in level coordinates.
-  void EntryBox(int64_t e, double lo[3], double hi[3]) const {
+  // The region of level coordinates whose samples table entry e serves (BrickAt): the brick's box
+  // moved up by half a voxel. *origin is the brick's first voxel corner.
+  void EntryBox(int64_t e, double lo[3], double hi[3], double origin[3]) const {
     const int b = grid_.brick;
     const int64_t x = e % n_.x, y = (e / n_.x) % n_.y, z = e / (n_.x * n_.y);
     const int64_t idx[3] = {lo_.x + x, lo_.y + y, lo_.z + z};
     for (int a = 0; a < 3; ++a) {
-      lo[a] = static_cast<double>(idx[a] * b);
-      hi[a] = static_cast<double>((idx[a] + 1) * b);
+      origin[a] = static_cast<double>(idx[a] * b);
+      lo[a] = origin[a] + 0.5;
+      hi[a] = static_cast<double>((idx[a] + 1) * b) + 0.5;
     }
   }
 
@@ -317,23 +328,32 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   img.height = cam.height();
   img.rgba.assign(static_cast<size_t>(img.width) * img.height * 4, 0.f);
   std::atomic<int64_t> samples{0};
-  // Composite lookup table over the linear normalised value u = (v - vmin) / (vmax - vmin): the
-  // colour and the opacity of a whole segment of `step` voxels, stretch included (linear between
-  // entries). The last, shorter segment of a ray uses the exact formula.
+  // Composite lookup table over the linear normalised value u = (v - vmin) / (vmax - vmin) in 4096
+  // steps: the opacity of a whole segment of `step` voxels and the colour premultiplied by it,
+  // stretch included. With the linear stretch the nearest entry is used (at most 1/8192 of the
+  // range away; it is measured against the exact formula in bench/render_trade); the other
+  // stretches are steep near vmin, so they interpolate between entries. The last, shorter segment
+  // of a ray uses the exact formula.
   constexpr int kLut = 4096;
   const bool use_lut = !mip && tf.vmax > tf.vmin;
   const double full_len = req.step * f;  // a whole segment in level-0 voxels
-  std::vector<float> lut_rgb(use_lut ? (kLut + 1) * 3 : 0), lut_alpha(use_lut ? kLut + 1 : 0);
+  // Entries are premultiplied: (alpha, alpha r, alpha g, alpha b).
+  std::vector<float> lut(use_lut ? (kLut + 2) * 4 : 0);
   if (use_lut) {
     for (int q = 0; q <= kLut; ++q) {
       const double v = tf.vmin + (tf.vmax - tf.vmin) * q / kLut;
       const double t = tf.Normalize(v);
-      tf.Color(t, &lut_rgb[static_cast<size_t>(q) * 3]);
-      const double a = tf.Opacity(t);
-      lut_alpha[static_cast<size_t>(q)] =
-          static_cast<float>(a >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a, full_len));
+      float c[3];
+      tf.Color(t, c);
+      const double a_unit = tf.Opacity(t);
+      const double a = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, full_len);
+      float* e = &lut[static_cast<size_t>(q) * 4];
+      e[0] = static_cast<float>(a);
+      for (int z = 0; z < 3; ++z) e[z + 1] = static_cast<float>(a * c[z]);
     }
   }
+  const float termination = static_cast<float>(req.termination);
+  const bool lut_nearest = tf.stretch == Stretch::kLinear;
   const float lut_scale_f = use_lut ? static_cast<float>(kLut / (tf.vmax - tf.vmin)) : 0.f;
   const float vmin_f = static_cast<float>(tf.vmin);
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
@@ -354,7 +374,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
             const double lenL = len0 / f;
             float* px = &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4];
             double t0, t1;
-            double rgb[3] = {0, 0, 0}, trans = 1;
+            float acc_r = 0, acc_g = 0, acc_b = 0, trans = 1;
             float best = kNaN;
             if (Clip(oL, dL, blo, bhi, &t0, &t1) && lenL > 0) {
               const double dt = req.step / lenL;
@@ -371,9 +391,9 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 const double p0[3] = {oL[0] + tm0 * dL[0], oL[1] + tm0 * dL[1], oL[2] + tm0 * dL[2]};
                 const int64_t e = table.BrickAt(p0[0], p0[1], p0[2]);
                 int64_t kend = k + 1;
-                double lo[3] = {0, 0, 0}, hi[3], ea, eb;
+                double lo[3] = {0, 0, 0}, hi[3], org[3] = {0, 0, 0}, ea, eb;
                 if (e >= 0) {
-                  table.EntryBox(e, lo, hi);
+                  table.EntryBox(e, lo, hi, org);
                   if (Clip(oL, dL, lo, hi, &ea, &eb)) {
                     // Samples k' < (eb - t0) / dt - 0.5 have their midpoints before the exit.
                     const double last = std::ceil((eb - t0) / dt - 0.5);
@@ -392,19 +412,28 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 const float* vals = brick ? brick->values.data() : nullptr;
                 // Fast samples need all eight neighbours inside this brick and inside the crop.
                 const bool inside_crop = table.Interior(e);
+                // Bricks without blanks need no NaN test of the eight neighbours.
+                const bool dense = brick && brick->finite_count == int64_t{b} * b * b;
                 const int64_t bb = int64_t{b} * b;
+                // Local coordinates of sample k0 in the brick (voxel centres at integers), and their
+                // change per sample, in single precision: sample k is at base + (k - k0) * delta.
+                const int64_t kfirst = k;
+                const double tf0 = t0 + (static_cast<double>(k) + 0.5) * dt;
+                const float bx = static_cast<float>(oL[0] + tf0 * dL[0] - org[0] - 0.5);
+                const float by = static_cast<float>(oL[1] + tf0 * dL[1] - org[1] - 0.5);
+                const float bz = static_cast<float>(oL[2] + tf0 * dL[2] - org[2] - 0.5);
+                const float sx = static_cast<float>(dt * dL[0]), sy = static_cast<float>(dt * dL[1]),
+                            sz = static_cast<float>(dt * dL[2]);
                 for (; k < kend; ++k) {
                   const bool last_seg = k == n - 1;
                   const double ta = t0 + static_cast<double>(k) * dt;
                   const double tb = last_seg ? t1 : ta + dt;
-                  const double tm = 0.5 * (ta + tb);
                   ++local_samples;
-                  // Local coordinates in the brick, voxel centres at integers.
-                  const float ux = static_cast<float>(oL[0] + tm * dL[0] - lo[0] - 0.5);
-                  const float uy = static_cast<float>(oL[1] + tm * dL[1] - lo[1] - 0.5);
-                  const float uz = static_cast<float>(oL[2] + tm * dL[2] - lo[2] - 0.5);
                   float v;
-                  if (inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fmask && uy < fmask && uz < fmask) {
+                  const float q = static_cast<float>(k - kfirst);
+                  const float ux = bx + q * sx, uy = by + q * sy, uz = bz + q * sz;
+                  if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fmask && uy < fmask &&
+                      uz < fmask) {
                     if (!vals) continue;  // a blank brick away from its faces
                     const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
                     const float fx = ux - static_cast<float>(i0), fy = uy - static_cast<float>(j0),
@@ -412,16 +441,24 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                     const float* c = vals + (static_cast<int64_t>(k0) * b + j0) * b + i0;
                     const float c0 = c[0], c1 = c[1], c2 = c[b], c3 = c[b + 1], c4 = c[bb], c5 = c[bb + 1],
                                 c6 = c[bb + b], c7 = c[bb + b + 1];
-                    if (c0 == c0 && c1 == c1 && c2 == c2 && c3 == c3 && c4 == c4 && c5 == c5 && c6 == c6 &&
-                        c7 == c7) {
+                    if (dense || (c0 == c0 && c1 == c1 && c2 == c2 && c3 == c3 && c4 == c4 && c5 == c5 &&
+                                  c6 == c6 && c7 == c7)) {
                       const float x00 = c0 + (c1 - c0) * fx, x10 = c2 + (c3 - c2) * fx;
                       const float x01 = c4 + (c5 - c4) * fx, x11 = c6 + (c7 - c6) * fx;
                       const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
                       v = y0 + (y1 - y0) * fz;
                     } else {
-                      v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
+                      // Some neighbours blank: renormalise over the finite ones (as Sample does).
+                      const float cs[8] = {c0, c1, c2, c3, c4, c5, c6, c7};
+                      float sum = 0, wsum = 0;
+                      for (int m = 0; m < 8; ++m) {
+                        const float w = ((m & 1) ? fx : 1 - fx) * ((m & 2) ? fy : 1 - fy) * ((m & 4) ? fz : 1 - fz);
+                        if (cs[m] == cs[m] && w > 0) sum += w * cs[m], wsum += w;
+                      }
+                      v = wsum > 0 ? sum / wsum : kNaN;
                     }
                   } else {
+                    const double tm = 0.5 * (ta + tb);
                     v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
                   }
                   if (v != v) continue;
@@ -429,29 +466,39 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                     if (!(v <= best)) best = v;
                     continue;
                   }
-                  double alpha;
-                  float c[3];
+                  float alpha, cr, cg, cb;  // opacity, and colour premultiplied by it
                   if (use_lut && !last_seg) {
                     const float u = std::min<float>(kLut, std::max(0.0f, (v - vmin_f) * lut_scale_f));
-                    const int q = std::min(kLut - 1, static_cast<int>(u));
-                    const float w = u - static_cast<float>(q);
-                    const float* a = &lut_alpha[static_cast<size_t>(q)];
-                    const float af = a[0] + (a[1] - a[0]) * w;
-                    if (af <= 0) continue;
-                    alpha = af;
-                    const float* rgb_q = &lut_rgb[static_cast<size_t>(q) * 3];
-                    for (int z = 0; z < 3; ++z) c[z] = rgb_q[z] + (rgb_q[z + 3] - rgb_q[z]) * w;
+                    if (lut_nearest) {
+                      const float* e = &lut[static_cast<size_t>(static_cast<int>(u + 0.5f)) * 4];
+                      alpha = e[0];
+                      if (alpha <= 0) continue;
+                      cr = e[1], cg = e[2], cb = e[3];
+                    } else {
+                      const int q = std::min(kLut - 1, static_cast<int>(u));
+                      const float w = u - static_cast<float>(q);
+                      const float* e = &lut[static_cast<size_t>(q) * 4];
+                      alpha = e[0] + (e[4] - e[0]) * w;
+                      if (alpha <= 0) continue;
+                      cr = e[1] + (e[5] - e[1]) * w;
+                      cg = e[2] + (e[6] - e[2]) * w;
+                      cb = e[3] + (e[7] - e[3]) * w;
+                    }
                   } else {
                     const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
                     const double t = tf.Normalize(v);
                     const double a_unit = tf.Opacity(t);
                     if (a_unit <= 0) continue;
-                    alpha = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell);
+                    alpha = static_cast<float>(a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell));
+                    float c[3];
                     tf.Color(t, c);
+                    cr = alpha * c[0], cg = alpha * c[1], cb = alpha * c[2];
                   }
-                  for (int q = 0; q < 3; ++q) rgb[q] += trans * alpha * c[q];
-                  trans *= 1.0 - alpha;
-                  if (trans < req.termination) {
+                  acc_r += trans * cr;
+                  acc_g += trans * cg;
+                  acc_b += trans * cb;
+                  trans *= 1 - alpha;
+                  if (trans < termination) {
                     done = true;
                     break;
                   }
@@ -467,8 +514,10 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 px[0] = tf.background[0], px[1] = tf.background[1], px[2] = tf.background[2], px[3] = 0;
               }
             } else {
-              for (int q = 0; q < 3; ++q) px[q] = static_cast<float>(rgb[q] + trans * tf.background[q]);
-              px[3] = static_cast<float>(1 - trans);
+              px[0] = acc_r + trans * tf.background[0];
+              px[1] = acc_g + trans * tf.background[1];
+              px[2] = acc_b + trans * tf.background[2];
+              px[3] = 1 - trans;
             }
           }
         samples += local_samples;

@@ -191,10 +191,11 @@ TEST(Render, when_bricks_are_below_the_transparent_range_then_they_are_skipped_u
   RenderStats st;
   auto img = Render(*s, r, &st);
   ASSERT_TRUE(img.ok());
-  // 8x4x4 bricks of 8^3; x-columns 0-4 hold -5, 5-7 data. Column 4 borders the data (its bound
-  // sees it), so it is sampled, and its samples near x = 32 fetch voxels of column 3: columns 3-7
-  // are decoded (5 x 16 bricks); columns 0-2 never are.
-  EXPECT_EQ(st.bricks_read, 80);
+  // 8x4x4 bricks of 8^3; x-columns 0-4 hold -5, 5-7 data. Samples belong to the brick of their
+  // lower trilinear neighbour, so a brick's samples read it and the bricks above it. Column 4
+  // borders the data (its bound sees it), so it is sampled (reading columns 4 and 5); column 3's
+  // bound (columns 2-4) is -5, invisible. Columns 4-7 are decoded (4 x 16 bricks); 0-3 never are.
+  EXPECT_EQ(st.bricks_read, 64);
   EXPECT_GE(st.bricks_skipped, 1);
   // Making -5 faintly visible forces every brick to be decoded.
   RenderRequest all = r;
