@@ -9,6 +9,7 @@
 #include <limits>
 #include <mutex>
 
+#include "kernels.h"
 #include "skybrick/store/pyramid.h"
 
 namespace skybrick {
@@ -169,6 +170,14 @@ class BrickTable {
     return static_cast<int64_t>(Index(x, y, z));
   }
   float Bound(int64_t e) const { return bound_[static_cast<size_t>(e)]; }
+  // Composite: whether entry e's bound maps to zero opacity (SetClear).
+  bool Clear(int64_t e) const { return clear_[static_cast<size_t>(e)] != 0; }
+  void SetClear(const TransferFunction& tf) {
+    const double clear_t = tf.TransparentBelow();
+    clear_.resize(bound_.size());
+    for (size_t e = 0; e < bound_.size(); ++e)
+      clear_[e] = bound_[e] == bound_[e] && tf.Normalize(bound_[e]) <= clear_t;
+  }
   // The region of level coordinates whose samples table entry e serves (BrickAt): the brick's box
   // moved up by half a voxel. *origin is the brick's first voxel corner.
   void EntryBox(int64_t e, double lo[3], double hi[3], double origin[3]) const {
@@ -192,6 +201,26 @@ class BrickTable {
     return true;
   }
   int brick() const { return grid_.brick; }
+
+  // BrickAt without divisions, as table coordinates c (false outside the table).
+  bool BrickCoords(double px, double py, double pz, int64_t c[3]) const {
+    c[0] = std::max<int64_t>(0, (FloorInt(px - 0.5) >> shift_) - lo_.x);
+    c[1] = std::max<int64_t>(0, (FloorInt(py - 0.5) >> shift_) - lo_.y);
+    c[2] = std::max<int64_t>(0, (FloorInt(pz - 0.5) >> shift_) - lo_.z);
+    return c[0] < n_.x && c[1] < n_.y && c[2] < n_.z;
+  }
+  int64_t Linear(const int64_t c[3]) const { return static_cast<int64_t>(Index(c[0], c[1], c[2])); }
+  // The first voxel corner of the brick at table coordinates c, in level coordinates.
+  double Origin(const int64_t c[3], int a) const { return static_cast<double>((lo_[a] + c[a]) << shift_); }
+  // Interior(e) by table coordinates.
+  bool InteriorAt(const int64_t c[3]) const {
+    const int64_t b = grid_.brick;
+    for (int a = 0; a < 3; ++a)
+      if ((lo_[a] + c[a]) * b < crop_.inclusive_min()[a] || (lo_[a] + c[a] + 1) * b > crop_.exclusive_max()[a])
+        return false;
+    return true;
+  }
+  int shift() const { return shift_; }
 
   int64_t loaded() const { return loaded_.load(); }
   int64_t size() const { return static_cast<int64_t>(bricks_.size()); }
@@ -239,6 +268,7 @@ class BrickTable {
   std::vector<std::atomic<uint8_t>> done_;
   std::mutex load_mu_[kStripes];
   std::vector<float> bound_;
+  std::vector<uint8_t> clear_;
   std::atomic<int64_t> loaded_{0};
   std::mutex err_mu_;
   Status err_;
@@ -314,8 +344,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const Box3 crop_level = LevelBoxFromLevel0(crop, level);
   BrickTable table(store, level, method, crop_level);
   SKYBRICK_RETURN_IF_ERROR(table.LoadBounds());
+  table.SetClear(req.tf);
   const TransferFunction& tf = req.tf;
-  const double clear_t = tf.TransparentBelow();
   const bool mip = req.mode == RenderMode::kMip;
   // The crop in level coordinates, exact (not rounded to level voxels).
   double blo[3], bhi[3];
@@ -356,6 +386,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const bool lut_nearest = tf.stretch == Stretch::kLinear;
   const float lut_scale_f = use_lut ? static_cast<float>(kLut / (tf.vmax - tf.vmin)) : 0.f;
   const float vmin_f = static_cast<float>(tf.vmin);
+  const detail::CompositeLut clut{lut.data(), vmin_f, lut_scale_f, kLut, lut_nearest};
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
@@ -386,23 +417,35 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
               const float fmask = static_cast<float>(b - 1);
               int64_t k = 0;
               bool done = false;
+              // Per ray, so that nothing per brick divides.
+              const double inv_dt = 1 / dt;
+              double inv_d[3];
+              for (int a = 0; a < 3; ++a) inv_d[a] = dL[a] != 0 ? 1 / dL[a] : 0;
               while (k < n && !done) {
                 const double tm0 = t0 + (static_cast<double>(k) + 0.5) * dt;
                 const double p0[3] = {oL[0] + tm0 * dL[0], oL[1] + tm0 * dL[1], oL[2] + tm0 * dL[2]};
-                const int64_t e = table.BrickAt(p0[0], p0[1], p0[2]);
+                int64_t c[3];
+                const bool in_table = table.BrickCoords(p0[0], p0[1], p0[2], c);
+                const int64_t e = in_table ? table.Linear(c) : -1;
                 int64_t kend = k + 1;
-                double lo[3] = {0, 0, 0}, hi[3], org[3] = {0, 0, 0}, ea, eb;
-                if (e >= 0) {
-                  table.EntryBox(e, lo, hi, org);
-                  if (Clip(oL, dL, lo, hi, &ea, &eb)) {
-                    // Samples k' < (eb - t0) / dt - 0.5 have their midpoints before the exit.
-                    const double last = std::ceil((eb - t0) / dt - 0.5);
-                    if (last > static_cast<double>(kend)) kend = std::min<int64_t>(n, static_cast<int64_t>(last));
+                double org[3] = {0, 0, 0};
+                if (in_table) {
+                  // Where the ray leaves the region the brick serves (its box moved up half a
+                  // voxel): the nearest exit face over the axes.
+                  double eb = std::numeric_limits<double>::infinity();
+                  for (int a = 0; a < 3; ++a) {
+                    org[a] = table.Origin(c, a);
+                    if (dL[a] == 0) continue;
+                    const double face = org[a] + 0.5 + (dL[a] > 0 ? b : 0);
+                    eb = std::min(eb, (face - oL[a]) * inv_d[a]);
                   }
+                  // Samples k' < (eb - t0) / dt - 0.5 have their midpoints before the exit.
+                  const double last = -static_cast<double>(FloorInt(-((eb - t0) * inv_dt - 0.5)));  // ceil
+                  if (last > static_cast<double>(kend)) kend = std::min<int64_t>(n, static_cast<int64_t>(last));
                 }
                 const float bound = e >= 0 ? table.Bound(e) : kNaN;
                 const bool invisible =
-                    bound != bound || (mip ? (best == best && bound <= best) : tf.Normalize(bound) <= clear_t);
+                    bound != bound || (mip ? (best == best && bound <= best) : table.Clear(e));
                 if (invisible) {
                   if (e >= 0) skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
                   k = kend;
@@ -411,7 +454,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 const Brick* brick = table.Get(static_cast<size_t>(e));
                 const float* vals = brick ? brick->values.data() : nullptr;
                 // Fast samples need all eight neighbours inside this brick and inside the crop.
-                const bool inside_crop = table.Interior(e);
+                const bool inside_crop = table.InteriorAt(c);
                 // Bricks without blanks need no NaN test of the eight neighbours.
                 const bool dense = brick && brick->finite_count == int64_t{b} * b * b;
                 const int64_t bb = int64_t{b} * b;
@@ -424,7 +467,53 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 const float bz = static_cast<float>(oL[2] + tf0 * dL[2] - org[2] - 0.5);
                 const float sx = static_cast<float>(dt * dL[0]), sy = static_cast<float>(dt * dL[1]),
                             sz = static_cast<float>(dt * dL[2]);
+                // The run of samples whose eight neighbours all lie inside this brick (with a margin
+                // for rounding) goes to the tight kernels; the ray's last, shorter segment never
+                // does.
+                int64_t core_a = kend, core_b = kend;
+                if (inside_crop && (mip || use_lut)) {
+                  double lo_q = static_cast<double>(k - kfirst), hi_q = static_cast<double>(std::min(kend, n - 1) - kfirst);
+                  const float base[3] = {bx, by, bz}, inc[3] = {sx, sy, sz};
+                  constexpr double kMargin = 1e-3;
+                  for (int a = 0; a < 3 && lo_q < hi_q; ++a) {
+                    const double lim_lo = kMargin, lim_hi = b - 1 - kMargin;
+                    if (inc[a] == 0) {
+                      if (!(base[a] >= lim_lo && base[a] <= lim_hi)) hi_q = lo_q;
+                      continue;
+                    }
+                    const double inv = inv_d[a] * inv_dt;  // 1 / inc[a], up to float rounding of inc
+                    double qa = (lim_lo - base[a]) * inv, qb = (lim_hi - base[a]) * inv;
+                    if (qa > qb) std::swap(qa, qb);
+                    lo_q = std::max(lo_q, static_cast<double>(-FloorInt(-qa)));  // ceil
+                    hi_q = std::min(hi_q, static_cast<double>(FloorInt(qb) + 1));  // exclusive
+                  }
+                  if (lo_q < hi_q) {
+                    core_a = kfirst + static_cast<int64_t>(lo_q);
+                    core_b = kfirst + static_cast<int64_t>(hi_q);
+                  }
+                }
                 for (; k < kend; ++k) {
+                  if (k == core_a) {
+                    const detail::Run run{vals, table.shift(), bx, by, bz, sx, sy, sz, core_a - kfirst,
+                                          core_b - kfirst};
+                    local_samples += core_b - core_a;
+                    if (!vals) {
+                      // A blank brick: its samples away from its faces are all blank.
+                    } else if (mip) {
+                      const float m = detail::MipRun(run);
+                      if (m != -INFINITY && !(m <= best)) best = m;
+                    } else {
+                      float acc[4] = {acc_r, acc_g, acc_b, trans};
+                      const bool finished = detail::CompositeRun(run, clut, termination, acc);
+                      acc_r = acc[0], acc_g = acc[1], acc_b = acc[2], trans = acc[3];
+                      if (finished) {
+                        done = true;
+                        break;
+                      }
+                    }
+                    k = core_b - 1;
+                    continue;
+                  }
                   const bool last_seg = k == n - 1;
                   const double ta = t0 + static_cast<double>(k) * dt;
                   const double tb = last_seg ? t1 : ta + dt;

@@ -242,6 +242,89 @@ TEST(Render, when_level_is_auto_then_a_far_view_picks_a_coarser_level) {
   EXPECT_GT(b.level, a.level);
 }
 
+TEST(Render, when_the_spectral_axis_is_stretched_then_a_voxel_covers_scale_times_more_rows) {
+  TempDir t;
+  Cube c{{16, 16, 8}, std::vector<float>(16 * 16 * 8, 0.f)};
+  c.at(4, 8, 2) = 10.f;
+  auto s = Make(t, c);
+  // Orthographic along +y, 40 display units over 40 pixels: pixel (i, j) sees display
+  // x = cx + i + 0.5 - 20 and z = cz + 20 - (j + 0.5).
+  // MIP samples along y sit at 0.25, 0.75, ...: the nearest to the voxel centre y = 8.5 are 0.25
+  // away, a trilinear weight of 0.75; column 16 (x = 4.5) has x weight 1, every other column 0.
+  // So pixel (16, j) shows 0.75 * wz(j) (grey, vmin 0, vmax 10) and every other pixel 0.
+  auto column = [&](double sz, double cz) {
+    RenderRequest r;
+    r.camera.width = r.camera.height = 40;
+    r.camera.scale = Vec3{1, 1, sz};
+    r.camera.center = Vec3{8, 8, cz};
+    r.camera.eye = Vec3{8, -50, cz};
+    r.camera.up = Vec3{0, 0, 1};
+    r.camera.ortho = 40.0;
+    r.mode = RenderMode::kMip;
+    r.tf.vmin = 0;
+    r.tf.vmax = 10;
+    r.level = 0;
+    auto img = Render(*s, r, nullptr);
+    EXPECT_TRUE(img.ok()) << img.status().message();
+    std::vector<float> col(40);
+    for (int j = 0; j < 40; ++j) {
+      for (int i = 0; i < 40; ++i)
+        if (i != 16) EXPECT_NEAR(Pixel(*img, i, j)[0], 0.f, 1e-6) << i << "," << j;
+      col[static_cast<size_t>(j)] = Pixel(*img, 16, j)[0];
+    }
+    return col;
+  };
+  // Unstretched (centre z 4): row j sees z = 23.5 - j; voxel z in [2, 3) is row 21 only.
+  std::vector<float> flat = column(1, 4);
+  for (int j = 0; j < 40; ++j) EXPECT_NEAR(flat[static_cast<size_t>(j)], j == 21 ? 0.75f : 0.f, 2e-3) << j;
+  // Stretched 4x (centre z 16): row j sees display z = 35.5 - j, voxel z = (35.5 - j) / 4; the
+  // voxel spans rows 24-27 (weights 0.625, 0.875, 0.875, 0.625) and rows 23 and 28 get 0.375.
+  std::vector<float> tall = column(4, 16);
+  for (int j = 0; j < 40; ++j) {
+    const double vz = (35.5 - j) / 4 - 0.5;  // continuous voxel-centre coordinate
+    const double wz = std::max(0.0, 1 - std::abs(vz - 2));
+    EXPECT_NEAR(tall[static_cast<size_t>(j)], 0.75 * wz, 2e-3) << j;
+  }
+  EXPECT_NEAR(tall[24], 0.75f * 0.625f, 2e-3);
+  EXPECT_NEAR(tall[25], 0.75f * 0.875f, 2e-3);
+}
+
+TEST(Render, when_blanks_are_scattered_then_no_pixel_is_nan_and_blank_rays_show_background) {
+  TempDir t;
+  Cube c = testing::MakeCube({40, 36, 28}, 11, 0.f, 1.f);
+  uint32_t h = 12345;
+  for (float& v : c.v) {
+    h = h * 1664525u + 1013904223u;
+    if ((h >> 24) < 77) v = std::nanf("");  // about 30 %
+  }
+  for (int64_t z = 0; z < 28; ++z)  // and a fully blank x-slab, 8 voxels wide
+    for (int64_t y = 0; y < 36; ++y)
+      for (int64_t x = 16; x < 24; ++x) c.at(x, y, z) = std::nanf("");
+  auto s = Make(t, c);
+  for (RenderMode mode : {RenderMode::kComposite, RenderMode::kMip}) {
+    RenderRequest r = Basic(64, 48);
+    r.mode = mode;
+    r.level = 0;
+    auto img = Render(*s, r, nullptr);
+    ASSERT_TRUE(img.ok());
+    EXPECT_TRUE(AllFinite(*img));
+    int drawn = 0;
+    for (size_t k = 3; k < img->rgba.size(); k += 4) drawn += img->rgba[k] > 0;
+    EXPECT_GT(drawn, 64 * 48 / 10);
+  }
+  // Rays that stay inside the blank slab (orthographic, along z, inside x in [17, 23)) meet only
+  // renormalised samples of blank neighbours: background.
+  RenderRequest r = Basic(6, 6);
+  r.level = 0;
+  r.camera.ortho = 6.0;
+  r.camera.center = Vec3{20, 18, 14};
+  r.camera.eye = Vec3{20, 18, 100};
+  r.camera.up = Vec3{0, 1, 0};
+  auto img = Render(*s, r, nullptr);
+  ASSERT_TRUE(img.ok());
+  for (int k = 0; k < 36; ++k) EXPECT_EQ(img->rgba[static_cast<size_t>(k) * 4 + 3], 0.f) << k;
+}
+
 TEST(RenderParams, when_parameters_are_bad_then_the_error_quotes_them) {
   Manifest m;
   m.dims = {10, 10, 10};
