@@ -92,7 +92,12 @@ class FitsSource final : public VolumeSource {
     std::string lower = path;
     std::transform(lower.begin(), lower.end(), lower.begin(), ::tolower);
     if (lower.size() > 3 && lower.compare(lower.size() - 3, 3, ".gz") == 0) {
-      temp_ = (opt.scratch_dir.empty() ? std::string("/tmp") : opt.scratch_dir) + "/input.fits";
+      // A unique name: without a scratch folder of its own, two ingests share /tmp.
+      std::string tmpl = (opt.scratch_dir.empty() ? std::string("/tmp") : opt.scratch_dir) + "/input-XXXXXX.fits";
+      const int fd = ::mkstemps(tmpl.data(), 5);
+      if (fd < 0) return IoError("cannot create a scratch file in " + tmpl + ": " + std::strerror(errno));
+      ::close(fd);
+      temp_ = tmpl;
       SKYBRICK_RETURN_IF_ERROR(Gunzip(path, temp_));
       open_path = temp_;
     }

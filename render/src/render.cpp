@@ -191,15 +191,6 @@ class BrickTable {
     }
   }
 
-  // Whether every voxel of entry e's brick and of its 26 neighbours' nearest layer lies inside the
-  // crop, so that samples in the brick need no crop test.
-  bool Interior(int64_t e) const {
-    const int64_t b = grid_.brick;
-    const int64_t idx[3] = {lo_.x + e % n_.x, lo_.y + (e / n_.x) % n_.y, lo_.z + e / (n_.x * n_.y)};
-    for (int a = 0; a < 3; ++a)
-      if (idx[a] * b < crop_.inclusive_min()[a] || (idx[a] + 1) * b > crop_.exclusive_max()[a]) return false;
-    return true;
-  }
   int brick() const { return grid_.brick; }
 
   // BrickAt without divisions, as table coordinates c (false outside the table).
@@ -209,15 +200,65 @@ class BrickTable {
     c[2] = std::max<int64_t>(0, (FloorInt(pz - 0.5) >> shift_) - lo_.z);
     return c[0] < n_.x && c[1] < n_.y && c[2] < n_.z;
   }
+  // Trilinear for a sample of the brick at table coordinates c (which the crop leaves whole) whose
+  // upper neighbours may lie in the bricks above it: local coordinates u in [-0.5, b) per axis,
+  // voxel centres at integers. Renormalised over the finite neighbours inside the crop, as
+  // Sample. nb caches the brick and its seven upper neighbours for one run: nb[m] is the brick at
+  // offset (m & 1, m >> 1 & 1, m >> 2), loaded on first use (bit m of *known).
+  float SampleEdge(const int64_t c[3], const float u[3], const Brick* nb[8], unsigned* known) {
+    const int64_t b = grid_.brick;
+    int64_t l[3][2];
+    int o[3][2];
+    bool ok[3][2];
+    float w[3][2];
+    for (int a = 0; a < 3; ++a) {
+      const int64_t l0 = static_cast<int64_t>(u[a] + 1) - 1;  // floor for u >= -1
+      const float f = u[a] - static_cast<float>(l0);
+      w[a][0] = 1 - f;
+      w[a][1] = f;
+      const int64_t origin = (lo_[a] + c[a]) * b;
+      for (int d = 0; d < 2; ++d) {
+        int64_t li = l0 + d;
+        int oi = 0;
+        if (li >= b) li -= b, oi = 1;
+        const int64_t g = origin + li + oi * b;
+        l[a][d] = li;
+        o[a][d] = oi;
+        ok[a][d] = li >= 0 && c[a] + oi < n_[a] && g >= crop_.inclusive_min()[a] && g < crop_.exclusive_max()[a];
+      }
+    }
+    float sum = 0, wsum = 0;
+    for (int m = 0; m < 8; ++m) {
+      const int dx = m & 1, dy = (m >> 1) & 1, dz = m >> 2;
+      if (!(ok[0][dx] && ok[1][dy] && ok[2][dz])) continue;
+      const float wt = w[0][dx] * w[1][dy] * w[2][dz];
+      if (!(wt > 0)) continue;
+      const int which = o[0][dx] | (o[1][dy] << 1) | (o[2][dz] << 2);
+      if (!(*known & (1u << which))) {
+        nb[which] = Get(Index(c[0] + o[0][dx], c[1] + o[1][dy], c[2] + o[2][dz]));
+        *known |= 1u << which;
+      }
+      if (!nb[which]) continue;
+      const float v = nb[which]->values[static_cast<size_t>((((l[2][dz] << shift_) + l[1][dy]) << shift_) + l[0][dx])];
+      if (v != v) continue;
+      sum += wt * v;
+      wsum += wt;
+    }
+    return wsum > 0 ? sum / wsum : kNaN;
+  }
+
   int64_t Linear(const int64_t c[3]) const { return static_cast<int64_t>(Index(c[0], c[1], c[2])); }
   // The first voxel corner of the brick at table coordinates c, in level coordinates.
   double Origin(const int64_t c[3], int a) const { return static_cast<double>((lo_[a] + c[a]) << shift_); }
-  // Interior(e) by table coordinates.
+  // Whether the crop leaves the brick at table coordinates c whole: every voxel of it that exists
+  // in the level is inside the crop (voxels beyond the level's edge are blank in the decoded brick,
+  // as the crop test would make them), so samples in it need no crop test.
   bool InteriorAt(const int64_t c[3]) const {
     const int64_t b = grid_.brick;
-    for (int a = 0; a < 3; ++a)
-      if ((lo_[a] + c[a]) * b < crop_.inclusive_min()[a] || (lo_[a] + c[a] + 1) * b > crop_.exclusive_max()[a])
-        return false;
+    for (int a = 0; a < 3; ++a) {
+      const int64_t s = (lo_[a] + c[a]) * b, e = std::min(s + b, grid_.dims[a]);
+      if (s < crop_.inclusive_min()[a] || e > crop_.exclusive_max()[a]) return false;
+    }
     return true;
   }
   int shift() const { return shift_; }
@@ -414,7 +455,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
               // brick are found from where the ray leaves it, and the brick's lookup, its
               // visibility test and its pointer are taken once for all of them.
               const int b = table.brick();
-              const float fmask = static_cast<float>(b - 1);
+              const float fmask = static_cast<float>(b - 1), fb = static_cast<float>(b);
               int64_t k = 0;
               bool done = false;
               // Per ray, so that nothing per brick divides.
@@ -453,6 +494,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 }
                 const Brick* brick = table.Get(static_cast<size_t>(e));
                 const float* vals = brick ? brick->values.data() : nullptr;
+                const Brick* nb[8] = {brick};
+                unsigned nb_known = 1;
                 // Fast samples need all eight neighbours inside this brick and inside the crop.
                 const bool inside_crop = table.InteriorAt(c);
                 // Bricks without blanks need no NaN test of the eight neighbours.
@@ -546,6 +589,10 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                       }
                       v = wsum > 0 ? sum / wsum : kNaN;
                     }
+                  } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f &&
+                             ux < fb && uy < fb && uz < fb) {
+                    const float u[3] = {ux, uy, uz};
+                    v = table.SampleEdge(c, u, nb, &nb_known);
                   } else {
                     const double tm = 0.5 * (ta + tb);
                     v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);

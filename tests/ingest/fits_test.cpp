@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
@@ -182,7 +183,8 @@ TEST(Fits, when_file_is_gzipped_then_it_ingests_and_leaves_no_scratch_file) {
   auto r = IngestFile(t / "c.fits.gz", t / "c.skyb");
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_EQ(Level0(t / "c.skyb")[5], -7.f);
-  EXPECT_FALSE(testing::Exists(t / "c.skyb/input.fits"));
+  for (const auto& e : std::filesystem::directory_iterator(t / "c.skyb"))
+    EXPECT_EQ(e.path().filename().string().rfind("input-", 0), std::string::npos) << e.path();
 }
 
 TEST(Fits, when_ingesting_the_real_l1448_cube_then_values_and_header_are_kept) {
