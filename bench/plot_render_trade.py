@@ -32,7 +32,9 @@ def main():
     data = rows(open(sys.argv[1]).read())
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     for ax, mode in zip(axes, ["composite", "mip"]):
-        pts = [r for r in data if r["mode"] == mode and not r["setting"].startswith("reference")]
+        # "level 0, step 0.5" is the default's point when auto picks level 0: drawn once, as default.
+        pts = [r for r in data if r["mode"] == mode and not r["setting"].startswith("reference")
+               and r["setting"] != "level 0, step 0.5"]
         for r in pts:
             kind = ("o", "tab:blue")
             if r["setting"].startswith("level"):

@@ -5,7 +5,9 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -14,9 +16,11 @@
 #include "http_status.h"
 #include "metrics.h"
 #include "openapi.h"
+#include "products_http.h"
 #include "skybrick/lod/roi_request.h"
 #include "skybrick/render/render_params.h"
 #include "skybrick/lod/wcs_summary.h"
+#include "skybrick/lod/world.h"
 #include "skybrick/store/checksum.h"
 #include "skybrick/store/store.h"
 #include "skybrick/store/units.h"
@@ -32,6 +36,7 @@ struct Cube {
   std::shared_ptr<Store> store;
   std::string fingerprint;  // changes when the store does (part of every ETag)
   std::string description;  // GET /api/v1/cubes/{id}, prebuilt
+  std::shared_ptr<WorldCoordinates> world;
 };
 
 json Dims(Index3 d) { return json::array({d.x, d.y, d.z}); }
@@ -141,6 +146,7 @@ class ServerImpl final : public Server {
     c.store = store;
     c.fingerprint = Fingerprint(*store);
     c.description = Describe(*store);
+    c.world = std::make_shared<WorldCoordinates>(store->manifest());
     cubes_[id] = std::move(c);
     return Status::Ok();
   }
@@ -211,6 +217,11 @@ class ServerImpl final : public Server {
     if (p.rfind("/api/v1/cubes/", 0) == 0) {
       if (p.size() > 4 && p.compare(p.size() - 4, 4, "/roi") == 0) return "/api/v1/cubes/{id}/roi";
       if (p.size() > 7 && p.compare(p.size() - 7, 7, "/render") == 0) return "/api/v1/cubes/{id}/render";
+      for (const char* r : {"/value", "/spectrum", "/stats", "/histogram"}) {
+        const size_t n = std::strlen(r);
+        if (p.size() > n && p.compare(p.size() - n, n, r) == 0) return std::string("/api/v1/cubes/{id}") + r;
+      }
+      if (p.find("/tiles/") != std::string::npos) return "/api/v1/cubes/{id}/tiles";
       return "/api/v1/cubes/{id}";
     }
     if (p == "/healthz" || p == "/metrics" || p == "/api/v1/cubes" || p == "/api/v1/openapi.json") return p;
@@ -272,6 +283,23 @@ class ServerImpl final : public Server {
                                sink.write(body->data() + offset, length);
                                return true;
                              });
+  }
+
+  // The product routes: small answers (bounded by their regions), each with an ETag.
+  void HandleProduct(const Req& req, Res& res, const std::vector<std::string>& names,
+                     const std::function<Result<detail::Answer>(const Cube&, const detail::ParamMap&)>& make) {
+    const Cube* cube = FindCube(req.matches[1], res);
+    if (!cube) return;
+    auto params = Params(req, names);
+    if (!params.ok()) return Reply(res, params.status());
+    std::string key = req.path + "?";
+    for (const auto& [k, v] : *params) key += k + "=" + v + "&";
+    const std::string etag = "\"" + cube->fingerprint + "-p" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
+    auto answer = make(*cube, *params);
+    if (!answer.ok()) return Reply(res, answer.status());
+    if (NotModified(req, res, etag)) return;
+    for (const auto& [k, v] : answer->headers) res.set_header(k, v);
+    res.set_content(answer->body, answer->type);
   }
 
   void HandleRender(const Req& req, Res& res) {
@@ -439,6 +467,30 @@ class ServerImpl final : public Server {
     svr_.Get(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
     svr_.Post(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/value)", [this](const Req& req, Res& res) {
+      HandleProduct(req, res, detail::ValueParamNames(), [](const Cube& c, const detail::ParamMap& p) {
+        return detail::ValueAnswer(*c.store, *c.world, p);
+      });
+    });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/spectrum)", [this](const Req& req, Res& res) {
+      HandleProduct(req, res, detail::SpectrumParamNames(), [](const Cube& c, const detail::ParamMap& p) {
+        return detail::SpectrumAnswer(*c.store, *c.world, p);
+      });
+    });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/stats)", [this](const Req& req, Res& res) {
+      HandleProduct(req, res, detail::StatsParamNames(),
+                    [](const Cube& c, const detail::ParamMap& p) { return detail::StatsAnswer(*c.store, p); });
+    });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/histogram)", [this](const Req& req, Res& res) {
+      HandleProduct(req, res, detail::HistogramParamNames(),
+                    [](const Cube& c, const detail::ParamMap& p) { return detail::HistogramAnswer(*c.store, p); });
+    });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/tiles/([^/]+)/([^/]+)/([^/]+)/([^/]+)/([^/]+))", [this](const Req& req, Res& res) {
+      const std::vector<std::string> m(req.matches.begin() + 2, req.matches.end());
+      HandleProduct(req, res, detail::TileParamNames(), [m](const Cube& c, const detail::ParamMap& p) {
+        return detail::TileAnswer(*c.store, m[0], m[1], m[2], m[3], m[4], p);
+      });
+    });
     svr_.Post(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
   }
 

@@ -5,6 +5,8 @@
 
 #include <cstring>
 
+#include "wcs_fix.h"
+
 namespace skybrick {
 
 WcsSummary SummariseWcs(const Manifest& m) {
@@ -30,6 +32,7 @@ WcsSummary SummariseWcs(const Manifest& m) {
     if (wcs) wcsvfree(&nwcs, &wcs);
     return s;
   }
+  detail::FixLegacyWcs(&wcs[0]);
   struct wcsprm sub;
   sub.flag = -1;
   int nsub = 3, axes[3] = {m.axes[0], m.axes[1], m.axes[2]};

@@ -520,5 +520,72 @@ TEST_F(ServerTest, when_metrics_are_scraped_then_requests_cache_and_bricks_are_c
   EXPECT_NE(m->body.find("skybrick_bricks_read_total"), std::string::npos);
 }
 
+TEST_F(ServerTest, when_products_are_asked_then_values_spectra_stats_histograms_and_tiles_come_back) {
+  auto c = Client();
+  // Value with world coordinates (l1448: SFL + VOPT; astropy gives these, see products_test).
+  auto v = c.Get("/api/v1/cubes/l1448/value?x=52&y=52&z=26");
+  ASSERT_TRUE(v);
+  ASSERT_EQ(v->status, 200) << v->body;
+  json vj = json::parse(v->body);
+  EXPECT_NEAR(vj["world"]["ra_deg"].get<double>(), 51.33376684, 1e-7);
+  EXPECT_NEAR(vj["world"]["dec_deg"].get<double>(), 30.63416692, 1e-7);
+  EXPECT_EQ(vj["world"]["spectral"]["type"], "VOPT");
+  EXPECT_NEAR(vj["world"]["spectral"]["value"].get<double>(), 4255.20875695, 1e-6);
+  // The synthetic cube has no header: the value, and why there is no world coordinate.
+  json sv = Json(c.Get("/api/v1/cubes/synth/value?x=3&y=4&z=5"));
+  EXPECT_EQ(sv["value"].get<double>(), static_cast<double>(cube_->at(3, 4, 5)));
+  EXPECT_TRUE(sv["world"].is_null());
+  EXPECT_NE(sv["wcs_message"].get<std::string>().find("header"), std::string::npos);
+  // A point spectrum: the column, with blanks as null.
+  json sp = Json(c.Get("/api/v1/cubes/synth/spectrum?x=4&y=3"));
+  ASSERT_EQ(sp["values"].size(), 30u);
+  EXPECT_TRUE(sp["values"][0].is_null()) << "x < 10 at y = 3 is blank";
+  json sp2 = Json(c.Get("/api/v1/cubes/synth/spectrum?x=12&y=3&channels=5:9"));
+  ASSERT_EQ(sp2["values"].size(), 4u);
+  EXPECT_EQ(sp2["values"][0].get<double>(), static_cast<double>(cube_->at(12, 3, 5)));
+  EXPECT_EQ(sp2["channels"][3], 8);
+  auto csv = c.Get("/api/v1/cubes/l1448/spectrum?circle=50,50,3&stat=sum&format=csv");
+  ASSERT_TRUE(csv);
+  EXPECT_EQ(csv->get_header_value("Content-Type"), "text/csv");
+  EXPECT_EQ(csv->body.rfind("channel,value,count,spectral_VOPT_m_s-1,radio_velocity_m_s\n", 0), 0u) << csv->body.substr(0, 80);
+  EXPECT_EQ(std::count(csv->body.begin(), csv->body.end(), '\n'), 54);
+  // Statistics and histograms.
+  json st = Json(c.Get("/api/v1/cubes/synth/stats?box=0:50,0:40,0:30"));
+  EXPECT_EQ(st["blank"], 300);
+  EXPECT_EQ(st["finite"], 50 * 40 * 30 - 300);
+  json hw = Json(c.Get("/api/v1/cubes/synth/histogram"));
+  EXPECT_EQ(hw["source"], "manifest");
+  EXPECT_EQ(hw["counts"].size(), 1024u);
+  json hb = Json(c.Get("/api/v1/cubes/synth/histogram?box=0:50,0:40,0:30&bins=5&lo=-1&hi=5"));
+  int64_t total = 0;
+  for (const auto& k : hb["counts"]) total += k.get<int64_t>();
+  EXPECT_EQ(total + hb["under"].get<int64_t>() + hb["over"].get<int64_t>(), 50 * 40 * 30 - 300);
+  // Tiles: PNG, f32, and 404 outside the plane.
+  auto png = c.Get("/api/v1/cubes/l1448/tiles/z/26/0/0/0?colormap=viridis");
+  ASSERT_TRUE(png);
+  EXPECT_EQ(png->status, 200);
+  EXPECT_EQ(png->body.substr(1, 3), "PNG");
+  auto f32 = c.Get("/api/v1/cubes/synth/tiles/y/3/0/0/0?format=f32");
+  ASSERT_TRUE(f32);
+  ASSERT_EQ(f32->body.size(), 50u * 30 * 4);
+  EXPECT_EQ(f32->get_header_value("X-Skybrick-Shape"), "50,30");
+  float val;
+  std::memcpy(&val, f32->body.data() + (7 * 50 + 20) * 4, 4);  // u = x = 20, v = z = 7
+  EXPECT_EQ(val, cube_->at(20, 3, 7));
+  ExpectError(c.Get("/api/v1/cubes/synth/tiles/z/3/0/1/0"), 404, "outside the plane");
+  ExpectError(c.Get("/api/v1/cubes/synth/tiles/w/3/0/0/0"), 400, "axis");
+  ExpectError(c.Get("/api/v1/cubes/synth/tiles/z/30/0/0/0"), 400, "index");
+  ExpectError(c.Get("/api/v1/cubes/synth/tiles/z/3/0/0/0?colormap=rainbow"), 400, "rainbow");
+  ExpectError(c.Get("/api/v1/cubes/synth/value?x=3&y=4"), 400, "'z'");
+  ExpectError(c.Get("/api/v1/cubes/synth/value?x=3&y=4&z=30"), 400, "outside");
+  ExpectError(c.Get("/api/v1/cubes/synth/spectrum?x=3&y=4&box=0:2,0:2"), 400, "exactly one");
+  ExpectError(c.Get("/api/v1/cubes/synth/spectrum?x=3&y=4&stat=median"), 400, "median");
+  ExpectError(c.Get("/api/v1/cubes/synth/spectrum?x=3&y=4&channels=9:2"), 400, "channels");
+  ExpectError(c.Get("/api/v1/cubes/synth/stats?box=0:51,0:1,0:1"), 400, "outside");
+  ExpectError(c.Get("/api/v1/cubes/synth/histogram?bins=0"), 400, "bins");
+  ExpectError(c.Get("/api/v1/cubes/synth/stats?level=99"), 400, "level");
+  ExpectError(c.Get("/api/v1/cubes/synth/stats?colour=1"), 400, "unknown parameter");
+}
+
 }  // namespace
 }  // namespace skybrick

@@ -1,0 +1,396 @@
+#include "products_http.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "skybrick/lod/formats.h"
+#include "skybrick/lod/products.h"
+#include "skybrick/render/render.h"
+#include "skybrick/render/transfer.h"
+#include "skybrick/store/pyramid.h"
+#include "skybrick/store/units.h"
+
+namespace skybrick::detail {
+
+namespace {
+
+using nlohmann::json;
+
+json Num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+std::optional<std::string> Get(const ParamMap& p, const char* k) {
+  auto it = p.find(k);
+  if (it == p.end()) return std::nullopt;
+  return it->second;
+}
+
+Result<int> LevelParam(const ParamMap& p, const Manifest& m) {
+  auto v = Get(p, "level");
+  if (!v) return 0;
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t l, ParseInt(*v, "level"));
+  if (l < 0 || l >= m.level_count())
+    return InvalidArgument("level " + *v + " does not exist (levels 0.." + std::to_string(m.level_count() - 1) + ")");
+  return static_cast<int>(l);
+}
+
+Result<Method> MethodParam(const ParamMap& p, Method def) {
+  auto v = Get(p, "method");
+  if (!v) return def;
+  return ParseMethod(*v);
+}
+
+Result<Box3> BoxParam(const ParamMap& p, const Manifest& m) {
+  auto v = Get(p, "box");
+  if (!v) return Box3::FromDims(m.dims);
+  SKYBRICK_ASSIGN_OR_RETURN(Box3 b, Box3::Parse(*v));
+  if (b.IsEmpty() || !Box3::FromDims(m.dims).Contains(b))
+    return InvalidArgument("box " + *v + " is empty or outside the cube (dims " + m.dims.ToString() + ")");
+  return b;
+}
+
+// "a:b" (half-open channel range).
+Result<std::pair<int64_t, int64_t>> RangeParam(const std::string& text, const std::string& what) {
+  const size_t c = text.find(':');
+  if (c == std::string::npos) return InvalidArgument(what + " '" + text + "' is not a:b");
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t a, ParseInt(text.substr(0, c), what));
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t b, ParseInt(text.substr(c + 1), what));
+  return std::make_pair(a, b);
+}
+
+json WorldJson(const WorldCoordinates& w, double x, double y, double z) {
+  if (!w.valid()) return nullptr;
+  auto p = w.At(x, y, z);
+  if (!p.ok()) return nullptr;
+  json j;
+  if (p->ra_deg) {
+    j["frame"] = p->celestial_frame;
+    j["ra_deg"] = *p->ra_deg;
+    j["dec_deg"] = *p->dec_deg;
+    j["ra_hms"] = p->ra_hms;
+    j["dec_dms"] = p->dec_dms;
+  }
+  if (p->spectral) {
+    j["spectral"] = {{"type", p->spectral_type}, {"unit", p->spectral_unit}, {"value", *p->spectral}};
+    j["radio_velocity_m_s"] = p->radio_velocity ? json(*p->radio_velocity) : json(nullptr);
+  }
+  return j;
+}
+
+}  // namespace
+
+const std::vector<std::string>& ValueParamNames() {
+  static const std::vector<std::string> n = {"x", "y", "z", "level", "method"};
+  return n;
+}
+const std::vector<std::string>& SpectrumParamNames() {
+  static const std::vector<std::string> n = {"x", "y", "box", "circle", "channels", "stat", "level", "method", "format"};
+  return n;
+}
+const std::vector<std::string>& StatsParamNames() {
+  static const std::vector<std::string> n = {"box", "level", "method"};
+  return n;
+}
+const std::vector<std::string>& HistogramParamNames() {
+  static const std::vector<std::string> n = {"box", "level", "method", "bins", "lo", "hi"};
+  return n;
+}
+const std::vector<std::string>& TileParamNames() {
+  static const std::vector<std::string> n = {"format", "method", "colormap", "vmin", "vmax", "stretch"};
+  return n;
+}
+
+Result<Answer> ValueAnswer(const Store& s, const WorldCoordinates& w, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  int64_t c[3];
+  for (int a = 0; a < 3; ++a) {
+    const char* k = a == 0 ? "x" : a == 1 ? "y" : "z";
+    auto v = Get(p, k);
+    if (!v) return InvalidArgument(std::string("parameter '") + k + "' is required");
+    SKYBRICK_ASSIGN_OR_RETURN(c[a], ParseInt(*v, k));
+    if (c[a] < 0 || c[a] >= m.dims[a])
+      return InvalidArgument(std::string(k) + "=" + *v + " is outside 0:" + std::to_string(m.dims[a]));
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
+  const Box3 b0({c[0], c[1], c[2]}, {c[0] + 1, c[1] + 1, c[2] + 1});
+  const Box3 bl = LevelBoxFromLevel0(b0, level);
+  float v = NAN;
+  ReadStats rs;
+  SKYBRICK_RETURN_IF_ERROR(s.ReadBox(level, level == 0 ? Method::kData : method, bl, &v, &rs));
+  json j;
+  j["x"] = c[0];
+  j["y"] = c[1];
+  j["z"] = c[2];
+  j["level"] = level;
+  if (level > 0) j["method"] = MethodName(method);
+  j["value"] = Num(v);
+  j["unit"] = nullptr;
+  for (const auto& card : m.header_cards)
+    if (card.rfind("BUNIT   =", 0) == 0) {
+      const size_t q = card.find('\''), e = q == std::string::npos ? q : card.find('\'', q + 1);
+      if (e != std::string::npos) {
+        std::string u = card.substr(q + 1, e - q - 1);
+        while (!u.empty() && u.back() == ' ') u.pop_back();
+        j["unit"] = u;
+      }
+    }
+  // World coordinates of the level-0 voxel centre.
+  j["world"] = WorldJson(w, static_cast<double>(c[0]) + 0.5, static_cast<double>(c[1]) + 0.5, static_cast<double>(c[2]) + 0.5);
+  if (!w.valid()) j["wcs_message"] = w.message();
+  Answer a;
+  a.body = j.dump();
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(rs.bricks_touched)});
+  return a;
+}
+
+Result<Answer> SpectrumAnswer(const Store& s, const WorldCoordinates& w, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  SpectrumRequest q;
+  const bool point = Get(p, "x") || Get(p, "y"), box = Get(p, "box").has_value(), circle = Get(p, "circle").has_value();
+  if (point + box + circle != 1) return InvalidArgument("give exactly one of x and y, box, or circle");
+  double cx = 0, cy = 0;
+  if (point) {
+    auto x = Get(p, "x"), y = Get(p, "y");
+    if (!x || !y) return InvalidArgument("a point spectrum needs both x and y");
+    SKYBRICK_ASSIGN_OR_RETURN(q.x, ParseInt(*x, "x"));
+    SKYBRICK_ASSIGN_OR_RETURN(q.y, ParseInt(*y, "y"));
+    q.shape = SpectrumRequest::Shape::kPoint;
+    cx = static_cast<double>(q.x) + 0.5;
+    cy = static_cast<double>(q.y) + 0.5;
+  } else if (box) {
+    const std::string text = *Get(p, "box");
+    // x0:x1,y0:y1 (a z range, if given, is ignored in favour of `channels`).
+    auto b = Box3::Parse(std::count(text.begin(), text.end(), ',') == 1 ? text + ",0:1" : text);
+    if (!b.ok()) return b.status();
+    q.box = *b;
+    q.shape = SpectrumRequest::Shape::kBox;
+    cx = 0.5 * static_cast<double>(b->inclusive_min().x + b->exclusive_max().x);
+    cy = 0.5 * static_cast<double>(b->inclusive_min().y + b->exclusive_max().y);
+  } else {
+    const std::string text = *Get(p, "circle");
+    double v[3];
+    size_t pos = 0;
+    for (int i = 0; i < 3; ++i) {
+      const size_t comma = text.find(',', pos);
+      if ((i < 2) != (comma != std::string::npos)) return InvalidArgument("circle '" + text + "' is not cx,cy,r");
+      SKYBRICK_ASSIGN_OR_RETURN(v[i], ParseDouble(text.substr(pos, comma - pos), "circle"));
+      pos = comma + 1;
+    }
+    q.shape = SpectrumRequest::Shape::kCircle;
+    q.cx = cx = v[0];
+    q.cy = cy = v[1];
+    q.radius = v[2];
+  }
+  if (auto ch = Get(p, "channels")) {
+    SKYBRICK_ASSIGN_OR_RETURN(auto r, RangeParam(*ch, "channels"));
+    q.z0 = r.first;
+    q.z1 = r.second;
+  }
+  if (auto st = Get(p, "stat")) {
+    SKYBRICK_ASSIGN_OR_RETURN(q.stat, ParseSpectrumStat(*st));
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
+  const std::string format = Get(p, "format").value_or("json");
+  if (format != "json" && format != "csv") return InvalidArgument("format '" + format + "' is not json or csv");
+  SKYBRICK_ASSIGN_OR_RETURN(Spectrum sp, ReadSpectrum(s, q));
+  const double f = std::ldexp(1.0, q.level);
+  // The world coordinate of each channel at the footprint's centre.
+  std::vector<json> world;
+  std::string wtype, wunit;
+  bool has_world = false;
+  std::vector<double> wval, vrad;
+  for (int64_t c : sp.channel) {
+    const double z = std::min((static_cast<double>(c) + 0.5) * f, static_cast<double>(m.dims.z) - 0.5);
+    double sv = NAN, rv = NAN;
+    if (w.valid()) {
+      auto pt = w.At(cx, cy, z);
+      if (pt.ok() && pt->spectral) {
+        has_world = true;
+        wtype = pt->spectral_type;
+        wunit = pt->spectral_unit;
+        sv = *pt->spectral;
+        if (pt->radio_velocity) rv = *pt->radio_velocity;
+      }
+    }
+    wval.push_back(sv);
+    vrad.push_back(rv);
+  }
+  Answer a;
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(sp.bricks_read)});
+  a.headers.push_back({"X-Skybrick-Level", std::to_string(sp.level)});
+  const char* stat = q.stat == SpectrumStat::kMean ? "mean" : q.stat == SpectrumStat::kSum ? "sum" : "max";
+  if (format == "csv") {
+    a.type = "text/csv";
+    std::string out = "channel,value,count";
+    if (has_world) {
+      std::string col = "spectral_" + wtype + (wunit.empty() ? "" : "_" + wunit);
+      for (char& ch : col)
+        if (ch == ' ' || ch == ',' || ch == '"') ch = '_';
+      out += "," + col + ",radio_velocity_m_s";
+    }
+    out += "\n";
+    char buf[160];
+    for (size_t i = 0; i < sp.channel.size(); ++i) {
+      const double v = sp.value[i];
+      std::snprintf(buf, sizeof buf, "%lld,%.9g,%lld", static_cast<long long>(sp.channel[i]), v,
+                    static_cast<long long>(sp.count[i]));  // NaN prints as nan
+      out += buf;
+      if (has_world) {
+        std::snprintf(buf, sizeof buf, ",%.12g,%.9g", wval[i], vrad[i]);
+        out += buf;
+      }
+      out += "\n";
+    }
+    a.body = out;
+    return a;
+  }
+  json j;
+  j["level"] = sp.level;
+  j["stat"] = stat;
+  j["channels"] = sp.channel;
+  json vals = json::array();
+  for (double v : sp.value) vals.push_back(Num(v));
+  j["values"] = vals;
+  j["counts"] = sp.count;
+  if (has_world) {
+    json wv = json::array(), rv = json::array();
+    for (double v : wval) wv.push_back(Num(v));
+    for (double v : vrad) rv.push_back(Num(v));
+    j["world"] = {{"type", wtype}, {"unit", wunit}, {"values", wv}, {"radio_velocity_m_s", rv}};
+  } else {
+    j["world"] = nullptr;
+  }
+  a.body = j.dump();
+  return a;
+}
+
+Result<Answer> StatsAnswer(const Store& s, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  SKYBRICK_ASSIGN_OR_RETURN(Box3 box, BoxParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
+  SKYBRICK_ASSIGN_OR_RETURN(BoxStats st, ReadBoxStats(s, box, level, method));
+  json j = {{"box", box.ToString()}, {"level", level}, {"min", Num(st.min)}, {"max", Num(st.max)},
+            {"mean", Num(st.mean)}, {"std", Num(st.std)}, {"sum", Num(st.sum)}, {"finite", st.finite},
+            {"blank", st.blank}};
+  if (level > 0) j["method"] = MethodName(method);
+  j["flux_jy"] = st.flux_jy ? json(*st.flux_jy) : json(nullptr);
+  Answer a;
+  a.body = j.dump();
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(st.bricks_read)});
+  return a;
+}
+
+Result<Answer> HistogramAnswer(const Store& s, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  Answer a;
+  // No region given: the whole cube's exact histogram from the manifest (no voxel read).
+  const bool whole = !Get(p, "box") && !Get(p, "level") && !Get(p, "bins") && !Get(p, "lo") && !Get(p, "hi") &&
+                     !Get(p, "method");
+  if (whole) {
+    json j = {{"source", "manifest"}, {"lo", Num(m.histogram.lo)}, {"hi", Num(m.histogram.hi)},
+              {"counts", m.histogram.counts}, {"blank", m.stats.blank}, {"under", 0}, {"over", 0}};
+    a.body = j.dump();
+    a.headers.push_back({"X-Skybrick-Bricks-Read", "0"});
+    return a;
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(Box3 box, BoxParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
+  int bins = 256;
+  if (auto v = Get(p, "bins")) {
+    SKYBRICK_ASSIGN_OR_RETURN(int64_t b, ParseInt(*v, "bins"));
+    if (b < 1 || b > 65536) return InvalidArgument("bins " + *v + " must be 1..65536");
+    bins = static_cast<int>(b);
+  }
+  std::optional<double> lo, hi;
+  if (auto v = Get(p, "lo")) {
+    SKYBRICK_ASSIGN_OR_RETURN(double d, ParseDouble(*v, "lo"));
+    lo = d;
+  }
+  if (auto v = Get(p, "hi")) {
+    SKYBRICK_ASSIGN_OR_RETURN(double d, ParseDouble(*v, "hi"));
+    hi = d;
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(BoxHistogram h, ReadBoxHistogram(s, box, level, method, bins, lo, hi));
+  json j = {{"source", "box"}, {"box", box.ToString()}, {"level", level}, {"lo", h.lo}, {"hi", h.hi},
+            {"counts", h.counts}, {"blank", h.blank}, {"under", h.under}, {"over", h.over}};
+  a.body = j.dump();
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(h.bricks_read)});
+  return a;
+}
+
+Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const std::string& index_text,
+                          const std::string& level_text, const std::string& tu_text, const std::string& tv_text,
+                          const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  int axis = -1;
+  if (axis_text == "x") axis = 0;
+  if (axis_text == "y") axis = 1;
+  if (axis_text == "z") axis = 2;
+  if (axis < 0) return InvalidArgument("axis '" + axis_text + "' is not x, y or z");
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t index, ParseInt(index_text, "index"));
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t level, ParseInt(level_text, "level"));
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t tu, ParseInt(tu_text, "tile u"));
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t tv, ParseInt(tv_text, "tile v"));
+  if (level < 0 || level >= m.level_count())
+    return InvalidArgument("level " + level_text + " does not exist (levels 0.." + std::to_string(m.level_count() - 1) + ")");
+  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
+  const std::string format = Get(p, "format").value_or("png");
+  if (format != "png" && format != "f32" && format != "npy")
+    return InvalidArgument("format '" + format + "' is not png, f32 or npy");
+  // Colour parameters are only for PNG; parse them first so that bad ones fail before any read.
+  TransferFunction tf;
+  tf.vmin = m.robust_min;
+  tf.vmax = m.robust_max;
+  if (auto v = Get(p, "colormap")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf.colormap, ParseColormap(*v));
+  }
+  if (auto v = Get(p, "stretch")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf.stretch, ParseStretch(*v));
+  }
+  if (auto v = Get(p, "vmin")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf.vmin, ParseDouble(*v, "vmin"));
+  }
+  if (auto v = Get(p, "vmax")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf.vmax, ParseDouble(*v, "vmax"));
+  }
+  if (!std::isfinite(tf.vmin) || !std::isfinite(tf.vmax)) tf.vmin = 0, tf.vmax = 1;  // an all-blank cube
+  if (tf.vmax < tf.vmin) return InvalidArgument("vmax is below vmin");
+  SKYBRICK_ASSIGN_OR_RETURN(Tile t, ReadTile(s, axis, index, static_cast<int>(level), method, tu, tv));
+  Answer a;
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(t.bricks_read)});
+  a.headers.push_back({"X-Skybrick-Shape", std::to_string(t.width) + "," + std::to_string(t.height)});
+  a.headers.push_back({"X-Skybrick-Box", t.box0.ToString()});
+  if (format == "f32") {
+    a.type = "application/octet-stream";
+    a.body = EncodeF32(t.values);
+    return a;
+  }
+  if (format == "npy") {
+    a.type = "application/octet-stream";
+    a.body = EncodeNpy(t.values, {t.width, t.height, 1});
+    return a;
+  }
+  // PNG: rows from the top, so v (increasing upward on a sky image) is flipped.
+  Image img;
+  img.width = t.width;
+  img.height = t.height;
+  img.rgba.assign(static_cast<size_t>(t.width) * t.height * 4, 0.f);
+  for (int v = 0; v < t.height; ++v)
+    for (int u = 0; u < t.width; ++u) {
+      const float x = t.values[static_cast<size_t>(v) * t.width + u];
+      float* px = &img.rgba[(static_cast<size_t>(t.height - 1 - v) * t.width + u) * 4];
+      if (x != x) continue;  // blank: transparent
+      tf.Color(tf.Normalize(x), px);
+      px[3] = 1;
+    }
+  SKYBRICK_ASSIGN_OR_RETURN(a.body, EncodeImage(img, "png"));
+  a.type = "image/png";
+  return a;
+}
+
+}  // namespace skybrick::detail

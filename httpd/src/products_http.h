@@ -1,0 +1,38 @@
+// The 2-D and 1-D product routes (value, spectrum, stats, histogram, tiles): parameters in,
+// an answer out. The server adds the cube lookup, the ETag and the error replies.
+#pragma once
+
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "skybrick/lod/world.h"
+#include "skybrick/store/store.h"
+
+namespace skybrick::detail {
+
+using ParamMap = std::map<std::string, std::string>;
+
+struct Answer {
+  std::string body;
+  std::string type = "application/json";
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+const std::vector<std::string>& ValueParamNames();
+const std::vector<std::string>& SpectrumParamNames();
+const std::vector<std::string>& StatsParamNames();
+const std::vector<std::string>& HistogramParamNames();
+const std::vector<std::string>& TileParamNames();
+
+// Errors: InvalidArgument quoting the bad parameter; NotFound for a tile outside its plane.
+Result<Answer> ValueAnswer(const Store& s, const WorldCoordinates& w, const ParamMap& p);
+Result<Answer> SpectrumAnswer(const Store& s, const WorldCoordinates& w, const ParamMap& p);
+Result<Answer> StatsAnswer(const Store& s, const ParamMap& p);
+Result<Answer> HistogramAnswer(const Store& s, const ParamMap& p);
+// axis, index, level, tu, tv come from the path /tiles/{axis}/{index}/{level}/{tu}/{tv}.
+Result<Answer> TileAnswer(const Store& s, const std::string& axis, const std::string& index, const std::string& level,
+                          const std::string& tu, const std::string& tv, const ParamMap& p);
+
+}  // namespace skybrick::detail

@@ -1,0 +1,85 @@
+// The astronomer's 1-D and 2-D products, read from the store: the value at a voxel, spectra,
+// region statistics and histograms, and plane tiles. Each reads only the bricks its region
+// crosses, in bounded chunks, and sums in double.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "skybrick/store/box.h"
+#include "skybrick/store/store.h"
+
+namespace skybrick {
+
+// ---- Spectra -------------------------------------------------------------------------------
+enum class SpectrumStat { kMean, kSum, kMax };
+Result<SpectrumStat> ParseSpectrumStat(const std::string& s);  // mean sum max
+
+struct SpectrumRequest {
+  // The footprint in x-y, level-0 voxels: a point (x, y), a box, or a circle (centre, radius;
+  // voxels whose centres lie within the radius).
+  enum class Shape { kPoint, kBox, kCircle } shape = Shape::kPoint;
+  int64_t x = 0, y = 0;             // kPoint
+  Box3 box;                         // kBox: x and y ranges (z ignored)
+  double cx = 0, cy = 0, radius = 0;  // kCircle
+  int64_t z0 = 0, z1 = -1;          // channel range [z0, z1), level-0 channels; z1 < 0 = all
+  SpectrumStat stat = SpectrumStat::kMean;
+  int level = 0;
+  Method method = Method::kMean;    // above level 0
+};
+
+struct Spectrum {
+  int level = 0;
+  std::vector<int64_t> channel;  // level channel index of each value
+  std::vector<double> value;     // NaN where the footprint has no finite voxel in that channel
+  std::vector<int64_t> count;    // finite voxels that went into each value
+  int64_t bricks_read = 0;
+};
+
+// Errors: InvalidArgument (footprint outside the cube, empty, bad level) quoting the parameter.
+Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req);
+
+// ---- Statistics and histograms of a box ----------------------------------------------------
+struct BoxStats {
+  int level = 0;
+  Box3 box;  // level-0 box
+  double min = NAN, max = NAN, mean = NAN, std = NAN, sum = 0;
+  int64_t finite = 0, blank = 0;
+  // Flux density in Jy = sum x pixel area / beam area, when BUNIT is Jy/beam and the header has
+  // BMAJ, BMIN and a celestial pixel size (per channel summed over the box: Jy x channels).
+  std::optional<double> flux_jy;
+  int64_t bricks_read = 0;
+};
+Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method);
+
+struct BoxHistogram {
+  double lo = 0, hi = 0;        // the binned range; values outside it are counted in under/over
+  std::vector<int64_t> counts;  // bins of width (hi - lo) / bins; hi falls in the last bin
+  int64_t under = 0, over = 0, blank = 0;
+  int64_t bricks_read = 0;
+};
+// Bins in [1, 65536]; lo/hi default to the box's finite min and max.
+Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int level, Method method, int bins,
+                                      std::optional<double> lo, std::optional<double> hi);
+
+// ---- Plane tiles ---------------------------------------------------------------------------
+constexpr int kTileSize = 256;
+// A tile of the plane perpendicular to `axis` (0 = x, 1 = y, 2 = z) through level-0 index `index`,
+// at `level`. The plane's own axes are (u, v) = (x, y) for axis z, (x, z) for axis y, (y, z) for
+// axis x; tile (tu, tv) covers level voxels [tu * 256, tu * 256 + 256) x [tv * 256, ...), clipped
+// at the plane's edge (edge tiles are smaller). Values row by row, u fastest, v increasing.
+struct Tile {
+  int width = 0, height = 0;
+  std::vector<float> values;
+  Box3 box0;  // the level-0 box it covers
+  int64_t bricks_read = 0;
+};
+// Errors: InvalidArgument for a bad axis, level or index; NotFound for a tile outside the plane.
+Result<Tile> ReadTile(const Store& store, int axis, int64_t index, int level, Method method, int64_t tu, int64_t tv);
+// How many tiles the plane has along u and v at a level.
+Index3 TileCount(const Manifest& m, int axis, int level);
+
+}  // namespace skybrick

@@ -1,0 +1,300 @@
+#include "skybrick/lod/products.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <functional>
+
+#include "skybrick/store/pyramid.h"
+
+namespace skybrick {
+
+namespace {
+
+constexpr int64_t kChunkVoxels = int64_t{8} << 20;  // 32 MiB of floats per read
+
+Status CheckLevel(const Manifest& m, int level) {
+  if (level < 0 || level >= m.level_count())
+    return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
+                           std::to_string(m.level_count() - 1) + ")");
+  return Status::Ok();
+}
+
+// Reads `box` (level voxels) in chunks of whole brick layers in z (and bands of rows when a layer
+// is too large), calling fn(chunk, values) for each.
+Status ForEachChunk(const Store& store, int level, Method method, const Box3& box, ReadStats* stats,
+                    const std::function<void(const Box3&, const float*)>& fn) {
+  const int64_t b = store.manifest().brick;
+  const Index3 lo = box.inclusive_min(), hi = box.exclusive_max(), sh = box.shape();
+  std::vector<float> buf;
+  for (int64_t z = lo.z; z < hi.z;) {
+    const int64_t z_end = std::min(hi.z, (z / b + 1) * b);
+    const int64_t layer = sh.x * sh.y * (z_end - z);
+    const int64_t rows = std::max<int64_t>(1, std::min<int64_t>(sh.y, kChunkVoxels / std::max<int64_t>(1, sh.x * (z_end - z))));
+    for (int64_t y = lo.y; y < hi.y; y += rows) {
+      const Box3 c({lo.x, y, z}, {hi.x, std::min(hi.y, y + rows), z_end});
+      buf.resize(static_cast<size_t>(c.Volume()));
+      SKYBRICK_RETURN_IF_ERROR(store.ReadBox(level, method, c, buf.data(), stats));
+      fn(c, buf.data());
+    }
+    (void)layer;
+    z = z_end;
+  }
+  return Status::Ok();
+}
+
+std::string Upper(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// A header card's value (numeric or quoted string, trimmed), if the keyword is present.
+std::optional<std::string> Card(const Manifest& m, const std::string& key) {
+  for (const std::string& c : m.header_cards) {
+    if (c.size() < 10 || c.compare(0, key.size(), key) != 0) continue;
+    if (c.find_first_not_of(' ', key.size()) != 8 || c[8] != '=') continue;
+    std::string v = c.substr(10);
+    const size_t q = v.find('\'');
+    if (q != std::string::npos) {
+      const size_t e = v.find('\'', q + 1);
+      v = v.substr(q + 1, e == std::string::npos ? std::string::npos : e - q - 1);
+    } else {
+      const size_t slash = v.find('/');
+      if (slash != std::string::npos) v = v.substr(0, slash);
+    }
+    const size_t a = v.find_first_not_of(' '), z = v.find_last_not_of(' ');
+    return a == std::string::npos ? std::string() : v.substr(a, z - a + 1);
+  }
+  return std::nullopt;
+}
+
+std::optional<double> CardNumber(const Manifest& m, const std::string& key) {
+  auto v = Card(m, key);
+  if (!v || v->empty()) return std::nullopt;
+  char* end = nullptr;
+  const double d = std::strtod(v->c_str(), &end);
+  if (end == v->c_str()) return std::nullopt;
+  return d;
+}
+
+}  // namespace
+
+Result<SpectrumStat> ParseSpectrumStat(const std::string& s) {
+  if (s == "mean") return SpectrumStat::kMean;
+  if (s == "sum") return SpectrumStat::kSum;
+  if (s == "max") return SpectrumStat::kMax;
+  return InvalidArgument("stat '" + s + "' is not mean, sum or max");
+}
+
+Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
+  const Manifest& m = store.manifest();
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, req.level));
+  const Index3 d = m.dims;
+  // The footprint as a level-0 x-y box, and the channel range.
+  Box3 xy;
+  switch (req.shape) {
+    case SpectrumRequest::Shape::kPoint:
+      if (req.x < 0 || req.y < 0 || req.x >= d.x || req.y >= d.y)
+        return InvalidArgument("position " + std::to_string(req.x) + "," + std::to_string(req.y) +
+                               " is outside the cube (dims " + d.ToString() + ")");
+      xy = Box3({req.x, req.y, 0}, {req.x + 1, req.y + 1, 1});
+      break;
+    case SpectrumRequest::Shape::kBox:
+      xy = Box3({req.box.inclusive_min().x, req.box.inclusive_min().y, 0},
+                {req.box.exclusive_max().x, req.box.exclusive_max().y, 1});
+      if (xy.IsEmpty() || !Box3({0, 0, 0}, {d.x, d.y, 1}).Contains(xy))
+        return InvalidArgument("box " + req.box.ToString() + " is empty or outside the cube (dims " + d.ToString() + ")");
+      break;
+    case SpectrumRequest::Shape::kCircle: {
+      if (!(req.radius > 0) || !std::isfinite(req.radius) || !std::isfinite(req.cx) || !std::isfinite(req.cy))
+        return InvalidArgument("circle needs a finite centre and a positive radius");
+      const int64_t x0 = std::max<int64_t>(0, static_cast<int64_t>(std::floor(req.cx - req.radius)));
+      const int64_t y0 = std::max<int64_t>(0, static_cast<int64_t>(std::floor(req.cy - req.radius)));
+      const int64_t x1 = std::min<int64_t>(d.x, static_cast<int64_t>(std::ceil(req.cx + req.radius)) + 1);
+      const int64_t y1 = std::min<int64_t>(d.y, static_cast<int64_t>(std::ceil(req.cy + req.radius)) + 1);
+      if (x0 >= x1 || y0 >= y1) return InvalidArgument("circle lies outside the cube (dims " + d.ToString() + ")");
+      xy = Box3({x0, y0, 0}, {x1, y1, 1});
+      break;
+    }
+  }
+  const int64_t z0 = req.z0, z1 = req.z1 < 0 ? d.z : req.z1;
+  if (z0 < 0 || z1 > d.z || z0 >= z1)
+    return InvalidArgument("channels " + std::to_string(z0) + ":" + std::to_string(z1) + " are empty or outside 0:" +
+                           std::to_string(d.z));
+  const Box3 box0({xy.inclusive_min().x, xy.inclusive_min().y, z0}, {xy.exclusive_max().x, xy.exclusive_max().y, z1});
+  const Box3 boxL = LevelBoxFromLevel0(box0, req.level);
+  const double f = std::ldexp(1.0, req.level);
+  Spectrum out;
+  out.level = req.level;
+  const int64_t nz = boxL.shape().z, cz0 = boxL.inclusive_min().z;
+  std::vector<double> acc(static_cast<size_t>(nz), req.stat == SpectrumStat::kMax ? -INFINITY : 0.0);
+  out.count.assign(static_cast<size_t>(nz), 0);
+  const Method method = req.level == 0 ? Method::kData : req.method;
+  ReadStats rs;
+  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, method, boxL, &rs, [&](const Box3& c, const float* v) {
+    const Index3 lo = c.inclusive_min(), sh = c.shape();
+    for (int64_t z = 0; z < sh.z; ++z)
+      for (int64_t y = 0; y < sh.y; ++y)
+        for (int64_t x = 0; x < sh.x; ++x) {
+          if (req.shape == SpectrumRequest::Shape::kCircle) {
+            // Level voxel centre in level-0 coordinates.
+            const double px = (static_cast<double>(lo.x + x) + 0.5) * f, py = (static_cast<double>(lo.y + y) + 0.5) * f;
+            if ((px - req.cx) * (px - req.cx) + (py - req.cy) * (py - req.cy) > req.radius * req.radius) continue;
+          }
+          const float val = v[static_cast<size_t>((z * sh.y + y) * sh.x + x)];
+          if (val != val) continue;
+          const size_t k = static_cast<size_t>(lo.z + z - cz0);
+          if (req.stat == SpectrumStat::kMax) acc[k] = std::max(acc[k], static_cast<double>(val));
+          else acc[k] += val;
+          ++out.count[k];
+        }
+  }));
+  out.bricks_read = rs.bricks_touched;
+  for (int64_t k = 0; k < nz; ++k) {
+    const size_t i = static_cast<size_t>(k);
+    out.channel.push_back(cz0 + k);
+    const double c = static_cast<double>(out.count[i]);
+    out.value.push_back(out.count[i] == 0 ? NAN : (req.stat == SpectrumStat::kMean ? acc[i] / c : acc[i]));
+  }
+  return out;
+}
+
+Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method) {
+  const Manifest& m = store.manifest();
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, level));
+  if (box.IsEmpty() || !Box3::FromDims(m.dims).Contains(box))
+    return InvalidArgument("box " + box.ToString() + " is empty or outside the cube (dims " + m.dims.ToString() + ")");
+  BoxStats s;
+  s.level = level;
+  s.box = box;
+  const Box3 boxL = LevelBoxFromLevel0(box, level);
+  // Shifted sums (by the first finite value) keep the variance exact for large offsets.
+  double shift = NAN, ssum = 0, ssq = 0, sum = 0, mn = INFINITY, mx = -INFINITY;
+  ReadStats rs;
+  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method, boxL, &rs,
+                                        [&](const Box3& c, const float* v) {
+                                          const int64_t n = c.Volume();
+                                          for (int64_t i = 0; i < n; ++i) {
+                                            const double x = v[i];
+                                            if (x != x) {
+                                              ++s.blank;
+                                              continue;
+                                            }
+                                            if (shift != shift) shift = x;
+                                            const double dx = x - shift;
+                                            ssum += dx;
+                                            ssq += dx * dx;
+                                            sum += x;
+                                            mn = std::min(mn, x);
+                                            mx = std::max(mx, x);
+                                            ++s.finite;
+                                          }
+                                        }));
+  s.bricks_read = rs.bricks_touched;
+  s.sum = sum;
+  if (s.finite > 0) {
+    const double n = static_cast<double>(s.finite);
+    s.min = mn;
+    s.max = mx;
+    s.mean = shift + ssum / n;
+    s.std = std::sqrt(std::max(0.0, (ssq - ssum * ssum / n) / n));
+  }
+  // Flux density: Jy/beam summed over pixels, times pixel area over beam area.
+  const auto bunit = Card(m, "BUNIT");
+  const auto bmaj = CardNumber(m, "BMAJ"), bmin = CardNumber(m, "BMIN");
+  const auto c1 = CardNumber(m, "CDELT" + std::to_string(m.axes[0])), c2 = CardNumber(m, "CDELT" + std::to_string(m.axes[1]));
+  if (bunit && Upper(*bunit).find("JY/BEAM") != std::string::npos && bmaj && bmin && c1 && c2 && *bmaj > 0 &&
+      *bmin > 0 && *c1 != 0 && *c2 != 0) {
+    const double f = std::ldexp(1.0, level);
+    const double pixel_area = std::abs(*c1 * *c2) * f * f;  // deg^2 per level voxel
+    const double beam_area = M_PI / (4 * std::log(2.0)) * *bmaj * *bmin;
+    s.flux_jy = sum * pixel_area / beam_area;
+  }
+  return s;
+}
+
+Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int level, Method method, int bins,
+                                      std::optional<double> lo, std::optional<double> hi) {
+  if (bins < 1 || bins > 65536) return InvalidArgument("bins must be 1..65536");
+  if ((lo && !std::isfinite(*lo)) || (hi && !std::isfinite(*hi))) return InvalidArgument("lo and hi must be finite");
+  BoxHistogram h;
+  int64_t reads = 0;
+  if (!lo || !hi) {
+    SKYBRICK_ASSIGN_OR_RETURN(BoxStats st, ReadBoxStats(store, box, level, method));
+    reads += st.bricks_read;
+    if (!lo) lo = st.finite > 0 ? st.min : 0.0;
+    if (!hi) hi = st.finite > 0 ? st.max : 0.0;
+  } else {
+    SKYBRICK_RETURN_IF_ERROR(CheckLevel(store.manifest(), level));
+    if (box.IsEmpty() || !Box3::FromDims(store.manifest().dims).Contains(box))
+      return InvalidArgument("box " + box.ToString() + " is empty or outside the cube");
+  }
+  if (*hi < *lo) return InvalidArgument("hi is below lo");
+  h.lo = *lo;
+  h.hi = *hi;
+  h.counts.assign(static_cast<size_t>(bins), 0);
+  const double span = *hi - *lo, scale = span > 0 ? bins / span : 0;
+  ReadStats rs;
+  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method,
+                                        LevelBoxFromLevel0(box, level), &rs, [&](const Box3& c, const float* v) {
+                                          const int64_t n = c.Volume();
+                                          for (int64_t i = 0; i < n; ++i) {
+                                            const double x = v[i];
+                                            if (x != x) {
+                                              ++h.blank;
+                                            } else if (x < *lo) {
+                                              ++h.under;
+                                            } else if (x > *hi) {
+                                              ++h.over;
+                                            } else {
+                                              const int64_t k = std::min<int64_t>(bins - 1, static_cast<int64_t>((x - *lo) * scale));
+                                              ++h.counts[static_cast<size_t>(k)];
+                                            }
+                                          }
+                                        }));
+  h.bricks_read = reads + rs.bricks_touched;
+  return h;
+}
+
+Index3 TileCount(const Manifest& m, int axis, int level) {
+  const Index3 d = m.levels[static_cast<size_t>(level)].dims;
+  const int64_t u = axis == 0 ? d.y : d.x, v = axis == 2 ? d.y : d.z;
+  return {(u + kTileSize - 1) / kTileSize, (v + kTileSize - 1) / kTileSize, 1};
+}
+
+Result<Tile> ReadTile(const Store& store, int axis, int64_t index, int level, Method method, int64_t tu, int64_t tv) {
+  const Manifest& m = store.manifest();
+  if (axis < 0 || axis > 2) return InvalidArgument("axis must be x, y or z");
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, level));
+  if (index < 0 || index >= m.dims[axis])
+    return InvalidArgument("index " + std::to_string(index) + " is outside 0:" + std::to_string(m.dims[axis]) +
+                           " on axis " + "xyz"[axis]);
+  const Index3 n = TileCount(m, axis, level);
+  if (tu < 0 || tv < 0 || tu >= n.x || tv >= n.y)
+    return NotFound("tile " + std::to_string(tu) + "," + std::to_string(tv) + " is outside the plane (" +
+                    std::to_string(n.x) + "x" + std::to_string(n.y) + " tiles at level " + std::to_string(level) + ")");
+  const Index3 d = m.levels[static_cast<size_t>(level)].dims;
+  const int ua = axis == 0 ? 1 : 0, va = axis == 2 ? 1 : 2;  // the plane's u and v axes
+  const int64_t w = index >> level;                            // the plane's index at this level
+  Index3 lo, hi;
+  lo[axis] = w;
+  hi[axis] = w + 1;
+  lo[ua] = tu * kTileSize;
+  hi[ua] = std::min(d[ua], lo[ua] + kTileSize);
+  lo[va] = tv * kTileSize;
+  hi[va] = std::min(d[va], lo[va] + kTileSize);
+  const Box3 boxL(lo, hi);
+  Tile t;
+  t.width = static_cast<int>(hi[ua] - lo[ua]);
+  t.height = static_cast<int>(hi[va] - lo[va]);
+  t.values.resize(static_cast<size_t>(boxL.Volume()));
+  ReadStats rs;
+  SKYBRICK_RETURN_IF_ERROR(store.ReadBox(level, level == 0 ? Method::kData : method, boxL, t.values.data(), &rs));
+  // ReadBox gives x fastest, then y, then z: for axis x that is (y, z) = (u, v) already; for axis
+  // y it is (x, z); for axis z (x, y). All are u fastest.
+  t.bricks_read = rs.bricks_touched;
+  t.box0 = Level0BoxFromLevel(boxL, level, m.dims);
+  return t;
+}
+
+}  // namespace skybrick

@@ -1,0 +1,169 @@
+#include "skybrick/lod/world.h"
+
+#include <wcslib/wcs.h>
+#include <wcslib/wcshdr.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "wcs_fix.h"
+
+namespace skybrick {
+
+namespace {
+
+std::string Trim(const char* s) {
+  std::string t(s);
+  while (!t.empty() && t.back() == ' ') t.pop_back();
+  return t;
+}
+
+// The 3-axis WCS (the cube's x, y, z from the source FITS axes) of the manifest's header;
+// null with *why on failure.
+struct wcsprm* ParseWcs(const Manifest& m, std::string* why) {
+  std::string header;
+  int nkeys = 0;
+  for (const auto& card : m.header_cards) {
+    std::string c = card.substr(0, 80);
+    c.resize(80, ' ');
+    header += c;
+    ++nkeys;
+  }
+  if (nkeys == 0) {
+    *why = "the cube has no FITS header";
+    return nullptr;
+  }
+  std::vector<char> buf(header.begin(), header.end());
+  buf.push_back('\0');
+  int nreject = 0, nwcs = 0;
+  struct wcsprm* all = nullptr;
+  if (wcspih(buf.data(), nkeys, WCSHDR_all, 0, &nreject, &nwcs, &all) != 0 || nwcs == 0) {
+    *why = "the FITS header has no WCS";
+    if (all) wcsvfree(&nwcs, &all);
+    return nullptr;
+  }
+  detail::FixLegacyWcs(&all[0]);
+  auto* sub = new wcsprm;
+  sub->flag = -1;
+  int nsub = 3, axes[3] = {m.axes[0], m.axes[1], m.axes[2]};
+  const bool ok = axes[0] <= all[0].naxis && axes[1] <= all[0].naxis && axes[2] <= all[0].naxis &&
+                  wcssub(1, &all[0], &nsub, axes, sub) == 0 && wcsset(sub) == 0;
+  wcsvfree(&nwcs, &all);
+  if (!ok) {
+    *why = "the FITS header's WCS does not describe the cube's three axes";
+    if (sub->flag != -1) wcsfree(sub);
+    delete sub;
+    return nullptr;
+  }
+  return sub;
+}
+
+void Free(struct wcsprm* w) {
+  if (!w) return;
+  wcsfree(w);
+  delete w;
+}
+
+// One pixel -> world through a private copy (wcsp2s may update the struct's internals).
+bool PixToWorld(const struct wcsprm* w, const double pix[3], double world[3]) {
+  struct wcsprm copy;
+  copy.flag = -1;
+  if (wcssub(1, w, nullptr, nullptr, &copy) != 0) return false;
+  double img[3], phi, theta;
+  int stat = 0;
+  const bool ok = wcsset(&copy) == 0 && wcsp2s(&copy, 1, 3, pix, img, &phi, &theta, world, &stat) == 0 && stat == 0;
+  wcsfree(&copy);
+  return ok;
+}
+
+}  // namespace
+
+struct WorldCoordinates::Impl {
+  struct wcsprm* wcs = nullptr;     // native axes
+  struct wcsprm* vrad = nullptr;    // the spectral axis as radio velocity, when convertible
+  int spec = -1;                    // index of the spectral axis in wcs, or -1
+  ~Impl() {
+    Free(wcs);
+    Free(vrad);
+  }
+};
+
+WorldCoordinates::WorldCoordinates(const Manifest& m) : impl_(std::make_unique<Impl>()) {
+  impl_->wcs = ParseWcs(m, &message_);
+  if (!impl_->wcs) return;
+  valid_ = true;
+  impl_->spec = impl_->wcs->spec;
+  if (impl_->spec >= 0 && (impl_->wcs->restfrq > 0 || impl_->wcs->restwav > 0)) {
+    std::string why;
+    struct wcsprm* v = ParseWcs(m, &why);
+    int i = impl_->spec;
+    char ctype[9] = "VRAD-???";
+    if (v && wcssptr(v, &i, ctype) == 0 && wcsset(v) == 0) {
+      impl_->vrad = v;
+    } else {
+      Free(v);
+    }
+  }
+}
+
+WorldCoordinates::~WorldCoordinates() = default;
+
+Result<WorldPoint> WorldCoordinates::At(double x, double y, double z) const {
+  if (!valid_) return InvalidArgument(message_);
+  // FITS pixel coordinates are 1-based at voxel centres: voxel i's centre i + 0.5 is pixel i + 1.
+  const double pix[3] = {x + 0.5, y + 0.5, z + 0.5};
+  double world[3];
+  if (!PixToWorld(impl_->wcs, pix, world))
+    return InvalidArgument("no world coordinates at pixel (" + std::to_string(x) + ", " + std::to_string(y) +
+                           ", " + std::to_string(z) + ") in this projection");
+  const struct wcsprm* w = impl_->wcs;
+  WorldPoint p;
+  if (w->lng >= 0 && w->lat >= 0) {
+    const std::string lt = Trim(w->ctype[w->lng]).substr(0, 4), at = Trim(w->ctype[w->lat]).substr(0, 4);
+    p.ra_deg = world[w->lng];
+    p.dec_deg = world[w->lat];
+    p.celestial_frame = (lt == "RA--" || lt == "RA") && at == "DEC-" ? "RA/DEC" : lt + "/" + at;
+    p.ra_hms = FormatHms(world[w->lng]);
+    p.dec_dms = FormatDms(world[w->lat]);
+  }
+  if (impl_->spec >= 0) {
+    p.spectral = world[impl_->spec];
+    p.spectral_type = Trim(w->ctype[impl_->spec]);
+    p.spectral_unit = Trim(w->cunit[impl_->spec]);
+    if (impl_->vrad) {
+      double vw[3];
+      if (PixToWorld(impl_->vrad, pix, vw)) p.radio_velocity = vw[impl_->spec];
+    }
+  }
+  return p;
+}
+
+std::string FormatHms(double deg, int decimals) {
+  double h = std::fmod(deg, 360.0);
+  if (h < 0) h += 360;
+  h /= 15;
+  const double scale = std::pow(10.0, decimals);
+  double total = std::round(h * 3600 * scale) / scale;  // seconds of time
+  if (total >= 24 * 3600) total -= 24 * 3600;
+  const int hh = static_cast<int>(total / 3600);
+  const int mm = static_cast<int>((total - hh * 3600) / 60);
+  const double ss = total - hh * 3600 - mm * 60;
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%02dh%02dm%0*.*fs", hh, mm, decimals + 3, decimals, ss);
+  return buf;
+}
+
+std::string FormatDms(double deg, int decimals) {
+  const char sign = deg < 0 ? '-' : '+';
+  const double scale = std::pow(10.0, decimals);
+  const double total = std::round(std::abs(deg) * 3600 * scale) / scale;  // arcseconds
+  const int dd = static_cast<int>(total / 3600);
+  const int mm = static_cast<int>((total - dd * 3600) / 60);
+  const double ss = total - dd * 3600 - mm * 60;
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%c%02dd%02dm%0*.*fs", sign, dd, mm, decimals + 3, decimals, ss);
+  return buf;
+}
+
+}  // namespace skybrick

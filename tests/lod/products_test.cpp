@@ -1,0 +1,298 @@
+// The 1-D and 2-D products against direct double-precision computations from level 0, and world
+// coordinates against astropy 5.2 (values computed once with astropy.wcs and written here).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "common/test_util.h"
+#include "skybrick/ingest/ingest.h"
+#include "skybrick/lod/products.h"
+#include "skybrick/lod/world.h"
+#include "skybrick/store/pyramid.h"
+
+namespace skybrick {
+namespace {
+
+using testing::Cube;
+using testing::TempDir;
+
+// A 37x29x23 cube (bricks of 8) with an all-blank column at (5, 6) and blank patches.
+Cube TestCube() {
+  Cube c = testing::MakeCube({37, 29, 23}, 17, -2.f, 9.f);
+  for (int64_t z = 0; z < 23; ++z) c.at(5, 6, z) = std::nanf("");
+  for (int64_t z = 3; z < 9; ++z)
+    for (int64_t y = 10; y < 14; ++y)
+      for (int64_t x = 20; x < 30; ++x) c.at(x, y, z) = std::nanf("");
+  return c;
+}
+
+TEST(Products, when_a_point_spectrum_is_read_then_it_is_the_column_and_reads_only_its_bricks) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  SpectrumRequest q;
+  q.x = 22;
+  q.y = 11;
+  auto sp = ReadSpectrum(*s, q);
+  ASSERT_TRUE(sp.ok()) << sp.status().message();
+  ASSERT_EQ(sp->value.size(), 23u);
+  for (int64_t z = 0; z < 23; ++z) {
+    const float v = c.at(22, 11, z);
+    if (std::isnan(v)) {
+      EXPECT_TRUE(std::isnan(sp->value[static_cast<size_t>(z)])) << z;
+      EXPECT_EQ(sp->count[static_cast<size_t>(z)], 0);
+    } else {
+      EXPECT_EQ(sp->value[static_cast<size_t>(z)], static_cast<double>(v)) << z;
+    }
+  }
+  // One column of bricks of 8: ceil(23 / 8) = 3 (all stored: the column holds finite voxels).
+  EXPECT_EQ(sp->bricks_read, 3);
+  // The all-blank column: every channel NaN, no count.
+  q.x = 5;
+  q.y = 6;
+  auto blank = ReadSpectrum(*s, q);
+  ASSERT_TRUE(blank.ok());
+  for (size_t k = 0; k < 23; ++k) EXPECT_TRUE(std::isnan(blank->value[k]));
+}
+
+TEST(Products, when_a_box_or_circle_spectrum_is_read_then_mean_sum_and_max_match_a_direct_sum) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  for (SpectrumStat stat : {SpectrumStat::kMean, SpectrumStat::kSum, SpectrumStat::kMax}) {
+    SpectrumRequest q;
+    q.shape = SpectrumRequest::Shape::kBox;
+    q.box = Box3({18, 8, 0}, {33, 20, 1});
+    q.z0 = 2;
+    q.z1 = 11;
+    q.stat = stat;
+    auto sp = ReadSpectrum(*s, q);
+    ASSERT_TRUE(sp.ok()) << sp.status().message();
+    ASSERT_EQ(sp->value.size(), 9u);
+    for (int64_t z = 2; z < 11; ++z) {
+      double sum = 0, mx = -INFINITY;
+      int64_t n = 0;
+      for (int64_t y = 8; y < 20; ++y)
+        for (int64_t x = 18; x < 33; ++x) {
+          const float v = c.at(x, y, z);
+          if (std::isnan(v)) continue;
+          sum += v, mx = std::max(mx, static_cast<double>(v)), ++n;
+        }
+      const double expect = stat == SpectrumStat::kMean ? sum / n : stat == SpectrumStat::kSum ? sum : mx;
+      EXPECT_NEAR(sp->value[static_cast<size_t>(z - 2)], expect, 1e-9 * std::max(1.0, std::abs(expect))) << z;
+      EXPECT_EQ(sp->count[static_cast<size_t>(z - 2)], n);
+      EXPECT_EQ(sp->channel[static_cast<size_t>(z - 2)], z);
+    }
+  }
+  // A circle leaving the cube at its corner: voxels whose centres are within r of (1, 1).
+  SpectrumRequest q;
+  q.shape = SpectrumRequest::Shape::kCircle;
+  q.cx = 1;
+  q.cy = 1;
+  q.radius = 3;
+  q.stat = SpectrumStat::kSum;
+  auto sp = ReadSpectrum(*s, q);
+  ASSERT_TRUE(sp.ok()) << sp.status().message();
+  for (int64_t z = 0; z < 23; ++z) {
+    double sum = 0;
+    int64_t n = 0;
+    for (int64_t y = 0; y < 29; ++y)
+      for (int64_t x = 0; x < 37; ++x) {
+        const double dx = x + 0.5 - 1, dy = y + 0.5 - 1;
+        if (dx * dx + dy * dy > 9 || std::isnan(c.at(x, y, z))) continue;
+        sum += c.at(x, y, z), ++n;
+      }
+    EXPECT_NEAR(sp->value[static_cast<size_t>(z)], sum, 1e-9 * std::max(1.0, std::abs(sum)));
+    EXPECT_EQ(sp->count[static_cast<size_t>(z)], n);
+  }
+  // Bad footprints.
+  q.cx = -50;
+  EXPECT_FALSE(ReadSpectrum(*s, q).ok());
+  SpectrumRequest p;
+  p.x = 37;
+  EXPECT_FALSE(ReadSpectrum(*s, p).ok());
+  p.x = 0;
+  p.z0 = 5;
+  p.z1 = 5;
+  EXPECT_FALSE(ReadSpectrum(*s, p).ok());
+}
+
+TEST(Products, when_box_statistics_are_read_then_they_match_a_direct_computation_and_the_mean_pyramid) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  const Box3 box({3, 4, 1}, {31, 27, 20});
+  auto st = ReadBoxStats(*s, box, 0, Method::kMean);
+  ASSERT_TRUE(st.ok()) << st.status().message();
+  double sum = 0, sq = 0, mn = INFINITY, mx = -INFINITY;
+  int64_t n = 0, blank = 0;
+  for (int64_t z = 1; z < 20; ++z)
+    for (int64_t y = 4; y < 27; ++y)
+      for (int64_t x = 3; x < 31; ++x) {
+        const double v = c.at(x, y, z);
+        if (std::isnan(v)) {
+          ++blank;
+          continue;
+        }
+        sum += v, sq += v * v, mn = std::min(mn, v), mx = std::max(mx, v), ++n;
+      }
+  const double mean = sum / n, sd = std::sqrt(sq / n - mean * mean);
+  EXPECT_EQ(st->finite, n);
+  EXPECT_EQ(st->blank, blank);
+  EXPECT_EQ(st->min, mn);
+  EXPECT_EQ(st->max, mx);
+  EXPECT_NEAR(st->sum, sum, 1e-9 * std::abs(sum));
+  EXPECT_NEAR(st->mean, mean, 1e-12 * std::max(1.0, std::abs(mean)));
+  EXPECT_NEAR(st->std, sd, 1e-9 * sd);
+  EXPECT_FALSE(st->flux_jy.has_value()) << "no beam in a raw cube";
+  // At level 1 the max pyramid's maximum is the level-0 maximum of the covered blocks.
+  auto whole0 = ReadBoxStats(*s, Box3::FromDims(c.dims), 0, Method::kMean);
+  auto whole1 = ReadBoxStats(*s, Box3::FromDims(c.dims), 1, Method::kMax);
+  ASSERT_TRUE(whole0.ok() && whole1.ok());
+  EXPECT_EQ(whole1->max, whole0->max);
+  // An all-blank box.
+  auto none = ReadBoxStats(*s, Box3({5, 6, 0}, {6, 7, 23}), 0, Method::kMean);
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(none->finite, 0);
+  EXPECT_EQ(none->blank, 23);
+  EXPECT_TRUE(std::isnan(none->mean));
+  EXPECT_FALSE(ReadBoxStats(*s, Box3({0, 0, 0}, {38, 1, 1}), 0, Method::kMean).ok());
+  EXPECT_FALSE(ReadBoxStats(*s, box, 9, Method::kMean).ok());
+}
+
+TEST(Products, when_a_box_histogram_is_read_then_every_finite_voxel_is_in_its_bin) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  const Box3 box({0, 0, 0}, {37, 29, 23});
+  auto h = ReadBoxHistogram(*s, box, 0, Method::kMean, 7, 0.0, 5.0);
+  ASSERT_TRUE(h.ok()) << h.status().message();
+  std::vector<int64_t> ref(7, 0);
+  int64_t under = 0, over = 0, blank = 0;
+  for (float v : c.v) {
+    if (std::isnan(v)) ++blank;
+    else if (v < 0) ++under;
+    else if (v > 5) ++over;
+    else ref[static_cast<size_t>(std::min<int64_t>(6, static_cast<int64_t>((v - 0.0) * (7 / 5.0))))]++;
+  }
+  EXPECT_EQ(h->counts, ref);
+  EXPECT_EQ(h->under, under);
+  EXPECT_EQ(h->over, over);
+  EXPECT_EQ(h->blank, blank);
+  // Default range: the box's min and max; the max falls in the last bin.
+  auto d = ReadBoxHistogram(*s, box, 0, Method::kMean, 10, std::nullopt, std::nullopt);
+  ASSERT_TRUE(d.ok());
+  int64_t total = 0;
+  for (int64_t k : d->counts) total += k;
+  EXPECT_EQ(total, static_cast<int64_t>(c.v.size()) - blank);
+  EXPECT_EQ(d->under + d->over, 0);
+  EXPECT_FALSE(ReadBoxHistogram(*s, box, 0, Method::kMean, 0, std::nullopt, std::nullopt).ok());
+  EXPECT_FALSE(ReadBoxHistogram(*s, box, 0, Method::kMean, 4, 3.0, 1.0).ok());
+}
+
+TEST(Products, when_tiles_are_read_then_they_hold_the_plane_and_edge_tiles_are_clipped) {
+  TempDir t;
+  Cube c = testing::MakeCube({300, 20, 270}, 21);
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  // Plane y = 7 (axes x, z): 2x2 tiles at level 0; tile (1, 1) is 44x14.
+  EXPECT_EQ(TileCount(s->manifest(), 1, 0), (Index3{2, 2, 1}));
+  auto tile = ReadTile(*s, 1, 7, 0, Method::kMean, 1, 1);
+  ASSERT_TRUE(tile.ok()) << tile.status().message();
+  EXPECT_EQ(tile->width, 44);
+  EXPECT_EQ(tile->height, 14);
+  for (int v = 0; v < 14; ++v)
+    for (int u = 0; u < 44; ++u)
+      ASSERT_EQ(tile->values[static_cast<size_t>(v) * 44 + u], c.at(256 + u, 7, 256 + v)) << u << "," << v;
+  EXPECT_EQ(tile->box0, Box3({256, 7, 256}, {300, 8, 270}));
+  // Plane x = 299 (axes y, z) at level 1: index 299 is level-1 plane 149; mean of the 2x2x2 block.
+  auto t1 = ReadTile(*s, 0, 299, 1, Method::kMean, 0, 0);
+  ASSERT_TRUE(t1.ok());
+  EXPECT_EQ(t1->width, 10);
+  EXPECT_EQ(t1->height, 135);
+  const testing::RefLevel ref = testing::ReferenceLevel(c, 1);
+  for (int v = 0; v < 135; ++v)
+    for (int u = 0; u < 10; ++u) {
+      const double r = ref.mean[static_cast<size_t>((v * ref.dims.y + u) * ref.dims.x + 149)];
+      ASSERT_NEAR(t1->values[static_cast<size_t>(v) * 10 + u], r, 1e-6 * std::max(1.0, std::abs(r)));
+    }
+  // Outside the plane: NotFound; bad index or axis: InvalidArgument.
+  EXPECT_EQ(ReadTile(*s, 1, 7, 0, Method::kMean, 2, 0).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(ReadTile(*s, 1, 20, 0, Method::kMean, 0, 0).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(ReadTile(*s, 3, 0, 0, Method::kMean, 0, 0).status().code(), StatusCode::kInvalidArgument);
+}
+
+Result<IngestReport> IngestReal(const TempDir& t, const std::string& name) {
+  IngestOptions o;
+  o.input = std::string(SKYBRICK_SHARED_DATA) + "/" + name;
+  o.output = t / "c.skyb";
+  o.progress = false;
+  return Ingest(o);
+}
+
+TEST(World, when_the_cube_is_l1448_then_sfl_and_vopt_match_astropy) {
+  TempDir t;
+  auto r = IngestReal(t, "l1448_13co.fits");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  WorldCoordinates w(r->manifest);
+  ASSERT_TRUE(w.valid()) << w.message();
+  // astropy: WCS(header).all_pix2world([[52,52,26],[0,0,0],[104,104,52]], 0)
+  const double expect[3][6] = {{52, 52, 26, 51.33376684, 30.63416692, 4255.20875695},
+                               {0, 0, 0, 51.74010318, 30.30194469, 2528.19489695},
+                               {104, 104, 52, 50.92441686, 30.96638915, 5982.22261695}};
+  for (const auto& e : expect) {
+    auto p = w.At(e[0] + 0.5, e[1] + 0.5, e[2] + 0.5);
+    ASSERT_TRUE(p.ok()) << p.status().message();
+    EXPECT_NEAR(*p->ra_deg, e[3], 1e-7);
+    EXPECT_NEAR(*p->dec_deg, e[4], 1e-7);
+    EXPECT_NEAR(*p->spectral, e[5], 1e-6);
+    EXPECT_EQ(p->spectral_type, "VOPT");
+    EXPECT_FALSE(p->radio_velocity.has_value()) << "no rest frequency in this header";
+  }
+  auto p = w.At(52.5, 52.5, 26.5);
+  EXPECT_EQ(p->ra_hms, "03h25m20.104s");
+  EXPECT_EQ(p->dec_dms, "+30d38m03.00s");
+  EXPECT_EQ(p->celestial_frame, "RA/DEC");
+}
+
+TEST(World, when_the_cube_is_ngc6503_then_sin_and_aips_felo_hel_match_astropy_after_translation) {
+  TempDir t;
+  auto r = IngestReal(t, "NGC6503_fv_datacube.fit");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  WorldCoordinates w(r->manifest);
+  ASSERT_TRUE(w.valid()) << w.message();
+  // astropy refuses FELO-HEL; with CTYPE3 = VOPT-F2W and CUNIT3 = m/s (the same translation),
+  // all_pix2world gives these; wcs.sptr('VRAD') the radio velocities.
+  auto p = w.At(32.5, 32.5, 15.5);
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  EXPECT_NEAR(*p->ra_deg, 267.483090, 1e-6);
+  EXPECT_NEAR(*p->dec_deg, 70.1579716, 1e-6);
+  EXPECT_NEAR(*p->spectral, 26000.0, 1e-6);
+  EXPECT_NEAR(*p->radio_velocity, 25997.7453, 1e-3);
+  auto q = w.At(0.5, 0.5, 0.5);
+  ASSERT_TRUE(q.ok());
+  EXPECT_NEAR(*q->ra_deg, 267.795767, 1e-6);
+  EXPECT_NEAR(*q->dec_deg, 70.0510440, 1e-6);
+  EXPECT_NEAR(*q->spectral, 180694.062, 1e-3);
+  EXPECT_NEAR(*q->radio_velocity, 180585.218, 1e-3);
+  auto e = w.At(63.5, 63.5, 29.5);
+  ASSERT_TRUE(e.ok());
+  EXPECT_NEAR(*e->spectral, -118237.245, 1e-3);
+}
+
+TEST(World, when_the_cube_has_no_header_then_it_says_so) {
+  Manifest m;
+  WorldCoordinates w(m);
+  EXPECT_FALSE(w.valid());
+  EXPECT_NE(w.message().find("no FITS header"), std::string::npos);
+  EXPECT_FALSE(w.At(0, 0, 0).ok());
+  EXPECT_EQ(FormatHms(359.99999999), "00h00m00.000s");
+  EXPECT_EQ(FormatDms(-0.5), "-00d30m00.00s");
+}
+
+}  // namespace
+}  // namespace skybrick
