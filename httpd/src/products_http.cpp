@@ -388,7 +388,9 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
       tf.Color(tf.Normalize(x), px);
       px[3] = 1;
     }
-  SKYBRICK_ASSIGN_OR_RETURN(a.body, EncodeImage(img, "png"));
+  // zlib level 1 without row filters: 5 ms for a 256x256 tile where the default (level 6,
+  // adaptive filters) takes 31 ms for 15 % fewer bytes on noise (bench/RESULTS.md).
+  SKYBRICK_ASSIGN_OR_RETURN(a.body, EncodeImage(img, "png", 1));
   a.type = "image/png";
   return a;
 }

@@ -7,7 +7,7 @@
 
 namespace skybrick {
 
-Result<std::string> EncodeImage(const Image& img, const std::string& format) {
+Result<std::string> EncodeImage(const Image& img, const std::string& format, int png_level) {
   std::string name;
   int channels = 4;
   OIIO::TypeDesc type = OIIO::TypeDesc::UINT8;
@@ -22,14 +22,22 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format) {
   } else {
     return InvalidArgument("format '" + format + "' is not one of png jpeg exr");
   }
-  std::vector<float> pixels;
+  // 8-bit formats are quantised here (round to nearest), so OpenImageIO only compresses.
   const size_t n = static_cast<size_t>(img.width) * img.height;
-  pixels.resize(n * channels);
-  for (size_t i = 0; i < n; ++i)
-    for (int c = 0; c < channels; ++c)
-      pixels[i * channels + c] = type == OIIO::TypeDesc::FLOAT
-                                     ? img.rgba[i * 4 + c]
-                                     : std::min(1.f, std::max(0.f, img.rgba[i * 4 + c]));
+  std::vector<float> pixels;
+  std::vector<unsigned char> pixels8;
+  if (type == OIIO::TypeDesc::FLOAT) {
+    pixels.resize(n * channels);
+    for (size_t i = 0; i < n; ++i)
+      for (int c = 0; c < channels; ++c) pixels[i * channels + c] = img.rgba[i * 4 + c];
+  } else {
+    pixels8.resize(n * channels);
+    for (size_t i = 0; i < n; ++i)
+      for (int c = 0; c < channels; ++c) {
+        const float v = std::min(1.f, std::max(0.f, img.rgba[i * 4 + c]));
+        pixels8[i * channels + c] = static_cast<unsigned char>(v * 255.f + 0.5f);
+      }
+  }
   std::vector<unsigned char> bytes;
   OIIO::Filesystem::IOVecOutput proxy(bytes);
   auto out = OIIO::ImageOutput::create(name);
@@ -37,8 +45,16 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format) {
   OIIO::ImageSpec spec(img.width, img.height, channels, type);
   if (format != "exr") spec.attribute("oiio:UnassociatedAlpha", 1);
   if (format == "jpeg" || format == "jpg") spec.attribute("Compression", "jpeg:92");
+  if (format == "png") {
+    spec.attribute("png:compressionLevel", std::min(9, std::max(0, png_level)));
+    // Fast encodes skip libpng's per-row filter search (PNG_FILTER_NONE = 0x08): measured on
+    // noise and on the real l1448 cube, unfiltered rows were also the smaller ones.
+    if (png_level <= 1) spec.attribute("png:filter", 0x08);
+  }
   if (!out->set_ioproxy(&proxy) || !out->open(name, spec) ||
-      !out->write_image(OIIO::TypeDesc::FLOAT, pixels.data()) || !out->close())
+      !(type == OIIO::TypeDesc::FLOAT ? out->write_image(OIIO::TypeDesc::FLOAT, pixels.data())
+                                      : out->write_image(OIIO::TypeDesc::UINT8, pixels8.data())) ||
+      !out->close())
     return Internal("OpenImageIO could not encode " + format + ": " + out->geterror());
   return std::string(bytes.begin(), bytes.end());
 }

@@ -52,6 +52,6 @@ Result<int> AutoLevel(const Store& store, const RenderRequest& request, const Ca
 
 // PNG and JPEG are 8-bit sRGB-less (values * 255); EXR keeps the floats. Errors: InvalidArgument
 // for an unknown format, Internal when OpenImageIO fails.
-Result<std::string> EncodeImage(const Image& image, const std::string& format);
+Result<std::string> EncodeImage(const Image& image, const std::string& format, int png_level = 6);
 
 }  // namespace skybrick
