@@ -48,6 +48,62 @@ json Build() {
        {{"200", {{"description", "the region"}, {"headers", roi_headers}, {"content", roi_content}}},
         {"304", {{"description", "not modified (If-None-Match)"}}},
         {"400", Error()}, {"404", Error()}, {"413", Error()}, {"500", Error()}}}};
+  auto simple = [&](const char* summary, json params, const char* ok) {
+    params.insert(params.begin(), roi_params[0]);
+    return json{{"get", {{"summary", summary}, {"parameters", params},
+                         {"responses", {{"200", {{"description", ok}}}, {"304", {{"description", "not modified"}}},
+                                        {"400", Error()}, {"404", Error()}}}}}};
+  };
+  json render_params = json::array();
+  for (const char* n : {"width", "height", "eye", "center", "up", "fov", "ortho", "scale", "mode", "colormap", "vmin",
+                        "vmax", "stretch", "opacity", "background", "crop", "level", "step", "termination", "method",
+                        "format"})
+    render_params.push_back(Param(n, "query", "string", "see docs/rendering.md and docs/http-api.md"));
+  json render = simple("HQ render: an image from the CPU ray caster (POST takes a JSON object)", render_params,
+                       "image/png, image/jpeg or image/x-exr; X-Skybrick-Level, -Bricks-Read, -Bricks-Skipped, -Render-Ms");
+  render["post"] = render["get"];
+  json value = simple("the value at a voxel and its world coordinates",
+                      json::array({Param("x", "query", "integer", "level-0 voxel index"),
+                                   Param("y", "query", "integer", "level-0 voxel index"),
+                                   Param("z", "query", "integer", "level-0 voxel index"),
+                                   Param("level", "query", "integer", "read the value at this level (default 0)"),
+                                   Param("method", "query", "string", "max or mean above level 0 (default mean)")}),
+                      "{x,y,z,level,value,unit,world:{frame,ra_deg,dec_deg,ra_hms,dec_dms,spectral:{type,unit,value},radio_velocity_m_s}}");
+  json spectrum = simple("a spectrum along z: a point, or mean/sum/max over a box or circle",
+                         json::array({Param("x", "query", "integer", "point: level-0 x (with y)"),
+                                      Param("y", "query", "integer", "point: level-0 y (with x)"),
+                                      Param("box", "query", "string", "x0:x1,y0:y1 footprint"),
+                                      Param("circle", "query", "string", "cx,cy,r in level-0 voxel coordinates"),
+                                      Param("channels", "query", "string", "z0:z1 level-0 channels (default all)"),
+                                      Param("stat", "query", "string", "mean (default), sum or max"),
+                                      Param("level", "query", "integer", "pyramid level (default 0)"),
+                                      Param("method", "query", "string", "max or mean above level 0"),
+                                      Param("format", "query", "string", "json (default) or csv")}),
+                         "{level,stat,channels,values,counts,world:{type,unit,values,radio_velocity_m_s}} or CSV");
+  json box_params = json::array({Param("box", "query", "string", "x0:x1,y0:y1,z0:z1 (default the cube)"),
+                                 Param("level", "query", "integer", "pyramid level (default 0)"),
+                                 Param("method", "query", "string", "max or mean above level 0 (default mean)")});
+  json stats = simple("statistics of a box", box_params,
+                      "{box,level,min,max,mean,std,sum,finite,blank,flux_jy}");
+  json hist_params = box_params;
+  hist_params.push_back(Param("bins", "query", "integer", "1..65536 (default 256)"));
+  hist_params.push_back(Param("lo", "query", "number", "binned range start (default the box minimum)"));
+  hist_params.push_back(Param("hi", "query", "number", "binned range end (default the box maximum)"));
+  json histogram = simple("a histogram: the whole cube's (from the manifest) with no parameters, or of a box",
+                          hist_params, "{source,lo,hi,counts,under,over,blank}");
+  json tile_params = json::array({Param("axis", "path", "string", "x, y or z: the plane's normal"),
+                                  Param("index", "path", "integer", "level-0 index along the axis"),
+                                  Param("level", "path", "integer", "pyramid level"),
+                                  Param("tu", "path", "integer", "tile column (256 level voxels each)"),
+                                  Param("tv", "path", "integer", "tile row"),
+                                  Param("format", "query", "string", "png (default), f32 or npy"),
+                                  Param("method", "query", "string", "max or mean above level 0 (default mean)"),
+                                  Param("colormap", "query", "string", "png: grey viridis inferno magma plasma"),
+                                  Param("vmin", "query", "number", "png: default the robust minimum"),
+                                  Param("vmax", "query", "number", "png: default the robust maximum"),
+                                  Param("stretch", "query", "string", "png: linear sqrt log asinh")});
+  json tile = simple("a 256x256 tile of an axis-aligned plane", tile_params,
+                     "image/png or float32 values; X-Skybrick-Shape, X-Skybrick-Box; 404 outside the plane");
   json j = {
       {"openapi", "3.0.3"},
       {"info", {{"title", "skybrick"}, {"version", "1"},
@@ -61,7 +117,13 @@ json Build() {
         {"/api/v1/cubes/{id}", {{"get", {{"summary", "a cube: dims, levels, stats, header, WCS"},
                                          {"parameters", json::array({roi_params[0]})},
                                          {"responses", {{"200", {{"description", "the description"}}}, {"404", Error()}}}}}}},
-        {"/api/v1/cubes/{id}/roi", {{"get", roi_op}, {"post", roi_op}}}}},
+        {"/api/v1/cubes/{id}/roi", {{"get", roi_op}, {"post", roi_op}}},
+        {"/api/v1/cubes/{id}/render", render},
+        {"/api/v1/cubes/{id}/value", value},
+        {"/api/v1/cubes/{id}/spectrum", spectrum},
+        {"/api/v1/cubes/{id}/stats", stats},
+        {"/api/v1/cubes/{id}/histogram", histogram},
+        {"/api/v1/cubes/{id}/tiles/{axis}/{index}/{level}/{tu}/{tv}", tile}}},
       {"components",
        {{"schemas",
          {{"Error", {{"type", "object"},

@@ -123,6 +123,8 @@ TEST_F(ServerTest, when_asking_for_health_cubes_and_a_cube_then_json_describes_t
   auto api = Json(c.Get("/api/v1/openapi.json"));
   EXPECT_EQ(api["openapi"], "3.0.3");
   EXPECT_TRUE(api["paths"].contains("/api/v1/cubes/{id}/roi"));
+  for (const char* route : {"render", "value", "spectrum", "stats", "histogram", "tiles/{axis}/{index}/{level}/{tu}/{tv}"})
+    EXPECT_TRUE(api["paths"].contains(std::string("/api/v1/cubes/{id}/") + route)) << route;
 }
 
 TEST_F(ServerTest, when_reading_npy_then_values_and_headers_match_a_direct_read) {
