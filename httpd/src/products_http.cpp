@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
+#include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/formats.h"
 #include "skybrick/lod/products.h"
 #include "skybrick/render/render.h"
@@ -78,6 +79,48 @@ json WorldJson(const WorldCoordinates& w, double x, double y, double z) {
   return j;
 }
 
+
+// The colour parameters shared by tiles, slices and moment maps (as for /render).
+Status ParseColour(const ParamMap& p, double default_vmin, double default_vmax, TransferFunction* tf) {
+  tf->vmin = default_vmin;
+  tf->vmax = default_vmax;
+  if (auto v = Get(p, "colormap")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf->colormap, ParseColormap(*v));
+  }
+  if (auto v = Get(p, "stretch")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf->stretch, ParseStretch(*v));
+  }
+  if (auto v = Get(p, "vmin")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf->vmin, ParseDouble(*v, "vmin"));
+  }
+  if (auto v = Get(p, "vmax")) {
+    SKYBRICK_ASSIGN_OR_RETURN(tf->vmax, ParseDouble(*v, "vmax"));
+  }
+  if (!std::isfinite(tf->vmin) || !std::isfinite(tf->vmax)) tf->vmin = 0, tf->vmax = 1;  // all blank
+  if (tf->vmax < tf->vmin) return InvalidArgument("vmax is below vmin");
+  return Status::Ok();
+}
+
+// A plane (u fastest, v increasing) as PNG, north up: v increases upward, so rows are flipped.
+// Blank pixels are transparent.
+Result<std::string> ColourPng(const std::vector<float>& values, int width, int height, const TransferFunction& tf) {
+  Image img;
+  img.width = width;
+  img.height = height;
+  img.rgba.assign(static_cast<size_t>(width) * height * 4, 0.f);
+  for (int v = 0; v < height; ++v)
+    for (int u = 0; u < width; ++u) {
+      const float x = values[static_cast<size_t>(v) * width + u];
+      float* px = &img.rgba[(static_cast<size_t>(height - 1 - v) * width + u) * 4];
+      if (x != x) continue;
+      tf.Color(tf.Normalize(x), px);
+      px[3] = 1;
+    }
+  // zlib level 1 without row filters: 5 ms for a 256x256 tile where the default (level 6,
+  // adaptive filters) takes 31 ms for 15 % fewer bytes on noise (bench/RESULTS.md).
+  return EncodeImage(img, "png", 1);
+}
+
 }  // namespace
 
 const std::vector<std::string>& ValueParamNames() {
@@ -94,6 +137,16 @@ const std::vector<std::string>& StatsParamNames() {
 }
 const std::vector<std::string>& HistogramParamNames() {
   static const std::vector<std::string> n = {"box", "level", "method", "bins", "lo", "hi"};
+  return n;
+}
+const std::vector<std::string>& SliceParamNames() {
+  static const std::vector<std::string> n = {"axis", "index", "level", "rect", "method", "format",
+                                             "colormap", "vmin", "vmax", "stretch"};
+  return n;
+}
+const std::vector<std::string>& MomentParamNames() {
+  static const std::vector<std::string> n = {"order", "box", "channels", "clip", "level", "method", "format",
+                                             "colormap", "vmin", "vmax", "stretch"};
   return n;
 }
 const std::vector<std::string>& TileParamNames() {
@@ -344,22 +397,7 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
     return InvalidArgument("format '" + format + "' is not png, f32 or npy");
   // Colour parameters are only for PNG; parse them first so that bad ones fail before any read.
   TransferFunction tf;
-  tf.vmin = m.robust_min;
-  tf.vmax = m.robust_max;
-  if (auto v = Get(p, "colormap")) {
-    SKYBRICK_ASSIGN_OR_RETURN(tf.colormap, ParseColormap(*v));
-  }
-  if (auto v = Get(p, "stretch")) {
-    SKYBRICK_ASSIGN_OR_RETURN(tf.stretch, ParseStretch(*v));
-  }
-  if (auto v = Get(p, "vmin")) {
-    SKYBRICK_ASSIGN_OR_RETURN(tf.vmin, ParseDouble(*v, "vmin"));
-  }
-  if (auto v = Get(p, "vmax")) {
-    SKYBRICK_ASSIGN_OR_RETURN(tf.vmax, ParseDouble(*v, "vmax"));
-  }
-  if (!std::isfinite(tf.vmin) || !std::isfinite(tf.vmax)) tf.vmin = 0, tf.vmax = 1;  // an all-blank cube
-  if (tf.vmax < tf.vmin) return InvalidArgument("vmax is below vmin");
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
   SKYBRICK_ASSIGN_OR_RETURN(Tile t, ReadTile(s, axis, index, static_cast<int>(level), method, tu, tv));
   Answer a;
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(t.bricks_read)});
@@ -375,23 +413,132 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
     a.body = EncodeNpy(t.values, {t.width, t.height, 1});
     return a;
   }
-  // PNG: rows from the top, so v (increasing upward on a sky image) is flipped.
-  Image img;
-  img.width = t.width;
-  img.height = t.height;
-  img.rgba.assign(static_cast<size_t>(t.width) * t.height * 4, 0.f);
-  for (int v = 0; v < t.height; ++v)
-    for (int u = 0; u < t.width; ++u) {
-      const float x = t.values[static_cast<size_t>(v) * t.width + u];
-      float* px = &img.rgba[(static_cast<size_t>(t.height - 1 - v) * t.width + u) * 4];
-      if (x != x) continue;  // blank: transparent
-      tf.Color(tf.Normalize(x), px);
-      px[3] = 1;
-    }
-  // zlib level 1 without row filters: 5 ms for a 256x256 tile where the default (level 6,
-  // adaptive filters) takes 31 ms for 15 % fewer bytes on noise (bench/RESULTS.md).
-  SKYBRICK_ASSIGN_OR_RETURN(a.body, EncodeImage(img, "png", 1));
+  SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(t.values, t.width, t.height, tf));
   a.type = "image/png";
+  return a;
+}
+
+namespace {
+
+Result<std::string> FormatParam(const ParamMap& p, const char* def) {
+  const std::string f = Get(p, "format").value_or(def);
+  if (f != "png" && f != "fits" && f != "npy" && f != "f32")
+    return InvalidArgument("format '" + f + "' is not png, fits, npy or f32");
+  return f;
+}
+
+void SetPlaneBody(const std::string& format, const std::vector<float>& values, int w, int h, Answer* a) {
+  a->type = "application/octet-stream";
+  a->body = format == "npy" ? EncodeNpy(values, {w, h, 1}) : EncodeF32(values);
+}
+
+}  // namespace
+
+Result<Answer> SliceAnswer(const Store& s, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  const std::string axis_text = Get(p, "axis").value_or("z");
+  const int axis = axis_text == "x" ? 0 : axis_text == "y" ? 1 : axis_text == "z" ? 2 : -1;
+  if (axis < 0) return InvalidArgument("axis '" + axis_text + "' is not x, y or z");
+  auto index_text = Get(p, "index");
+  if (!index_text) return InvalidArgument("parameter 'index' is required");
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t index, ParseInt(*index_text, "index"));
+  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
+  SKYBRICK_ASSIGN_OR_RETURN(std::string format, FormatParam(p, "png"));
+  std::optional<Box3> rect;
+  if (auto r = Get(p, "rect")) {
+    SKYBRICK_ASSIGN_OR_RETURN(Box3 b, Box3::Parse(*r + ",0:1"));
+    rect = b;
+  }
+  TransferFunction tf;
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
+  SKYBRICK_ASSIGN_OR_RETURN(Plane pl, ReadPlane(s, axis, index, level, method, rect));
+  Answer a;
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(pl.bricks_read)});
+  a.headers.push_back({"X-Skybrick-Shape", std::to_string(pl.width) + "," + std::to_string(pl.height)});
+  a.headers.push_back({"X-Skybrick-Box", pl.box0.ToString()});
+  a.headers.push_back({"X-Skybrick-Level", std::to_string(level)});
+  if (format == "png") {
+    SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(pl.values, pl.width, pl.height, tf));
+    a.type = "image/png";
+  } else if (format == "fits") {
+    const int ua = axis == 0 ? 1 : 0, va = axis == 2 ? 1 : 2;
+    FitsImage img;
+    img.naxes = {pl.width, pl.height};
+    img.values = &pl.values;
+    FitsHeaderFor(m, {ua, va}, level, pl.start0, &img);
+    img.extra = {{"SKYLEVEL", std::to_string(level), "skybrick pyramid level (0 = data)", false},
+                 {"SKYMETH", level == 0 ? "data" : MethodName(method), "skybrick pyramid: data, max or mean", true},
+                 {"SKYBOX", pl.box0.ToString(), "level-0 voxels covered, 0-based half-open", true},
+                 {"SKYPLANE", std::string(1, "xyz"[axis]) + "=" + std::to_string(index), "the plane's normal axis and level-0 index", true}};
+    SKYBRICK_ASSIGN_OR_RETURN(a.body, WriteFitsImage(img));
+    a.type = "application/fits";
+  } else {
+    SetPlaneBody(format, pl.values, pl.width, pl.height, &a);
+  }
+  return a;
+}
+
+Result<Answer> MomentAnswer(const Store& s, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  MomentRequest q;
+  if (auto o = Get(p, "order")) {
+    SKYBRICK_ASSIGN_OR_RETURN(int64_t order, ParseInt(*o, "order"));
+    if (order < 0 || order > 2) return InvalidArgument("order " + *o + " is not 0, 1 or 2");
+    q.order = static_cast<int>(order);
+  }
+  if (auto b = Get(p, "box")) {
+    const std::string text = *b;
+    SKYBRICK_ASSIGN_OR_RETURN(q.box, Box3::Parse(std::count(text.begin(), text.end(), ',') == 1 ? text + ",0:1" : text));
+  }
+  if (auto ch = Get(p, "channels")) {
+    SKYBRICK_ASSIGN_OR_RETURN(auto r, RangeParam(*ch, "channels"));
+    q.z0 = r.first;
+    q.z1 = r.second;
+  }
+  if (auto c = Get(p, "clip")) {
+    SKYBRICK_ASSIGN_OR_RETURN(double v, ParseDouble(*c, "clip"));
+    q.clip = v;
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
+  SKYBRICK_ASSIGN_OR_RETURN(std::string format, FormatParam(p, "fits"));
+  SKYBRICK_ASSIGN_OR_RETURN(MomentMap mm, ReadMoment(s, q));
+  double lo = INFINITY, hi = -INFINITY;
+  for (float v : mm.values)
+    if (std::isfinite(v)) lo = std::min(lo, static_cast<double>(v)), hi = std::max(hi, static_cast<double>(v));
+  TransferFunction tf;
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(p, lo, hi, &tf));
+  Answer a;
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(mm.bricks_read)});
+  a.headers.push_back({"X-Skybrick-Shape", std::to_string(mm.width) + "," + std::to_string(mm.height)});
+  a.headers.push_back({"X-Skybrick-Box", mm.box0.ToString()});
+  a.headers.push_back({"X-Skybrick-Unit", mm.unit});
+  if (format == "png") {
+    SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(mm.values, mm.width, mm.height, tf));
+    a.type = "image/png";
+  } else if (format == "fits") {
+    FitsImage img;
+    img.naxes = {mm.width, mm.height};
+    img.values = &mm.values;
+    FitsHeaderFor(m, {0, 1}, q.level, mm.box0.inclusive_min(), &img);
+    const int64_t z1 = q.z1 < 0 ? m.dims.z : q.z1;
+    img.extra = {{"BUNIT", mm.unit, "moment map unit", true},
+                 {"SKYMOM", std::to_string(q.order), "moment order", false},
+                 {"SKYCHAN", std::to_string(q.z0) + ":" + std::to_string(z1), "level-0 channels, half-open", true},
+                 {"SKYLEVEL", std::to_string(q.level), "skybrick pyramid level (0 = data)", false},
+                 {"SKYBOX", mm.box0.ToString(), "level-0 voxels covered, 0-based half-open", true}};
+    if (q.clip) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.9g", *q.clip);
+      img.extra.push_back({"SKYCLIP", std::string(buf) + (std::string(buf).find_first_of(".eE") == std::string::npos ? ".0" : ""),
+                           "only voxels above this value", false});
+    }
+    SKYBRICK_ASSIGN_OR_RETURN(a.body, WriteFitsImage(img));
+    a.type = "application/fits";
+  } else {
+    SetPlaneBody(format, mm.values, mm.width, mm.height, &a);
+  }
   return a;
 }
 

@@ -9,6 +9,8 @@
 #include <cstring>
 #include <set>
 
+#include "wcs_fix.h"
+
 namespace skybrick {
 
 namespace {
@@ -42,17 +44,11 @@ struct MemFile {
   ~MemFile() { std::free(ptr); }
 };
 
-}  // namespace
-
-Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
-  const Index3 shape = roi.box_level.shape();
-  // Bin factor and level-0 start per axis. An axis of length 1 is never binned.
-  double bin[3], start[3];
-  for (int a = 0; a < 3; ++a) {
-    bin[a] = m.dims[a] == 1 ? 1.0 : std::ldexp(1.0, roi.level);
-    start[a] = static_cast<double>(roi.box0.inclusive_min()[a]);
-  }
-  // The source header without structural cards; wcspih removes the WCS cards it understands.
+// The source header's non-structural, non-WCS cards, and WCS cards for the cube axes `keep`
+// (0 = x, 1 = y, 2 = z; in output order) rewritten for binning bin[] and level-0 start start[]
+// (indexed by cube axis). *note says why no WCS is given, when none is.
+void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
+                 std::string* non_wcs_out, std::vector<std::string>* wcs_cards, std::string* wcs_note) {
   std::string header;
   int nkeys = 0;
   for (const auto& card : m.header_cards) {
@@ -61,31 +57,34 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
     ++nkeys;
   }
   std::string non_wcs = header;
-  std::vector<std::string> wcs_cards;
-  std::string wcs_note;
   {
     std::vector<char> buf(header.begin(), header.end());
     buf.push_back('\0');
     int nreject = 0, nwcs = 0;
     struct wcsprm* wcs = nullptr;
-    const int axes_fits[3] = {m.axes[0], m.axes[1], m.axes[2]};
     int st = nkeys > 0 ? wcspih(buf.data(), nkeys, WCSHDR_all, -2, &nreject, &nwcs, &wcs) : 1;
     if (st == 0 && nwcs > 0) {
       // wcspih removed what it parsed; what is left (NUL-terminated) are the non-WCS cards.
       non_wcs.assign(buf.data(), std::strlen(buf.data()));
+      detail::FixLegacyWcs(&wcs[0]);
       struct wcsprm sub;
       sub.flag = -1;
-      int nsub = 3;
-      int axes[3] = {axes_fits[0], axes_fits[1], axes_fits[2]};
-      const int naxis_src = wcs[0].naxis;
-      bool ok = axes[0] <= naxis_src && axes[1] <= naxis_src && axes[2] <= naxis_src;
+      const int n = static_cast<int>(keep.size());
+      int nsub = n;
+      int axes[3] = {0, 0, 0};
+      bool ok = true;
+      for (int j = 0; j < n; ++j) {
+        axes[j] = m.axes[keep[static_cast<size_t>(j)]];
+        ok = ok && axes[j] <= wcs[0].naxis;
+      }
       if (ok && wcssub(1, &wcs[0], &nsub, axes, &sub) == 0 && wcsset(&sub) == 0) {
-        for (int j = 0; j < 3; ++j) {
-          sub.crpix[j] = (sub.crpix[j] - start[j] - 0.5) / bin[j] + 0.5;
+        for (int j = 0; j < n; ++j) {
+          const int a = keep[static_cast<size_t>(j)];
+          sub.crpix[j] = (sub.crpix[j] - start[a] - 0.5) / bin[a] + 0.5;
           if (sub.altlin & 2) {
-            for (int i = 0; i < 3; ++i) sub.cd[i * 3 + j] *= bin[j];
+            for (int i = 0; i < n; ++i) sub.cd[i * n + j] *= bin[a];
           } else {
-            sub.cdelt[j] *= bin[j];
+            sub.cdelt[j] *= bin[a];
           }
         }
         sub.flag = 0;  // parameters changed: wcsset again
@@ -96,44 +95,76 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
             std::string c(out + 80 * i, 80);
             const std::string k = Keyword(c);
             if (k == "WCSAXES" || k == "COMMENT" || k.empty()) continue;
-            wcs_cards.push_back(c);
+            wcs_cards->push_back(c);
           }
           std::free(out);
         } else {
-          wcs_note = "skybrick: the source WCS could not be rewritten; none is given";
+          *wcs_note = "skybrick: the source WCS could not be rewritten; none is given";
         }
         wcsfree(&sub);
       } else {
-        wcs_note = "skybrick: the source WCS does not describe these axes; none is given";
+        *wcs_note = "skybrick: the source WCS does not describe these axes; none is given";
         if (sub.flag != -1) wcsfree(&sub);
       }
     } else {
-      wcs_note = "skybrick: the source header has no usable WCS";
+      *wcs_note = "skybrick: the source header has no usable WCS";
     }
     if (wcs) wcsvfree(&nwcs, &wcs);
   }
+  *non_wcs_out = non_wcs;
+}
 
+}  // namespace
+
+void FitsHeaderFor(const Manifest& m, const std::vector<int>& keep, int level, Index3 start0, FitsImage* out) {
+  double bin[3], start[3];
+  for (int a = 0; a < 3; ++a) {
+    bin[a] = m.dims[a] == 1 ? 1.0 : std::ldexp(1.0, level);
+    start[a] = static_cast<double>(start0[a]);
+  }
+  HeaderCards(m, keep, bin, start, &out->non_wcs, &out->wcs_cards, &out->wcs_note);
+}
+
+Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
+  const Index3 shape = roi.box_level.shape();
+  // Bin factor and level-0 start per axis. An axis of length 1 is never binned.
+  double bin[3], start[3];
+  for (int a = 0; a < 3; ++a) {
+    bin[a] = m.dims[a] == 1 ? 1.0 : std::ldexp(1.0, roi.level);
+    start[a] = static_cast<double>(roi.box0.inclusive_min()[a]);
+  }
+  FitsImage img;
+  img.naxes = {static_cast<long>(shape.x), static_cast<long>(shape.y), static_cast<long>(shape.z)};
+  img.values = &roi.values;
+  HeaderCards(m, {0, 1, 2}, bin, start, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
+  img.extra = {{"SKYLEVEL", std::to_string(roi.level), "skybrick pyramid level (0 = data)", false},
+               {"SKYMETH", MethodName(roi.method), "skybrick pyramid: data, max or mean", true},
+               {"SKYBOX", roi.box0.ToString(), "level-0 voxels covered, 0-based half-open", true}};
+  return WriteFitsImage(img);
+}
+
+Result<std::string> WriteFitsImage(const FitsImage& img) {
   MemFile mem;
   mem.size = 2880 * 4;
   mem.ptr = std::malloc(mem.size);
   fitsfile* f = nullptr;
   int status = 0;
   fits_create_memfile(&f, &mem.ptr, &mem.size, 2880 * 16, std::realloc, &status);
-  long naxes[3] = {static_cast<long>(shape.x), static_cast<long>(shape.y), static_cast<long>(shape.z)};
-  fits_create_img(f, FLOAT_IMG, 3, naxes, &status);
-  for (size_t i = 0; i + 80 <= non_wcs.size(); i += 80) {
-    std::string card = non_wcs.substr(i, 80);
+  std::vector<long> naxes = img.naxes;
+  fits_create_img(f, FLOAT_IMG, static_cast<int>(naxes.size()), naxes.data(), &status);
+  for (size_t i = 0; i + 80 <= img.non_wcs.size(); i += 80) {
+    std::string card = img.non_wcs.substr(i, 80);
     while (!card.empty() && card.back() == ' ') card.pop_back();
     if (card.empty()) continue;
     fits_write_record(f, card.c_str(), &status);
   }
-  for (const auto& c : wcs_cards) {
+  for (const auto& c : img.wcs_cards) {
     std::string card = c;
     while (!card.empty() && card.back() == ' ') card.pop_back();
     fits_write_record(f, card.c_str(), &status);
   }
   double lo = INFINITY, hi = -INFINITY;
-  for (float v : roi.values)
+  for (float v : *img.values)
     if (std::isfinite(v)) {
       lo = std::min(lo, static_cast<double>(v));
       hi = std::max(hi, static_cast<double>(v));
@@ -142,20 +173,26 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
     fits_update_key(f, TDOUBLE, "DATAMIN", &lo, "minimum finite value of this cutout", &status);
     fits_update_key(f, TDOUBLE, "DATAMAX", &hi, "maximum finite value of this cutout", &status);
   }
-  int level = roi.level;
-  fits_update_key(f, TINT, "SKYLEVEL", &level, "skybrick pyramid level (0 = data)", &status);
-  std::string method = MethodName(roi.method);
-  fits_update_key(f, TSTRING, "SKYMETH", const_cast<char*>(method.c_str()),
-                  "skybrick pyramid: data, max or mean", &status);
-  std::string box = roi.box0.ToString();
-  fits_update_key(f, TSTRING, "SKYBOX", const_cast<char*>(box.c_str()),
-                  "level-0 voxels covered, 0-based half-open", &status);
-  if (!wcs_note.empty()) fits_write_history(f, wcs_note.c_str(), &status);
+  for (const auto& k : img.extra) {
+    if (k.is_string) {
+      fits_update_key(f, TSTRING, k.key.c_str(), const_cast<char*>(k.value.c_str()), k.comment.c_str(), &status);
+    } else {
+      double v = std::strtod(k.value.c_str(), nullptr);
+      if (k.value.find_first_of(".eE") == std::string::npos) {
+        long long iv = std::strtoll(k.value.c_str(), nullptr, 10);
+        fits_update_key(f, TLONGLONG, k.key.c_str(), &iv, k.comment.c_str(), &status);
+      } else {
+        fits_update_key(f, TDOUBLE, k.key.c_str(), &v, k.comment.c_str(), &status);
+      }
+    }
+  }
+  for (const auto& h : img.history) fits_write_history(f, h.c_str(), &status);
+  if (!img.wcs_note.empty()) fits_write_history(f, img.wcs_note.c_str(), &status);
   // cfitsio stamps the time into the comments of CHECKSUM/DATASUM cards it creates or changes;
   // the same request must give the same bytes (and ETag), so the comments are fixed here.
   fits_write_key_str(f, "CHECKSUM", "0000000000000000", "HDU checksum", &status);
   fits_write_key_str(f, "DATASUM", "0", "data unit checksum", &status);
-  std::vector<float> data = roi.values;  // NaN is the float blank
+  std::vector<float> data = *img.values;  // NaN is the float blank
   fits_write_img(f, TFLOAT, 1, static_cast<LONGLONG>(data.size()), data.data(), &status);
   // The FITS checksum convention, by hand: DATASUM is the data's 32-bit ones' complement sum;
   // CHECKSUM is computed with the placeholder '0000000000000000' and replaced by the encoded

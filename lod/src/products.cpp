@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 
+#include "skybrick/lod/world.h"
 #include "skybrick/store/pyramid.h"
 
 namespace skybrick {
@@ -295,6 +296,165 @@ Result<Tile> ReadTile(const Store& store, int axis, int64_t index, int level, Me
   t.bricks_read = rs.bricks_touched;
   t.box0 = Level0BoxFromLevel(boxL, level, m.dims);
   return t;
+}
+
+}  // namespace skybrick
+
+namespace skybrick {
+
+Result<Plane> ReadPlane(const Store& store, int axis, int64_t index, int level, Method method,
+                        std::optional<Box3> rect_uv) {
+  const Manifest& m = store.manifest();
+  if (axis < 0 || axis > 2) return InvalidArgument("axis must be x, y or z");
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, level));
+  if (index < 0 || index >= m.dims[axis])
+    return InvalidArgument("index " + std::to_string(index) + " is outside 0:" + std::to_string(m.dims[axis]) +
+                           " on axis " + "xyz"[axis]);
+  const int ua = axis == 0 ? 1 : 0, va = axis == 2 ? 1 : 2;
+  Index3 lo, hi;
+  lo[axis] = index;
+  hi[axis] = index + 1;
+  lo[ua] = 0, hi[ua] = m.dims[ua];
+  lo[va] = 0, hi[va] = m.dims[va];
+  if (rect_uv) {
+    const Box3& r = *rect_uv;  // x range = u, y range = v
+    if (r.IsEmpty() || r.inclusive_min().x < 0 || r.inclusive_min().y < 0 || r.exclusive_max().x > m.dims[ua] ||
+        r.exclusive_max().y > m.dims[va])
+      return InvalidArgument("rect " + std::to_string(r.inclusive_min().x) + ":" + std::to_string(r.exclusive_max().x) +
+                             "," + std::to_string(r.inclusive_min().y) + ":" + std::to_string(r.exclusive_max().y) +
+                             " is empty or outside the plane (" + std::to_string(m.dims[ua]) + "x" +
+                             std::to_string(m.dims[va]) + ")");
+    lo[ua] = r.inclusive_min().x, hi[ua] = r.exclusive_max().x;
+    lo[va] = r.inclusive_min().y, hi[va] = r.exclusive_max().y;
+  }
+  const Box3 box0(lo, hi);
+  const Box3 boxL = LevelBoxFromLevel0(box0, level);
+  Plane p;
+  p.level = level;
+  p.axis = axis;
+  p.width = static_cast<int>(boxL.shape()[ua]);
+  p.height = static_cast<int>(boxL.shape()[va]);
+  p.values.resize(static_cast<size_t>(boxL.Volume()));
+  ReadStats rs;
+  SKYBRICK_RETURN_IF_ERROR(store.ReadBox(level, level == 0 ? Method::kData : method, boxL, p.values.data(), &rs));
+  p.bricks_read = rs.bricks_touched;
+  p.box0 = Level0BoxFromLevel(boxL, level, m.dims);
+  p.start0 = {boxL.inclusive_min().x << level, boxL.inclusive_min().y << level, boxL.inclusive_min().z << level};
+  for (int a = 0; a < 3; ++a)
+    if (m.dims[a] == 1) p.start0[a] = boxL.inclusive_min()[a];
+  return p;
+}
+
+Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
+  const Manifest& m = store.manifest();
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, req.level));
+  if (req.order < 0 || req.order > 2) return InvalidArgument("moment must be 0, 1 or 2");
+  const Index3 d = m.dims;
+  Box3 xy = req.box.IsEmpty() ? Box3({0, 0, 0}, {d.x, d.y, 1})
+                              : Box3({req.box.inclusive_min().x, req.box.inclusive_min().y, 0},
+                                     {req.box.exclusive_max().x, req.box.exclusive_max().y, 1});
+  if (xy.IsEmpty() || !Box3({0, 0, 0}, {d.x, d.y, 1}).Contains(xy))
+    return InvalidArgument("box " + req.box.ToString() + " is empty or outside the cube (dims " + d.ToString() + ")");
+  const int64_t z0 = req.z0, z1 = req.z1 < 0 ? d.z : req.z1;
+  if (z0 < 0 || z1 > d.z || z0 >= z1)
+    return InvalidArgument("channels " + std::to_string(z0) + ":" + std::to_string(z1) + " are empty or outside 0:" +
+                           std::to_string(d.z));
+  if (req.clip && !std::isfinite(*req.clip)) return InvalidArgument("clip must be finite");
+  const Box3 box0({xy.inclusive_min().x, xy.inclusive_min().y, z0}, {xy.exclusive_max().x, xy.exclusive_max().y, z1});
+  const Box3 boxL = LevelBoxFromLevel0(box0, req.level);
+  const Index3 sh = boxL.shape(), lo = boxL.inclusive_min();
+  const double f = std::ldexp(1.0, req.level);
+  // Spectral coordinate of each level channel (at the map's centre), shifted by the middle one so
+  // that the second moment does not cancel catastrophically.
+  WorldCoordinates wc(m);
+  std::vector<double> spec(static_cast<size_t>(sh.z));
+  bool have_world = true;
+  std::string sunit;
+  const double cx = 0.5 * static_cast<double>(box0.inclusive_min().x + box0.exclusive_max().x);
+  const double cy = 0.5 * static_cast<double>(box0.inclusive_min().y + box0.exclusive_max().y);
+  for (int64_t k = 0; k < sh.z && have_world; ++k) {
+    const double z = std::min((static_cast<double>(lo.z + k) + 0.5) * f, static_cast<double>(d.z) - 0.5);
+    auto p = wc.valid() ? wc.At(cx, cy, z) : Result<WorldPoint>(InvalidArgument("no WCS"));
+    if (!p.ok() || !p->spectral) {
+      have_world = false;
+      break;
+    }
+    spec[static_cast<size_t>(k)] = *p->spectral;
+    sunit = p->spectral_unit;
+  }
+  if (!have_world) {
+    for (int64_t k = 0; k < sh.z; ++k) spec[static_cast<size_t>(k)] = (static_cast<double>(lo.z + k) + 0.5) * f - 0.5;
+    sunit = "channel";
+  }
+  const double sref = spec[static_cast<size_t>(sh.z / 2)];
+  // Channel width: the spacing of the level's channels (the difference of neighbours; one channel
+  // of a 1-channel cube has width |CDELT| from the next one's position).
+  double dv = 1;
+  if (have_world) {
+    if (sh.z > 1) {
+      dv = std::abs(spec[1] - spec[0]);
+    } else {
+      auto a = wc.At(cx, cy, std::min(static_cast<double>(lo.z) * f + 0.5, static_cast<double>(d.z) - 0.5));
+      auto b = wc.At(cx, cy, std::min(static_cast<double>(lo.z) * f + 0.5 + f, static_cast<double>(d.z) + 0.5));
+      if (a.ok() && b.ok() && a->spectral && b->spectral) dv = std::abs(*b->spectral - *a->spectral);
+    }
+  } else {
+    dv = f;
+  }
+  const size_t npix = static_cast<size_t>(sh.x * sh.y);
+  std::vector<double> s0(npix, 0), s1(npix, 0), s2(npix, 0);
+  std::vector<int32_t> n(npix, 0);
+  ReadStats rs;
+  const bool clip = req.clip.has_value();
+  const double clip_v = clip ? *req.clip : 0;
+  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, req.level == 0 ? Method::kData : req.method, boxL, &rs,
+                                        [&](const Box3& c, const float* v) {
+                                          const Index3 cl = c.inclusive_min(), cs = c.shape();
+                                          for (int64_t z = 0; z < cs.z; ++z) {
+                                            const double sk = spec[static_cast<size_t>(cl.z + z - lo.z)] - sref;
+                                            for (int64_t y = 0; y < cs.y; ++y)
+                                              for (int64_t x = 0; x < cs.x; ++x) {
+                                                const double val = v[static_cast<size_t>((z * cs.y + y) * cs.x + x)];
+                                                if (val != val || (clip && !(val > clip_v))) continue;
+                                                const size_t i = static_cast<size_t>((cl.y + y - lo.y) * sh.x + (cl.x + x - lo.x));
+                                                s0[i] += val;
+                                                s1[i] += val * sk;
+                                                s2[i] += val * sk * sk;
+                                                ++n[i];
+                                              }
+                                          }
+                                        }));
+  MomentMap out;
+  out.order = req.order;
+  out.level = req.level;
+  out.width = static_cast<int>(sh.x);
+  out.height = static_cast<int>(sh.y);
+  out.box0 = Level0BoxFromLevel(boxL, req.level, d);
+  out.spectral_unit = sunit;
+  out.bricks_read = rs.bricks_touched;
+  out.values.resize(npix);
+  for (size_t i = 0; i < npix; ++i) {
+    double r = NAN;
+    if (n[i] > 0) {
+      if (req.order == 0) {
+        r = s0[i] * dv;
+      } else if (s0[i] > 0) {
+        const double m1 = s1[i] / s0[i];  // shifted
+        if (req.order == 1) {
+          r = m1 + sref;
+        } else {
+          // Negative values can make the weighted variance negative: undefined (NaN), beyond
+          // rounding (which can leave -1e-16 where it is exactly 0).
+          const double e2 = s2[i] / s0[i], var = e2 - m1 * m1;
+          r = var >= -1e-12 * std::max(e2, 1e-300) ? std::sqrt(std::max(0.0, var)) : NAN;
+        }
+      }
+    }
+    out.values[i] = static_cast<float>(r);
+  }
+  const auto bunit = Card(m, "BUNIT");
+  out.unit = req.order == 0 ? (bunit && !bunit->empty() ? *bunit + "." + sunit : sunit) : sunit;
+  return out;
 }
 
 }  // namespace skybrick

@@ -589,5 +589,58 @@ TEST_F(ServerTest, when_products_are_asked_then_values_spectra_stats_histograms_
   ExpectError(c.Get("/api/v1/cubes/synth/stats?colour=1"), 400, "unknown parameter");
 }
 
+TEST_F(ServerTest, when_slices_and_moment_maps_are_asked_then_fits_carries_a_2d_wcs_and_the_values) {
+  auto c = Client();
+  // A z-slice at level 0 of l1448 as FITS: 2-D, the source's celestial WCS, the plane's values.
+  auto r = c.Get("/api/v1/cubes/l1448/slice?axis=z&index=26&format=fits");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  EXPECT_EQ(r->get_header_value("Content-Type"), "application/fits");
+  TempDir t;
+  testing::WriteBytes(t / "s.fits", r->body);
+  fitsfile* f = nullptr;
+  int status = 0, naxis = 0;
+  fits_open_diskfile(&f, (t / "s.fits").c_str(), READONLY, &status);
+  fits_get_img_dim(f, &naxis, &status);
+  EXPECT_EQ(naxis, 2);
+  char ctype1[FLEN_VALUE] = "", ctype2[FLEN_VALUE] = "";
+  fits_read_key(f, TSTRING, "CTYPE1", ctype1, nullptr, &status);
+  fits_read_key(f, TSTRING, "CTYPE2", ctype2, nullptr, &status);
+  EXPECT_STREQ(ctype1, "RA---SFL");
+  EXPECT_STREQ(ctype2, "DEC--SFL");
+  int hdu_ok = 0, data_ok = 0;
+  fits_verify_chksum(f, &data_ok, &hdu_ok, &status);
+  EXPECT_EQ(hdu_ok, 1);
+  EXPECT_EQ(data_ok, 1);
+  std::vector<float> plane(105 * 105);
+  float nul = 0;
+  int any = 0;
+  fits_read_img(f, TFLOAT, 1, 105 * 105, &nul, plane.data(), &any, &status);
+  fits_close_file(f, &status);
+  ASSERT_EQ(status, 0);
+  json v = Json(c.Get("/api/v1/cubes/l1448/value?x=40&y=60&z=26"));
+  EXPECT_EQ(plane[60 * 105 + 40], v["value"].get<float>());
+  // A moment-0 map of the synthetic cube (no WCS: channel units, dv = 1) as f32: the sum.
+  auto m0 = c.Get("/api/v1/cubes/synth/moment?order=0&channels=4:11&format=f32");
+  ASSERT_TRUE(m0);
+  ASSERT_EQ(m0->status, 200) << m0->body;
+  ASSERT_EQ(m0->body.size(), 50u * 40 * 4);
+  float got;
+  std::memcpy(&got, m0->body.data() + (7 * 50 + 21) * 4, 4);
+  double sum = 0;
+  for (int64_t z = 4; z < 11; ++z) sum += cube_->at(21, 7, z);
+  EXPECT_NEAR(got, sum, 1e-4 * std::max(1.0, std::abs(sum)));
+  EXPECT_EQ(m0->get_header_value("X-Skybrick-Unit"), "channel");
+  auto png = c.Get("/api/v1/cubes/l1448/moment?order=1&clip=0.5&format=png");
+  ASSERT_TRUE(png);
+  EXPECT_EQ(png->body.substr(1, 3), "PNG");
+  ExpectError(c.Get("/api/v1/cubes/synth/moment?order=3"), 400, "order");
+  ExpectError(c.Get("/api/v1/cubes/synth/moment?channels=5:5"), 400, "channels");
+  ExpectError(c.Get("/api/v1/cubes/synth/moment?format=gif"), 400, "gif");
+  ExpectError(c.Get("/api/v1/cubes/synth/slice?axis=z"), 400, "index");
+  ExpectError(c.Get("/api/v1/cubes/synth/slice?axis=q&index=1"), 400, "axis");
+  ExpectError(c.Get("/api/v1/cubes/synth/slice?axis=z&index=2&rect=0:60,0:5"), 400, "outside the plane");
+}
+
 }  // namespace
 }  // namespace skybrick

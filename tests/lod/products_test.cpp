@@ -234,6 +234,119 @@ Result<IngestReport> IngestReal(const TempDir& t, const std::string& name) {
   return Ingest(o);
 }
 
+TEST(Products, when_moments_are_computed_then_they_match_direct_sums_over_channels) {
+  TempDir t;
+  Cube c = TestCube();  // no header: the spectral coordinate is the channel index, dv = 1
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  for (int order : {0, 1, 2}) {
+    for (std::optional<double> clip : {std::optional<double>(), std::optional<double>(3.0)}) {
+      MomentRequest q;
+      q.order = order;
+      q.z0 = 2;
+      q.z1 = 19;
+      q.clip = clip;
+      auto mm = ReadMoment(*s, q);
+      ASSERT_TRUE(mm.ok()) << mm.status().message();
+      ASSERT_EQ(mm->width, 37);
+      ASSERT_EQ(mm->height, 29);
+      EXPECT_EQ(mm->spectral_unit, "channel");
+      for (int64_t y = 0; y < 29; ++y)
+        for (int64_t x = 0; x < 37; ++x) {
+          double s0 = 0, s1 = 0;
+          int64_t n = 0;
+          for (int64_t z = 2; z < 19; ++z) {
+            const double v = c.at(x, y, z);
+            if (std::isnan(v) || (clip && !(v > *clip))) continue;
+            s0 += v, s1 += v * z, ++n;
+          }
+          double expect = NAN;
+          if (n > 0 && order == 0) expect = s0;
+          if (n > 0 && order >= 1 && s0 > 0) {
+            const double m1 = s1 / s0;
+            double s2 = 0;
+            for (int64_t z = 2; z < 19; ++z) {
+              const double v = c.at(x, y, z);
+              if (std::isnan(v) || (clip && !(v > *clip))) continue;
+              s2 += v * (z - m1) * (z - m1);
+            }
+            expect = order == 1 ? m1 : std::sqrt(s2 / s0);
+          }
+          const float got = mm->values[static_cast<size_t>(y * 37 + x)];
+          if (std::isnan(expect)) {
+            EXPECT_TRUE(std::isnan(got)) << order << " " << x << "," << y << " got " << got << " clip " << clip.has_value();
+          } else {
+            EXPECT_NEAR(got, expect, 1e-5 * std::max(1.0, std::abs(expect))) << order << " " << x << "," << y;
+          }
+        }
+      // The all-blank column (5, 6) is NaN in every moment.
+      EXPECT_TRUE(std::isnan(mm->values[6 * 37 + 5]));
+    }
+  }
+  // A 1-channel range works (moment 0 = the channel times dv = 1; moment 2 = 0).
+  MomentRequest one;
+  one.z0 = 4;
+  one.z1 = 5;
+  auto m0 = ReadMoment(*s, one);
+  ASSERT_TRUE(m0.ok());
+  EXPECT_EQ(m0->values[3 * 37 + 2], c.at(2, 3, 4));
+  one.order = 2;
+  auto m2 = ReadMoment(*s, one);
+  ASSERT_TRUE(m2.ok());
+  if (c.at(2, 3, 4) > 0) EXPECT_EQ(m2->values[3 * 37 + 2], 0.f);
+  one.order = 3;
+  EXPECT_FALSE(ReadMoment(*s, one).ok());
+}
+
+TEST(Products, when_the_cube_has_a_velocity_axis_then_moment_one_is_in_its_units) {
+  TempDir t;
+  auto r = IngestReal(t, "l1448_13co.fits");
+  ASSERT_TRUE(r.ok());
+  auto s = Store::Open(t / "c.skyb");
+  ASSERT_TRUE(s.ok());
+  MomentRequest q;
+  q.order = 1;
+  q.clip = 0.5;
+  auto mm = ReadMoment(**s, q);
+  ASSERT_TRUE(mm.ok()) << mm.status().message();
+  EXPECT_EQ(mm->spectral_unit, "m s-1");
+  // Direct: channel k has VOPT = CRVAL3 + (k + 1 - CRPIX3) CDELT3 (linear).
+  const std::vector<float> l0 = testing::ReadLevel(**s, 0, Method::kData);
+  const int64_t x = 52, y = 52;
+  double s0 = 0, s1 = 0;
+  for (int64_t z = 0; z < 53; ++z) {
+    const double v = l0[static_cast<size_t>((z * 105 + y) * 105 + x)];
+    if (!(v > 0.5)) continue;
+    const double vel = -9959.44378305 + (z + 1 - -187.0) * 66.42361;
+    s0 += v, s1 += v * vel;
+  }
+  EXPECT_NEAR(mm->values[static_cast<size_t>(y * 105 + x)], s1 / s0, 1e-3);
+  q.order = 0;
+  auto m0 = ReadMoment(**s, q);
+  ASSERT_TRUE(m0.ok());
+  EXPECT_NEAR(m0->values[static_cast<size_t>(y * 105 + x)], s0 * 66.42361, 1e-3 * s0 * 66.42361);
+}
+
+TEST(Products, when_a_plane_is_read_then_it_is_the_slice_of_the_cube) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  auto p = ReadPlane(*s, 0, 30, 0, Method::kMean, Box3({3, 2, 0}, {20, 9, 1}));  // x = 30: u = y, v = z
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  EXPECT_EQ(p->width, 17);
+  EXPECT_EQ(p->height, 7);
+  for (int v = 0; v < 7; ++v)
+    for (int u = 0; u < 17; ++u) {
+      const float got = p->values[static_cast<size_t>(v) * 17 + u], want = c.at(30, 3 + u, 2 + v);
+      if (std::isnan(want)) EXPECT_TRUE(std::isnan(got));
+      else EXPECT_EQ(got, want);
+    }
+  EXPECT_EQ(p->box0, Box3({30, 3, 2}, {31, 20, 9}));
+  EXPECT_FALSE(ReadPlane(*s, 0, 30, 0, Method::kMean, Box3({3, 2, 0}, {30, 9, 1})).ok()) << "u beyond ny";
+  EXPECT_FALSE(ReadPlane(*s, 2, 23, 0, Method::kMean, std::nullopt).ok());
+}
+
 TEST(World, when_the_cube_is_l1448_then_sfl_and_vopt_match_astropy) {
   TempDir t;
   auto r = IngestReal(t, "l1448_13co.fits");

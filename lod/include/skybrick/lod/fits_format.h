@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "skybrick/lod/roi.h"
 #include "skybrick/store/manifest.h"
@@ -16,5 +17,27 @@ namespace skybrick {
 // replaced; CHECKSUM and DATASUM are written anew. A header with no usable WCS is copied as it is
 // with a HISTORY card saying so. Errors: Internal when cfitsio fails in memory.
 Result<std::string> EncodeFits(const Roi& roi, const Manifest& manifest);
+
+// A FITS image of any dimension from prepared cards: BITPIX -32, NaN blank, DATAMIN/DATAMAX of the
+// finite values, the extra keywords, and CHECKSUM/DATASUM. The building block of EncodeFits and of
+// the 2-D products.
+struct FitsKey {
+  std::string key, value, comment;
+  bool is_string = true;  // else a number (integer when it has no '.', 'e' or 'E')
+};
+struct FitsImage {
+  std::vector<long> naxes;                // NAXIS1 first (fastest)
+  const std::vector<float>* values = nullptr;
+  std::string non_wcs;                    // 80-character cards, concatenated
+  std::vector<std::string> wcs_cards;     // 80-character cards
+  std::string wcs_note;                   // a HISTORY line when no WCS is given
+  std::vector<FitsKey> extra;
+  std::vector<std::string> history;
+};
+Result<std::string> WriteFitsImage(const FitsImage& image);
+
+// The source header split as EncodeFits does, with a WCS for the cube axes `keep` (0 = x, 1 = y,
+// 2 = z, in output order) corrected for the binning 2^level and the level-0 start `start0`.
+void FitsHeaderFor(const Manifest& m, const std::vector<int>& keep, int level, Index3 start0, FitsImage* out);
 
 }  // namespace skybrick

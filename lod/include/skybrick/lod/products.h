@@ -82,4 +82,45 @@ Result<Tile> ReadTile(const Store& store, int axis, int64_t index, int level, Me
 // How many tiles the plane has along u and v at a level.
 Index3 TileCount(const Manifest& m, int axis, int level);
 
+// ---- Slices and moment maps ----------------------------------------------------------------
+// An axis-aligned plane (or a rectangle of it) at a level: the plane perpendicular to `axis`
+// through level-0 index `index`, with (u, v) as for tiles and `rect` a level-0 range u0:u1,v0:v1
+// (default the whole plane).
+struct Plane {
+  int level = 0;
+  int axis = 2;
+  int width = 0, height = 0;  // u, v
+  std::vector<float> values;  // u fastest, v increasing
+  Box3 box0;                  // the level-0 box covered
+  Index3 start0;              // its first level-0 voxel (for the FITS WCS)
+  int64_t bricks_read = 0;
+};
+Result<Plane> ReadPlane(const Store& store, int axis, int64_t index, int level, Method method,
+                        std::optional<Box3> rect_uv);
+
+// Moment maps over level-0 channels [z0, z1) of the x-y box `box` (z range ignored), at `level`,
+// of the voxels above `clip` (all finite voxels when unset), with s_k the spectral world coordinate
+// of channel k (the channel index when the cube has no spectral WCS) and dv = |s_{k+1} - s_k|:
+//   0: sum_k v_k dv;   1: sum v_k s_k / sum v_k;   2: sqrt(sum v_k (s_k - M1)^2 / sum v_k).
+// Pixels with no voxel kept are NaN; moments 1 and 2 are NaN where sum v_k <= 0, and moment 2
+// where negative values make the weighted variance negative.
+struct MomentMap {
+  int order = 0, level = 0;
+  int width = 0, height = 0;
+  std::vector<float> values;  // x fastest
+  Box3 box0;
+  std::string unit;           // of the map: BUNIT x spectral unit (0) or the spectral unit (1, 2)
+  std::string spectral_unit;
+  int64_t bricks_read = 0;
+};
+struct MomentRequest {
+  int order = 0;  // 0, 1, 2
+  Box3 box;       // level-0; only x and y are used (default the whole plane when empty)
+  int64_t z0 = 0, z1 = -1;
+  std::optional<double> clip;
+  int level = 0;
+  Method method = Method::kMean;
+};
+Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req);
+
 }  // namespace skybrick
