@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <string>
 #include <vector>
@@ -95,10 +96,31 @@ int main(int argc, char** argv) {
         if (!h.ok()) fail(h.status());
         return h->bricks_read;
       }));
+  MomentRequest mom;
+  row("moment-0 map, level 0", "the whole cube", Time(2, [&] {
+        auto mm = ReadMoment(s, mom);
+        if (!mm.ok()) fail(mm.status());
+        return mm->bricks_read;
+      }));
+  PvRequest pv;
+  pv.path = {{0.0, 0.0}, {static_cast<double>(d.x), static_cast<double>(d.y)}};
+  pv.width = 3;
+  row("PV slice, the diagonal, width 3", std::to_string(d.z) + " channels", Time(3, [&] {
+        auto p = ReadPv(s, pv);
+        if (!p.ok()) fail(p.status());
+        return p->bricks_read;
+      }));
   row("whole-cube histogram (manifest)", "the cube", Time(repeat, [&] {
         volatile int64_t n = 0;
         for (int64_t c : s.manifest().histogram.counts) n = n + c;
         return int64_t{0};
       }));
+  // Peak RSS of this process (VmHWM), for the moment map over the whole cube above.
+  if (FILE* f = std::fopen("/proc/self/status", "r")) {
+    char line[256];
+    while (std::fgets(line, sizeof line, f))
+      if (std::strncmp(line, "VmHWM:", 6) == 0) std::printf("\npeak RSS of the whole run: %s", line + 6);
+    std::fclose(f);
+  }
   return 0;
 }

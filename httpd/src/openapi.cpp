@@ -104,6 +104,39 @@ json Build() {
                                   Param("stretch", "query", "string", "png: linear sqrt log asinh")});
   json tile = simple("a 256x256 tile of an axis-aligned plane", tile_params,
                      "image/png or float32 values; X-Skybrick-Shape, X-Skybrick-Box; 404 outside the plane");
+  json colour = json::array({Param("colormap", "query", "string", "png: grey viridis inferno magma plasma"),
+                              Param("vmin", "query", "number", "png: colour range start"),
+                              Param("vmax", "query", "number", "png: colour range end"),
+                              Param("stretch", "query", "string", "png: linear sqrt log asinh")});
+  auto with_colour = [&](json params) {
+    for (const auto& c : colour) params.push_back(c);
+    return params;
+  };
+  json slice = simple("an axis-aligned plane or rectangle at a level",
+                      with_colour(json::array({Param("axis", "query", "string", "x, y or z (default z)"),
+                                               Param("index", "query", "integer", "level-0 index along the axis (required)"),
+                                               Param("level", "query", "integer", "pyramid level (default 0)"),
+                                               Param("rect", "query", "string", "u0:u1,v0:v1 level-0 range of the plane"),
+                                               Param("method", "query", "string", "max or mean above level 0"),
+                                               Param("format", "query", "string", "png (default), fits (2-D WCS), npy or f32")})),
+                      "the plane; X-Skybrick-Shape, X-Skybrick-Box");
+  json moment = simple("a moment map (0, 1 or 2) over a channel range",
+                       with_colour(json::array({Param("order", "query", "integer", "0 (default), 1 or 2"),
+                                                Param("box", "query", "string", "x0:x1,y0:y1 (default the whole plane)"),
+                                                Param("channels", "query", "string", "z0:z1 level-0 channels"),
+                                                Param("clip", "query", "number", "only voxels above this value"),
+                                                Param("level", "query", "integer", "pyramid level (default 0)"),
+                                                Param("method", "query", "string", "max or mean above level 0"),
+                                                Param("format", "query", "string", "fits (default), png, npy or f32")})),
+                       "the map; X-Skybrick-Unit");
+  json pv = simple("a position-velocity slice along a polyline",
+                   with_colour(json::array({Param("path", "query", "string", "x0,y0;x1,y1;... level-0 coordinates"),
+                                            Param("width", "query", "number", "level-0 voxels across the path (default 1)"),
+                                            Param("channels", "query", "string", "z0:z1 level-0 channels"),
+                                            Param("level", "query", "integer", "pyramid level (default 0)"),
+                                            Param("method", "query", "string", "max or mean above level 0"),
+                                            Param("format", "query", "string", "fits (default), png, npy or f32")})),
+                   "the slice: positions along u, channels along v");
   json j = {
       {"openapi", "3.0.3"},
       {"info", {{"title", "skybrick"}, {"version", "1"},
@@ -123,6 +156,9 @@ json Build() {
         {"/api/v1/cubes/{id}/spectrum", spectrum},
         {"/api/v1/cubes/{id}/stats", stats},
         {"/api/v1/cubes/{id}/histogram", histogram},
+        {"/api/v1/cubes/{id}/slice", slice},
+        {"/api/v1/cubes/{id}/moment", moment},
+        {"/api/v1/cubes/{id}/pv", pv},
         {"/api/v1/cubes/{id}/tiles/{axis}/{index}/{level}/{tu}/{tv}", tile}}},
       {"components",
        {{"schemas",

@@ -149,6 +149,11 @@ const std::vector<std::string>& MomentParamNames() {
                                              "colormap", "vmin", "vmax", "stretch"};
   return n;
 }
+const std::vector<std::string>& PvParamNames() {
+  static const std::vector<std::string> n = {"path", "width", "channels", "level", "method", "format",
+                                             "colormap", "vmin", "vmax", "stretch"};
+  return n;
+}
 const std::vector<std::string>& TileParamNames() {
   static const std::vector<std::string> n = {"format", "method", "colormap", "vmin", "vmax", "stretch"};
   return n;
@@ -538,6 +543,114 @@ Result<Answer> MomentAnswer(const Store& s, const ParamMap& p) {
     a.type = "application/fits";
   } else {
     SetPlaneBody(format, mm.values, mm.width, mm.height, &a);
+  }
+  return a;
+}
+
+namespace {
+
+// wcshdo's cards for a 1-axis WCS describe axis 1; a PV image puts that axis second.
+std::string RenumberAxis1To2(const std::string& card) {
+  std::string key = card.substr(0, 8);
+  while (!key.empty() && key.back() == ' ') key.pop_back();
+  std::string nk = key;
+  for (const char* base : {"CTYPE", "CUNIT", "CRVAL", "CDELT", "CRPIX", "CROTA", "CNAME", "CRDER", "CSYER"})
+    if (key == std::string(base) + "1") nk = std::string(base) + "2";
+  if (key == "PC1_1") nk = "PC2_2";
+  if (key == "CD1_1") nk = "CD2_2";
+  if (key.rfind("PV1_", 0) == 0) nk = "PV2_" + key.substr(4);
+  if (key.rfind("PS1_", 0) == 0) nk = "PS2_" + key.substr(4);
+  if (nk == key) return card;
+  std::string out = nk;
+  out.resize(8, ' ');
+  return out + card.substr(8);
+}
+
+}  // namespace
+
+Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  PvRequest q;
+  auto path = Get(p, "path");
+  if (!path) return InvalidArgument("parameter 'path' is required: x0,y0;x1,y1;...");
+  for (size_t pos = 0; pos <= path->size();) {
+    size_t semi = path->find(';', pos);
+    if (semi == std::string::npos) semi = path->size();
+    const std::string pt = path->substr(pos, semi - pos);
+    const size_t comma = pt.find(',');
+    if (comma == std::string::npos) return InvalidArgument("path point '" + pt + "' is not x,y");
+    SKYBRICK_ASSIGN_OR_RETURN(double x, ParseDouble(pt.substr(0, comma), "path"));
+    SKYBRICK_ASSIGN_OR_RETURN(double y, ParseDouble(pt.substr(comma + 1), "path"));
+    q.path.push_back({x, y});
+    pos = semi + 1;
+  }
+  if (auto w = Get(p, "width")) {
+    SKYBRICK_ASSIGN_OR_RETURN(q.width, ParseDouble(*w, "width"));
+  }
+  if (auto ch = Get(p, "channels")) {
+    SKYBRICK_ASSIGN_OR_RETURN(auto r, RangeParam(*ch, "channels"));
+    q.z0 = r.first;
+    q.z1 = r.second;
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
+  SKYBRICK_ASSIGN_OR_RETURN(std::string format, FormatParam(p, "fits"));
+  TransferFunction tf;
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
+  SKYBRICK_ASSIGN_OR_RETURN(PvSlice pv, ReadPv(s, q));
+  Answer a;
+  a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(pv.bricks_read)});
+  a.headers.push_back({"X-Skybrick-Shape", std::to_string(pv.width) + "," + std::to_string(pv.height)});
+  a.headers.push_back({"X-Skybrick-Level", std::to_string(pv.level)});
+  if (format == "png") {
+    SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(pv.values, pv.width, pv.height, tf));
+    a.type = "image/png";
+  } else if (format == "fits") {
+    FitsImage img;
+    img.naxes = {pv.width, pv.height};
+    img.values = &pv.values;
+    FitsImage spectral;
+    FitsHeaderFor(m, {2}, pv.level, {0, 0, pv.z0}, &spectral);
+    img.non_wcs = spectral.non_wcs;
+    for (const auto& c : spectral.wcs_cards) img.wcs_cards.push_back(RenumberAxis1To2(c));
+    img.wcs_note = spectral.wcs_note;
+    // Axis 1: offset along the path from its first point, in degrees when the x pixel size is known.
+    std::optional<double> cdelt;
+    for (const auto& c : m.header_cards)
+      if (c.rfind("CDELT" + std::to_string(m.axes[0]), 0) == 0 && c.size() > 10 && c[8] == '=')
+        cdelt = std::strtod(c.c_str() + 10, nullptr);
+    auto card = [](const std::string& k, const std::string& v, const std::string& comment) {
+      std::string c = k;
+      c.resize(8, ' ');
+      c += "= " + v;
+      if (c.size() < 30) c.resize(30, ' ');
+      c += " / " + comment;
+      c.resize(80, ' ');
+      return c;
+    };
+    char buf[40];
+    const double step = cdelt && *cdelt != 0 ? std::abs(*cdelt) * pv.step0 : pv.step0;
+    std::snprintf(buf, sizeof buf, "%.17g", step);
+    std::string step_text = buf;
+    if (step_text.find_first_of(".eE") == std::string::npos) step_text += ".0";
+    img.wcs_cards.push_back(card("CTYPE1", "'OFFSET  '", "distance along the path from its first point"));
+    img.wcs_cards.push_back(card("CUNIT1", cdelt ? "'deg     '" : "'pixel   '", cdelt ? "degrees on the sky" : "level-0 voxels"));
+    img.wcs_cards.push_back(card("CRPIX1", "1.0", "the path's first point"));
+    img.wcs_cards.push_back(card("CRVAL1", "0.0", ""));
+    img.wcs_cards.push_back(card("CDELT1", step_text, "one position per level voxel of arc length"));
+    std::string pts;
+    for (const auto& [x, y] : q.path) {
+      std::snprintf(buf, sizeof buf, "%s%.6g,%.6g", pts.empty() ? "" : ";", x, y);
+      pts += buf;
+    }
+    img.extra = {{"SKYLEVEL", std::to_string(pv.level), "skybrick pyramid level (0 = data)", false},
+                 {"SKYPATH", pts.substr(0, 60), "PV path, level-0 x,y points (0-based)", true}};
+    std::snprintf(buf, sizeof buf, "%.9g", q.width);
+    img.history.push_back(std::string("skybrick PV slice: width ") + buf + " level-0 voxels, path " + pts.substr(0, 40));
+    SKYBRICK_ASSIGN_OR_RETURN(a.body, WriteFitsImage(img));
+    a.type = "application/fits";
+  } else {
+    SetPlaneBody(format, pv.values, pv.width, pv.height, &a);
   }
   return a;
 }

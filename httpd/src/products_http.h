@@ -27,6 +27,7 @@ const std::vector<std::string>& HistogramParamNames();
 const std::vector<std::string>& TileParamNames();
 const std::vector<std::string>& SliceParamNames();
 const std::vector<std::string>& MomentParamNames();
+const std::vector<std::string>& PvParamNames();
 
 // Errors: InvalidArgument quoting the bad parameter; NotFound for a tile outside its plane.
 Result<Answer> ValueAnswer(const Store& s, const WorldCoordinates& w, const ParamMap& p);
@@ -35,6 +36,7 @@ Result<Answer> StatsAnswer(const Store& s, const ParamMap& p);
 Result<Answer> HistogramAnswer(const Store& s, const ParamMap& p);
 Result<Answer> SliceAnswer(const Store& s, const ParamMap& p);
 Result<Answer> MomentAnswer(const Store& s, const ParamMap& p);
+Result<Answer> PvAnswer(const Store& s, const ParamMap& p);
 // axis, index, level, tu, tv come from the path /tiles/{axis}/{index}/{level}/{tu}/{tv}.
 Result<Answer> TileAnswer(const Store& s, const std::string& axis, const std::string& index, const std::string& level,
                           const std::string& tu, const std::string& tv, const ParamMap& p);

@@ -217,7 +217,7 @@ class ServerImpl final : public Server {
     if (p.rfind("/api/v1/cubes/", 0) == 0) {
       if (p.size() > 4 && p.compare(p.size() - 4, 4, "/roi") == 0) return "/api/v1/cubes/{id}/roi";
       if (p.size() > 7 && p.compare(p.size() - 7, 7, "/render") == 0) return "/api/v1/cubes/{id}/render";
-      for (const char* r : {"/value", "/spectrum", "/stats", "/histogram", "/slice", "/moment"}) {
+      for (const char* r : {"/value", "/spectrum", "/stats", "/histogram", "/slice", "/moment", "/pv"}) {
         const size_t n = std::strlen(r);
         if (p.size() > n && p.compare(p.size() - n, n, r) == 0) return std::string("/api/v1/cubes/{id}") + r;
       }
@@ -492,6 +492,10 @@ class ServerImpl final : public Server {
     svr_.Get(R"(/api/v1/cubes/([^/]+)/moment)", [this](const Req& req, Res& res) {
       HandleProduct(req, res, detail::MomentParamNames(),
                     [](const Cube& c, const detail::ParamMap& p) { return detail::MomentAnswer(*c.store, p); });
+    });
+    svr_.Get(R"(/api/v1/cubes/([^/]+)/pv)", [this](const Req& req, Res& res) {
+      HandleProduct(req, res, detail::PvParamNames(),
+                    [](const Cube& c, const detail::ParamMap& p) { return detail::PvAnswer(*c.store, p); });
     });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/tiles/([^/]+)/([^/]+)/([^/]+)/([^/]+)/([^/]+))", [this](const Req& req, Res& res) {
       const std::vector<std::string> m(req.matches.begin() + 2, req.matches.end());

@@ -458,3 +458,110 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
 }
 
 }  // namespace skybrick
+
+namespace skybrick {
+
+Result<PvSlice> ReadPv(const Store& store, const PvRequest& req) {
+  const Manifest& m = store.manifest();
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, req.level));
+  if (req.path.size() < 2) return InvalidArgument("path needs at least 2 points");
+  for (const auto& [x, y] : req.path)
+    if (!std::isfinite(x) || !std::isfinite(y) || std::abs(x) > 1e9 || std::abs(y) > 1e9)
+      return InvalidArgument("path points must be finite");
+  if (!(req.width > 0) || !std::isfinite(req.width)) return InvalidArgument("width must be positive");
+  const Index3 d = m.dims;
+  const int64_t z0 = req.z0, z1 = req.z1 < 0 ? d.z : req.z1;
+  if (z0 < 0 || z1 > d.z || z0 >= z1)
+    return InvalidArgument("channels " + std::to_string(z0) + ":" + std::to_string(z1) + " are empty or outside 0:" +
+                           std::to_string(d.z));
+  const double f = std::ldexp(1.0, req.level);
+  // Positions every f level-0 units of arc length, and the unit normal of their segment.
+  struct Pos {
+    double x, y, nx, ny;
+  };
+  std::vector<Pos> pos;
+  double carried = 0;  // arc length into the current segment where the next position falls
+  for (size_t i = 0; i + 1 < req.path.size(); ++i) {
+    const double ax = req.path[i].first, ay = req.path[i].second;
+    const double dx = req.path[i + 1].first - ax, dy = req.path[i + 1].second - ay;
+    const double len = std::hypot(dx, dy);
+    if (len == 0) continue;
+    const double ux = dx / len, uy = dy / len;
+    double s = carried;
+    for (; s <= len + 1e-9; s += f) pos.push_back({ax + s * ux, ay + s * uy, -uy, ux});
+    carried = s - len;
+  }
+  if (pos.empty()) return InvalidArgument("path has zero length");
+  if (pos.size() > 65536) return InvalidArgument("path is longer than 65536 positions at this level");
+  const int across = std::max(1, static_cast<int>(std::lround(req.width / f)));
+  // The level-coordinate bounding box of every bilinear neighbour, clipped to the level.
+  const Index3 dl = m.levels[static_cast<size_t>(req.level)].dims;
+  double bx0 = INFINITY, by0 = INFINITY, bx1 = -INFINITY, by1 = -INFINITY;
+  for (const Pos& p : pos)
+    for (int j = 0; j < across; ++j) {
+      const double off = (j - (across - 1) / 2.0) * f;
+      const double x = (p.x + off * p.nx) / f, y = (p.y + off * p.ny) / f;
+      bx0 = std::min(bx0, x), bx1 = std::max(bx1, x), by0 = std::min(by0, y), by1 = std::max(by1, y);
+    }
+  const int64_t ix0 = std::max<int64_t>(0, static_cast<int64_t>(std::floor(bx0 - 0.5)));
+  const int64_t iy0 = std::max<int64_t>(0, static_cast<int64_t>(std::floor(by0 - 0.5)));
+  const int64_t ix1 = std::min<int64_t>(dl.x, static_cast<int64_t>(std::floor(bx1 - 0.5)) + 2);
+  const int64_t iy1 = std::min<int64_t>(dl.y, static_cast<int64_t>(std::floor(by1 - 0.5)) + 2);
+  const Box3 zL = LevelBoxFromLevel0(Box3({0, 0, z0}, {1, 1, z1}), req.level);
+  PvSlice out;
+  out.level = req.level;
+  out.width = static_cast<int>(pos.size());
+  out.height = static_cast<int>(zL.shape().z);
+  out.step0 = f;
+  out.z0 = zL.inclusive_min().z << req.level;
+  out.values.assign(static_cast<size_t>(out.width) * out.height, NAN);
+  if (ix0 >= ix1 || iy0 >= iy1) return out;  // the path never meets the cube
+  const int64_t area = (ix1 - ix0) * (iy1 - iy0);
+  if (area > (int64_t{64} << 20))
+    return OutOfRange("the path's bounding box is " + std::to_string(ix1 - ix0) + "x" + std::to_string(iy1 - iy0) +
+                      " voxels at level " + std::to_string(req.level) + "; ask for a coarser level");
+  const int64_t dz = std::max<int64_t>(1, std::min<int64_t>(zL.shape().z, (int64_t{16} << 20) / area));
+  std::vector<float> buf;
+  ReadStats rs;
+  const Method method = req.level == 0 ? Method::kData : req.method;
+  for (int64_t cz = zL.inclusive_min().z; cz < zL.exclusive_max().z; cz += dz) {
+    const int64_t ez = std::min(zL.exclusive_max().z, cz + dz);
+    const Box3 box({ix0, iy0, cz}, {ix1, iy1, ez});
+    buf.resize(static_cast<size_t>(box.Volume()));
+    SKYBRICK_RETURN_IF_ERROR(store.ReadBox(req.level, method, box, buf.data(), &rs));
+    const int64_t w = ix1 - ix0, h = iy1 - iy0;
+    for (int64_t z = cz; z < ez; ++z) {
+      const float* plane = buf.data() + (z - cz) * w * h;
+      auto at = [&](int64_t i, int64_t j) -> float {
+        if (i < ix0 || j < iy0 || i >= ix1 || j >= iy1) return NAN;
+        return plane[(j - iy0) * w + (i - ix0)];
+      };
+      for (size_t u = 0; u < pos.size(); ++u) {
+        double sum = 0;
+        int n = 0;
+        for (int j = 0; j < across; ++j) {
+          const double off = (j - (across - 1) / 2.0) * f;
+          const double x = (pos[u].x + off * pos[u].nx) / f - 0.5, y = (pos[u].y + off * pos[u].ny) / f - 0.5;
+          const double fx0 = std::floor(x), fy0 = std::floor(y);
+          const int64_t i0 = static_cast<int64_t>(fx0), j0 = static_cast<int64_t>(fy0);
+          const double fx = x - fx0, fy = y - fy0;
+          double vs = 0, ws = 0;
+          for (int c = 0; c < 4; ++c) {
+            const int ddx = c & 1, ddy = c >> 1;
+            const double wt = (ddx ? fx : 1 - fx) * (ddy ? fy : 1 - fy);
+            if (wt == 0) continue;
+            const float v = at(i0 + ddx, j0 + ddy);
+            if (v != v) continue;
+            vs += wt * v, ws += wt;
+          }
+          if (ws > 0) sum += vs / ws, ++n;
+        }
+        if (n > 0) out.values[static_cast<size_t>(z - zL.inclusive_min().z) * out.width + u] = static_cast<float>(sum / n);
+      }
+    }
+  }
+  out.bricks_read = rs.bricks_touched;
+  return out;
+}
+
+}  // namespace skybrick

@@ -123,7 +123,8 @@ TEST_F(ServerTest, when_asking_for_health_cubes_and_a_cube_then_json_describes_t
   auto api = Json(c.Get("/api/v1/openapi.json"));
   EXPECT_EQ(api["openapi"], "3.0.3");
   EXPECT_TRUE(api["paths"].contains("/api/v1/cubes/{id}/roi"));
-  for (const char* route : {"render", "value", "spectrum", "stats", "histogram", "tiles/{axis}/{index}/{level}/{tu}/{tv}"})
+  for (const char* route : {"render", "value", "spectrum", "stats", "histogram", "slice", "moment", "pv",
+                            "tiles/{axis}/{index}/{level}/{tu}/{tv}"})
     EXPECT_TRUE(api["paths"].contains(std::string("/api/v1/cubes/{id}/") + route)) << route;
 }
 
@@ -640,6 +641,27 @@ TEST_F(ServerTest, when_slices_and_moment_maps_are_asked_then_fits_carries_a_2d_
   ExpectError(c.Get("/api/v1/cubes/synth/slice?axis=z"), 400, "index");
   ExpectError(c.Get("/api/v1/cubes/synth/slice?axis=q&index=1"), 400, "axis");
   ExpectError(c.Get("/api/v1/cubes/synth/slice?axis=z&index=2&rect=0:60,0:5"), 400, "outside the plane");
+  // A PV slice along row y = 20 of the synthetic cube, as f32: the x-z plane at y = 20.
+  auto pv = c.Get("/api/v1/cubes/synth/pv?path=0.5,20.5;49.5,20.5&format=f32");
+  ASSERT_TRUE(pv);
+  ASSERT_EQ(pv->status, 200) << pv->body;
+  EXPECT_EQ(pv->get_header_value("X-Skybrick-Shape"), "50,30");
+  std::memcpy(&got, pv->body.data() + (9 * 50 + 33) * 4, 4);
+  EXPECT_NEAR(got, cube_->at(33, 20, 9), 1e-6);
+  auto pvf = c.Get("/api/v1/cubes/l1448/pv?path=10,10;90,80&width=3&format=fits");
+  ASSERT_TRUE(pvf);
+  ASSERT_EQ(pvf->status, 200) << pvf->body;
+  testing::WriteBytes(t / "pv.fits", pvf->body);
+  fits_open_diskfile(&f, (t / "pv.fits").c_str(), READONLY, &status);
+  fits_read_key(f, TSTRING, "CTYPE1", ctype1, nullptr, &status);
+  fits_read_key(f, TSTRING, "CTYPE2", ctype2, nullptr, &status);
+  fits_close_file(f, &status);
+  EXPECT_EQ(status, 0);
+  EXPECT_STREQ(ctype1, "OFFSET");
+  EXPECT_STREQ(ctype2, "VOPT");
+  ExpectError(c.Get("/api/v1/cubes/synth/pv?path=1,1"), 400, "at least 2");
+  ExpectError(c.Get("/api/v1/cubes/synth/pv?path=1,x;2,2"), 400, "path");
+  ExpectError(c.Get("/api/v1/cubes/synth/pv"), 400, "path");
 }
 
 }  // namespace

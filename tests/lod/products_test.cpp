@@ -2,6 +2,7 @@
 // coordinates against astropy 5.2 (values computed once with astropy.wcs and written here).
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 
 #include "common/test_util.h"
@@ -345,6 +346,91 @@ TEST(Products, when_a_plane_is_read_then_it_is_the_slice_of_the_cube) {
   EXPECT_EQ(p->box0, Box3({30, 3, 2}, {31, 20, 9}));
   EXPECT_FALSE(ReadPlane(*s, 0, 30, 0, Method::kMean, Box3({3, 2, 0}, {30, 9, 1})).ok()) << "u beyond ny";
   EXPECT_FALSE(ReadPlane(*s, 2, 23, 0, Method::kMean, std::nullopt).ok());
+}
+
+// Bilinear at continuous level-0 (x, y) in plane z, renormalised over finite neighbours.
+double Bilinear(const Cube& c, double x, double y, int64_t z) {
+  const double ux = x - 0.5, uy = y - 0.5, fx0 = std::floor(ux), fy0 = std::floor(uy);
+  double vs = 0, ws = 0;
+  for (int k = 0; k < 4; ++k) {
+    const int64_t i = static_cast<int64_t>(fx0) + (k & 1), j = static_cast<int64_t>(fy0) + (k >> 1);
+    const double w = ((k & 1) ? ux - fx0 : 1 - (ux - fx0)) * ((k >> 1) ? uy - fy0 : 1 - (uy - fy0));
+    if (w == 0 || i < 0 || j < 0 || i >= c.dims.x || j >= c.dims.y) continue;
+    const float v = c.at(i, j, z);
+    if (std::isnan(v)) continue;
+    vs += w * v, ws += w;
+  }
+  return ws > 0 ? vs / ws : NAN;
+}
+
+TEST(Products, when_a_pv_slice_follows_a_row_then_it_is_the_x_z_plane) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  PvRequest q;
+  q.path = {{0.5, 11.5}, {36.5, 11.5}};  // through the voxel centres of row y = 11
+  auto pv = ReadPv(*s, q);
+  ASSERT_TRUE(pv.ok()) << pv.status().message();
+  ASSERT_EQ(pv->width, 37);
+  ASSERT_EQ(pv->height, 23);
+  for (int64_t z = 0; z < 23; ++z)
+    for (int64_t x = 0; x < 37; ++x) {
+      const float got = pv->values[static_cast<size_t>(z * 37 + x)], want = c.at(x, 11, z);
+      if (std::isnan(want)) EXPECT_TRUE(std::isnan(got)) << x << "," << z;
+      else EXPECT_NEAR(got, want, 1e-6) << x << "," << z;
+    }
+}
+
+TEST(Products, when_a_pv_polyline_crosses_the_corner_and_leaves_the_cube_then_it_matches_bilinear_samples) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  PvRequest q;
+  // From outside the corner, diagonally through (0, 0), then along x out of the far side.
+  q.path = {{-3, -3}, {20, 20}, {50, 20}};
+  q.width = 3;
+  q.z0 = 5;
+  q.z1 = 12;
+  auto pv = ReadPv(*s, q);
+  ASSERT_TRUE(pv.ok()) << pv.status().message();
+  ASSERT_EQ(pv->height, 7);
+  // Positions every 1 voxel of arc length; 3 samples across, 1 apart, along the normal.
+  std::vector<std::array<double, 4>> pos;
+  double carried = 0;
+  const double pts[3][2] = {{-3, -3}, {20, 20}, {50, 20}};
+  for (int i = 0; i < 2; ++i) {
+    const double dx = pts[i + 1][0] - pts[i][0], dy = pts[i + 1][1] - pts[i][1], len = std::hypot(dx, dy);
+    double sv = carried;
+    for (; sv <= len + 1e-9; sv += 1) pos.push_back({pts[i][0] + sv * dx / len, pts[i][1] + sv * dy / len, -dy / len, dx / len});
+    carried = sv - len;
+  }
+  ASSERT_EQ(pv->width, static_cast<int>(pos.size()));
+  int nan_count = 0, finite_count = 0;
+  for (int64_t z = 5; z < 12; ++z)
+    for (size_t u = 0; u < pos.size(); ++u) {
+      double sum = 0;
+      int n = 0;
+      for (int j = -1; j <= 1; ++j) {
+        const double v = Bilinear(c, pos[u][0] + j * pos[u][2], pos[u][1] + j * pos[u][3], z);
+        if (!std::isnan(v)) sum += v, ++n;
+      }
+      const float got = pv->values[static_cast<size_t>(z - 5) * pos.size() + u];
+      if (n == 0) {
+        EXPECT_TRUE(std::isnan(got)) << u << "," << z;
+        ++nan_count;
+      } else {
+        EXPECT_NEAR(got, sum / n, 1e-5) << u << "," << z;
+        ++finite_count;
+      }
+    }
+  EXPECT_GT(nan_count, 7 * 10) << "the path starts and ends outside the cube";
+  EXPECT_GT(finite_count, 7 * 20);
+  q.path = {{1, 1}};
+  EXPECT_FALSE(ReadPv(*s, q).ok());
+  q.path = {{1, 1}, {1, 1}};
+  EXPECT_FALSE(ReadPv(*s, q).ok());
 }
 
 TEST(World, when_the_cube_is_l1448_then_sfl_and_vopt_match_astropy) {

@@ -123,4 +123,29 @@ struct MomentRequest {
 };
 Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req);
 
+// A position-velocity slice along a polyline in the x-y plane. Points are continuous level-0
+// coordinates (voxel (i, j) fills [i, i+1) x [j, j+1); its centre is (i + 0.5, j + 0.5)). The path
+// is sampled every level voxel (2^level level-0 units) of arc length from the first point; at each
+// sample the value per channel is the mean of `round(width / 2^level)` (at least 1) bilinear samples
+// spaced one level voxel apart across the path (renormalised over finite neighbours, as in the
+// renderer). Samples outside the cube count as blank; a position with no finite sample is NaN.
+struct PvRequest {
+  std::vector<std::pair<double, double>> path;  // at least 2 points
+  double width = 1;                              // level-0 voxels across the path
+  int64_t z0 = 0, z1 = -1;
+  int level = 0;
+  Method method = Method::kMean;
+};
+struct PvSlice {
+  int level = 0;
+  int width = 0, height = 0;  // positions along the path (u), channels (v)
+  std::vector<float> values;  // u fastest
+  double step0 = 1;           // level-0 voxels between positions
+  int64_t z0 = 0;             // first level-0 channel
+  int64_t bricks_read = 0;
+};
+// Errors: InvalidArgument for a bad path or range; OutOfRange when the path's bounding box is too
+// large to read at this level (a coarser level will do).
+Result<PvSlice> ReadPv(const Store& store, const PvRequest& req);
+
 }  // namespace skybrick
