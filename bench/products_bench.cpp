@@ -1,6 +1,7 @@
 // Times the 2-D and 1-D products in one process: the first call (bricks decoded from disk) and
 // the median of warm repeats (bricks cached).
 //   products_bench STORE [--repeat N]
+//   products_bench STORE --moment-only     (one cold moment-0 map, default cache: for peak RSS)
 // Prints a Markdown table: a 256x256 z-plane tile at level 0 (the middle tile of the middle
 // channel), a point spectrum through every channel at the centre, a 16x16-pixel box spectrum, box
 // statistics and a box histogram of a 64x64 x all-channels box, and the whole-cube histogram
@@ -46,6 +47,20 @@ int main(int argc, char** argv) {
   if (argc < 2) return std::fprintf(stderr, "usage: products_bench STORE [--repeat N]\n"), 2;
   int repeat = 20;
   if (argc >= 4 && std::string(argv[2]) == "--repeat") repeat = std::atoi(argv[3]);
+  if (argc >= 3 && std::string(argv[2]) == "--moment-only") {
+    // One moment-0 map of the whole cube with the store's default 256 MiB brick cache, for a
+    // peak-RSS figure (run it under /usr/bin/time -v).
+    auto st = Store::Open(argv[1]);
+    if (!st.ok()) return std::fprintf(stderr, "%s\n", st.status().message().c_str()), 1;
+    const auto a = std::chrono::steady_clock::now();
+    auto mm = ReadMoment(**st, MomentRequest{});
+    if (!mm.ok()) return std::fprintf(stderr, "%s\n", mm.status().message().c_str()), 1;
+    std::printf("moment-0 %dx%d over %lld channels: %.0f ms, %lld bricks\n", mm->width, mm->height,
+                static_cast<long long>((*st)->manifest().dims.z),
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count(),
+                static_cast<long long>(mm->bricks_read));
+    return 0;
+  }
   StoreOptions so;
   so.cache = std::make_shared<BrickCache>(int64_t{2} << 30);
   so.max_open_shard_bytes = int64_t{1} << 30;

@@ -18,6 +18,16 @@ fi
 sync
 [ -w /proc/sys/vm/drop_caches ] && echo 3 > /proc/sys/vm/drop_caches
 "$bin/bench/products_bench" "$store" | tee "$out"
+sync
+[ -w /proc/sys/vm/drop_caches ] && echo 3 > /proc/sys/vm/drop_caches
+{
+echo
+echo "Moment-0 map of the whole 1 GiB cube, level 0, cold page cache, the store's default 256 MiB"
+echo "brick cache, its own process (/usr/bin/time -v):"
+echo
+/usr/bin/time -v "$bin/bench/products_bench" "$store" --moment-only 2>"$work/time.log"
+echo "peak RSS: $(awk '/Maximum resident/ { printf "%.0f MiB", $6 / 1024 }' "$work/time.log")"
+} | tee -a "$out"
 
 port=18093
 "$bin/cmd/skybrick" serve "$store" --port $port --cache 2GiB 2>/dev/null &

@@ -8,6 +8,7 @@
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/formats.h"
 #include "skybrick/lod/products.h"
+#include "skybrick/lod/zfp_format.h"
 #include "skybrick/render/render.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/pyramid.h"
@@ -155,7 +156,7 @@ const std::vector<std::string>& PvParamNames() {
   return n;
 }
 const std::vector<std::string>& TileParamNames() {
-  static const std::vector<std::string> n = {"format", "method", "colormap", "vmin", "vmax", "stretch"};
+  static const std::vector<std::string> n = {"format", "method", "colormap", "vmin", "vmax", "stretch", "tolerance"};
   return n;
 }
 
@@ -398,8 +399,14 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
     return InvalidArgument("level " + level_text + " does not exist (levels 0.." + std::to_string(m.level_count() - 1) + ")");
   SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
   const std::string format = Get(p, "format").value_or("png");
-  if (format != "png" && format != "f32" && format != "npy")
-    return InvalidArgument("format '" + format + "' is not png, f32 or npy");
+  if (format != "png" && format != "f32" && format != "npy" && format != "zfp")
+    return InvalidArgument("format '" + format + "' is not png, f32, npy or zfp");
+  double tolerance = 0;
+  if (auto t = Get(p, "tolerance")) {
+    if (format != "zfp") return InvalidArgument("tolerance is only for format=zfp");
+    SKYBRICK_ASSIGN_OR_RETURN(tolerance, ParseDouble(*t, "tolerance"));
+    if (!(tolerance >= 0)) return InvalidArgument("tolerance must be >= 0 (0 = lossless)");
+  }
   // Colour parameters are only for PNG; parse them first so that bad ones fail before any read.
   TransferFunction tf;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
@@ -416,6 +423,11 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
   if (format == "npy") {
     a.type = "application/octet-stream";
     a.body = EncodeNpy(t.values, {t.width, t.height, 1});
+    return a;
+  }
+  if (format == "zfp") {  // the container of docs/zfp-container.md, shape (width, height, 1)
+    a.type = "application/x-skybrick-zfp";
+    SKYBRICK_ASSIGN_OR_RETURN(a.body, EncodeZfp(t.values, {t.width, t.height, 1}, tolerance));
     return a;
   }
   SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(t.values, t.width, t.height, tf));

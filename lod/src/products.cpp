@@ -5,6 +5,9 @@
 #include <cmath>
 #include <functional>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include "skybrick/lod/world.h"
 #include "skybrick/store/pyramid.h"
 
@@ -409,21 +412,29 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
   const double clip_v = clip ? *req.clip : 0;
   SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, req.level == 0 ? Method::kData : req.method, boxL, &rs,
                                         [&](const Box3& c, const float* v) {
-                                          const Index3 cl = c.inclusive_min(), cs = c.shape();
-                                          for (int64_t z = 0; z < cs.z; ++z) {
-                                            const double sk = spec[static_cast<size_t>(cl.z + z - lo.z)] - sref;
-                                            for (int64_t y = 0; y < cs.y; ++y)
-                                              for (int64_t x = 0; x < cs.x; ++x) {
-                                                const double val = v[static_cast<size_t>((z * cs.y + y) * cs.x + x)];
-                                                if (val != val || (clip && !(val > clip_v))) continue;
-                                                const size_t i = static_cast<size_t>((cl.y + y - lo.y) * sh.x + (cl.x + x - lo.x));
-                                                s0[i] += val;
-                                                s1[i] += val * sk;
-                                                s2[i] += val * sk * sk;
-                                                ++n[i];
-                                              }
-                                          }
-                                        }));
+    // Rows are independent pixels: parallel over them, channels in order within each.
+    const Index3 cl = c.inclusive_min(), cs = c.shape();
+    const bool first_only = req.order == 0;
+    tbb::parallel_for(tbb::blocked_range<int64_t>(0, cs.y), [&](const tbb::blocked_range<int64_t>& rows) {
+      for (int64_t z = 0; z < cs.z; ++z) {
+        const double sk = spec[static_cast<size_t>(cl.z + z - lo.z)] - sref;
+        for (int64_t y = rows.begin(); y < rows.end(); ++y) {
+          const float* row = v + (z * cs.y + y) * cs.x;
+          const size_t i0 = static_cast<size_t>((cl.y + y - lo.y) * sh.x + (cl.x - lo.x));
+          for (int64_t x = 0; x < cs.x; ++x) {
+            const double val = row[x];
+            if (val != val || (clip && !(val > clip_v))) continue;
+            const size_t i = i0 + static_cast<size_t>(x);
+            s0[i] += val;
+            ++n[i];
+            if (first_only) continue;
+            s1[i] += val * sk;
+            s2[i] += val * sk * sk;
+          }
+        }
+      }
+    });
+  }));
   MomentMap out;
   out.order = req.order;
   out.level = req.level;

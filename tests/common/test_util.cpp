@@ -100,6 +100,10 @@ void WriteFits(const std::string& path, const FitsSpec& spec, const std::vector<
   }
   for (const auto& [k, v] : spec.string_keys)
     fits_write_key(f, TSTRING, k.c_str(), const_cast<char*>(v.c_str()), nullptr, &status);
+  for (const auto& [k, v] : spec.number_keys) {
+    double x = v;
+    fits_write_key(f, TDOUBLE, k.c_str(), &x, nullptr, &status);
+  }
   for (int i = 0; i < spec.history_cards; ++i) {
     std::string h = "test history card " + std::to_string(i);
     fits_write_history(f, h.c_str(), &status);

@@ -57,6 +57,7 @@ struct FitsSpec {
   std::optional<double> bscale, bzero;
   std::optional<long long> blank;
   std::vector<std::pair<std::string, std::string>> string_keys;  // e.g. CTYPE4 = STOKES
+  std::vector<std::pair<std::string, double>> number_keys;       // e.g. BMAJ = 0.01
   int history_cards = 0;
   bool rice_compress = false;  // write a tile-compressed image in extension 1
 };

@@ -575,6 +575,14 @@ TEST_F(ServerTest, when_products_are_asked_then_values_spectra_stats_histograms_
   float val;
   std::memcpy(&val, f32->body.data() + (7 * 50 + 20) * 4, 4);  // u = x = 20, v = z = 7
   EXPECT_EQ(val, cube_->at(20, 3, 7));
+  auto zfp = c.Get("/api/v1/cubes/synth/tiles/y/3/0/0/0?format=zfp&tolerance=0");
+  ASSERT_TRUE(zfp);
+  ASSERT_EQ(zfp->status, 200) << zfp->body;
+  auto dz = DecodeZfp(zfp->body);
+  ASSERT_TRUE(dz.ok()) << dz.status().message();
+  EXPECT_EQ(dz->shape, (Index3{50, 30, 1}));
+  EXPECT_EQ(dz->values[7 * 50 + 20], cube_->at(20, 3, 7));
+  ExpectError(c.Get("/api/v1/cubes/synth/tiles/y/3/0/0/0?tolerance=0.1"), 400, "zfp");
   ExpectError(c.Get("/api/v1/cubes/synth/tiles/z/3/0/1/0"), 404, "outside the plane");
   ExpectError(c.Get("/api/v1/cubes/synth/tiles/w/3/0/0/0"), 400, "axis");
   ExpectError(c.Get("/api/v1/cubes/synth/tiles/z/30/0/0/0"), 400, "index");

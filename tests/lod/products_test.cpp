@@ -433,6 +433,103 @@ TEST(Products, when_a_pv_polyline_crosses_the_corner_and_leaves_the_cube_then_it
   EXPECT_FALSE(ReadPv(*s, q).ok());
 }
 
+// A FITS cube with a beam, Jy/beam and a FREQ axis with a rest frequency.
+std::string WriteBeamCube(const TempDir& t, std::vector<double>* values) {
+  testing::FitsSpec spec;
+  spec.naxes = {6, 5, 4};
+  spec.string_keys = {{"BUNIT", "Jy/beam"}, {"CTYPE1", "RA---TAN"}, {"CTYPE2", "DEC--TAN"}, {"CTYPE3", "FREQ"},
+                      {"CUNIT1", "deg"}, {"CUNIT2", "deg"}, {"CUNIT3", "Hz"}, {"SPECSYS", "LSRK"}};
+  spec.number_keys = {{"CRVAL1", 150.0}, {"CRVAL2", -30.0}, {"CRVAL3", 1.42e9}, {"CDELT1", -0.001},
+                      {"CDELT2", 0.001}, {"CDELT3", 1e5}, {"CRPIX1", 3.0}, {"CRPIX2", 3.0}, {"CRPIX3", 1.0},
+                      {"RESTFRQ", 1420405751.77}, {"BMAJ", 0.004}, {"BMIN", 0.002}, {"BPA", 0.0}};
+  values->resize(6 * 5 * 4);
+  for (size_t i = 0; i < values->size(); ++i) (*values)[i] = 0.01 * static_cast<double>(i % 17) - 0.03;
+  testing::WriteFits(t / "b.fits", spec, *values);
+  return t / "b.fits";
+}
+
+TEST(Products, when_the_header_has_a_beam_and_jy_per_beam_then_stats_give_the_flux_density) {
+  TempDir t;
+  std::vector<double> v;
+  IngestOptions o;
+  o.input = WriteBeamCube(t, &v);
+  o.output = t / "b.skyb";
+  o.progress = false;
+  ASSERT_TRUE(Ingest(o).ok());
+  auto s = Store::Open(t / "b.skyb");
+  ASSERT_TRUE(s.ok());
+  auto st = ReadBoxStats(**s, Box3({1, 1, 2}, {5, 4, 3}), 0, Method::kMean);
+  ASSERT_TRUE(st.ok());
+  double sum = 0;
+  for (int64_t y = 1; y < 4; ++y)
+    for (int64_t x = 1; x < 5; ++x) sum += static_cast<float>(v[static_cast<size_t>((2 * 5 + y) * 6 + x)]);
+  // Beam area = pi BMAJ BMIN / (4 ln 2) deg^2; a pixel is 1e-6 deg^2.
+  const double beam_pixels = M_PI * 0.004 * 0.002 / (4 * std::log(2.0)) / 1e-6;
+  ASSERT_TRUE(st->flux_jy.has_value());
+  EXPECT_NEAR(*st->flux_jy, sum / beam_pixels, 1e-12);
+  EXPECT_NEAR(st->sum, sum, 1e-12);
+}
+
+TEST(World, when_the_spectral_axis_is_freq_with_a_rest_frequency_then_radio_velocity_is_given) {
+  TempDir t;
+  std::vector<double> v;
+  IngestOptions o;
+  o.input = WriteBeamCube(t, &v);
+  o.output = t / "b.skyb";
+  o.progress = false;
+  auto r = Ingest(o);
+  ASSERT_TRUE(r.ok());
+  WorldCoordinates w(r->manifest);
+  ASSERT_TRUE(w.valid()) << w.message();
+  auto p = w.At(2.5, 2.5, 1.5);  // FITS pixel (3, 3, 2): the celestial reference, channel 2
+  ASSERT_TRUE(p.ok());
+  EXPECT_NEAR(*p->ra_deg, 150.0, 1e-12);
+  EXPECT_NEAR(*p->dec_deg, -30.0, 1e-12);
+  EXPECT_EQ(p->spectral_type, "FREQ");
+  EXPECT_NEAR(*p->spectral, 1.42e9 + 1e5, 1e-3);
+  // Radio velocity c (1 - f / f0).
+  const double c = 299792458.0, f = 1.42e9 + 1e5, f0 = 1420405751.77;
+  EXPECT_NEAR(*p->radio_velocity, c * (1 - f / f0), 1e-3);
+  EXPECT_EQ(p->ra_hms, "10h00m00.000s");
+  EXPECT_EQ(p->dec_dms, "-30d00m00.00s");
+}
+
+TEST(Products, when_the_cube_has_one_channel_then_every_product_works) {
+  TempDir t;
+  Cube c = testing::MakeCube({20, 12, 1}, 29, 0.5f, 2.f);
+  c.at(3, 4, 0) = std::nanf("");
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  SpectrumRequest q;
+  q.x = 5;
+  q.y = 5;
+  auto sp = ReadSpectrum(*s, q);
+  ASSERT_TRUE(sp.ok());
+  ASSERT_EQ(sp->value.size(), 1u);
+  EXPECT_EQ(sp->value[0], static_cast<double>(c.at(5, 5, 0)));
+  MomentRequest m;
+  auto m0 = ReadMoment(*s, m);
+  ASSERT_TRUE(m0.ok());
+  EXPECT_EQ(m0->values[5 * 20 + 5], c.at(5, 5, 0));
+  EXPECT_TRUE(std::isnan(m0->values[4 * 20 + 3]));
+  m.order = 1;
+  auto m1 = ReadMoment(*s, m);
+  ASSERT_TRUE(m1.ok());
+  EXPECT_EQ(m1->values[5 * 20 + 5], 0.f) << "the only channel's coordinate is 0";
+  PvRequest pv;
+  pv.path = {{0.5, 5.5}, {19.5, 5.5}};
+  auto p = ReadPv(*s, pv);
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ(p->height, 1);
+  EXPECT_NEAR(p->values[7], c.at(7, 5, 0), 1e-6);
+  auto tile = ReadTile(*s, 2, 0, 0, Method::kMean, 0, 0);
+  ASSERT_TRUE(tile.ok());
+  EXPECT_EQ(tile->values[5 * 20 + 5], c.at(5, 5, 0));
+  auto st = ReadBoxStats(*s, Box3::FromDims(c.dims), 0, Method::kMean);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->blank, 1);
+}
+
 TEST(World, when_the_cube_is_l1448_then_sfl_and_vopt_match_astropy) {
   TempDir t;
   auto r = IngestReal(t, "l1448_13co.fits");
