@@ -580,6 +580,41 @@ TEST(World, when_the_cube_is_ngc6503_then_sin_and_aips_felo_hel_match_astropy_af
   EXPECT_NEAR(*e->spectral, -118237.245, 1e-3);
 }
 
+Manifest WithHeader(const std::vector<std::pair<std::string, std::string>>& kv) {
+  Manifest m;
+  m.dims = {10, 10, 10};
+  m.axes[0] = 1, m.axes[1] = 2, m.axes[2] = 3;
+  m.header_cards.push_back("NAXIS   =                    3");
+  for (const auto& [k, v] : kv) {
+    std::string c = k;
+    c.resize(8, ' ');
+    c += "= " + v;
+    c.resize(80, ' ');
+    m.header_cards.push_back(c);
+  }
+  return m;
+}
+
+TEST(World, when_the_spectral_axis_is_vrad_then_the_radio_velocity_is_the_axis_value) {
+  Manifest m = WithHeader({{"CTYPE1", "'RA---SIN'"}, {"CTYPE2", "'DEC--SIN'"}, {"CTYPE3", "'VRAD'"},
+                           {"CRVAL1", "10.0"}, {"CRVAL2", "20.0"}, {"CRVAL3", "1000.0"}, {"CDELT1", "-0.01"},
+                           {"CDELT2", "0.01"}, {"CDELT3", "500.0"}, {"CRPIX1", "1.0"}, {"CRPIX2", "1.0"},
+                           {"CRPIX3", "1.0"}, {"CUNIT3", "'m/s'"}, {"RESTFRQ", "1420405751.77"}});
+  WorldCoordinates w(m);
+  ASSERT_TRUE(w.valid()) << w.message();
+  auto p = w.At(0.5, 0.5, 4.5);  // FITS pixel (1, 1, 5)
+  ASSERT_TRUE(p.ok());
+  EXPECT_NEAR(*p->ra_deg, 10.0, 1e-12);
+  EXPECT_NEAR(*p->dec_deg, 20.0, 1e-12);
+  EXPECT_EQ(p->spectral_type, "VRAD");
+  EXPECT_NEAR(*p->spectral, 3000.0, 1e-9);
+  EXPECT_NEAR(*p->radio_velocity, 3000.0, 1e-6);
+  // A header whose WCS is broken (an unknown projection) says so instead of failing.
+  WorldCoordinates bad(WithHeader({{"CTYPE1", "'RA---XYZ'"}, {"CTYPE2", "'DEC--XYZ'"}, {"CTYPE3", "'FREQ'"}}));
+  EXPECT_FALSE(bad.valid());
+  EXPECT_FALSE(bad.message().empty());
+}
+
 TEST(World, when_the_cube_has_no_header_then_it_says_so) {
   Manifest m;
   WorldCoordinates w(m);
