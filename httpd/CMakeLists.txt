@@ -1,8 +1,17 @@
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+# The viewer's files, embedded: regenerated whenever a file under web/ changes.
+file(GLOB_RECURSE SKYBRICK_WEB_FILES CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/web/*")
+set(SKYBRICK_WEB_CPP "${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp")
+add_custom_command(OUTPUT "${SKYBRICK_WEB_CPP}"
+  COMMAND ${CMAKE_COMMAND} -DWEB_DIR=${PROJECT_SOURCE_DIR}/web -DOUT=${SKYBRICK_WEB_CPP}
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_web.cmake
+  DEPENDS ${SKYBRICK_WEB_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_web.cmake
+  COMMENT "Embedding the viewer (web/)")
 add_library(skybrick_httpd src/server.cpp src/metrics.cpp src/http_status.cpp src/openapi.cpp
-  src/products_http.cpp)
+  src/products_http.cpp "${SKYBRICK_WEB_CPP}")
 add_library(skybrick::httpd ALIAS skybrick_httpd)
-target_include_directories(skybrick_httpd PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(skybrick_httpd PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(skybrick_httpd
   PUBLIC skybrick::render skybrick::lod skybrick::store
   PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json skybrick::warnings)

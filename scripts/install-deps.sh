@@ -14,12 +14,18 @@ packages=(
   python3-numpy python3-astropy time
   # FITS cutouts are checked with HEASARC's fitsverify; wrk drives the HTTP benchmarks.
   fitsverify wrk
+  # The viewer's tests: Debian's chromium (headless, WebGL2 through SwiftShader).
+  chromium
 )
 
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+
+# Node and npm drive chromium (playwright-core from npm). Any node >= 18 will do: only when there is
+# none are Debian's packages installed (a node from elsewhere, e.g. NodeSource, conflicts with them).
+command -v node >/dev/null && command -v npm >/dev/null || missing+=(nodejs npm)
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: everything is installed"

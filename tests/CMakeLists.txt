@@ -29,3 +29,19 @@ target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)
 target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
   nlohmann_json::nlohmann_json)
+
+# The viewer in a real browser (tests/browser/viewer.test.mjs): needs node, chromium and
+# `npm ci --prefix tests/browser` (scripts/test.sh does all three). Screenshots go to
+# build/.../tests/browser-out.
+find_program(SKYBRICK_NODE node)
+find_program(SKYBRICK_CHROMIUM NAMES chromium chromium-browser)
+if(SKYBRICK_NODE AND SKYBRICK_CHROMIUM)
+  add_test(NAME Browser.viewer_lod_hq_alignment_and_readout
+    COMMAND ${SKYBRICK_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/viewer.test.mjs $<TARGET_FILE:skybrick>
+            ${SKYBRICK_SHARED_DATA}/l1448_13co.fits ${CMAKE_CURRENT_BINARY_DIR}/browser-out
+    WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/browser)
+  set_tests_properties(Browser.viewer_lod_hq_alignment_and_readout PROPERTIES TIMEOUT 300
+    ENVIRONMENT "CHROMIUM=${SKYBRICK_CHROMIUM}")
+else()
+  message(WARNING "node or chromium not found: the browser test is not built (scripts/install-deps.sh installs them)")
+endif()

@@ -17,6 +17,7 @@
 #include "metrics.h"
 #include "openapi.h"
 #include "products_http.h"
+#include "web_assets.h"
 #include "skybrick/lod/roi_request.h"
 #include "skybrick/render/render_params.h"
 #include "skybrick/lod/wcs_summary.h"
@@ -442,6 +443,23 @@ class ServerImpl final : public Server {
       }
     });
     svr_.Get("/healthz", [this](const Req&, Res& res) { Json(res, "{\"status\":\"ok\"}\n"); });
+    // The viewer (web/, compiled in): the page at / and its modules.
+    svr_.Get(R"(/|/index\.html|/js/[A-Za-z0-9_]+\.js)", [](const Req& req, Res& res) {
+      const auto& assets = detail::WebAssets();
+      auto it = assets.find(req.path == "/" ? "/index.html" : req.path);
+      if (it == assets.end()) {
+        res.status = 404;
+        return;
+      }
+      const bool html = it->first.size() > 5 && it->first.compare(it->first.size() - 5, 5, ".html") == 0;
+      res.set_header("Cache-Control", "no-cache");
+      if (html)
+        res.set_header("Content-Security-Policy",
+                       "default-src 'self'; img-src 'self' blob: data:; style-src 'self' 'unsafe-inline'; "
+                       "script-src 'self'; connect-src 'self'; frame-ancestors 'none'");
+      res.set_content(std::string(it->second.first, it->second.second),
+                      html ? "text/html; charset=utf-8" : "text/javascript; charset=utf-8");
+    });
     svr_.Get("/metrics", [this](const Req&, Res& res) {
       res.set_content(MetricsText(), "text/plain; version=0.0.4");
     });

@@ -1,0 +1,54 @@
+// The skybrick HTTP API (docs/http-api.md), as small async functions. Every error becomes an
+// Error whose message is the server's JSON message.
+
+async function check(res) {
+  if (res.ok) return res;
+  let msg = `${res.status} ${res.statusText}`;
+  try {
+    const j = await res.json();
+    if (j.error && j.error.message) msg = j.error.message;
+  } catch (e) { /* not JSON */ }
+  throw new Error(msg);
+}
+
+export const base = (id) => `/api/v1/cubes/${encodeURIComponent(id)}`;
+export const query = (params) =>
+  Object.entries(params).filter(([, v]) => v !== undefined && v !== null && v !== '')
+    .map(([k, v]) => `${encodeURIComponent(k)}=${encodeURIComponent(v)}`).join('&');
+
+export async function cubes() { return (await check(await fetch('/api/v1/cubes'))).json(); }
+export async function cube(id) { return (await check(await fetch(base(id)))).json(); }
+
+// A LOD model: u8 codes of `box` (level-0 [[x0,x1],[y0,y1],[z0,z1]]) at the finest level within
+// `budget` bytes, quantised over [qmin, qmax].
+export async function lodModel(id, box, budget, method, qmin, qmax, signal) {
+  const b = box.map((r) => `${r[0]}:${r[1]}`).join(',');
+  const url = `${base(id)}/roi?${query({ box: b, budget, method, format: 'u8', vmin: qmin, vmax: qmax })}`;
+  const t0 = performance.now();
+  const res = await check(await fetch(url, { signal }));
+  const shape = res.headers.get('X-Skybrick-Shape').split(',').map(Number);
+  const covered = res.headers.get('X-Skybrick-Box').split(',').map((r) => r.split(':').map(Number));
+  const level = Number(res.headers.get('X-Skybrick-Level'));
+  const codes = new Uint8Array(await res.arrayBuffer());
+  return { codes, shape, box0: covered, level, bytes: codes.length, ms: performance.now() - t0 };
+}
+
+export function renderUrl(id, params) { return `${base(id)}/render?${query(params)}`; }
+
+export async function value(id, x, y, z, signal) {
+  return (await check(await fetch(`${base(id)}/value?${query({ x, y, z })}`, { signal }))).json();
+}
+export async function spectrum(id, x, y, signal) {
+  return (await check(await fetch(`${base(id)}/spectrum?${query({ x, y })}`, { signal }))).json();
+}
+export async function stats(id, box, signal) {
+  return (await check(await fetch(`${base(id)}/stats?${query({ box })}`, { signal }))).json();
+}
+export async function histogram(id) { return (await check(await fetch(`${base(id)}/histogram`))).json(); }
+
+// A float32 tile of the z plane `z` at `level`: {width, height, values}.
+export async function tile(id, z, level, tu, tv, signal) {
+  const res = await check(await fetch(`${base(id)}/tiles/z/${z}/${level}/${tu}/${tv}?format=f32`, { signal }));
+  const [width, height] = res.headers.get('X-Skybrick-Shape').split(',').map(Number);
+  return { width, height, values: new Float32Array(await res.arrayBuffer()) };
+}
