@@ -13,11 +13,13 @@ $bin info build/stores/l1448.skyb
 port=${PORT:-8080}
 cat <<MSG
 
-Try, from another terminal:
+Open http://127.0.0.1:$port/ in a browser for the viewer, or try, from another terminal:
   curl -s http://127.0.0.1:$port/api/v1/cubes
   curl -s http://127.0.0.1:$port/api/v1/cubes/l1448 | python3 -m json.tool | head -30
   curl -o cut.fits 'http://127.0.0.1:$port/api/v1/cubes/l1448/roi?box=20:80,20:80,10:40&level=0&format=fits'
   curl -o lod.npy  'http://127.0.0.1:$port/api/v1/cubes/ngc6503/roi?budget=100KB&method=mean'
+  curl -s 'http://127.0.0.1:$port/api/v1/cubes/ngc6503/value?x=32&y=32&z=15'
+  curl -o mom1.png 'http://127.0.0.1:$port/api/v1/cubes/ngc6503/moment?order=1&clip=20&format=png&colormap=viridis'
 
 MSG
 exec $bin serve build/stores --port "$port"
