@@ -55,13 +55,15 @@ const silhouette = (which) => {
   return { n, cx: n ? sx / n : NaN, cy: n ? sy / n : NaN, w, h };
 };
 
+// Waits until an HQ image newer than the one counted `after` is shown; returns its request URL
+// and count.
 async function waitHq(page, after) {
   await page.waitForFunction((after) => {
     const hq = document.getElementById('hq');
-    return hq.complete && getComputedStyle(hq).opacity === '1' && window.skybrick.hqKey && window.skybrick.hqKey !== after;
-  }, after, { timeout: 60000 });
+    return hq.complete && getComputedStyle(hq).opacity === '1' && (window.skybrick.hqShown || 0) > after;
+  }, after.count || 0, { timeout: 60000 });
   await page.waitForTimeout(250);  // the cross-fade
-  return page.evaluate(() => window.skybrick.hqKey);
+  return page.evaluate(() => ({ url: window.skybrick.hqKey, count: window.skybrick.hqShown }));
 }
 
 try {
@@ -79,7 +81,7 @@ try {
   await page.goto(url + '/');
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
   check(errors.length === 0, `the page loads without errors ${errors.join('; ')}`);
-  const hq1 = await waitHq(page, '');
+  const hq1 = await waitHq(page, {});
   const lod = await page.evaluate(silhouette, 'lod');
   check(lod.n > 1000, `the LOD view is drawn (${lod.n} covered pixels of ${lod.w}x${lod.h})`);
   await page.screenshot({ path: join(outDir, 'viewer-initial.png') });
@@ -88,7 +90,9 @@ try {
   check(Math.abs(hq.cx - lod.cx) <= 1 && Math.abs(hq.cy - lod.cy) <= 1,
         `perspective: HQ and LOD silhouettes agree within 1 px (centroid ${hq.cx.toFixed(2)},${hq.cy.toFixed(2)} vs ${lod.cx.toFixed(2)},${lod.cy.toFixed(2)})`);
 
-  // Drag: the LOD view follows at once, then an HQ render for the new camera replaces it.
+  // Drag (crop box handles off): the LOD view follows at once, then an HQ render for the new
+  // camera replaces it.
+  await page.uncheck('#showBox');
   const box = await page.locator('#view3d').boundingBox();
   const before = renders.length;
   await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
@@ -98,7 +102,7 @@ try {
   check(await page.evaluate(() => getComputedStyle(document.getElementById('hq')).opacity !== '1'),
         'interaction returns to the LOD view at once');
   const hq2 = await waitHq(page, hq1);
-  check(renders.length > before && hq2 !== hq1 && hq2.includes('eye='), 'after the drag an HQ render for the new camera is requested and shown');
+  check(renders.length > before && hq2.url !== hq1.url && hq2.url.includes('eye='), 'after the drag an HQ render for the new camera is requested and shown');
   await page.screenshot({ path: join(outDir, 'viewer-after-drag.png') });
   const lod2 = await page.evaluate(silhouette, 'lod');
   hq = await page.evaluate(silhouette, 'hq');
@@ -110,10 +114,33 @@ try {
   const hq3 = await waitHq(page, hq2);
   const lod3 = await page.evaluate(silhouette, 'lod');
   hq = await page.evaluate(silhouette, 'hq');
-  check(hq3.includes('ortho='), 'the orthographic view asks for an orthographic render');
+  check(hq3.url.includes('ortho='), 'the orthographic view asks for an orthographic render');
   check(Math.abs(hq.cx - lod3.cx) <= 1 && Math.abs(hq.cy - lod3.cy) <= 1,
         `orthographic: HQ and LOD silhouettes agree within 1 px (${hq.cx.toFixed(2)},${hq.cy.toFixed(2)} vs ${lod3.cx.toFixed(2)},${lod3.cy.toFixed(2)})`);
   await page.screenshot({ path: join(outDir, 'viewer-ortho.png') });
+
+  // A float LOD model: the same alignment.
+  await page.selectOption('#lodType', 'f32');
+  await page.waitForFunction(() => window.skybrick.model && window.skybrick.model.half, null, { timeout: 30000 });
+  const hq4 = await waitHq(page, hq3);
+  const lod4 = await page.evaluate(silhouette, 'lod');
+  hq = await page.evaluate(silhouette, 'hq');
+  check(lod4.n > 1000 && Math.abs(hq.cx - lod4.cx) <= 1 && Math.abs(hq.cy - lod4.cy) <= 1,
+        `float LOD: HQ and LOD silhouettes agree within 1 px (${hq.cx.toFixed(2)},${hq.cy.toFixed(2)} vs ${lod4.cx.toFixed(2)},${lod4.cy.toFixed(2)})`);
+
+  // Drag the crop box's +x face handle inward: the crop follows and the HQ render is cropped.
+  await page.check('#showBox');
+  const handle = await page.evaluate(() => window.skybrickCrop.handleScreen(0, 1));
+  const x1Before = await page.evaluate(() => window.skybrick.crop[0][1]);
+  await page.mouse.move(box.x + handle[0], box.y + handle[1]);
+  await page.mouse.down();
+  for (let k = 1; k <= 8; ++k) await page.mouse.move(box.x + handle[0] - 10 * k, box.y + handle[1]);
+  await page.mouse.up();
+  const x1After = await page.evaluate(() => window.skybrick.crop[0][1]);
+  check(x1After < x1Before, `dragging the +x handle moves the crop's x end (${x1Before} -> ${x1After})`);
+  const hq5 = await waitHq(page, hq4);
+  check(decodeURIComponent(hq5.url).includes(`crop=0:${x1After},`), 'the HQ render asked for the new crop');
+  await page.screenshot({ path: join(outDir, 'viewer-cropped.png') });
 
   // The cursor readout against /value.
   const map = await page.locator('#map').boundingBox();

@@ -19,18 +19,22 @@ export const query = (params) =>
 export async function cubes() { return (await check(await fetch('/api/v1/cubes'))).json(); }
 export async function cube(id) { return (await check(await fetch(base(id)))).json(); }
 
-// A LOD model: u8 codes of `box` (level-0 [[x0,x1],[y0,y1],[z0,z1]]) at the finest level within
-// `budget` bytes, quantised over [qmin, qmax].
-export async function lodModel(id, box, budget, method, qmin, qmax, signal) {
+// A LOD model of `box` (level-0 [[x0,x1],[y0,y1],[z0,z1]]) at the finest level within `budget`
+// bytes: u8 codes quantised over [qmin, qmax] (format 'u8'), or float32 values ('f32').
+export async function lodModel(id, box, budget, method, qmin, qmax, signal, format = 'u8') {
   const b = box.map((r) => `${r[0]}:${r[1]}`).join(',');
-  const url = `${base(id)}/roi?${query({ box: b, budget, method, format: 'u8', vmin: qmin, vmax: qmax })}`;
+  const q = format === 'u8' ? { box: b, budget, method, format, vmin: qmin, vmax: qmax } : { box: b, budget, method, format };
+  const url = `${base(id)}/roi?${query(q)}`;
   const t0 = performance.now();
   const res = await check(await fetch(url, { signal }));
   const shape = res.headers.get('X-Skybrick-Shape').split(',').map(Number);
   const covered = res.headers.get('X-Skybrick-Box').split(',').map((r) => r.split(':').map(Number));
   const level = Number(res.headers.get('X-Skybrick-Level'));
-  const codes = new Uint8Array(await res.arrayBuffer());
-  return { codes, shape, box0: covered, level, bytes: codes.length, ms: performance.now() - t0 };
+  const buf = await res.arrayBuffer();
+  const out = { shape, box0: covered, level, bytes: buf.byteLength, ms: performance.now() - t0 };
+  if (format === 'u8') out.codes = new Uint8Array(buf);
+  else out.values = new Float32Array(buf);
+  return out;
 }
 
 export function renderUrl(id, params) { return `${base(id)}/render?${query(params)}`; }

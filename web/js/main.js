@@ -2,11 +2,13 @@
 // HQ render of exactly the same view ~200 ms after the user stops), and the 2-D panel.
 import * as api from './api.js';
 import * as cam from './camera.js';
-import { codeTable } from './transfer.js';
+import { codeTable, toHalf, valueTable } from './transfer.js';
 import { VolumeView } from './volume.js';
 import { ChannelPanel } from './panel2d.js';
+import { CropBox } from './cropbox.js';
 
 const $ = (id) => document.getElementById(id);
+let cropBox = null;
 const state = { id: null, desc: null, view: null, crop: null, model: null, hqAbort: null, hqTimer: null, hqKey: '' };
 window.skybrick = state;  // for tests and the console
 
@@ -24,14 +26,22 @@ function status(text) { $('status').textContent = text; }
 
 function sizeCanvas() {
   const c = $('view3d'), r = c.getBoundingClientRect(), dpr = window.devicePixelRatio || 1;
-  c.width = Math.max(1, Math.round(r.width * dpr));
-  c.height = Math.max(1, Math.round(r.height * dpr));
+  c.width = $('overlay').width = Math.max(1, Math.round(r.width * dpr));
+  c.height = $('overlay').height = Math.max(1, Math.round(r.height * dpr));
+}
+
+function setCrop(crop) {
+  state.crop = crop;
+  ['x', 'y', 'z'].forEach((a, i) => { $(`crop${a}0`).value = crop[i][0]; $(`crop${a}1`).value = crop[i][1]; });
+  changed();
 }
 
 function drawLod() {
   if (!state.model) return;
   const t0 = performance.now();
-  volume.setTable(codeTable(tf(), state.qmin, state.qmax));
+  const t = tf();
+  if (state.model.half) volume.setTable(valueTable(t, 4096), t.vmin, t.vmax);
+  else volume.setTable(codeTable(t, state.qmin, state.qmax));
   volume.draw(state.view, cam.frame(state.view), state.crop, $('mode').value, 0.5, 1e-3);
   $('lodInfo').textContent = `LOD level ${state.model.level}, ${state.model.shape.join('x')}, ` +
     `${(state.model.bytes / 1e6).toFixed(1)} MB in ${state.model.ms.toFixed(0)} ms; draw ${(performance.now() - t0).toFixed(1)} ms`;
@@ -53,6 +63,10 @@ function renderParams() {
 // Interaction: show the LOD view at once, drop any HQ image and any request in flight, and ask
 // for a new HQ render once the user has paused.
 function changed() {
+  if (cropBox) {
+    if ($('showBox').checked) cropBox.draw();
+    else $('overlay').getContext('2d').clearRect(0, 0, $('overlay').width, $('overlay').height);
+  }
   const hq = $('hq');
   hq.style.opacity = 0;
   if (state.hqAbort) state.hqAbort.abort();
@@ -77,6 +91,7 @@ async function requestHq() {
     await new Promise((ok, bad) => { hq.onload = ok; hq.onerror = bad; hq.src = obj; });
     hq.style.opacity = 1;  // cross-fade (CSS transition)
     state.hqKey = url;
+    state.hqShown = (state.hqShown || 0) + 1;
     status(`HQ level ${res.headers.get('X-Skybrick-Level')}, ${res.headers.get('X-Skybrick-Render-Ms')} ms render, ` +
            `${(performance.now() - t0).toFixed(0)} ms total, ${res.headers.get('X-Skybrick-Bricks-Read')} bricks`);
   } catch (e) {
@@ -108,7 +123,9 @@ async function loadModel(box) {
   state.qmin = state.desc.stats.min;
   state.qmax = state.desc.stats.max;
   try {
-    state.model = await api.lodModel(state.id, box, budget, $('method').value, state.qmin, state.qmax);
+    const format = $('lodType').value;
+    state.model = await api.lodModel(state.id, box, budget, $('method').value, state.qmin, state.qmax, undefined, format);
+    if (format === 'f32') state.model.half = toHalf(state.model.values);
   } catch (e) {
     status(`LOD model: ${e.message}`);
     return;
@@ -166,6 +183,8 @@ async function init() {
   });
   for (const id of ['colormap', 'stretch', 'vmin', 'vmax']) $(id).addEventListener('change', () => panel.setChannel(panel.z));
   $('method').addEventListener('change', () => loadModel(state.crop));
+  $('lodType').addEventListener('change', () => loadModel(state.crop));
+  $('budget').addEventListener('change', () => loadModel(state.crop));
   $('ortho').addEventListener('change', () => {
     const c = $('view3d');
     state.view = cam.defaultView(state.crop, [1, 1, 1], c.width, c.height, 30, $('ortho').checked);
@@ -183,10 +202,15 @@ async function init() {
     ['x', 'y', 'z'].forEach((a, i) => { $(`crop${a}0`).value = 0; $(`crop${a}1`).value = state.desc.dims[i]; });
     loadModel(state.crop);
   });
-  // Mouse: drag rotates, shift-drag pans, wheel zooms.
+  // Mouse: drag a crop-box handle to move that face; elsewhere drag rotates, shift-drag pans,
+  // the wheel zooms.
   const c = $('view3d');
   let last = null;
-  c.addEventListener('mousedown', (e) => { last = [e.clientX, e.clientY, e.shiftKey]; });
+  cropBox = new CropBox($('overlay'), () => ({ view: state.view, crop: state.crop, dims: state.desc && state.desc.dims,
+                                                 enabled: $('showBox').checked }),
+                        setCrop, (e) => { last = [e.clientX, e.clientY, e.shiftKey]; });
+  window.skybrickCrop = cropBox;
+  $('showBox').addEventListener('change', changed);
   window.addEventListener('mouseup', () => { last = null; });
   window.addEventListener('mousemove', (e) => {
     if (!last || !state.view) return;
@@ -196,7 +220,7 @@ async function init() {
     last = [e.clientX, e.clientY, last[2]];
     changed();
   });
-  c.addEventListener('wheel', (e) => { e.preventDefault(); state.view = cam.zoom(state.view, e.deltaY < 0 ? 0.9 : 1.1); changed(); });
+  $('overlay').addEventListener('wheel', (e) => { e.preventDefault(); state.view = cam.zoom(state.view, e.deltaY < 0 ? 0.9 : 1.1); changed(); });
   window.addEventListener('resize', () => { sizeCanvas(); changed(); });
   if (list.cubes.length) await pick(list.cubes[0].id);
   else status('no cubes are served');

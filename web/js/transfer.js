@@ -42,3 +42,45 @@ export function codeTable(tf, qmin, qmax) {
   }
   return out;
 }
+
+// The n-entry RGBA table for float models: entry i is the value vmin + i (vmax - vmin) / (n - 1);
+// values below vmin take entry 0 (opacity 0 there), above vmax the last.
+export function valueTable(tf, n) {
+  const out = new Float32Array(n * 4);
+  for (let i = 0; i < n; ++i) {
+    const v = tf.vmin + (i / (n - 1)) * (tf.vmax - tf.vmin);
+    const t = normalize(tf, v);
+    const rgb = color(tf, t);
+    for (let k = 0; k < 3; ++k) out[i * 4 + k] = rgb[k];
+    out[i * 4 + 3] = opacity(tf, t);
+  }
+  return out;
+}
+
+// float32 -> IEEE half (round to nearest even), for R16F textures; NaN stays NaN.
+export function toHalf(f32) {
+  const out = new Uint16Array(f32.length);
+  const fv = new Float32Array(1), iv = new Uint32Array(fv.buffer);
+  for (let k = 0; k < f32.length; ++k) {
+    fv[0] = f32[k];
+    const x = iv[0], sign = (x >>> 16) & 0x8000, e = (x >>> 23) & 0xff, m = x & 0x7fffff;
+    let h;
+    if (e === 0xff) h = sign | 0x7c00 | (m ? 0x200 : 0);
+    else {
+      const ee = e - 127 + 15;
+      if (ee >= 0x1f) h = sign | 0x7bff;  // beyond half range: the largest half
+      else if (ee <= 0) {
+        if (ee < -10) h = sign;
+        else {
+          const mm = (m | 0x800000) >> (1 - ee);
+          h = sign | ((mm + 0x1000) >> 13);
+        }
+      } else {
+        h = sign | (ee << 10) | (m >> 13);
+        if ((m & 0x1fff) > 0x1000 || ((m & 0x1fff) === 0x1000 && (h & 1))) ++h;
+      }
+    }
+    out[k] = h;
+  }
+  return out;
+}

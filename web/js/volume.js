@@ -20,12 +20,21 @@ uniform vec3 texLo, texSpan;    // level-0 box the texture covers
 uniform float stepL0;           // sample step in level-0 voxels
 uniform int mip;
 uniform float termination;
+uniform int floatData;          // 0: u8 codes (0 blank); 1: values (NaN blank), table over [vmin, vmax]
+uniform float vmin, vmax;
+uniform int lutSize;
 out vec4 outColor;
 
-vec4 code(vec3 p) {
-  float c = texture(vol, (p - texLo) / texSpan).r * 255.0;
-  int i = int(clamp(floor(c + 0.5), 0.0, 255.0));
-  if (i == 0) return vec4(0.0);
+// The table entry for a sample s (a code in [0, 1] or a value); alpha < 0 marks blank.
+vec4 entry(float s) {
+  if (floatData == 0) {
+    int i = int(clamp(floor(s * 255.0 + 0.5), 0.0, 255.0));
+    if (i == 0) return vec4(0.0, 0.0, 0.0, -1.0);
+    return texelFetch(lut, ivec2(i, 0), 0);
+  }
+  if (isnan(s) || s < -60000.0) return vec4(0.0, 0.0, 0.0, -1.0);
+  float u = vmax > vmin ? (s - vmin) / (vmax - vmin) : (s >= vmin ? 1.0 : 0.0);
+  int i = int(clamp(floor(u * float(lutSize - 1) + 0.5), 0.0, float(lutSize - 1)));
   return texelFetch(lut, ivec2(i, 0), 0);
 }
 
@@ -48,7 +57,7 @@ void main() {
   float dt = stepL0 / len0;
   vec3 acc = vec3(0.0);
   float trans = 1.0;
-  float best = -1.0;
+  float best = -1.0e30;
   vec3 bestColor = vec3(0.0);
   for (int k = 0; k < 4096; ++k) {
     float ta0 = t0 + float(k) * dt;
@@ -57,10 +66,10 @@ void main() {
     vec3 p = o0 + d0 * (0.5 * (ta0 + tb0));
     float c = texture(vol, (p - texLo) / texSpan).r;
     if (mip == 1) {
-      if (c > best) best = c;
+      if (entry(c).a >= 0.0 && c > best) best = c;
       continue;
     }
-    vec4 e = code(p);
+    vec4 e = entry(c);
     if (e.a <= 0.0) continue;
     float l = (tb0 - ta0) * len0;
     float a = e.a >= 1.0 ? 1.0 : 1.0 - pow(1.0 - e.a, l);
@@ -69,9 +78,8 @@ void main() {
     if (trans < termination) break;
   }
   if (mip == 1) {
-    int i = int(clamp(floor(best * 255.0 + 0.5), 0.0, 255.0));
-    if (i == 0) { outColor = vec4(0.0); return; }
-    outColor = vec4(texelFetch(lut, ivec2(i, 0), 0).rgb, 1.0);
+    if (best <= -1.0e30) { outColor = vec4(0.0); return; }
+    outColor = vec4(entry(best).rgb, 1.0);
     return;
   }
   outColor = vec4(acc, 1.0 - trans);
@@ -109,23 +117,32 @@ export class VolumeView {
     this.model = null;
   }
 
-  // model: {codes: Uint8Array, shape: [nx, ny, nz], box0: [[x0,x1],[y0,y1],[z0,z1]], level}
+  // model: {codes: Uint8Array (u8) or half: Uint16Array (float), shape: [nx, ny, nz],
+  //         box0: [[x0,x1],[y0,y1],[z0,z1]], level}
   setModel(model) {
     const gl = this.gl;
     gl.bindTexture(gl.TEXTURE_3D, this.volTex);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-    gl.texImage3D(gl.TEXTURE_3D, 0, gl.R8, model.shape[0], model.shape[1], model.shape[2], 0, gl.RED,
-                  gl.UNSIGNED_BYTE, model.codes);
+    if (model.half)
+      gl.texImage3D(gl.TEXTURE_3D, 0, gl.R16F, model.shape[0], model.shape[1], model.shape[2], 0, gl.RED,
+                    gl.HALF_FLOAT, model.half);
+    else
+      gl.texImage3D(gl.TEXTURE_3D, 0, gl.R8, model.shape[0], model.shape[1], model.shape[2], 0, gl.RED,
+                    gl.UNSIGNED_BYTE, model.codes);
     for (const p of [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER]) gl.texParameteri(gl.TEXTURE_3D, p, gl.LINEAR);
     for (const p of [gl.TEXTURE_WRAP_S, gl.TEXTURE_WRAP_T, gl.TEXTURE_WRAP_R])
       gl.texParameteri(gl.TEXTURE_3D, p, gl.CLAMP_TO_EDGE);
     this.model = model;
   }
 
-  setTable(table) {
+  // table: RGBA32F entries (256 for u8 codes; any size for float models over [vmin, vmax]).
+  setTable(table, vmin, vmax) {
     const gl = this.gl;
+    this.lutSize = table.length / 4;
+    this.vmin = vmin;
+    this.vmax = vmax;
     gl.bindTexture(gl.TEXTURE_2D, this.lutTex);
-    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA32F, 256, 1, 0, gl.RGBA, gl.FLOAT, table);
+    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA32F, this.lutSize, 1, 0, gl.RGBA, gl.FLOAT, table);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
   }
@@ -158,6 +175,10 @@ export class VolumeView {
     gl.uniform1f(U('stepL0'), step * f);
     gl.uniform1i(U('mip'), mode === 'mip' ? 1 : 0);
     gl.uniform1f(U('termination'), termination);
+    gl.uniform1i(U('floatData'), m.half ? 1 : 0);
+    gl.uniform1f(U('vmin'), this.vmin || 0);
+    gl.uniform1f(U('vmax'), this.vmax || 1);
+    gl.uniform1i(U('lutSize'), this.lutSize || 256);
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_3D, this.volTex);
     gl.uniform1i(U('vol'), 0);
