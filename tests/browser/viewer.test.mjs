@@ -25,6 +25,9 @@ const check = (ok, msg) => { if (!ok) fail(msg); console.log(`ok: ${msg}`); };
 async function startServer() {
   mkdirSync(join(work, 'stores'));
   execFileSync(bin, ['ingest', sample, join(work, 'stores', 'cube.skyb')], { stdio: ['ignore', 'ignore', 'inherit'] });
+  // A second, tiny cube listed first, so that the test has to pick "cube" in the picker.
+  execFileSync(bin, ['ingest', sample.replace(/[^/]+$/, 'NGC6503_fv_datacube.fit'), join(work, 'stores', 'aaa.skyb')],
+               { stdio: ['ignore', 'ignore', 'inherit'] });
   server = spawn(bin, ['serve', join(work, 'stores'), '--port', '0'], { stdio: ['ignore', 'ignore', 'pipe'] });
   return new Promise((resolve, reject) => {
     let err = '';
@@ -81,7 +84,14 @@ try {
   await page.goto(url + '/');
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
   check(errors.length === 0, `the page loads without errors ${errors.join('; ')}`);
-  const hq1 = await waitHq(page, {});
+  const options = await page.locator('#cube option').allTextContents();
+  check(options.length === 2 && options[1].startsWith('cube (105x105x53'), `the picker lists both cubes with dims and size (${options.join(' | ')})`);
+  await waitHq(page, {});
+  const shownBefore = await page.evaluate(() => window.skybrick.hqShown);
+  await page.selectOption('#cube', 'cube');
+  await page.waitForFunction(() => window.skybrick.id === 'cube' && window.skybrick.model && window.skybrick.model.shape[0] === 105,
+                             null, { timeout: 30000 });
+  const hq1 = await waitHq(page, { count: shownBefore });
   const lod = await page.evaluate(silhouette, 'lod');
   check(lod.n > 1000, `the LOD view is drawn (${lod.n} covered pixels of ${lod.w}x${lod.h})`);
   await page.screenshot({ path: join(outDir, 'viewer-initial.png') });
