@@ -15,7 +15,7 @@ namespace {
 struct ServeArgs {
   std::vector<std::string> paths;
   std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", max_inflight = "2GiB",
-              shard_memory = "64MiB", cors;
+              shard_memory = "64MiB", cors, token_file;
   int port = 8080, threads = 0;
   bool quiet = false;
 };
@@ -41,6 +41,9 @@ Runner AddServe(CLI::App& app) {
                  "Per store: open shard files' topology and mapped pages before they are closed")
       ->capture_default_str();
   app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
+  app.add_option("--token-file", a->token_file,
+                 "Require 'Authorization: Bearer <token>' with a token from this file (one per line,\n"
+                 "at least 16 characters; /healthz and the viewer's page stay open)");
   app.add_flag("-q,--quiet", a->quiet, "No access log");
   return [a]() -> int {
     ServerOptions o;
@@ -49,6 +52,18 @@ Runner AddServe(CLI::App& app) {
     o.threads = a->threads;
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
+    if (!a->token_file.empty()) {
+      auto tokens = ReadTokenFile(a->token_file);
+      if (!tokens.ok()) return Fail("serve", tokens.status().message());
+      o.tokens = *tokens;
+    }
+    const bool loopback = o.bind == "127.0.0.1" || o.bind == "localhost" || o.bind == "::1" ||
+                          o.bind.rfind("127.", 0) == 0;
+    if (!loopback && o.tokens.empty())
+      std::fprintf(stderr,
+                   "skybrick serve: warning: listening on %s without --token-file: anyone who can reach "
+                   "this address can read every cube (see docs/operations.md)\n",
+                   o.bind.c_str());
     for (const auto& [flag, text, dst] : {std::tuple{"--cache", &a->cache, &o.cache_bytes},
                                           std::tuple{"--max-budget", &a->max_budget, &o.max_budget},
                                           std::tuple{"--max-inflight", &a->max_inflight, &o.max_inflight_bytes},

@@ -12,6 +12,7 @@ int HttpStatusOf(StatusCode code) {
     case StatusCode::kAlreadyExists: return 409;
     case StatusCode::kOutOfRange: return 413;
     case StatusCode::kResourceExhausted: return 503;
+    case StatusCode::kUnauthenticated: return 401;
     case StatusCode::kDataLoss:
     case StatusCode::kIoError:
     case StatusCode::kInternal: return 500;

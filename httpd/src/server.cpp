@@ -3,6 +3,7 @@
 #include <httplib.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -213,6 +214,26 @@ class ServerImpl final : public Server {
     return &it->second;
   }
 
+  // Paths that need no token: liveness and the viewer's static files (which hold no data).
+  static bool IsOpenPath(const std::string& p) {
+    return p == "/healthz" || p == "/" || p == "/index.html" || p.rfind("/js/", 0) == 0;
+  }
+
+  // Constant time in the token's content: every byte of every configured token is compared.
+  bool Authorized(const Req& req) const {
+    const std::string h = req.get_header_value("Authorization");
+    if (h.size() < 7 || h.compare(0, 7, "Bearer ") != 0) return false;
+    const std::string given = h.substr(7);
+    unsigned ok = 0;
+    for (const std::string& t : opt_.tokens) {
+      unsigned diff = static_cast<unsigned>(t.size() ^ given.size());
+      for (size_t i = 0; i < t.size(); ++i)
+        diff |= static_cast<unsigned char>(t[i]) ^ static_cast<unsigned char>(i < given.size() ? given[i] : 0);
+      ok |= diff == 0;
+    }
+    return ok != 0;
+  }
+
   static std::string RouteOf(const Req& req) {
     const std::string& p = req.path;
     if (p.rfind("/api/v1/cubes/", 0) == 0) {
@@ -389,7 +410,11 @@ class ServerImpl final : public Server {
         if (opt_.cors_origin != "*") res.set_header("Vary", "Origin");
       }
       res.set_header("X-Content-Type-Options", "nosniff");
-      (void)req;
+      if (!opt_.tokens.empty() && req.method != "OPTIONS" && !IsOpenPath(req.path) && !Authorized(req)) {
+        res.set_header("WWW-Authenticate", "Bearer realm=\"skybrick\"");
+        Reply(res, Status(StatusCode::kUnauthenticated, "this server needs Authorization: Bearer <token>"));
+        return httplib::Server::HandlerResponse::Handled;
+      }
       return httplib::Server::HandlerResponse::Unhandled;
     });
     svr_.set_logger([this](const Req& req, const Res& res) {
@@ -544,6 +569,32 @@ bool IsStoreDir(const fs::path& p) {
 
 }  // namespace
 
+Result<std::vector<std::string>> ReadTokenFile(const std::string& path) {
+  FILE* f = std::fopen(path.c_str(), "r");
+  if (!f) return IoError("cannot read the token file " + path + ": " + std::strerror(errno));
+  std::vector<std::string> tokens;
+  char line[4096];
+  int n = 0;
+  Status st;
+  while (std::fgets(line, sizeof line, f)) {
+    ++n;
+    std::string t(line);
+    while (!t.empty() && (t.back() == '\n' || t.back() == '\r' || t.back() == ' ' || t.back() == '\t')) t.pop_back();
+    const size_t a = t.find_first_not_of(" \t");
+    if (a == std::string::npos || t[a] == '#') continue;
+    t = t.substr(a);
+    if (t.size() < 16) {  // the message names the line, never the token
+      st = InvalidArgument("token file " + path + " line " + std::to_string(n) + ": tokens need at least 16 characters");
+      break;
+    }
+    tokens.push_back(t);
+  }
+  std::fclose(f);
+  if (!st.ok()) return st;
+  if (tokens.empty()) return InvalidArgument("token file " + path + " holds no token");
+  return tokens;
+}
+
 Result<std::unique_ptr<Server>> Server::Create(const std::vector<std::string>& paths,
                                                const ServerOptions& options) {
   auto server = std::make_unique<ServerImpl>(options);
@@ -555,10 +606,21 @@ Result<std::unique_ptr<Server>> Server::Create(const std::vector<std::string>& p
     }
     if (!fs::is_directory(path, ec)) return NotFound(path + " is neither a store nor a folder");
     std::vector<std::string> found;
+    const fs::path root = fs::weakly_canonical(path, ec);
     for (const auto& e : fs::directory_iterator(path, ec)) {
       const std::string name = e.path().filename().string();
       if (name.empty() || name[0] == '.') continue;  // partial and hidden folders
-      if (IsStoreDir(e.path())) found.push_back(e.path().string());
+      if (!IsStoreDir(e.path())) continue;
+      // A symbolic link that leaves the folder is not served.
+      std::error_code ec2;
+      const fs::path real = fs::weakly_canonical(e.path(), ec2);
+      const auto rel = real.lexically_relative(root);
+      if (ec2 || rel.empty() || rel.native().rfind("..", 0) == 0) {
+        std::fprintf(stderr, "skybrick serve: warning: %s leads outside %s; not served\n", e.path().c_str(),
+                     path.c_str());
+        continue;
+      }
+      found.push_back(e.path().string());
     }
     std::sort(found.begin(), found.end());
     for (const auto& f : found) SKYBRICK_RETURN_IF_ERROR(server->AddStore(f));

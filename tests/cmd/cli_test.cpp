@@ -1,5 +1,7 @@
 // The skybrick executable: exit codes, one-line errors, --force, and a killed ingest.
 #include <gtest/gtest.h>
+
+#include <algorithm>
 #include <signal.h>
 #include <sys/wait.h>
 #include <fcntl.h>
@@ -162,6 +164,24 @@ TEST(Cli, when_roi_is_written_then_info_and_roi_report_it) {
   testing::WriteBytes(t / "c.skyb/" + rel, bytes);
   EXPECT_EQ(RunSkybrick("info --verify " + t / "c.skyb", &err), 1);
   EXPECT_NE(err.find(rel), std::string::npos) << err;
+}
+
+TEST(Cli, when_serve_binds_beyond_loopback_without_a_token_then_it_warns_and_a_bad_token_file_fails) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({8, 8, 8}, 5);
+  const std::string store = testing::IngestCube(t.path(), c, "w");
+  ASSERT_FALSE(store.empty());
+  // SIGINT after 1 s stops it cleanly (exit 0); the warning is on stderr before it serves.
+  const std::string cmd = "(" + std::string(SKYBRICK_BIN) + " serve " + store + " --bind 0.0.0.0 --port 0 -q 2>" +
+                          (t / "err") + " & pid=$!; sleep 1; kill -INT $pid; wait $pid)";
+  const int rc = std::system(cmd.c_str());
+  std::string err = testing::ReadBytes(t / "err");
+  EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 0) << err;
+  EXPECT_NE(err.find("warning: listening on 0.0.0.0 without --token-file"), std::string::npos) << err;
+  testing::WriteBytes(t / "tokens", "short\n");
+  EXPECT_EQ(testing::RunSkybrick("serve " + store + " --token-file " + (t / "tokens") + " --port 0", &err), 1);
+  EXPECT_NE(err.find("at least 16 characters"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << "one line: " << err;
 }
 
 }  // namespace

@@ -672,5 +672,72 @@ TEST_F(ServerTest, when_slices_and_moment_maps_are_asked_then_fits_carries_a_2d_
   ExpectError(c.Get("/api/v1/cubes/synth/pv"), 400, "path");
 }
 
+TEST(ServerDoor, when_tokens_are_configured_then_only_bearers_of_one_get_in_and_healthz_stays_open) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
+  ASSERT_FALSE(testing::IngestCube(t.path(), c, "a").empty());
+  testing::WriteBytes(t / "tokens", "# comment\n\n  0123456789abcdef-first  \nsecond-token-0123456789\n");
+  auto tokens = ReadTokenFile(t / "tokens");
+  ASSERT_TRUE(tokens.ok()) << tokens.status().message();
+  EXPECT_EQ(*tokens, (std::vector<std::string>{"0123456789abcdef-first", "second-token-0123456789"}));
+  testing::WriteBytes(t / "short", "tooshort\n");
+  auto bad = ReadTokenFile(t / "short");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().message().find("tooshort"), std::string::npos) << "errors never print a token";
+  EXPECT_FALSE(ReadTokenFile(t / "none").ok());
+  ServerOptions so;
+  so.port = 0;
+  so.access_log = false;
+  so.tokens = *tokens;
+  auto s = Server::Create({t / "a.skyb"}, so);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  ASSERT_TRUE((*s)->Bind().ok());
+  std::thread run([&] { (*s)->Run(); });
+  httplib::Client cl("127.0.0.1", (*s)->port());
+  auto open = cl.Get("/healthz");
+  ASSERT_TRUE(open);
+  EXPECT_EQ(open->status, 200);
+  EXPECT_EQ(cl.Get("/")->status, 200) << "the viewer page holds no data";
+  auto no = cl.Get("/api/v1/cubes");
+  ASSERT_TRUE(no);
+  EXPECT_EQ(no->status, 401);
+  EXPECT_EQ(no->get_header_value("WWW-Authenticate"), "Bearer realm=\"skybrick\"");
+  EXPECT_NE(no->body.find("\"status\":401"), std::string::npos);
+  EXPECT_EQ(cl.Get("/api/v1/cubes/a/roi?level=0", {{"Authorization", "Bearer 0123456789abcdef-firsX"}})->status, 401);
+  EXPECT_EQ(cl.Get("/api/v1/cubes", {{"Authorization", "Bearer 0123456789abcdef-first-and-more"}})->status, 401);
+  EXPECT_EQ(cl.Get("/api/v1/cubes", {{"Authorization", "Basic 0123456789abcdef-first"}})->status, 401);
+  EXPECT_EQ(cl.Get("/metrics")->status, 401);
+  EXPECT_EQ(cl.Get("/api/v1/cubes", {{"Authorization", "Bearer 0123456789abcdef-first"}})->status, 200);
+  EXPECT_EQ(cl.Get("/api/v1/cubes/a/value?x=1&y=2&z=3", {{"Authorization", "Bearer second-token-0123456789"}})->status, 200);
+  (*s)->Stop();
+  run.join();
+}
+
+TEST(ServerDoor, when_a_served_folder_holds_a_symlink_leading_outside_then_it_is_not_served) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({8, 8, 8}, 4);
+  std::filesystem::create_directories(t / "served");
+  std::filesystem::create_directories(t / "private");
+  ASSERT_FALSE(testing::IngestCube(t / "served", c, "inside").empty());
+  ASSERT_FALSE(testing::IngestCube(t / "private", c, "secret").empty());
+  std::filesystem::create_directory_symlink(t / "private/secret.skyb", t / "served/secret.skyb");
+  std::filesystem::create_directory_symlink(t / "served/inside.skyb", t / "served/alias.skyb");
+  ServerOptions so;
+  so.port = 0;
+  so.access_log = false;
+  auto s = Server::Create({t / "served"}, so);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  // "inside" and the link within the folder ("alias") are served; the link out ("secret") is not.
+  EXPECT_EQ((*s)->cube_count(), 2u);
+  ASSERT_TRUE((*s)->Bind().ok());
+  std::thread run([&] { (*s)->Run(); });
+  httplib::Client cl("127.0.0.1", (*s)->port());
+  EXPECT_EQ(cl.Get("/api/v1/cubes/secret")->status, 404);
+  EXPECT_EQ(cl.Get("/api/v1/cubes/inside")->status, 200);
+  EXPECT_EQ(cl.Get("/api/v1/cubes/alias")->status, 200);
+  (*s)->Stop();
+  run.join();
+}
+
 }  // namespace
 }  // namespace skybrick

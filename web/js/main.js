@@ -83,7 +83,7 @@ async function requestHq() {
   const t0 = performance.now();
   status('HQ render…');
   try {
-    const res = await fetch(url, { signal: state.hqAbort.signal });
+    const res = await api.authFetch(url, { signal: state.hqAbort.signal });
     if (!res.ok) throw new Error((await res.json()).error.message);
     const blob = await res.blob();
     const hq = $('hq');

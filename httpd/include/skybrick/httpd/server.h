@@ -22,13 +22,22 @@ struct ServerOptions {
   int64_t max_open_shard_bytes = int64_t{64} << 20;  // per store (see StoreOptions)
   std::string cors_origin;       // Access-Control-Allow-Origin; empty = "*" on loopback, none else
   bool access_log = true;        // one line per request on stderr
+  // Bearer tokens: when non-empty, every route but /healthz and the viewer's static files needs
+  // "Authorization: Bearer <token>" with one of them (compared in constant time); else 401.
+  std::vector<std::string> tokens;
 };
+
+// Reads a token file: one token per line, blank lines and '#' comments ignored; tokens are at
+// least 16 characters. Errors: IoError (unreadable), InvalidArgument (no token, or one too short).
+Result<std::vector<std::string>> ReadTokenFile(const std::string& path);
 
 class Server {
  public:
   // Opens every store named, and every store inside the folders named (a store is a folder with a
-  // manifest.json). Errors: NotFound for a path that is neither; InvalidArgument for two stores
-  // with one id; DataLoss naming a broken store.
+  // manifest.json). Inside a folder, an entry that is a symbolic link to somewhere outside it is
+  // refused (skipped, with a warning on stderr), so only stores under the served folders are
+  // reachable. Errors: NotFound for a path that is neither; InvalidArgument for two stores with
+  // one id; DataLoss naming a broken store.
   static Result<std::unique_ptr<Server>> Create(const std::vector<std::string>& paths,
                                                 const ServerOptions& options);
   virtual ~Server() = default;

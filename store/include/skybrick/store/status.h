@@ -21,6 +21,7 @@ enum class StatusCode {
   kResourceExhausted,  // memory limit, busy
   kIoError,            // the operating system refused a read or write
   kInternal,           // a bug or an unexpected library exception
+  kUnauthenticated,    // a request without a valid credential
 };
 
 const char* StatusCodeName(StatusCode code);
