@@ -10,6 +10,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(SKYBRICK_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(SKYBRICK_FUZZ "Build the libFuzzer targets (clang; use the fuzz preset)" OFF)
 option(SKYBRICK_BUILD_TESTS "Build the GoogleTest suite" ON)
 
 # Debian ships FindOpenVDB.cmake outside CMake's default module path.
@@ -29,6 +30,9 @@ add_library(skybrick::warnings ALIAS skybrick_warnings)
 if(SKYBRICK_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(SKYBRICK_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 add_subdirectory(store)

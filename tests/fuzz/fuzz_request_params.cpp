@@ -1,0 +1,46 @@
+// The request parameters of /roi and /render (query strings and JSON bodies become these maps):
+// lines "name=value" go to both parsers; plans and cameras built from them must never crash,
+// and a plan's level and box must be inside the cube.
+#include <map>
+
+#include "fuzz_common.h"
+#include "skybrick/lod/roi_request.h"
+#include "skybrick/render/render_params.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  using namespace skybrick;
+  static const Manifest m = fuzz::SmallManifest();
+  std::map<std::string, std::string> p;
+  RoiParams roi;
+  for (const std::string& f : fuzz::Fields(data, size)) {
+    const size_t eq = f.find('=');
+    if (eq == std::string::npos) continue;
+    const std::string k = f.substr(0, eq), v = f.substr(eq + 1);
+    p[k] = v;
+    if (k == "box") roi.box = v;
+    if (k == "budget") roi.budget = v;
+    if (k == "level") roi.level = v;
+    if (k == "method") roi.method = v;
+    if (k == "format") roi.format = v;
+    if (k == "tolerance") roi.tolerance = v;
+    if (k == "vmin") roi.vmin = v;
+    if (k == "vmax") roi.vmax = v;
+    if (k == "clip") roi.clip = v;
+  }
+  auto plan = PlanRoi(m, roi, RoiLimits{});
+  if (plan.ok()) {
+    if (plan->level < 0 || plan->level >= m.level_count()) __builtin_trap();
+    if (!Box3::FromDims(m.dims).Contains(plan->box0) || plan->box0.IsEmpty()) __builtin_trap();
+  }
+  auto r = ParseRenderParams(m, p);
+  if (r.ok()) {
+    const Box3 crop = r->request.crop.value_or(Box3::FromDims(m.dims));
+    auto cam = Camera::Make(r->request.camera, crop);
+    if (cam.ok()) {
+      Vec3 o, d;
+      cam->Ray(0, 0, &o, &d);
+      cam->Ray(cam->width() - 1, cam->height() - 1, &o, &d);
+    }
+  }
+  return 0;
+}
