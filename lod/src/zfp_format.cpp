@@ -129,6 +129,12 @@ Result<ZfpDecoded> DecodeZfp(const std::string& in) {
   if (mask_bytes > in.size() || zfp_bytes > in.size() - kZfpHeaderBytes - std::min<uint64_t>(mask_bytes, in.size()) ||
       kZfpHeaderBytes + mask_bytes + zfp_bytes != in.size())
     return InvalidArgument("zfp container sizes do not add up to its " + std::to_string(in.size()) + " bytes");
+  // zfp spends at least one bit on every 4^3 block (an all-zero block is a 1-bit flag), so a
+  // stream shorter than that cannot hold this shape: refuse before allocating the output (found
+  // by fuzzing: a 145-byte container claiming 2^34 voxels asked for 64 GB).
+  const uint64_t blocks = ((nx + 3) / 4) * ((ny + 3) / 4) * ((nz + 3) / 4);
+  if (blocks > zfp_bytes * 8)
+    return InvalidArgument("zfp container's stream (" + std::to_string(zfp_bytes) + " bytes) is too short for its shape");
   SKYBRICK_ASSIGN_OR_RETURN(const detail::ZfpApi* z, detail::Zfp());
   d.values.resize(static_cast<size_t>(voxels));
   zfp_field* field = z->field_alloc();
