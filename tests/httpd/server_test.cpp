@@ -739,5 +739,46 @@ TEST(ServerDoor, when_a_served_folder_holds_a_symlink_leading_outside_then_it_is
   run.join();
 }
 
+TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_gets_500_naming_it_and_others_are_served) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({40, 40, 20}, 8);
+  std::filesystem::create_directories(t / "stores");
+  const std::string bad = testing::IngestCube(t / "stores", c, "bad", 8, 16);
+  const std::string good = testing::IngestCube(t / "stores", c, "good", 8, 16);
+  ASSERT_FALSE(bad.empty());
+  ASSERT_FALSE(good.empty());
+  ServerOptions so;
+  so.port = 0;
+  so.access_log = false;
+  auto s = Server::Create({t / "stores"}, so);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  ASSERT_TRUE((*s)->Bind().ok());
+  std::thread run([&] { (*s)->Run(); });
+  httplib::Client cl("127.0.0.1", (*s)->port());
+  // After the server opened the stores: one level-0 shard is overwritten with garbage of the same
+  // size, another is deleted.
+  const std::string flipped = bad + "/L0/z00000/x0000_y0000.vdb", gone = bad + "/L0/z00001/x0000_y0000.vdb";
+  ASSERT_TRUE(testing::Exists(flipped) && testing::Exists(gone));
+  const size_t n = testing::ReadBytes(flipped).size();
+  testing::WriteBytes(flipped, std::string(n, '\x5a'));
+  std::filesystem::remove(gone);
+  for (int pass = 0; pass < 2; ++pass) {  // the same answer again: the server has not fallen over
+    auto r = cl.Get("/api/v1/cubes/bad/roi?box=0:8,0:8,0:8&level=0&format=f32");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 500) << r->body;
+    EXPECT_NE(r->body.find("x0000_y0000.vdb"), std::string::npos) << r->body;
+    auto m = cl.Get("/api/v1/cubes/bad/value?x=1&y=1&z=12");
+    ASSERT_TRUE(m);
+    EXPECT_EQ(m->status, 500) << m->body;
+    EXPECT_NE(m->body.find("z00001"), std::string::npos) << m->body;
+  }
+  EXPECT_EQ(cl.Get("/healthz")->status, 200);
+  EXPECT_EQ(cl.Get("/api/v1/cubes/good/roi?level=0&format=f32")->status, 200);
+  EXPECT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=16:24,16:24,0:8&level=0&format=f32")->status, 200)
+      << "the bad cube's undamaged shards still answer";
+  (*s)->Stop();
+  run.join();
+}
+
 }  // namespace
 }  // namespace skybrick
