@@ -16,7 +16,7 @@ struct ServeArgs {
   std::vector<std::string> paths;
   std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", max_inflight = "2GiB",
               shard_memory = "64MiB", cors, token_file;
-  int port = 8080, threads = 0;
+  int port = 8080, threads = 0, max_renders = 1;
   bool quiet = false;
 };
 }  // namespace
@@ -32,7 +32,7 @@ Runner AddServe(CLI::App& app) {
   app.add_option("--bind", a->bind, "Address to listen on")->capture_default_str();
   app.add_option("--port", a->port, "Port (0 = any free port)")->capture_default_str()->check(CLI::Range(0, 65535));
   app.add_option("--cache", a->cache, "Decoded-brick cache shared by all requests")->capture_default_str();
-  app.add_option("--threads", a->threads, "Request threads (default 2 x cores, at least 8)")->check(CLI::Range(1, 1024));
+  app.add_option("--threads", a->threads, "Request threads (default 4 x cores, at least 32)")->check(CLI::Range(1, 1024));
   app.add_option("--max-budget", a->max_budget, "Largest ROI budget or payload; above gets 413")->capture_default_str();
   app.add_option("--max-inflight", a->max_inflight,
                  "Memory for answers being built at once; beyond it requests wait, then get 503")
@@ -40,6 +40,8 @@ Runner AddServe(CLI::App& app) {
   app.add_option("--shard-memory", a->shard_memory,
                  "Per store: open shard files' topology and mapped pages before they are closed")
       ->capture_default_str();
+  app.add_option("--max-renders", a->max_renders, "Renders at once (each uses every core); more queue up to 10 s, then 503")
+      ->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
   app.add_option("--token-file", a->token_file,
                  "Require 'Authorization: Bearer <token>' with a token from this file (one per line,\n"
@@ -50,6 +52,7 @@ Runner AddServe(CLI::App& app) {
     o.bind = a->bind;
     o.port = a->port;
     o.threads = a->threads;
+    o.max_renders = a->max_renders;
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
     if (!a->token_file.empty()) {

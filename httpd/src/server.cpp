@@ -129,7 +129,8 @@ std::optional<std::string> Opt(const std::map<std::string, std::string>& p, cons
 
 class ServerImpl final : public Server {
  public:
-  explicit ServerImpl(ServerOptions o) : opt_(std::move(o)), inflight_bytes_(opt_.max_inflight_bytes) {
+  explicit ServerImpl(ServerOptions o)
+      : opt_(std::move(o)), inflight_bytes_(opt_.max_inflight_bytes), renders_(std::max(1, opt_.max_renders)) {
     cache_ = std::make_shared<BrickCache>(opt_.cache_bytes);
     if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
   }
@@ -345,6 +346,9 @@ class ServerImpl final : public Server {
     if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
     detail::Reservation hold(&inflight_bytes_, need);
+    if (!renders_.Acquire(1, std::chrono::seconds(10)))
+      return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
+    detail::Reservation render_slot(&renders_, 1);
     RenderStats stats;
     auto image = Render(store, parsed->request, &stats);
     if (!image.ok()) return Reply(res, image.status());
@@ -391,7 +395,7 @@ class ServerImpl final : public Server {
   void Setup() {
     const int threads = opt_.threads > 0
                             ? opt_.threads
-                            : std::max(8, 2 * static_cast<int>(std::thread::hardware_concurrency()));
+                            : std::max(32, 4 * static_cast<int>(std::thread::hardware_concurrency()));
     svr_.new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<size_t>(threads)); };
     svr_.set_read_timeout(10);
     svr_.set_write_timeout(30);
@@ -557,6 +561,7 @@ class ServerImpl final : public Server {
   detail::Metrics metrics_;
   std::atomic<int64_t> inflight_{0};
   detail::ByteBudget inflight_bytes_;
+  detail::ByteBudget renders_;  // render slots (max_renders)
   static thread_local std::chrono::steady_clock::time_point start_;
 };
 

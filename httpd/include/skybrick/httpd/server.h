@@ -13,13 +13,17 @@ namespace skybrick {
 struct ServerOptions {
   std::string bind = "127.0.0.1";
   int port = 8080;               // 0: pick a free port (see Server::port)
-  int threads = 0;               // request threads; 0 = 2 x cores, at least 8
+  int threads = 0;               // request threads; 0 = 4 x cores, at least 32 (requests waiting for
+                                 // a render slot hold one, so there must be spare ones)
   int64_t cache_bytes = int64_t{1} << 30;  // one decoded-brick cache shared by all requests
   int64_t max_budget = int64_t{512} << 20; // larger ROI budgets and payloads get 413
   // Memory for the answers being built at once (a payload needs 2-4x its size while encoded);
   // requests wait up to 5 s for room, then get 503 with Retry-After.
   int64_t max_inflight_bytes = int64_t{2} << 30;
   int64_t max_open_shard_bytes = int64_t{64} << 20;  // per store (see StoreOptions)
+  // Renders at once (each uses every core); more wait up to 10 s, then get 503 with Retry-After,
+  // so that renders queue instead of starving the small requests.
+  int max_renders = 1;
   std::string cors_origin;       // Access-Control-Allow-Origin; empty = "*" on loopback, none else
   bool access_log = true;        // one line per request on stderr
   // Bearer tokens: when non-empty, every route but /healthz and the viewer's static files needs
