@@ -101,7 +101,7 @@ TEST(Cli, when_ingest_is_killed_then_no_store_opens_and_the_next_ingest_succeeds
   // 64 MiB of input: long enough to be killed mid-way.
   testing::Cube c = testing::MakeCube({256, 256, 256}, 3);
   testing::WriteRawF32(t / "in.raw", c);
-  for (int delay_ms : {30, 120, 300}) {
+  for (int delay_ms : {5, 30, 60, 90, 120, 160, 200, 250, 300, 400}) {
     pid_t pid = fork();
     ASSERT_GE(pid, 0);
     if (pid == 0) {
@@ -182,6 +182,56 @@ TEST(Cli, when_serve_binds_beyond_loopback_without_a_token_then_it_warns_and_a_b
   EXPECT_EQ(testing::RunSkybrick("serve " + store + " --token-file " + (t / "tokens") + " --port 0", &err), 1);
   EXPECT_NE(err.find("at least 16 characters"), std::string::npos) << err;
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << "one line: " << err;
+}
+
+TEST(Cli, when_a_forced_reingest_is_killed_then_the_old_store_still_opens_and_verifies) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({256, 256, 256}, 6);
+  testing::WriteRawF32(t / "in.raw", c);
+  std::string err;
+  ASSERT_EQ(RunSkybrick("ingest -q " + t / "in.raw " + t / "c.skyb --dims 256,256,256", &err), 0) << err;
+  for (int delay_ms : {10, 50, 100, 150, 220, 300}) {
+    pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      int devnull = open("/dev/null", O_WRONLY);
+      dup2(devnull, 2);
+      execl(SKYBRICK_BIN, SKYBRICK_BIN, "ingest", "-q", "--force", (t / "in.raw").c_str(), (t / "c.skyb").c_str(),
+            "--dims", "256,256,256", "--threads", "1", nullptr);
+      _exit(127);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    kill(pid, SIGKILL);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    // Killed or finished: there is always one complete store, the old one or the new one.
+    auto s = Store::Open(t / "c.skyb");
+    ASSERT_TRUE(s.ok()) << "after a kill at " << delay_ms << " ms: " << s.status().message();
+    EXPECT_TRUE((*s)->Verify().ok()) << delay_ms;
+  }
+  ASSERT_EQ(RunSkybrick("ingest -q --force " + t / "in.raw " + t / "c.skyb --dims 256,256,256", &err), 0) << err;
+  EXPECT_EQ(testing::ListDir(t.path()), (std::vector<std::string>{"c.skyb", "in.raw"}));
+}
+
+TEST(Cli, when_the_disk_fills_during_ingest_then_one_clear_error_and_nothing_opens) {
+  TempDir t;
+  const std::string mnt = t / "small";
+  std::filesystem::create_directories(mnt);
+  // A 2 MiB tmpfs: the store of a 4 MiB cube (about 5.5 MiB with its pyramid) does not fit.
+  if (std::system(("mount -t tmpfs -o size=2m tmpfs " + mnt + " 2>/dev/null").c_str()) != 0)
+    GTEST_SKIP() << "cannot mount a small tmpfs here (needs root); the full-disk case is not exercised";
+  testing::Cube c = testing::MakeCube({128, 128, 64}, 7);
+  testing::WriteRawF32(t / "in.raw", c);
+  std::string err;
+  const int rc = RunSkybrick("ingest -q " + t / "in.raw " + mnt + "/c.skyb --dims 128,128,64", &err);
+  const bool opened = Store::Open(mnt + "/c.skyb").ok();
+  const auto left = testing::ListDir(mnt);
+  std::system(("umount " + mnt).c_str());
+  EXPECT_EQ(rc, 1) << err;
+  EXPECT_NE(err.find("No space left on device"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << "one line: " << err;
+  EXPECT_FALSE(opened);
+  EXPECT_TRUE(left.empty()) << "the partial store is removed";
 }
 
 }  // namespace
