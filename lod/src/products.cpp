@@ -24,6 +24,24 @@ Status CheckLevel(const Manifest& m, int level) {
   return Status::Ok();
 }
 
+// An axis (0..2), a level-0 index on it and a level, all inside the cube.
+Status CheckPlane(const Manifest& m, int axis, int64_t index, int level) {
+  if (axis < 0 || axis > 2) return InvalidArgument("axis must be x, y or z");
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, level));
+  if (index < 0 || index >= m.dims[axis])
+    return InvalidArgument("index " + std::to_string(index) + " is outside 0:" + std::to_string(m.dims[axis]) +
+                           " on axis " + "xyz"[axis]);
+  return Status::Ok();
+}
+
+// A non-empty level-0 channel range [z0, z1) inside the cube.
+Status CheckChannels(Index3 d, int64_t z0, int64_t z1) {
+  if (z0 < 0 || z1 > d.z || z0 >= z1)
+    return InvalidArgument("channels " + std::to_string(z0) + ":" + std::to_string(z1) + " are empty or outside 0:" +
+                           std::to_string(d.z));
+  return Status::Ok();
+}
+
 // Reads `box` (level voxels) in chunks of whole brick layers in z (and bands of rows when a layer
 // is too large), calling fn(chunk, values) for each.
 Status ForEachChunk(const Store& store, int level, Method method, const Box3& box, ReadStats* stats,
@@ -122,9 +140,7 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
     }
   }
   const int64_t z0 = req.z0, z1 = req.z1 < 0 ? d.z : req.z1;
-  if (z0 < 0 || z1 > d.z || z0 >= z1)
-    return InvalidArgument("channels " + std::to_string(z0) + ":" + std::to_string(z1) + " are empty or outside 0:" +
-                           std::to_string(d.z));
+  SKYBRICK_RETURN_IF_ERROR(CheckChannels(d, z0, z1));
   const Box3 box0({xy.inclusive_min().x, xy.inclusive_min().y, z0}, {xy.exclusive_max().x, xy.exclusive_max().y, z1});
   const Box3 boxL = LevelBoxFromLevel0(box0, req.level);
   const double f = std::ldexp(1.0, req.level);
@@ -268,11 +284,7 @@ Index3 TileCount(const Manifest& m, int axis, int level) {
 
 Result<Tile> ReadTile(const Store& store, int axis, int64_t index, int level, Method method, int64_t tu, int64_t tv) {
   const Manifest& m = store.manifest();
-  if (axis < 0 || axis > 2) return InvalidArgument("axis must be x, y or z");
-  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, level));
-  if (index < 0 || index >= m.dims[axis])
-    return InvalidArgument("index " + std::to_string(index) + " is outside 0:" + std::to_string(m.dims[axis]) +
-                           " on axis " + "xyz"[axis]);
+  SKYBRICK_RETURN_IF_ERROR(CheckPlane(m, axis, index, level));
   const Index3 n = TileCount(m, axis, level);
   if (tu < 0 || tv < 0 || tu >= n.x || tv >= n.y)
     return NotFound("tile " + std::to_string(tu) + "," + std::to_string(tv) + " is outside the plane (" +
@@ -308,11 +320,7 @@ namespace skybrick {
 Result<Plane> ReadPlane(const Store& store, int axis, int64_t index, int level, Method method,
                         std::optional<Box3> rect_uv) {
   const Manifest& m = store.manifest();
-  if (axis < 0 || axis > 2) return InvalidArgument("axis must be x, y or z");
-  SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, level));
-  if (index < 0 || index >= m.dims[axis])
-    return InvalidArgument("index " + std::to_string(index) + " is outside 0:" + std::to_string(m.dims[axis]) +
-                           " on axis " + "xyz"[axis]);
+  SKYBRICK_RETURN_IF_ERROR(CheckPlane(m, axis, index, level));
   const int ua = axis == 0 ? 1 : 0, va = axis == 2 ? 1 : 2;
   Index3 lo, hi;
   lo[axis] = index;
@@ -359,9 +367,7 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
   if (xy.IsEmpty() || !Box3({0, 0, 0}, {d.x, d.y, 1}).Contains(xy))
     return InvalidArgument("box " + req.box.ToString() + " is empty or outside the cube (dims " + d.ToString() + ")");
   const int64_t z0 = req.z0, z1 = req.z1 < 0 ? d.z : req.z1;
-  if (z0 < 0 || z1 > d.z || z0 >= z1)
-    return InvalidArgument("channels " + std::to_string(z0) + ":" + std::to_string(z1) + " are empty or outside 0:" +
-                           std::to_string(d.z));
+  SKYBRICK_RETURN_IF_ERROR(CheckChannels(d, z0, z1));
   if (req.clip && !std::isfinite(*req.clip)) return InvalidArgument("clip must be finite");
   const Box3 box0({xy.inclusive_min().x, xy.inclusive_min().y, z0}, {xy.exclusive_max().x, xy.exclusive_max().y, z1});
   const Box3 boxL = LevelBoxFromLevel0(box0, req.level);
@@ -482,9 +488,7 @@ Result<PvSlice> ReadPv(const Store& store, const PvRequest& req) {
   if (!(req.width > 0) || !std::isfinite(req.width)) return InvalidArgument("width must be positive");
   const Index3 d = m.dims;
   const int64_t z0 = req.z0, z1 = req.z1 < 0 ? d.z : req.z1;
-  if (z0 < 0 || z1 > d.z || z0 >= z1)
-    return InvalidArgument("channels " + std::to_string(z0) + ":" + std::to_string(z1) + " are empty or outside 0:" +
-                           std::to_string(d.z));
+  SKYBRICK_RETURN_IF_ERROR(CheckChannels(d, z0, z1));
   const double f = std::ldexp(1.0, req.level);
   // Positions every f level-0 units of arc length, and the unit normal of their segment.
   struct Pos {

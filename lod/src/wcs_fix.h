@@ -5,6 +5,9 @@
 #include <wcslib/wcsfix.h>
 
 #include <cstring>
+#include <string>
+
+#include "skybrick/store/manifest.h"
 
 namespace skybrick::detail {
 
@@ -24,6 +27,20 @@ inline void FixLegacyWcs(struct wcsprm* w) {
     std::strcpy(w->cunit[i], "m/s");
     w->flag = 0;
   }
+}
+
+// The manifest's header cards as one string of 80-character cards (what wcspih reads), and their
+// count.
+inline std::string HeaderText(const Manifest& m, int* nkeys) {
+  std::string header;
+  *nkeys = 0;
+  for (const auto& card : m.header_cards) {
+    std::string c = card.substr(0, 80);
+    c.resize(80, ' ');
+    header += c;
+    ++*nkeys;
+  }
+  return header;
 }
 
 }  // namespace skybrick::detail

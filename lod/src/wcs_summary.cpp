@@ -11,14 +11,8 @@ namespace skybrick {
 
 WcsSummary SummariseWcs(const Manifest& m) {
   WcsSummary s;
-  std::string header;
   int nkeys = 0;
-  for (const auto& card : m.header_cards) {
-    std::string c = card.substr(0, 80);
-    c.resize(80, ' ');
-    header += c;
-    ++nkeys;
-  }
+  const std::string header = detail::HeaderText(m, &nkeys);
   if (nkeys == 0) {
     s.message = "the cube has no FITS header";
     return s;

@@ -22,14 +22,8 @@ std::string Trim(const char* s) {
 // The 3-axis WCS (the cube's x, y, z from the source FITS axes) of the manifest's header;
 // null with *why on failure.
 struct wcsprm* ParseWcs(const Manifest& m, std::string* why) {
-  std::string header;
   int nkeys = 0;
-  for (const auto& card : m.header_cards) {
-    std::string c = card.substr(0, 80);
-    c.resize(80, ' ');
-    header += c;
-    ++nkeys;
-  }
+  const std::string header = detail::HeaderText(m, &nkeys);
   if (nkeys == 0) {
     *why = "the cube has no FITS header";
     return nullptr;
