@@ -448,14 +448,19 @@ std::string WriteBeamCube(const TempDir& t, std::vector<double>* values) {
   return t / "b.fits";
 }
 
+// WriteBeamCube, ingested to t/b.skyb.
+Result<IngestReport> IngestBeamCube(const TempDir& t, std::vector<double>* values) {
+  IngestOptions o;
+  o.input = WriteBeamCube(t, values);
+  o.output = t / "b.skyb";
+  o.progress = false;
+  return Ingest(o);
+}
+
 TEST(Products, when_the_header_has_a_beam_and_jy_per_beam_then_stats_give_the_flux_density) {
   TempDir t;
   std::vector<double> v;
-  IngestOptions o;
-  o.input = WriteBeamCube(t, &v);
-  o.output = t / "b.skyb";
-  o.progress = false;
-  ASSERT_TRUE(Ingest(o).ok());
+  ASSERT_TRUE(IngestBeamCube(t, &v).ok());
   auto s = Store::Open(t / "b.skyb");
   ASSERT_TRUE(s.ok());
   auto st = ReadBoxStats(**s, Box3({1, 1, 2}, {5, 4, 3}), 0, Method::kMean);
@@ -473,11 +478,7 @@ TEST(Products, when_the_header_has_a_beam_and_jy_per_beam_then_stats_give_the_fl
 TEST(World, when_the_spectral_axis_is_freq_with_a_rest_frequency_then_radio_velocity_is_given) {
   TempDir t;
   std::vector<double> v;
-  IngestOptions o;
-  o.input = WriteBeamCube(t, &v);
-  o.output = t / "b.skyb";
-  o.progress = false;
-  auto r = Ingest(o);
+  auto r = IngestBeamCube(t, &v);
   ASSERT_TRUE(r.ok());
   WorldCoordinates w(r->manifest);
   ASSERT_TRUE(w.valid()) << w.message();
