@@ -449,7 +449,7 @@ TEST_F(ServerTest, when_32_clients_mix_requests_then_each_gets_the_same_bytes_as
   EXPECT_EQ(mismatches.load(), 0);
 }
 
-TEST(Serve, when_sigterm_arrives_then_serve_stops_cleanly_with_exit_0) {
+TEST(Serve, when_sigterm_arrives_with_requests_in_flight_then_answers_are_whole_and_serve_exits_0) {
   TempDir t;
   testing::Cube c = testing::MakeCube({16, 16, 16}, 5);
   testing::WriteRawF32(t / "in.raw", c);
@@ -475,9 +475,33 @@ TEST(Serve, when_sigterm_arrives_then_serve_stops_cleanly_with_exit_0) {
   auto r = cli.Get("/api/v1/cubes/c/roi?level=0");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 200);
+  // Requests in flight when SIGTERM arrives: 6 clients rendering in a loop. Each answer that
+  // arrives is complete (200 and a whole PNG); the process exits 0 within the deadline.
+  std::atomic<bool> stop_clients{false};
+  std::atomic<int> complete{0}, broken{0};
+  std::vector<std::thread> clients;
+  for (int k = 0; k < 6; ++k)
+    clients.emplace_back([&] {
+      httplib::Client c("127.0.0.1", port);
+      c.set_read_timeout(30);
+      while (!stop_clients.load()) {
+        auto a = c.Get("/api/v1/cubes/c/render?width=256&height=256&level=0&step=0.05");
+        if (!a) break;  // the server has gone: a refused or closed connection, never a half answer
+        if (a->status == 200 && a->body.size() > 8 && a->body.substr(1, 3) == "PNG") ++complete;
+        else if (a->status != 503) ++broken;
+      }
+    });
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  const auto sent = std::chrono::steady_clock::now();
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+  stop_clients = true;
+  for (auto& th : clients) th.join();
+  EXPECT_LT(secs, 30.0) << "SIGTERM must stop it within the deadline";
+  EXPECT_GT(complete.load(), 0);
+  EXPECT_EQ(broken.load(), 0);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
   const std::string log = testing::ReadBytes(t / "serve.log");
