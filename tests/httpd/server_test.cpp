@@ -804,5 +804,69 @@ TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_get
   run.join();
 }
 
+TEST(ServerFaults, when_memory_is_tight_then_the_cache_stays_in_budget_and_oversized_work_is_refused) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({128, 128, 64}, 9);
+  const std::string store = testing::IngestCube(t.path(), c, "m", 8, 16);
+  ASSERT_FALSE(store.empty());
+  ServerOptions so;
+  so.port = 0;
+  so.access_log = false;
+  so.cache_bytes = 512 << 10;           // 512 KiB of decoded bricks (each 2 KiB + overhead)
+  so.max_inflight_bytes = 3 << 20;      // 3 MiB of answers being built at once
+  auto s = Server::Create({store}, so);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  ASSERT_TRUE((*s)->Bind().ok());
+  std::thread run([&] { (*s)->Run(); });
+  httplib::Client cl("127.0.0.1", (*s)->port());
+  // Read the whole cube (4 MiB of level 0) in pieces, twice: the cache must never exceed its budget.
+  for (int pass = 0; pass < 2; ++pass)
+    for (int z = 0; z < 64; z += 16) {
+      auto r = cl.Get("/api/v1/cubes/m/roi?box=0:128,0:128," + std::to_string(z) + ":" + std::to_string(z + 16) +
+                      "&level=0&format=f32");
+      ASSERT_TRUE(r);
+      ASSERT_EQ(r->status, 200) << r->body;
+    }
+  auto metric = [&](const std::string& name) {
+    const std::string m = cl.Get("/metrics")->body;
+    const size_t at = m.find("\n" + name + " ");
+    return at == std::string::npos ? -1.0 : std::atof(m.c_str() + at + name.size() + 2);
+  };
+  EXPECT_GT(metric("skybrick_cache_bytes"), 0);
+  EXPECT_LE(metric("skybrick_cache_bytes"), 512 << 10);
+  EXPECT_GT(metric("skybrick_cache_evictions_total"), 0);
+  // An answer that could never fit the in-flight budget is refused up front with 413 ...
+  auto big = cl.Get("/api/v1/cubes/m/roi?format=f32&budget=5MB");  // level 0: 4 MiB, 8 MiB to build
+  ASSERT_TRUE(big);
+  EXPECT_EQ(big->status, 413) << big->body;
+  // ... and answers that fit alone but not two at once (a 256x256 render reserves 3 MiB) wait up
+  // to 5 s, then get 503 with Retry-After: eight slow renders cannot all get their turn in time.
+  std::atomic<int> ok{0}, busy{0}, other{0};
+  std::atomic<bool> retry_after{true};
+  std::vector<std::thread> th;
+  for (int k = 0; k < 8; ++k)
+    th.emplace_back([&] {
+      httplib::Client c2("127.0.0.1", (*s)->port());
+      c2.set_read_timeout(60);
+      auto r = c2.Get("/api/v1/cubes/m/render?width=256&height=256&level=0&step=0.05");
+      if (!r) return ++other, void();
+      if (r->status == 200) ++ok;
+      else if (r->status == 503) {
+        ++busy;
+        if (r->get_header_value("Retry-After") != "1") retry_after = false;
+      } else {
+        ++other;
+      }
+    });
+  for (auto& x : th) x.join();
+  EXPECT_GT(ok.load(), 0);
+  EXPECT_GT(busy.load(), 0);
+  EXPECT_EQ(other.load(), 0);
+  EXPECT_TRUE(retry_after.load());
+  EXPECT_EQ(cl.Get("/healthz")->status, 200);
+  (*s)->Stop();
+  run.join();
+}
+
 }  // namespace
 }  // namespace skybrick
