@@ -4,8 +4,10 @@
 #include <tbb/parallel_for.h>
 
 #include <atomic>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -43,10 +45,25 @@ int GridIndex(Method m) { return m == Method::kData ? 0 : (m == Method::kMax ? 1
 // re-reads the grid's topology (cheap) and decodes again.
 class Shard {
  public:
-  Shard(std::string path, std::string rel, int level, Index3 shard, const LevelGrid& grid)
-      : path_(std::move(path)), rel_(std::move(rel)), level_(level), shard_(shard), grid_(grid) {}
+  Shard(std::string path, std::string rel, int level, Index3 shard, const LevelGrid& grid, int64_t expected_size)
+      : path_(std::move(path)), rel_(std::move(rel)), level_(level), shard_(shard), grid_(grid),
+        expected_size_(expected_size) {}
+
+  // The file must still have the size the manifest records: a file truncated under a memory
+  // mapping raises SIGBUS on access instead of an error, so decoding checks before touching it.
+  // (A truncation racing a decode already under way is not caught; see docs/operations.md.)
+  Status CheckSize() const {
+    struct stat st;
+    if (::stat(path_.c_str(), &st) != 0)
+      return DataLoss("store file " + rel_ + " is missing: " + std::strerror(errno));
+    if (expected_size_ >= 0 && st.st_size != expected_size_)
+      return DataLoss("store file " + rel_ + " changed on disk: " + std::to_string(st.st_size) +
+                      " bytes, the manifest records " + std::to_string(expected_size_));
+    return Status::Ok();
+  }
 
   Status Open() {
+    SKYBRICK_RETURN_IF_ERROR(CheckSize());
     try {
       file_ = std::make_unique<openvdb::io::File>(path_);
       // Files under the copy limit are otherwise first copied to a temporary file.
@@ -61,6 +78,7 @@ class Shard {
   // Fills `brick` (global brick index) into `out`; returns false when the brick is blank.
   Result<bool> Decode(Method method, Index3 brick, Brick* out) {
     std::lock_guard<std::mutex> lock(mu_);
+    SKYBRICK_RETURN_IF_ERROR(CheckSize());
     SKYBRICK_RETURN_IF_ERROR(EnsureGrid(method));
     const int g = GridIndex(method);
     const int64_t local = LocalBrick(brick);
@@ -172,6 +190,7 @@ class Shard {
   int level_;
   Index3 shard_;
   LevelGrid grid_;
+  int64_t expected_size_;  // from the manifest; -1 when it lists none
   std::unique_ptr<openvdb::io::File> file_;
   openvdb::FloatGrid::Ptr grids_[3];
   std::vector<uint8_t> occupied_[3], consumed_[3];
@@ -406,8 +425,9 @@ class StoreImpl final : public Store {
       }
     }
     const std::string rel = ShardPath(level, s);
-    auto shard = std::make_shared<Shard>(path_ + "/" + rel, rel, level, s,
-                                         grids_[static_cast<size_t>(level)]);
+    const auto f = m_.files.find(rel);
+    auto shard = std::make_shared<Shard>(path_ + "/" + rel, rel, level, s, grids_[static_cast<size_t>(level)],
+                                         f == m_.files.end() ? -1 : f->second.size);
     SKYBRICK_RETURN_IF_ERROR(shard->Open());
     ++stats->shards_opened;
     std::lock_guard<std::mutex> lock(shards_mu_);

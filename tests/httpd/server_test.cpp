@@ -796,9 +796,18 @@ TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_get
     EXPECT_EQ(m->status, 500) << m->body;
     EXPECT_NE(m->body.find("z00001"), std::string::npos) << m->body;
   }
+  // A shard already opened (and memory-mapped) and then truncated: reading more of it must be an
+  // error for that request, not a SIGBUS that kills the server.
+  const std::string cut = bad + "/L0/z00000/x0001_y0001.vdb";
+  ASSERT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=16:18,16:18,0:2&level=0&format=f32")->status, 200);
+  std::filesystem::resize_file(cut, 2000);
+  auto tr = cl.Get("/api/v1/cubes/bad/roi?box=24:32,24:32,0:8&level=0&format=f32");
+  ASSERT_TRUE(tr) << "the server died";
+  EXPECT_EQ(tr->status, 500) << tr->body;
+  EXPECT_NE(tr->body.find("x0001_y0001.vdb changed on disk"), std::string::npos) << tr->body;
   EXPECT_EQ(cl.Get("/healthz")->status, 200);
   EXPECT_EQ(cl.Get("/api/v1/cubes/good/roi?level=0&format=f32")->status, 200);
-  EXPECT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=16:24,16:24,0:8&level=0&format=f32")->status, 200)
+  EXPECT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=0:8,16:24,0:8&level=0&format=f32")->status, 200)
       << "the bad cube's undamaged shards still answer";
   (*s)->Stop();
   run.join();
