@@ -1,6 +1,5 @@
 #include <fitsio.h>
 #include <fcntl.h>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -12,6 +11,7 @@
 #include <limits>
 
 #include "convert.h"
+#include "mapped_file.h"
 #include "skybrick/ingest/source.h"
 
 namespace skybrick {
@@ -75,7 +75,6 @@ class FitsSource final : public VolumeSource {
  public:
   ~FitsSource() override {
     int status = 0;
-    if (map_) ::munmap(map_, map_bytes_);
     if (direct_fd_ >= 0) ::close(direct_fd_);
     if (fptr_) fits_close_file(fptr_, &status);
     if (!temp_.empty()) ::unlink(temp_.c_str());
@@ -286,23 +285,14 @@ class FitsSource final : public VolumeSource {
   // The direct data unit mapped whole (from file offset 0: FITS blocks are 2880 bytes, not pages).
   const void* MappedFloats(bool* byte_swapped) override {
     if (direct_fd_ < 0 || info_.dims.Volume() == 0) return nullptr;
-    if (!map_) {
-      map_bytes_ = static_cast<size_t>(direct_offset_ + info_.dims.Volume() * 4);
-      void* p = ::mmap(nullptr, map_bytes_, PROT_READ, MAP_SHARED, direct_fd_, 0);
-      if (p == MAP_FAILED) return nullptr;
-      ::madvise(p, map_bytes_, MADV_SEQUENTIAL);
-      map_ = p;
-    }
+    const char* base = map_.Map(direct_fd_, static_cast<size_t>(direct_offset_ + info_.dims.Volume() * 4));
+    if (!base) return nullptr;
     *byte_swapped = __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__;  // FITS is big-endian
-    return static_cast<const char*>(map_) + direct_offset_;
+    return base + direct_offset_;
   }
 
   void ReleaseMapped(int64_t first, int64_t count) override {
-    if (!map_) return;
-    const int64_t page = ::sysconf(_SC_PAGESIZE);
-    const int64_t lo = (direct_offset_ + first * 4) / page * page;
-    const int64_t hi = std::min<int64_t>(static_cast<int64_t>(map_bytes_), direct_offset_ + (first + count) * 4);
-    if (hi > lo) ::madvise(static_cast<char*>(map_) + lo, static_cast<size_t>(hi - lo), MADV_DONTNEED);
+    map_.Release(direct_offset_ + first * 4, direct_offset_ + (first + count) * 4);
   }
 
   Status ReadDirect(const Box3& box, float* out) {
@@ -368,8 +358,7 @@ class FitsSource final : public VolumeSource {
   std::vector<double> dbuf_;
   int direct_fd_ = -1;
   int64_t direct_offset_ = 0;
-  void* map_ = nullptr;
-  size_t map_bytes_ = 0;
+  detail::MappedFile map_;
   int64_t clamped_ = 0;
 };
 

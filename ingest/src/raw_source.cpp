@@ -1,5 +1,4 @@
 #include <fcntl.h>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -10,6 +9,7 @@
 #include <limits>
 
 #include "convert.h"
+#include "mapped_file.h"
 #include "skybrick/ingest/source.h"
 
 namespace skybrick {
@@ -65,30 +65,15 @@ class RawSource final : public VolumeSource {
  public:
   RawSource(int fd, SourceInfo info, RawType type, bool big)
       : fd_(fd), info_(std::move(info)), type_(type), swap_(big) {}
-  ~RawSource() override {
-    if (map_) ::munmap(map_, static_cast<size_t>(info_.file_bytes));
-    ::close(fd_);
-  }
+  ~RawSource() override { ::close(fd_); }
 
   const void* MappedFloats(bool* byte_swapped) override {
-    if (type_ != RawType::kF32 || info_.file_bytes == 0) return nullptr;
+    if (type_ != RawType::kF32) return nullptr;
     *byte_swapped = swap_;
-    if (!map_) {
-      void* p = ::mmap(nullptr, static_cast<size_t>(info_.file_bytes), PROT_READ, MAP_SHARED, fd_, 0);
-      if (p == MAP_FAILED) return nullptr;
-      ::madvise(p, static_cast<size_t>(info_.file_bytes), MADV_SEQUENTIAL);
-      map_ = p;
-    }
-    return map_;
+    return map_.Map(fd_, static_cast<size_t>(info_.file_bytes));
   }
 
-  void ReleaseMapped(int64_t first, int64_t count) override {
-    if (!map_) return;
-    const int64_t page = ::sysconf(_SC_PAGESIZE);
-    const int64_t lo = first * 4 / page * page;
-    const int64_t hi = std::min<int64_t>(info_.file_bytes, (first + count) * 4);
-    if (hi > lo) ::madvise(static_cast<char*>(map_) + lo, static_cast<size_t>(hi - lo), MADV_DONTNEED);
-  }
+  void ReleaseMapped(int64_t first, int64_t count) override { map_.Release(first * 4, (first + count) * 4); }
   const SourceInfo& info() const override { return info_; }
   int64_t clamped() const override { return clamped_; }
 
@@ -167,7 +152,7 @@ class RawSource final : public VolumeSource {
   }
 
   int fd_;
-  void* map_ = nullptr;
+  detail::MappedFile map_;
   SourceInfo info_;
   RawType type_;
   bool swap_;
