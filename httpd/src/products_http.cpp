@@ -185,16 +185,8 @@ Result<Answer> ValueAnswer(const Store& s, const WorldCoordinates& w, const Para
   j["level"] = level;
   if (level > 0) j["method"] = MethodName(method);
   j["value"] = Num(v);
-  j["unit"] = nullptr;
-  for (const auto& card : m.header_cards)
-    if (card.rfind("BUNIT   =", 0) == 0) {
-      const size_t q = card.find('\''), e = q == std::string::npos ? q : card.find('\'', q + 1);
-      if (e != std::string::npos) {
-        std::string u = card.substr(q + 1, e - q - 1);
-        while (!u.empty() && u.back() == ' ') u.pop_back();
-        j["unit"] = u;
-      }
-    }
+  const auto bunit = HeaderValue(m, "BUNIT");
+  j["unit"] = bunit ? json(*bunit) : json(nullptr);
   // World coordinates of the level-0 voxel centre.
   j["world"] = WorldJson(w, static_cast<double>(c[0]) + 0.5, static_cast<double>(c[1]) + 0.5, static_cast<double>(c[2]) + 0.5);
   if (!w.valid()) j["wcs_message"] = w.message();
@@ -627,10 +619,7 @@ Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
     for (const auto& c : spectral.wcs_cards) img.wcs_cards.push_back(RenumberAxis1To2(c));
     img.wcs_note = spectral.wcs_note;
     // Axis 1: offset along the path from its first point, in degrees when the x pixel size is known.
-    std::optional<double> cdelt;
-    for (const auto& c : m.header_cards)
-      if (c.rfind("CDELT" + std::to_string(m.axes[0]), 0) == 0 && c.size() > 10 && c[8] == '=')
-        cdelt = std::strtod(c.c_str() + 10, nullptr);
+    const std::optional<double> cdelt = HeaderNumber(m, "CDELT" + std::to_string(m.axes[0]));
     auto card = [](const std::string& k, const std::string& v, const std::string& comment) {
       std::string c = k;
       c.resize(8, ' ');

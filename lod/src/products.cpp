@@ -51,7 +51,6 @@ Status ForEachChunk(const Store& store, int level, Method method, const Box3& bo
   std::vector<float> buf;
   for (int64_t z = lo.z; z < hi.z;) {
     const int64_t z_end = std::min(hi.z, (z / b + 1) * b);
-    const int64_t layer = sh.x * sh.y * (z_end - z);
     const int64_t rows = std::max<int64_t>(1, std::min<int64_t>(sh.y, kChunkVoxels / std::max<int64_t>(1, sh.x * (z_end - z))));
     for (int64_t y = lo.y; y < hi.y; y += rows) {
       const Box3 c({lo.x, y, z}, {hi.x, std::min(hi.y, y + rows), z_end});
@@ -59,7 +58,6 @@ Status ForEachChunk(const Store& store, int level, Method method, const Box3& bo
       SKYBRICK_RETURN_IF_ERROR(store.ReadBox(level, method, c, buf.data(), stats));
       fn(c, buf.data());
     }
-    (void)layer;
     z = z_end;
   }
   return Status::Ok();
@@ -68,35 +66,6 @@ Status ForEachChunk(const Store& store, int level, Method method, const Box3& bo
 std::string Upper(std::string s) {
   for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   return s;
-}
-
-// A header card's value (numeric or quoted string, trimmed), if the keyword is present.
-std::optional<std::string> Card(const Manifest& m, const std::string& key) {
-  for (const std::string& c : m.header_cards) {
-    if (c.size() < 10 || c.compare(0, key.size(), key) != 0) continue;
-    if (c.find_first_not_of(' ', key.size()) != 8 || c[8] != '=') continue;
-    std::string v = c.substr(10);
-    const size_t q = v.find('\'');
-    if (q != std::string::npos) {
-      const size_t e = v.find('\'', q + 1);
-      v = v.substr(q + 1, e == std::string::npos ? std::string::npos : e - q - 1);
-    } else {
-      const size_t slash = v.find('/');
-      if (slash != std::string::npos) v = v.substr(0, slash);
-    }
-    const size_t a = v.find_first_not_of(' '), z = v.find_last_not_of(' ');
-    return a == std::string::npos ? std::string() : v.substr(a, z - a + 1);
-  }
-  return std::nullopt;
-}
-
-std::optional<double> CardNumber(const Manifest& m, const std::string& key) {
-  auto v = Card(m, key);
-  if (!v || v->empty()) return std::nullopt;
-  char* end = nullptr;
-  const double d = std::strtod(v->c_str(), &end);
-  if (end == v->c_str()) return std::nullopt;
-  return d;
 }
 
 }  // namespace
@@ -220,9 +189,9 @@ Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Me
     s.std = std::sqrt(std::max(0.0, (ssq - ssum * ssum / n) / n));
   }
   // Flux density: Jy/beam summed over pixels, times pixel area over beam area.
-  const auto bunit = Card(m, "BUNIT");
-  const auto bmaj = CardNumber(m, "BMAJ"), bmin = CardNumber(m, "BMIN");
-  const auto c1 = CardNumber(m, "CDELT" + std::to_string(m.axes[0])), c2 = CardNumber(m, "CDELT" + std::to_string(m.axes[1]));
+  const auto bunit = HeaderValue(m, "BUNIT");
+  const auto bmaj = HeaderNumber(m, "BMAJ"), bmin = HeaderNumber(m, "BMIN");
+  const auto c1 = HeaderNumber(m, "CDELT" + std::to_string(m.axes[0])), c2 = HeaderNumber(m, "CDELT" + std::to_string(m.axes[1]));
   if (bunit && Upper(*bunit).find("JY/BEAM") != std::string::npos && bmaj && bmin && c1 && c2 && *bmaj > 0 &&
       *bmin > 0 && *c1 != 0 && *c2 != 0) {
     const double f = std::ldexp(1.0, level);
@@ -469,7 +438,7 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
     }
     out.values[i] = static_cast<float>(r);
   }
-  const auto bunit = Card(m, "BUNIT");
+  const auto bunit = HeaderValue(m, "BUNIT");
   out.unit = req.order == 0 ? (bunit && !bunit->empty() ? *bunit + "." + sunit : sunit) : sunit;
   return out;
 }

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <nlohmann/json.hpp>
 
@@ -215,6 +216,35 @@ Result<Manifest> ManifestFromJson(const std::string& text) {
   }
   if (!p.status.ok()) return p.status;
   return m;
+}
+
+// A header card's value (numeric or quoted string, trimmed), if the keyword is present.
+std::optional<std::string> HeaderValue(const Manifest& m, const std::string& key) {
+  for (const std::string& c : m.header_cards) {
+    if (c.size() < 10 || c.compare(0, key.size(), key) != 0) continue;
+    if (c.find_first_not_of(' ', key.size()) != 8 || c[8] != '=') continue;
+    std::string v = c.substr(10);
+    const size_t q = v.find('\'');
+    if (q != std::string::npos) {
+      const size_t e = v.find('\'', q + 1);
+      v = v.substr(q + 1, e == std::string::npos ? std::string::npos : e - q - 1);
+    } else {
+      const size_t slash = v.find('/');
+      if (slash != std::string::npos) v = v.substr(0, slash);
+    }
+    const size_t a = v.find_first_not_of(' '), z = v.find_last_not_of(' ');
+    return a == std::string::npos ? std::string() : v.substr(a, z - a + 1);
+  }
+  return std::nullopt;
+}
+
+std::optional<double> HeaderNumber(const Manifest& m, const std::string& key) {
+  auto v = HeaderValue(m, key);
+  if (!v || v->empty()) return std::nullopt;
+  char* end = nullptr;
+  const double d = std::strtod(v->c_str(), &end);
+  if (end == v->c_str()) return std::nullopt;
+  return d;
 }
 
 }  // namespace skybrick

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <array>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -60,6 +61,12 @@ struct Manifest {
 
 // Serialise and parse. Parse validates shape and ranges; a bad manifest is DataLoss naming the field.
 std::string ManifestToJson(const Manifest& m, int indent = 1);
+
+// The value of the source header's card `key` (a quoted string without its quotes, or the value
+// before any comment), trimmed; nullopt when there is no such card.
+std::optional<std::string> HeaderValue(const Manifest& m, const std::string& key);
+// HeaderValue as a number; nullopt when absent or not a number.
+std::optional<double> HeaderNumber(const Manifest& m, const std::string& key);
 Result<Manifest> ManifestFromJson(const std::string& text);
 
 }  // namespace skybrick
