@@ -1,11 +1,14 @@
-// Legacy WCS conventions translated to standard ones before wcsset, shared by every WCS reader.
+// Reading the cube's WCS from the manifest's header, shared by every WCS reader: the header text,
+// legacy conventions translated to standard ones before wcsset, and the cube's 3-axis WCS.
 #pragma once
 
 #include <wcslib/wcs.h>
 #include <wcslib/wcsfix.h>
+#include <wcslib/wcshdr.h>
 
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "skybrick/store/manifest.h"
 
@@ -41,6 +44,46 @@ inline std::string HeaderText(const Manifest& m, int* nkeys) {
     ++*nkeys;
   }
   return header;
+}
+
+// The 3-axis WCS (the cube's x, y, z from the source FITS axes) of the manifest's header;
+// null with *why on failure. Free it with FreeWcs.
+inline struct wcsprm* ParseCubeWcs(const Manifest& m, std::string* why) {
+  int nkeys = 0;
+  const std::string header = HeaderText(m, &nkeys);
+  if (nkeys == 0) {
+    *why = "the cube has no FITS header";
+    return nullptr;
+  }
+  std::vector<char> buf(header.begin(), header.end());
+  buf.push_back('\0');
+  int nreject = 0, nwcs = 0;
+  struct wcsprm* all = nullptr;
+  if (wcspih(buf.data(), nkeys, WCSHDR_all, 0, &nreject, &nwcs, &all) != 0 || nwcs == 0) {
+    *why = "the FITS header has no WCS";
+    if (all) wcsvfree(&nwcs, &all);
+    return nullptr;
+  }
+  FixLegacyWcs(&all[0]);
+  auto* sub = new wcsprm;
+  sub->flag = -1;
+  int nsub = 3, axes[3] = {m.axes[0], m.axes[1], m.axes[2]};
+  const bool ok = axes[0] <= all[0].naxis && axes[1] <= all[0].naxis && axes[2] <= all[0].naxis &&
+                  wcssub(1, &all[0], &nsub, axes, sub) == 0 && wcsset(sub) == 0;
+  wcsvfree(&nwcs, &all);
+  if (!ok) {
+    *why = "the FITS header's WCS does not describe the cube's three axes";
+    if (sub->flag != -1) wcsfree(sub);
+    delete sub;
+    return nullptr;
+  }
+  return sub;
+}
+
+inline void FreeWcs(struct wcsprm* w) {
+  if (!w) return;
+  wcsfree(w);
+  delete w;
 }
 
 }  // namespace skybrick::detail

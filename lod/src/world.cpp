@@ -1,7 +1,6 @@
 #include "skybrick/lod/world.h"
 
 #include <wcslib/wcs.h>
-#include <wcslib/wcshdr.h>
 
 #include <cmath>
 #include <cstdio>
@@ -17,46 +16,6 @@ std::string Trim(const char* s) {
   std::string t(s);
   while (!t.empty() && t.back() == ' ') t.pop_back();
   return t;
-}
-
-// The 3-axis WCS (the cube's x, y, z from the source FITS axes) of the manifest's header;
-// null with *why on failure.
-struct wcsprm* ParseWcs(const Manifest& m, std::string* why) {
-  int nkeys = 0;
-  const std::string header = detail::HeaderText(m, &nkeys);
-  if (nkeys == 0) {
-    *why = "the cube has no FITS header";
-    return nullptr;
-  }
-  std::vector<char> buf(header.begin(), header.end());
-  buf.push_back('\0');
-  int nreject = 0, nwcs = 0;
-  struct wcsprm* all = nullptr;
-  if (wcspih(buf.data(), nkeys, WCSHDR_all, 0, &nreject, &nwcs, &all) != 0 || nwcs == 0) {
-    *why = "the FITS header has no WCS";
-    if (all) wcsvfree(&nwcs, &all);
-    return nullptr;
-  }
-  detail::FixLegacyWcs(&all[0]);
-  auto* sub = new wcsprm;
-  sub->flag = -1;
-  int nsub = 3, axes[3] = {m.axes[0], m.axes[1], m.axes[2]};
-  const bool ok = axes[0] <= all[0].naxis && axes[1] <= all[0].naxis && axes[2] <= all[0].naxis &&
-                  wcssub(1, &all[0], &nsub, axes, sub) == 0 && wcsset(sub) == 0;
-  wcsvfree(&nwcs, &all);
-  if (!ok) {
-    *why = "the FITS header's WCS does not describe the cube's three axes";
-    if (sub->flag != -1) wcsfree(sub);
-    delete sub;
-    return nullptr;
-  }
-  return sub;
-}
-
-void Free(struct wcsprm* w) {
-  if (!w) return;
-  wcsfree(w);
-  delete w;
 }
 
 // One pixel -> world through a private copy (wcsp2s may update the struct's internals).
@@ -78,25 +37,25 @@ struct WorldCoordinates::Impl {
   struct wcsprm* vrad = nullptr;    // the spectral axis as radio velocity, when convertible
   int spec = -1;                    // index of the spectral axis in wcs, or -1
   ~Impl() {
-    Free(wcs);
-    Free(vrad);
+    detail::FreeWcs(wcs);
+    detail::FreeWcs(vrad);
   }
 };
 
 WorldCoordinates::WorldCoordinates(const Manifest& m) : impl_(std::make_unique<Impl>()) {
-  impl_->wcs = ParseWcs(m, &message_);
+  impl_->wcs = detail::ParseCubeWcs(m, &message_);
   if (!impl_->wcs) return;
   valid_ = true;
   impl_->spec = impl_->wcs->spec;
   if (impl_->spec >= 0 && (impl_->wcs->restfrq > 0 || impl_->wcs->restwav > 0)) {
     std::string why;
-    struct wcsprm* v = ParseWcs(m, &why);
+    struct wcsprm* v = detail::ParseCubeWcs(m, &why);
     int i = impl_->spec;
     char ctype[9] = "VRAD-???";
     if (v && wcssptr(v, &i, ctype) == 0 && wcsset(v) == 0) {
       impl_->vrad = v;
     } else {
-      Free(v);
+      detail::FreeWcs(v);
     }
   }
 }
