@@ -19,8 +19,9 @@ __attribute__((noinline)) float Renormalised(const float* p, int b, int bb, floa
   return wsum > 0 ? sum / wsum : NAN;
 }
 
-// One composite step with value v; true when the ray is finished.
-inline bool Step(float v, const CompositeLut& lut, float termination, float acc[4]) {
+}  // namespace
+
+bool CompositeStep(float v, const CompositeLut& lut, float termination, float acc[4]) {
   const float u = std::min<float>(static_cast<float>(lut.size), std::max(0.0f, (v - lut.vmin) * lut.scale));
   float alpha, cr, cg, cb;
   if (lut.nearest) {
@@ -38,14 +39,8 @@ inline bool Step(float v, const CompositeLut& lut, float termination, float acc[
     cg = e[2] + (e[6] - e[2]) * w;
     cb = e[3] + (e[7] - e[3]) * w;
   }
-  acc[0] += acc[3] * cr;
-  acc[1] += acc[3] * cg;
-  acc[2] += acc[3] * cb;
-  acc[3] *= 1 - alpha;
-  return acc[3] < termination;
+  return Blend(alpha, cr, cg, cb, termination, acc);
 }
-
-}  // namespace
 
 float SampleInBrick(const float* vals, int shift, float ux, float uy, float uz) {
   const int b = 1 << shift, bb = b << shift;
@@ -73,7 +68,7 @@ bool CompositeRun(const Run& r, const CompositeLut& lut, float termination, floa
   for (int64_t q = r.q0; q < r.q1; ++q) {
     const float f = static_cast<float>(q);
     const float v = SampleInBrick(r.vals, r.shift, r.bx + f * r.sx, r.by + f * r.sy, r.bz + f * r.sz);
-    if (v == v && Step(v, lut, termination, acc)) return true;
+    if (v == v && CompositeStep(v, lut, termination, acc)) return true;
   }
   return false;
 }

@@ -32,6 +32,20 @@ float MipRun(const Run& r);
 // true when the transmittance fell below `termination` (the ray is finished).
 bool CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4]);
 
+// One front-to-back step: opacity alpha and colour premultiplied by it over acc = (r, g, b,
+// transmittance); true when the transmittance fell below `termination`.
+inline bool Blend(float alpha, float cr, float cg, float cb, float termination, float acc[4]) {
+  acc[0] += acc[3] * cr;
+  acc[1] += acc[3] * cg;
+  acc[2] += acc[3] * cb;
+  acc[3] *= 1 - alpha;
+  return acc[3] < termination;
+}
+
+// One composite step with (finite) value v through the table: false without blending when its
+// opacity is 0; else Blend's answer.
+bool CompositeStep(float v, const CompositeLut& lut, float termination, float acc[4]);
+
 // Trilinear interpolation at local coordinates (ux, uy, uz) whose eight neighbours lie in the brick
 // `vals` of side 1 << shift, renormalised over the finite neighbours; NaN when all are blank.
 float SampleInBrick(const float* vals, int shift, float ux, float uy, float uz);

@@ -158,17 +158,6 @@ class BrickTable {
     return wsum > 0 ? static_cast<float>(sum / wsum) : kNaN;
   }
 
-  // The brick that samples at continuous point p use, as an index into the table, or -1 outside.
-  // Samples belong to the brick holding their lower trilinear neighbour floor(p - 0.5), so only
-  // samples in a brick's last half voxel on each axis reach into the next brick; a point in the
-  // table's first half voxel (whose lower neighbour is outside) belongs to the first brick.
-  int64_t BrickAt(double px, double py, double pz) const {
-    const int64_t x = std::max<int64_t>(0, (FloorInt(px - 0.5) >> shift_) - lo_.x);
-    const int64_t y = std::max<int64_t>(0, (FloorInt(py - 0.5) >> shift_) - lo_.y);
-    const int64_t z = std::max<int64_t>(0, (FloorInt(pz - 0.5) >> shift_) - lo_.z);
-    if (x >= n_.x || y >= n_.y || z >= n_.z) return -1;
-    return static_cast<int64_t>(Index(x, y, z));
-  }
   float Bound(int64_t e) const { return bound_[static_cast<size_t>(e)]; }
   // Composite: whether entry e's bound maps to zero opacity (SetClear).
   bool Clear(int64_t e) const { return clear_[static_cast<size_t>(e)] != 0; }
@@ -178,22 +167,12 @@ class BrickTable {
     for (size_t e = 0; e < bound_.size(); ++e)
       clear_[e] = bound_[e] == bound_[e] && tf.Normalize(bound_[e]) <= clear_t;
   }
-  // The region of level coordinates whose samples table entry e serves (BrickAt): the brick's box
-  // moved up by half a voxel. *origin is the brick's first voxel corner.
-  void EntryBox(int64_t e, double lo[3], double hi[3], double origin[3]) const {
-    const int b = grid_.brick;
-    const int64_t x = e % n_.x, y = (e / n_.x) % n_.y, z = e / (n_.x * n_.y);
-    const int64_t idx[3] = {lo_.x + x, lo_.y + y, lo_.z + z};
-    for (int a = 0; a < 3; ++a) {
-      origin[a] = static_cast<double>(idx[a] * b);
-      lo[a] = origin[a] + 0.5;
-      hi[a] = static_cast<double>((idx[a] + 1) * b) + 0.5;
-    }
-  }
-
   int brick() const { return grid_.brick; }
 
-  // BrickAt without divisions, as table coordinates c (false outside the table).
+  // The brick whose samples include continuous level point p, as table coordinates c (false
+  // outside the table). Samples belong to the brick holding their lower trilinear neighbour
+  // floor(p - 0.5), so only samples in a brick's last half voxel on an axis reach into the next
+  // brick; a point in the table's first half voxel belongs to the first brick.
   bool BrickCoords(double px, double py, double pz, int64_t c[3]) const {
     c[0] = std::max<int64_t>(0, (FloorInt(px - 0.5) >> shift_) - lo_.x);
     c[1] = std::max<int64_t>(0, (FloorInt(py - 0.5) >> shift_) - lo_.y);
@@ -446,7 +425,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
             const double lenL = len0 / f;
             float* px = &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4];
             double t0, t1;
-            float acc_r = 0, acc_g = 0, acc_b = 0, trans = 1;
+            float acc[4] = {0, 0, 0, 1};  // composite: r, g, b, transmittance
             float best = kNaN;
             if (Clip(oL, dL, blo, bhi, &t0, &t1) && lenL > 0) {
               const double dt = req.step / lenL;
@@ -498,9 +477,6 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 unsigned nb_known = 1;
                 // Fast samples need all eight neighbours inside this brick and inside the crop.
                 const bool inside_crop = table.InteriorAt(c);
-                // Bricks without blanks need no NaN test of the eight neighbours.
-                const bool dense = brick && brick->finite_count == int64_t{b} * b * b;
-                const int64_t bb = int64_t{b} * b;
                 // Local coordinates of sample k0 in the brick (voxel centres at integers), and their
                 // change per sample, in single precision: sample k is at base + (k - k0) * delta.
                 const int64_t kfirst = k;
@@ -545,14 +521,9 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                     } else if (mip) {
                       const float m = detail::MipRun(run);
                       if (m != -INFINITY && !(m <= best)) best = m;
-                    } else {
-                      float acc[4] = {acc_r, acc_g, acc_b, trans};
-                      const bool finished = detail::CompositeRun(run, clut, termination, acc);
-                      acc_r = acc[0], acc_g = acc[1], acc_b = acc[2], trans = acc[3];
-                      if (finished) {
-                        done = true;
-                        break;
-                      }
+                    } else if (detail::CompositeRun(run, clut, termination, acc)) {
+                      done = true;
+                      break;
                     }
                     k = core_b - 1;
                     continue;
@@ -567,28 +538,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                   if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fmask && uy < fmask &&
                       uz < fmask) {
                     if (!vals) continue;  // a blank brick away from its faces
-                    const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
-                    const float fx = ux - static_cast<float>(i0), fy = uy - static_cast<float>(j0),
-                                fz = uz - static_cast<float>(k0);
-                    const float* c = vals + (static_cast<int64_t>(k0) * b + j0) * b + i0;
-                    const float c0 = c[0], c1 = c[1], c2 = c[b], c3 = c[b + 1], c4 = c[bb], c5 = c[bb + 1],
-                                c6 = c[bb + b], c7 = c[bb + b + 1];
-                    if (dense || (c0 == c0 && c1 == c1 && c2 == c2 && c3 == c3 && c4 == c4 && c5 == c5 &&
-                                  c6 == c6 && c7 == c7)) {
-                      const float x00 = c0 + (c1 - c0) * fx, x10 = c2 + (c3 - c2) * fx;
-                      const float x01 = c4 + (c5 - c4) * fx, x11 = c6 + (c7 - c6) * fx;
-                      const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
-                      v = y0 + (y1 - y0) * fz;
-                    } else {
-                      // Some neighbours blank: renormalise over the finite ones (as Sample does).
-                      const float cs[8] = {c0, c1, c2, c3, c4, c5, c6, c7};
-                      float sum = 0, wsum = 0;
-                      for (int m = 0; m < 8; ++m) {
-                        const float w = ((m & 1) ? fx : 1 - fx) * ((m & 2) ? fy : 1 - fy) * ((m & 4) ? fz : 1 - fz);
-                        if (cs[m] == cs[m] && w > 0) sum += w * cs[m], wsum += w;
-                      }
-                      v = wsum > 0 ? sum / wsum : kNaN;
-                    }
+                    v = detail::SampleInBrick(vals, table.shift(), ux, uy, uz);
                   } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f &&
                              ux < fb && uy < fb && uz < fb) {
                     const float u[3] = {ux, uy, uz};
@@ -602,39 +552,20 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                     if (!(v <= best)) best = v;
                     continue;
                   }
-                  float alpha, cr, cg, cb;  // opacity, and colour premultiplied by it
+                  bool finished;
                   if (use_lut && !last_seg) {
-                    const float u = std::min<float>(kLut, std::max(0.0f, (v - vmin_f) * lut_scale_f));
-                    if (lut_nearest) {
-                      const float* e = &lut[static_cast<size_t>(static_cast<int>(u + 0.5f)) * 4];
-                      alpha = e[0];
-                      if (alpha <= 0) continue;
-                      cr = e[1], cg = e[2], cb = e[3];
-                    } else {
-                      const int q = std::min(kLut - 1, static_cast<int>(u));
-                      const float w = u - static_cast<float>(q);
-                      const float* e = &lut[static_cast<size_t>(q) * 4];
-                      alpha = e[0] + (e[4] - e[0]) * w;
-                      if (alpha <= 0) continue;
-                      cr = e[1] + (e[5] - e[1]) * w;
-                      cg = e[2] + (e[6] - e[2]) * w;
-                      cb = e[3] + (e[7] - e[3]) * w;
-                    }
+                    finished = detail::CompositeStep(v, clut, termination, acc);
                   } else {
                     const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
                     const double t = tf.Normalize(v);
                     const double a_unit = tf.Opacity(t);
                     if (a_unit <= 0) continue;
-                    alpha = static_cast<float>(a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell));
+                    const float alpha = static_cast<float>(a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell));
                     float c[3];
                     tf.Color(t, c);
-                    cr = alpha * c[0], cg = alpha * c[1], cb = alpha * c[2];
+                    finished = detail::Blend(alpha, alpha * c[0], alpha * c[1], alpha * c[2], termination, acc);
                   }
-                  acc_r += trans * cr;
-                  acc_g += trans * cg;
-                  acc_b += trans * cb;
-                  trans *= 1 - alpha;
-                  if (trans < termination) {
+                  if (finished) {
                     done = true;
                     break;
                   }
@@ -650,10 +581,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                 px[0] = tf.background[0], px[1] = tf.background[1], px[2] = tf.background[2], px[3] = 0;
               }
             } else {
-              px[0] = acc_r + trans * tf.background[0];
-              px[1] = acc_g + trans * tf.background[1];
-              px[2] = acc_b + trans * tf.background[2];
-              px[3] = 1 - trans;
+              for (int q = 0; q < 3; ++q) px[q] = acc[q] + acc[3] * tf.background[q];
+              px[3] = 1 - acc[3];
             }
           }
         samples += local_samples;
