@@ -127,6 +127,31 @@ std::optional<std::string> Opt(const std::map<std::string, std::string>& p, cons
   return it->second;
 }
 
+// The 2-D and 1-D product routes, GET /api/v1/cubes/{id}/NAME: their parameters and answers.
+struct ProductRoute {
+  const char* name;
+  const std::vector<std::string>& (*names)();
+  Result<detail::Answer> (*answer)(const Cube&, const detail::ParamMap&);
+};
+const std::vector<ProductRoute>& ProductRoutes() {
+  static const std::vector<ProductRoute> routes = {
+      {"value", detail::ValueParamNames,
+       [](const Cube& c, const detail::ParamMap& p) { return detail::ValueAnswer(*c.store, *c.world, p); }},
+      {"spectrum", detail::SpectrumParamNames,
+       [](const Cube& c, const detail::ParamMap& p) { return detail::SpectrumAnswer(*c.store, *c.world, p); }},
+      {"stats", detail::StatsParamNames,
+       [](const Cube& c, const detail::ParamMap& p) { return detail::StatsAnswer(*c.store, p); }},
+      {"histogram", detail::HistogramParamNames,
+       [](const Cube& c, const detail::ParamMap& p) { return detail::HistogramAnswer(*c.store, p); }},
+      {"slice", detail::SliceParamNames,
+       [](const Cube& c, const detail::ParamMap& p) { return detail::SliceAnswer(*c.store, p); }},
+      {"moment", detail::MomentParamNames,
+       [](const Cube& c, const detail::ParamMap& p) { return detail::MomentAnswer(*c.store, p); }},
+      {"pv", detail::PvParamNames, [](const Cube& c, const detail::ParamMap& p) { return detail::PvAnswer(*c.store, p); }},
+  };
+  return routes;
+}
+
 class ServerImpl final : public Server {
  public:
   explicit ServerImpl(ServerOptions o)
@@ -240,9 +265,10 @@ class ServerImpl final : public Server {
     if (p.rfind("/api/v1/cubes/", 0) == 0) {
       if (p.size() > 4 && p.compare(p.size() - 4, 4, "/roi") == 0) return "/api/v1/cubes/{id}/roi";
       if (p.size() > 7 && p.compare(p.size() - 7, 7, "/render") == 0) return "/api/v1/cubes/{id}/render";
-      for (const char* r : {"/value", "/spectrum", "/stats", "/histogram", "/slice", "/moment", "/pv"}) {
-        const size_t n = std::strlen(r);
-        if (p.size() > n && p.compare(p.size() - n, n, r) == 0) return std::string("/api/v1/cubes/{id}") + r;
+      for (const ProductRoute& r : ProductRoutes()) {
+        const std::string tail = std::string("/") + r.name;
+        if (p.size() > tail.size() && p.compare(p.size() - tail.size(), tail.size(), tail) == 0)
+          return "/api/v1/cubes/{id}" + tail;
       }
       if (p.find("/tiles/") != std::string::npos) return "/api/v1/cubes/{id}/tiles";
       return "/api/v1/cubes/{id}";
@@ -514,36 +540,10 @@ class ServerImpl final : public Server {
     svr_.Get(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
     svr_.Post(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/value)", [this](const Req& req, Res& res) {
-      HandleProduct(req, res, detail::ValueParamNames(), [](const Cube& c, const detail::ParamMap& p) {
-        return detail::ValueAnswer(*c.store, *c.world, p);
+    for (const ProductRoute& r : ProductRoutes())
+      svr_.Get("/api/v1/cubes/([^/]+)/" + std::string(r.name), [this, &r](const Req& req, Res& res) {
+        HandleProduct(req, res, r.names(), [&r](const Cube& c, const detail::ParamMap& p) { return r.answer(c, p); });
       });
-    });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/spectrum)", [this](const Req& req, Res& res) {
-      HandleProduct(req, res, detail::SpectrumParamNames(), [](const Cube& c, const detail::ParamMap& p) {
-        return detail::SpectrumAnswer(*c.store, *c.world, p);
-      });
-    });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/stats)", [this](const Req& req, Res& res) {
-      HandleProduct(req, res, detail::StatsParamNames(),
-                    [](const Cube& c, const detail::ParamMap& p) { return detail::StatsAnswer(*c.store, p); });
-    });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/histogram)", [this](const Req& req, Res& res) {
-      HandleProduct(req, res, detail::HistogramParamNames(),
-                    [](const Cube& c, const detail::ParamMap& p) { return detail::HistogramAnswer(*c.store, p); });
-    });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/slice)", [this](const Req& req, Res& res) {
-      HandleProduct(req, res, detail::SliceParamNames(),
-                    [](const Cube& c, const detail::ParamMap& p) { return detail::SliceAnswer(*c.store, p); });
-    });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/moment)", [this](const Req& req, Res& res) {
-      HandleProduct(req, res, detail::MomentParamNames(),
-                    [](const Cube& c, const detail::ParamMap& p) { return detail::MomentAnswer(*c.store, p); });
-    });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/pv)", [this](const Req& req, Res& res) {
-      HandleProduct(req, res, detail::PvParamNames(),
-                    [](const Cube& c, const detail::ParamMap& p) { return detail::PvAnswer(*c.store, p); });
-    });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/tiles/([^/]+)/([^/]+)/([^/]+)/([^/]+)/([^/]+))", [this](const Req& req, Res& res) {
       const std::vector<std::string> m(req.matches.begin() + 2, req.matches.end());
       HandleProduct(req, res, detail::TileParamNames(), [m](const Cube& c, const detail::ParamMap& p) {
