@@ -4,6 +4,9 @@
 // faster on the project's machine: the loop is bound by loads, not arithmetic.)
 #pragma once
 
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
 #include <cstdint>
 
 namespace skybrick::detail {
@@ -44,10 +47,46 @@ inline bool Blend(float alpha, float cr, float cg, float cb, float termination, 
 
 // One composite step with (finite) value v through the table: false without blending when its
 // opacity is 0; else Blend's answer.
-bool CompositeStep(float v, const CompositeLut& lut, float termination, float acc[4]);
+inline bool CompositeStep(float v, const CompositeLut& lut, float termination, float acc[4]) {
+  const float u = std::min<float>(static_cast<float>(lut.size), std::max(0.0f, (v - lut.vmin) * lut.scale));
+  float alpha, cr, cg, cb;
+  if (lut.nearest) {
+    const float* e = lut.entries + static_cast<size_t>(static_cast<int>(u + 0.5f)) * 4;
+    alpha = e[0];
+    if (alpha <= 0) return false;
+    cr = e[1], cg = e[2], cb = e[3];
+  } else {
+    const int q = std::min(lut.size - 1, static_cast<int>(u));
+    const float w = u - static_cast<float>(q);
+    const float* e = lut.entries + static_cast<size_t>(q) * 4;
+    alpha = e[0] + (e[4] - e[0]) * w;
+    if (alpha <= 0) return false;
+    cr = e[1] + (e[5] - e[1]) * w;
+    cg = e[2] + (e[6] - e[2]) * w;
+    cb = e[3] + (e[7] - e[3]) * w;
+  }
+  return Blend(alpha, cr, cg, cb, termination, acc);
+}
+
+
+// Renormalised trilinear over the finite corners of the cell at p (rows b apart, planes bb apart);
+// NaN when all are blank. Out of line: only cells touching a blank come here, and the common path
+// keeps its registers.
+__attribute__((noinline)) float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz);
 
 // Trilinear interpolation at local coordinates (ux, uy, uz) whose eight neighbours lie in the brick
 // `vals` of side 1 << shift, renormalised over the finite neighbours; NaN when all are blank.
-float SampleInBrick(const float* vals, int shift, float ux, float uy, float uz);
+inline __attribute__((always_inline)) float SampleInBrick(const float* vals, int shift, float ux, float uy, float uz) {
+  const int b = 1 << shift, bb = b << shift;
+  const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
+  const float fx = ux - static_cast<float>(i0), fy = uy - static_cast<float>(j0), fz = uz - static_cast<float>(k0);
+  const float* p = vals + (((k0 << shift) + j0) << shift) + i0;
+  const float x00 = p[0] + (p[1] - p[0]) * fx, x10 = p[b] + (p[b + 1] - p[b]) * fx;
+  const float x01 = p[bb] + (p[bb + 1] - p[bb]) * fx, x11 = p[bb + b] + (p[bb + b + 1] - p[bb + b]) * fx;
+  const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
+  const float v = y0 + (y1 - y0) * fz;
+  return v == v ? v : Renormalised(p, b, bb, fx, fy, fz);  // NaN iff some corner is blank
+}
+
 
 }  // namespace skybrick::detail

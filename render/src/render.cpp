@@ -185,43 +185,51 @@ class BrickTable {
   // Sample. nb caches the brick and its seven upper neighbours for one run: nb[m] is the brick at
   // offset (m & 1, m >> 1 & 1, m >> 2), loaded on first use (bit m of *known).
   float SampleEdge(const int64_t c[3], const float u[3], const Brick* nb[8], unsigned* known) {
-    const int64_t b = grid_.brick;
-    int64_t l[3][2];
-    int o[3][2];
+    const int b = grid_.brick;
+    // Per axis: the lower corner's local index (-1 .. b-1), its fraction, and whether the lower
+    // and upper corners exist (inside the table and the crop); an upper corner at index b lies in
+    // the next brick on that axis.
+    int l0[3];
+    float fr[3];
     bool ok[3][2];
-    float w[3][2];
     for (int a = 0; a < 3; ++a) {
-      const int64_t l0 = static_cast<int64_t>(u[a] + 1) - 1;  // floor for u >= -1
-      const float f = u[a] - static_cast<float>(l0);
-      w[a][0] = 1 - f;
-      w[a][1] = f;
-      const int64_t origin = (lo_[a] + c[a]) * b;
-      for (int d = 0; d < 2; ++d) {
-        int64_t li = l0 + d;
-        int oi = 0;
-        if (li >= b) li -= b, oi = 1;
-        const int64_t g = origin + li + oi * b;
-        l[a][d] = li;
-        o[a][d] = oi;
-        ok[a][d] = li >= 0 && c[a] + oi < n_[a] && g >= crop_.inclusive_min()[a] && g < crop_.exclusive_max()[a];
+      l0[a] = static_cast<int>(u[a] + 1) - 1;  // floor for u >= -1
+      fr[a] = u[a] - static_cast<float>(l0[a]);
+      const int64_t g = ((lo_[a] + c[a]) << shift_) + l0[a];  // the lower corner, in level voxels
+      ok[a][0] = l0[a] >= 0 && g >= crop_.inclusive_min()[a];
+      ok[a][1] = g + 1 < crop_.exclusive_max()[a] && (l0[a] + 1 < b || c[a] + 1 < n_[a]);
+    }
+    float v[8];
+    bool all = true;
+    for (int m = 0; m < 8; ++m) {
+      const int d[3] = {m & 1, (m >> 1) & 1, m >> 2};
+      float x = kNaN;
+      if (ok[0][d[0]] && ok[1][d[1]] && ok[2][d[2]]) {
+        int which = 0;
+        int li[3];
+        for (int a = 0; a < 3; ++a) {
+          li[a] = l0[a] + d[a];
+          if (li[a] == b) li[a] = 0, which |= 1 << a;
+        }
+        if (!(*known & (1u << which))) {
+          nb[which] = Get(Index(c[0] + (which & 1), c[1] + ((which >> 1) & 1), c[2] + (which >> 2)));
+          *known |= 1u << which;
+        }
+        if (nb[which]) x = nb[which]->values[static_cast<size_t>((((li[2] << shift_) + li[1]) << shift_) + li[0])];
       }
+      v[m] = x;
+      all &= x == x;
+    }
+    if (all) {  // the same arithmetic as the kernels' SampleInBrick
+      const float x00 = v[0] + (v[1] - v[0]) * fr[0], x10 = v[2] + (v[3] - v[2]) * fr[0];
+      const float x01 = v[4] + (v[5] - v[4]) * fr[0], x11 = v[6] + (v[7] - v[6]) * fr[0];
+      const float y0 = x00 + (x10 - x00) * fr[1], y1 = x01 + (x11 - x01) * fr[1];
+      return y0 + (y1 - y0) * fr[2];
     }
     float sum = 0, wsum = 0;
     for (int m = 0; m < 8; ++m) {
-      const int dx = m & 1, dy = (m >> 1) & 1, dz = m >> 2;
-      if (!(ok[0][dx] && ok[1][dy] && ok[2][dz])) continue;
-      const float wt = w[0][dx] * w[1][dy] * w[2][dz];
-      if (!(wt > 0)) continue;
-      const int which = o[0][dx] | (o[1][dy] << 1) | (o[2][dz] << 2);
-      if (!(*known & (1u << which))) {
-        nb[which] = Get(Index(c[0] + o[0][dx], c[1] + o[1][dy], c[2] + o[2][dz]));
-        *known |= 1u << which;
-      }
-      if (!nb[which]) continue;
-      const float v = nb[which]->values[static_cast<size_t>((((l[2][dz] << shift_) + l[1][dy]) << shift_) + l[0][dx])];
-      if (v != v) continue;
-      sum += wt * v;
-      wsum += wt;
+      const float w = ((m & 1) ? fr[0] : 1 - fr[0]) * ((m & 2) ? fr[1] : 1 - fr[1]) * ((m & 4) ? fr[2] : 1 - fr[2]);
+      if (v[m] == v[m] && w > 0) sum += w * v[m], wsum += w;
     }
     return wsum > 0 ? sum / wsum : kNaN;
   }
@@ -408,183 +416,219 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const float vmin_f = static_cast<float>(tf.vmin);
   const detail::CompositeLut clut{lut.data(), vmin_f, lut_scale_f, kLut, lut_nearest};
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
+  // Per ray: where it is and what it has gathered. A tile's rays are advanced together, one brick
+  // each per pass, so that the rays of a tile read the same few bricks while they are in cache
+  // (a ray alone would walk the whole depth of the cube through L2 before its neighbour starts).
+  struct RayState {
+    double oL[3], dL[3], inv_d[3];
+    double t0, t1, dt, inv_dt, len0;
+    int64_t n, k;
+    float acc[4];  // composite: r, g, b, transmittance
+    float best;    // MIP: the largest sample so far
+    bool active;
+  };
+  const Vec3 scale = cam.scale();
+  const int b = table.brick();
+  const float fmask = static_cast<float>(b - 1), fb = static_cast<float>(b);
+  // Starts the ray of pixel (i, j).
+  auto start_ray = [&](int i, int j, RayState& st) {
+    Vec3 o, d;
+    cam.Ray(i, j, &o, &d);
+    // Display -> level-0 voxel space -> level space.
+    const double o0[3] = {o.x / scale.x, o.y / scale.y, o.z / scale.z};
+    const double d0[3] = {d.x / scale.x, d.y / scale.y, d.z / scale.z};
+    for (int a = 0; a < 3; ++a) st.oL[a] = o0[a] / f, st.dL[a] = d0[a] / f;
+    st.len0 = std::sqrt(d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]);
+    const double lenL = st.len0 / f;
+    st.acc[0] = st.acc[1] = st.acc[2] = 0, st.acc[3] = 1;
+    st.best = kNaN;
+    st.k = st.n = 0;
+    st.active = Clip(st.oL, st.dL, blo, bhi, &st.t0, &st.t1) && lenL > 0;
+    if (!st.active) return;
+    st.dt = req.step / lenL;
+    st.n = static_cast<int64_t>(std::ceil((st.t1 - st.t0) / st.dt));
+    // Per ray, so that nothing per brick divides.
+    st.inv_dt = 1 / st.dt;
+    for (int a = 0; a < 3; ++a) st.inv_d[a] = st.dL[a] != 0 ? 1 / st.dL[a] : 0;
+    st.active = st.n > 0;
+  };
+  // Marches the ray through the samples whose midpoints lie in its next brick: the brick's lookup,
+  // its visibility test and its pointer are taken once for all of them. Returns the samples taken;
+  // clears st.active when the ray is finished.
+  auto advance = [&](RayState& st) -> int64_t {
+    const double* oL = st.oL;
+    const double* dL = st.dL;
+    const double t0 = st.t0, t1 = st.t1, dt = st.dt, inv_dt = st.inv_dt, len0 = st.len0;
+    const int64_t n = st.n;
+    float* acc = st.acc;
+    float& best = st.best;
+    int64_t k = st.k;
+    int64_t taken = 0;
+    bool done = false;
+    const double tm0 = t0 + (static_cast<double>(k) + 0.5) * dt;
+    const double p0[3] = {oL[0] + tm0 * dL[0], oL[1] + tm0 * dL[1], oL[2] + tm0 * dL[2]};
+    int64_t c[3];
+    const bool in_table = table.BrickCoords(p0[0], p0[1], p0[2], c);
+    const int64_t e = in_table ? table.Linear(c) : -1;
+    int64_t kend = k + 1;
+    double org[3] = {0, 0, 0};
+    if (in_table) {
+      // Where the ray leaves the region the brick serves (its box moved up half a voxel): the
+      // nearest exit face over the axes.
+      double eb = std::numeric_limits<double>::infinity();
+      for (int a = 0; a < 3; ++a) {
+        org[a] = table.Origin(c, a);
+        if (dL[a] == 0) continue;
+        const double face = org[a] + 0.5 + (dL[a] > 0 ? b : 0);
+        eb = std::min(eb, (face - oL[a]) * st.inv_d[a]);
+      }
+      // Samples k' < (eb - t0) / dt - 0.5 have their midpoints before the exit.
+      const double last = -static_cast<double>(FloorInt(-((eb - t0) * inv_dt - 0.5)));  // ceil
+      if (last > static_cast<double>(kend)) kend = std::min<int64_t>(n, static_cast<int64_t>(last));
+    }
+    const float bound = e >= 0 ? table.Bound(e) : kNaN;
+    const bool invisible = bound != bound || (mip ? (best == best && bound <= best) : table.Clear(e));
+    if (invisible) {
+      if (e >= 0) skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
+      st.k = kend;
+      st.active = kend < n;
+      return 0;
+    }
+    const Brick* brick = table.Get(static_cast<size_t>(e));
+    const float* vals = brick ? brick->values.data() : nullptr;
+    const Brick* nb[8] = {brick};
+    unsigned nb_known = 1;
+    // Fast samples need all eight neighbours inside this brick and inside the crop.
+    const bool inside_crop = table.InteriorAt(c);
+    // Local coordinates of sample k0 in the brick (voxel centres at integers), and their change per
+    // sample, in single precision: sample k is at base + (k - k0) * delta.
+    const int64_t kfirst = k;
+    const double tf0 = t0 + (static_cast<double>(k) + 0.5) * dt;
+    const float bx = static_cast<float>(oL[0] + tf0 * dL[0] - org[0] - 0.5);
+    const float by = static_cast<float>(oL[1] + tf0 * dL[1] - org[1] - 0.5);
+    const float bz = static_cast<float>(oL[2] + tf0 * dL[2] - org[2] - 0.5);
+    const float sx = static_cast<float>(dt * dL[0]), sy = static_cast<float>(dt * dL[1]),
+                sz = static_cast<float>(dt * dL[2]);
+    // The run of samples whose eight neighbours all lie inside this brick (with a margin for
+    // rounding) goes to the tight kernels; the ray's last, shorter segment never does.
+    int64_t core_a = kend, core_b = kend;
+    if (inside_crop && (mip || use_lut)) {
+      double lo_q = static_cast<double>(k - kfirst), hi_q = static_cast<double>(std::min(kend, n - 1) - kfirst);
+      const float base[3] = {bx, by, bz}, inc[3] = {sx, sy, sz};
+      constexpr double kMargin = 1e-3;
+      for (int a = 0; a < 3 && lo_q < hi_q; ++a) {
+        const double lim_lo = kMargin, lim_hi = b - 1 - kMargin;
+        if (inc[a] == 0) {
+          if (!(base[a] >= lim_lo && base[a] <= lim_hi)) hi_q = lo_q;
+          continue;
+        }
+        const double inv = st.inv_d[a] * inv_dt;  // 1 / inc[a], up to float rounding of inc
+        double qa = (lim_lo - base[a]) * inv, qb = (lim_hi - base[a]) * inv;
+        if (qa > qb) std::swap(qa, qb);
+        lo_q = std::max(lo_q, static_cast<double>(-FloorInt(-qa)));    // ceil
+        hi_q = std::min(hi_q, static_cast<double>(FloorInt(qb) + 1));  // exclusive
+      }
+      if (lo_q < hi_q) {
+        core_a = kfirst + static_cast<int64_t>(lo_q);
+        core_b = kfirst + static_cast<int64_t>(hi_q);
+      }
+    }
+    for (; k < kend; ++k) {
+      if (k == core_a) {
+        const detail::Run run{vals, table.shift(), bx, by, bz, sx, sy, sz, core_a - kfirst, core_b - kfirst};
+        taken += core_b - core_a;
+        if (!vals) {
+          // A blank brick: its samples away from its faces are all blank.
+        } else if (mip) {
+          const float m = detail::MipRun(run);
+          if (m != -INFINITY && !(m <= best)) best = m;
+        } else if (detail::CompositeRun(run, clut, termination, acc)) {
+          done = true;
+          break;
+        }
+        k = core_b - 1;
+        continue;
+      }
+      const bool last_seg = k == n - 1;
+      const double ta = t0 + static_cast<double>(k) * dt;
+      const double tb = last_seg ? t1 : ta + dt;
+      ++taken;
+      float v;
+      const float q = static_cast<float>(k - kfirst);
+      const float ux = bx + q * sx, uy = by + q * sy, uz = bz + q * sz;
+      if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fmask && uy < fmask && uz < fmask) {
+        if (!vals) continue;  // a blank brick away from its faces
+        v = detail::SampleInBrick(vals, table.shift(), ux, uy, uz);
+      } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
+                 uz < fb) {
+        const float u[3] = {ux, uy, uz};
+        v = table.SampleEdge(c, u, nb, &nb_known);
+      } else {
+        const double tm = 0.5 * (ta + tb);
+        v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
+      }
+      if (v != v) continue;
+      if (mip) {
+        if (!(v <= best)) best = v;
+        continue;
+      }
+      bool finished;
+      if (use_lut && !last_seg) {
+        finished = detail::CompositeStep(v, clut, termination, acc);
+      } else {
+        const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
+        const double t = tf.Normalize(v);
+        const double a_unit = tf.Opacity(t);
+        if (a_unit <= 0) continue;
+        const float alpha = static_cast<float>(a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell));
+        float col[3];
+        tf.Color(t, col);
+        finished = detail::Blend(alpha, alpha * col[0], alpha * col[1], alpha * col[2], termination, acc);
+      }
+      if (finished) {
+        done = true;
+        break;
+      }
+    }
+    st.k = done ? n : kend;
+    st.active = !done && kend < n;
+    return taken;
+  };
+  auto finish_ray = [&](const RayState& st, float* px) {
+    if (mip) {
+      if (st.best == st.best) {
+        float col[3];
+        tf.Color(tf.Normalize(st.best), col);
+        px[0] = col[0], px[1] = col[1], px[2] = col[2], px[3] = 1;
+      } else {
+        px[0] = tf.background[0], px[1] = tf.background[1], px[2] = tf.background[2], px[3] = 0;
+      }
+    } else {
+      for (int q = 0; q < 3; ++q) px[q] = st.acc[q] + st.acc[3] * tf.background[q];
+      px[3] = 1 - st.acc[3];
+    }
+  };
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
         int64_t local_samples = 0;
-        for (int j = r.rows().begin(); j != r.rows().end(); ++j)
-          for (int i = r.cols().begin(); i != r.cols().end(); ++i) {
-            Vec3 o, d;
-            cam.Ray(i, j, &o, &d);
-            const Vec3& s = cam.scale();
-            // Display -> level-0 voxel space -> level space.
-            const double o0[3] = {o.x / s.x, o.y / s.y, o.z / s.z};
-            const double d0[3] = {d.x / s.x, d.y / s.y, d.z / s.z};
-            const double oL[3] = {o0[0] / f, o0[1] / f, o0[2] / f};
-            const double dL[3] = {d0[0] / f, d0[1] / f, d0[2] / f};
-            const double len0 = std::sqrt(d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]);
-            const double lenL = len0 / f;
-            float* px = &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4];
-            double t0, t1;
-            float acc[4] = {0, 0, 0, 1};  // composite: r, g, b, transmittance
-            float best = kNaN;
-            if (Clip(oL, dL, blo, bhi, &t0, &t1) && lenL > 0) {
-              const double dt = req.step / lenL;
-              const int64_t n = static_cast<int64_t>(std::ceil((t1 - t0) / dt));
-              // The ray is marched one brick at a time: the samples whose midpoints lie in a
-              // brick are found from where the ray leaves it, and the brick's lookup, its
-              // visibility test and its pointer are taken once for all of them.
-              const int b = table.brick();
-              const float fmask = static_cast<float>(b - 1), fb = static_cast<float>(b);
-              int64_t k = 0;
-              bool done = false;
-              // Per ray, so that nothing per brick divides.
-              const double inv_dt = 1 / dt;
-              double inv_d[3];
-              for (int a = 0; a < 3; ++a) inv_d[a] = dL[a] != 0 ? 1 / dL[a] : 0;
-              while (k < n && !done) {
-                const double tm0 = t0 + (static_cast<double>(k) + 0.5) * dt;
-                const double p0[3] = {oL[0] + tm0 * dL[0], oL[1] + tm0 * dL[1], oL[2] + tm0 * dL[2]};
-                int64_t c[3];
-                const bool in_table = table.BrickCoords(p0[0], p0[1], p0[2], c);
-                const int64_t e = in_table ? table.Linear(c) : -1;
-                int64_t kend = k + 1;
-                double org[3] = {0, 0, 0};
-                if (in_table) {
-                  // Where the ray leaves the region the brick serves (its box moved up half a
-                  // voxel): the nearest exit face over the axes.
-                  double eb = std::numeric_limits<double>::infinity();
-                  for (int a = 0; a < 3; ++a) {
-                    org[a] = table.Origin(c, a);
-                    if (dL[a] == 0) continue;
-                    const double face = org[a] + 0.5 + (dL[a] > 0 ? b : 0);
-                    eb = std::min(eb, (face - oL[a]) * inv_d[a]);
-                  }
-                  // Samples k' < (eb - t0) / dt - 0.5 have their midpoints before the exit.
-                  const double last = -static_cast<double>(FloorInt(-((eb - t0) * inv_dt - 0.5)));  // ceil
-                  if (last > static_cast<double>(kend)) kend = std::min<int64_t>(n, static_cast<int64_t>(last));
-                }
-                const float bound = e >= 0 ? table.Bound(e) : kNaN;
-                const bool invisible =
-                    bound != bound || (mip ? (best == best && bound <= best) : table.Clear(e));
-                if (invisible) {
-                  if (e >= 0) skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
-                  k = kend;
-                  continue;
-                }
-                const Brick* brick = table.Get(static_cast<size_t>(e));
-                const float* vals = brick ? brick->values.data() : nullptr;
-                const Brick* nb[8] = {brick};
-                unsigned nb_known = 1;
-                // Fast samples need all eight neighbours inside this brick and inside the crop.
-                const bool inside_crop = table.InteriorAt(c);
-                // Local coordinates of sample k0 in the brick (voxel centres at integers), and their
-                // change per sample, in single precision: sample k is at base + (k - k0) * delta.
-                const int64_t kfirst = k;
-                const double tf0 = t0 + (static_cast<double>(k) + 0.5) * dt;
-                const float bx = static_cast<float>(oL[0] + tf0 * dL[0] - org[0] - 0.5);
-                const float by = static_cast<float>(oL[1] + tf0 * dL[1] - org[1] - 0.5);
-                const float bz = static_cast<float>(oL[2] + tf0 * dL[2] - org[2] - 0.5);
-                const float sx = static_cast<float>(dt * dL[0]), sy = static_cast<float>(dt * dL[1]),
-                            sz = static_cast<float>(dt * dL[2]);
-                // The run of samples whose eight neighbours all lie inside this brick (with a margin
-                // for rounding) goes to the tight kernels; the ray's last, shorter segment never
-                // does.
-                int64_t core_a = kend, core_b = kend;
-                if (inside_crop && (mip || use_lut)) {
-                  double lo_q = static_cast<double>(k - kfirst), hi_q = static_cast<double>(std::min(kend, n - 1) - kfirst);
-                  const float base[3] = {bx, by, bz}, inc[3] = {sx, sy, sz};
-                  constexpr double kMargin = 1e-3;
-                  for (int a = 0; a < 3 && lo_q < hi_q; ++a) {
-                    const double lim_lo = kMargin, lim_hi = b - 1 - kMargin;
-                    if (inc[a] == 0) {
-                      if (!(base[a] >= lim_lo && base[a] <= lim_hi)) hi_q = lo_q;
-                      continue;
-                    }
-                    const double inv = inv_d[a] * inv_dt;  // 1 / inc[a], up to float rounding of inc
-                    double qa = (lim_lo - base[a]) * inv, qb = (lim_hi - base[a]) * inv;
-                    if (qa > qb) std::swap(qa, qb);
-                    lo_q = std::max(lo_q, static_cast<double>(-FloorInt(-qa)));  // ceil
-                    hi_q = std::min(hi_q, static_cast<double>(FloorInt(qb) + 1));  // exclusive
-                  }
-                  if (lo_q < hi_q) {
-                    core_a = kfirst + static_cast<int64_t>(lo_q);
-                    core_b = kfirst + static_cast<int64_t>(hi_q);
-                  }
-                }
-                for (; k < kend; ++k) {
-                  if (k == core_a) {
-                    const detail::Run run{vals, table.shift(), bx, by, bz, sx, sy, sz, core_a - kfirst,
-                                          core_b - kfirst};
-                    local_samples += core_b - core_a;
-                    if (!vals) {
-                      // A blank brick: its samples away from its faces are all blank.
-                    } else if (mip) {
-                      const float m = detail::MipRun(run);
-                      if (m != -INFINITY && !(m <= best)) best = m;
-                    } else if (detail::CompositeRun(run, clut, termination, acc)) {
-                      done = true;
-                      break;
-                    }
-                    k = core_b - 1;
-                    continue;
-                  }
-                  const bool last_seg = k == n - 1;
-                  const double ta = t0 + static_cast<double>(k) * dt;
-                  const double tb = last_seg ? t1 : ta + dt;
-                  ++local_samples;
-                  float v;
-                  const float q = static_cast<float>(k - kfirst);
-                  const float ux = bx + q * sx, uy = by + q * sy, uz = bz + q * sz;
-                  if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fmask && uy < fmask &&
-                      uz < fmask) {
-                    if (!vals) continue;  // a blank brick away from its faces
-                    v = detail::SampleInBrick(vals, table.shift(), ux, uy, uz);
-                  } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f &&
-                             ux < fb && uy < fb && uz < fb) {
-                    const float u[3] = {ux, uy, uz};
-                    v = table.SampleEdge(c, u, nb, &nb_known);
-                  } else {
-                    const double tm = 0.5 * (ta + tb);
-                    v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
-                  }
-                  if (v != v) continue;
-                  if (mip) {
-                    if (!(v <= best)) best = v;
-                    continue;
-                  }
-                  bool finished;
-                  if (use_lut && !last_seg) {
-                    finished = detail::CompositeStep(v, clut, termination, acc);
-                  } else {
-                    const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
-                    const double t = tf.Normalize(v);
-                    const double a_unit = tf.Opacity(t);
-                    if (a_unit <= 0) continue;
-                    const float alpha = static_cast<float>(a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell));
-                    float c[3];
-                    tf.Color(t, c);
-                    finished = detail::Blend(alpha, alpha * c[0], alpha * c[1], alpha * c[2], termination, acc);
-                  }
-                  if (finished) {
-                    done = true;
-                    break;
-                  }
-                }
-              }
+        const int tw = r.cols().end() - r.cols().begin(), th = r.rows().end() - r.rows().begin();
+        std::vector<RayState> rays(static_cast<size_t>(tw) * th);
+        for (int j = 0; j < th; ++j)
+          for (int i = 0; i < tw; ++i) start_ray(r.cols().begin() + i, r.rows().begin() + j, rays[j * tw + i]);
+        // Passes over the tile's rays, each advancing every unfinished ray by one brick. Rays are
+        // independent, so the order changes no pixel.
+        for (bool any = true; any;) {
+          any = false;
+          for (RayState& st : rays)
+            if (st.active) {
+              local_samples += advance(st);
+              any |= st.active;
             }
-            if (mip) {
-              if (best == best) {
-                float c[3];
-                tf.Color(tf.Normalize(best), c);
-                px[0] = c[0], px[1] = c[1], px[2] = c[2], px[3] = 1;
-              } else {
-                px[0] = tf.background[0], px[1] = tf.background[1], px[2] = tf.background[2], px[3] = 0;
-              }
-            } else {
-              for (int q = 0; q < 3; ++q) px[q] = acc[q] + acc[3] * tf.background[q];
-              px[3] = 1 - acc[3];
-            }
-          }
+        }
+        for (int j = 0; j < th; ++j)
+          for (int i = 0; i < tw; ++i)
+            finish_ray(rays[j * tw + i],
+                       &img.rgba[(static_cast<size_t>(r.rows().begin() + j) * img.width + r.cols().begin() + i) * 4]);
         samples += local_samples;
       });
   SKYBRICK_RETURN_IF_ERROR(table.error());
