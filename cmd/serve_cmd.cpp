@@ -16,7 +16,8 @@ struct ServeArgs {
   std::vector<std::string> paths;
   std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", max_inflight = "2GiB",
               shard_memory = "64MiB", cors, token_file;
-  int port = 8080, threads = 0, max_renders = 1;
+  int port = 8080, threads = 0, max_renders = 1, max_connections = 0;
+  double request_deadline = 20;
   bool quiet = false;
 };
 }  // namespace
@@ -42,6 +43,12 @@ Runner AddServe(CLI::App& app) {
       ->capture_default_str();
   app.add_option("--max-renders", a->max_renders, "Renders at once (each uses every core); more queue up to 10 s, then 503")
       ->capture_default_str()->check(CLI::Range(1, 64));
+  app.add_option("--max-connections", a->max_connections,
+                 "Open connections at once, waiting ones included (default 4 x threads); more get 503")
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--request-deadline", a->request_deadline,
+                 "Seconds a connection has to send a whole request before it is closed (slow clients)")
+      ->capture_default_str()->check(CLI::Range(0.1, 3600.0));
   app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
   app.add_option("--token-file", a->token_file,
                  "Require 'Authorization: Bearer <token>' with a token from this file (one per line,\n"
@@ -53,6 +60,8 @@ Runner AddServe(CLI::App& app) {
     o.port = a->port;
     o.threads = a->threads;
     o.max_renders = a->max_renders;
+    o.max_connections = a->max_connections;
+    o.request_deadline_ms = static_cast<int>(a->request_deadline * 1000);
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
     if (!a->token_file.empty()) {

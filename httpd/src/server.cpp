@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "admission.h"
+#include "connection_guard.h"
 #include "http_status.h"
 #include "metrics.h"
 #include "openapi.h"
@@ -192,10 +193,20 @@ class ServerImpl final : public Server {
     if (port_ <= 0)
       return IoError("cannot listen on " + opt_.bind + ":" + std::to_string(opt_.port) +
                      " (in use, or not an address of this machine)");
+    listen_fd_ = detail::ConnectionGuard::FindListeningSocket(port_);
+    if (listen_fd_ >= 0)
+      detail::ConnectionGuard::Instance().Watch(listen_fd_, max_connections_,
+                                                std::chrono::milliseconds(opt_.request_deadline_ms));
+    else
+      std::fprintf(stderr, "warning: cannot find the listening socket; connections are not capped\n");
     return Status::Ok();
   }
 
-  void Run() override { svr_.listen_after_bind(); }
+  void Run() override {
+    svr_.listen_after_bind();
+    if (listen_fd_ >= 0) detail::ConnectionGuard::Instance().Unwatch(listen_fd_);
+    listen_fd_ = -1;
+  }
   void Stop() override { svr_.stop(); }
 
  private:
@@ -405,6 +416,13 @@ class ServerImpl final : public Server {
     gauge("skybrick_cache_misses_total", "Brick lookups not in the cache.", "counter", c.misses);
     gauge("skybrick_cache_evictions_total", "Bricks evicted to stay in budget.", "counter", c.evictions);
     gauge("skybrick_requests_in_flight", "Requests being served.", "gauge", inflight_.load());
+    const detail::ConnectionCounts cc = detail::ConnectionGuard::Instance().Counts(listen_fd_);
+    gauge("skybrick_connections_open", "Client connections open (served or waiting for a thread).", "gauge", cc.open);
+    gauge("skybrick_connections_max", "The cap on open connections.", "gauge", max_connections_);
+    gauge("skybrick_connections_accepted_total", "Connections accepted.", "counter", cc.accepted);
+    gauge("skybrick_connections_refused_total", "Connections answered 503 at once: over the cap.", "counter", cc.refused);
+    gauge("skybrick_connections_timed_out_total",
+          "Connections closed for not sending a whole request within the deadline.", "counter", cc.timed_out);
     gauge("skybrick_cubes", "Cubes served.", "gauge", static_cast<int64_t>(cubes_.size()));
     gauge("skybrick_inflight_bytes", "Bytes reserved by answers being built.", "gauge", inflight_bytes_.used());
     int64_t shards = 0, shard_bytes = 0;
@@ -422,7 +440,9 @@ class ServerImpl final : public Server {
     const int threads = opt_.threads > 0
                             ? opt_.threads
                             : std::max(32, 4 * static_cast<int>(std::thread::hardware_concurrency()));
-    svr_.new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<size_t>(threads)); };
+    // Connections beyond the threads wait for one; the cap bounds that queue.
+    max_connections_ = opt_.max_connections > 0 ? opt_.max_connections : 4 * threads;
+    svr_.new_task_queue = [threads] { return new detail::GuardedPool(static_cast<size_t>(threads)); };
     svr_.set_read_timeout(10);
     svr_.set_write_timeout(30);
     svr_.set_keep_alive_timeout(5);
@@ -430,6 +450,8 @@ class ServerImpl final : public Server {
     svr_.set_tcp_nodelay(true);
     svr_.set_pre_routing_handler([this](const Req& req, Res& res) {
       start_ = std::chrono::steady_clock::now();
+      // The request is read (a POST's body is read later; its handlers say so).
+      if (req.method != "POST") detail::ConnectionGuard::Busy(true);
       ++inflight_;
       if (!opt_.cors_origin.empty()) {
         res.set_header("Access-Control-Allow-Origin", opt_.cors_origin);
@@ -448,6 +470,7 @@ class ServerImpl final : public Server {
       return httplib::Server::HandlerResponse::Unhandled;
     });
     svr_.set_logger([this](const Req& req, const Res& res) {
+      detail::ConnectionGuard::Busy(false);  // answered: the next request's deadline starts
       const double secs =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
       --inflight_;
@@ -538,7 +561,10 @@ class ServerImpl final : public Server {
       Json(res, cube->description);
     });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
-    svr_.Post(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
+    svr_.Post(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) {
+      detail::ConnectionGuard::Busy(true);
+      HandleRoi(req, res);
+    });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
     for (const ProductRoute& r : ProductRoutes())
       svr_.Get("/api/v1/cubes/([^/]+)/" + std::string(r.name), [this, &r](const Req& req, Res& res) {
@@ -550,13 +576,18 @@ class ServerImpl final : public Server {
         return detail::TileAnswer(*c.store, m[0], m[1], m[2], m[3], m[4], p);
       });
     });
-    svr_.Post(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
+    svr_.Post(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) {
+      detail::ConnectionGuard::Busy(true);
+      HandleRender(req, res);
+    });
   }
 
   ServerOptions opt_;
   std::shared_ptr<BrickCache> cache_;
   std::map<std::string, Cube> cubes_;
   httplib::Server svr_;
+  int listen_fd_ = -1;
+  int max_connections_ = 0;
   int port_ = -1;
   detail::Metrics metrics_;
   std::atomic<int64_t> inflight_{0};

@@ -5,7 +5,11 @@
 #include <wcslib/wcs.h>
 #include <wcslib/wcshdr.h>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -759,6 +763,149 @@ TEST(ServerDoor, when_a_served_folder_holds_a_symlink_leading_outside_then_it_is
   EXPECT_EQ(cl.Get("/api/v1/cubes/secret")->status, 404);
   EXPECT_EQ(cl.Get("/api/v1/cubes/inside")->status, 200);
   EXPECT_EQ(cl.Get("/api/v1/cubes/alias")->status, 200);
+  (*s)->Stop();
+  run.join();
+}
+
+// A raw TCP connection to the server on loopback.
+int Connect(int port) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) ADD_FAILURE() << "connect";
+  return fd;
+}
+// What the server sends until it closes the connection or `ms` pass.
+std::string ReadUntilClosed(int fd, int ms) {
+  std::string out;
+  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now());
+    if (left.count() <= 0) break;
+    pollfd p{fd, POLLIN, 0};
+    if (poll(&p, 1, static_cast<int>(left.count())) <= 0) break;
+    char buf[4096];
+    const ssize_t n = recv(fd, buf, sizeof buf, 0);
+    if (n <= 0) break;
+    out.append(buf, static_cast<size_t>(n));
+  }
+  return out;
+}
+double Metric(httplib::Client& cl, const std::string& name) {
+  auto r = cl.Get("/metrics");
+  if (!r) return -1;
+  const size_t at = r->body.find("\n" + name + " ");
+  return at == std::string::npos ? -1 : std::atof(r->body.c_str() + at + name.size() + 2);
+}
+
+TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the_deadline_and_others_are_served) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({8, 8, 8}, 4);
+  ASSERT_FALSE(testing::IngestCube(t.path(), c, "a").empty());
+  ServerOptions so;
+  so.port = 0;
+  so.access_log = false;
+  so.threads = 4;
+  so.request_deadline_ms = 1000;
+  auto s = Server::Create({t / "a.skyb"}, so);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  ASSERT_TRUE((*s)->Bind().ok());
+  std::thread run([&] { (*s)->Run(); });
+  // Eight slowloris clients, twice the threads: a header line every 200 ms, never the blank line,
+  // for up to 20 s (httplib's own read timeout, 10 s per read, never fires).
+  std::atomic<bool> stop{false};
+  std::atomic<int> cut{0};
+  std::vector<std::thread> slow;
+  for (int i = 0; i < 8; ++i)
+    slow.emplace_back([&] {
+      const int fd = Connect((*s)->port());
+      std::string line = "GET /healthz HTTP/1.1\r\nHost: a\r\n";
+      for (int k = 0; k < 100 && !stop; ++k) {
+        if (send(fd, line.data(), line.size(), MSG_NOSIGNAL) < 0) break;
+        pollfd p{fd, POLLIN, 0};
+        if (poll(&p, 1, 200) > 0) {  // the server closed it
+          char b;
+          if (recv(fd, &b, 1, 0) <= 0) {
+            ++cut;
+            break;
+          }
+        }
+        line = "X-Slow: " + std::to_string(k) + "\r\n";
+      }
+      close(fd);
+    });
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  httplib::Client cl("127.0.0.1", (*s)->port());
+  cl.set_read_timeout(30);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto r = cl.Get("/healthz");
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200);
+  // Served once the deadline freed the threads, long before the trickles would have ended (20 s).
+  EXPECT_LT(waited, 10.0);
+  for (int i = 0; i < 100 && cut < 8; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  stop = true;
+  for (auto& th : slow) th.join();
+  EXPECT_EQ(cut.load(), 8) << "every trickling connection is closed by the server";
+  EXPECT_GE(Metric(cl, "skybrick_connections_timed_out_total"), 8);
+  EXPECT_GE(Metric(cl, "skybrick_connections_accepted_total"), 9) << "the accept() wrapper sees connections";
+  // A client that sends its request promptly on a kept-alive connection is never cut off.
+  httplib::Client keep("127.0.0.1", (*s)->port());
+  keep.set_keep_alive(true);
+  for (int i = 0; i < 4; ++i) {
+    auto k = keep.Get("/api/v1/cubes/a");
+    ASSERT_TRUE(k);
+    EXPECT_EQ(k->status, 200);
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  }
+  (*s)->Stop();
+  run.join();
+}
+
+TEST(ServerDoor, when_connections_exceed_the_cap_then_the_extra_ones_get_503_at_once_and_service_resumes) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({8, 8, 8}, 4);
+  ASSERT_FALSE(testing::IngestCube(t.path(), c, "a").empty());
+  ServerOptions so;
+  so.port = 0;
+  so.access_log = false;
+  so.threads = 2;
+  so.max_connections = 4;
+  auto s = Server::Create({t / "a.skyb"}, so);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  ASSERT_TRUE((*s)->Bind().ok());
+  std::thread run([&] { (*s)->Run(); });
+  std::vector<int> idle;
+  for (int i = 0; i < 4; ++i) idle.push_back(Connect((*s)->port()));  // 2 hold threads, 2 wait
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const int extra = Connect((*s)->port());
+  const std::string req = "GET /healthz HTTP/1.1\r\nHost: a\r\n\r\n";
+  ASSERT_EQ(send(extra, req.data(), req.size(), MSG_NOSIGNAL), static_cast<ssize_t>(req.size()));
+  const std::string answer = ReadUntilClosed(extra, 5000);
+  close(extra);
+  EXPECT_EQ(answer.rfind("HTTP/1.1 503 Service Unavailable\r\n", 0), 0u) << answer;
+  EXPECT_NE(answer.find("Retry-After: 1\r\n"), std::string::npos) << answer;
+  const size_t body = answer.find("\r\n\r\n");
+  ASSERT_NE(body, std::string::npos);
+  json j = json::parse(answer.substr(body + 4), nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << answer;
+  EXPECT_EQ(j["error"]["status"], 503);
+  for (int fd : idle) close(fd);
+  // The closed ones are forgotten as the server notices (a read ends); then all is served again.
+  httplib::Client cl("127.0.0.1", (*s)->port());
+  cl.set_read_timeout(30);
+  int status = 0;
+  for (int i = 0; i < 100 && status != 200; ++i) {
+    auto ok = cl.Get("/healthz");
+    status = ok ? ok->status : 0;
+    if (status != 200) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(status, 200);
+  EXPECT_GE(Metric(cl, "skybrick_connections_refused_total"), 1);
+  EXPECT_EQ(Metric(cl, "skybrick_connections_max"), 4);
   (*s)->Stop();
   run.join();
 }

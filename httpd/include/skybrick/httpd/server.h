@@ -24,6 +24,12 @@ struct ServerOptions {
   // Renders at once (each uses every core); more wait up to 10 s, then get 503 with Retry-After,
   // so that renders queue instead of starving the small requests.
   int max_renders = 1;
+  // Open connections at once, waiting ones included; more are answered 503 (Retry-After: 1) at
+  // accept and closed. 0 = 4 x threads.
+  int max_connections = 0;
+  // A connection must send a whole request (line, headers, a POST's body) within this, counted
+  // from its accept or its previous answer, or it is closed: slow clients cannot hold threads.
+  int request_deadline_ms = 20000;
   std::string cors_origin;       // Access-Control-Allow-Origin; empty = "*" on loopback, none else
   bool access_log = true;        // one line per request on stderr
   // Bearer tokens: when non-empty, every route but /healthz and the viewer's static files needs
