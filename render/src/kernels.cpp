@@ -7,8 +7,7 @@ namespace skybrick::detail {
 
 // Renormalised trilinear over the finite corners of the cell at p (rows b apart, planes bb apart).
 // Out of line: only cells touching a blank come here, and the common path keeps its registers.
-float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz) {
-  const float c[8] = {p[0], p[1], p[b], p[b + 1], p[bb], p[bb + 1], p[bb + b], p[bb + b + 1]};
+float RenormalisedCorners(const float c[8], float fx, float fy, float fz) {
   float sum = 0, wsum = 0;
   for (int m = 0; m < 8; ++m) {
     const float w = ((m & 1) ? fx : 1 - fx) * ((m & 2) ? fy : 1 - fy) * ((m & 4) ? fz : 1 - fz);
@@ -17,23 +16,63 @@ float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz) 
   return wsum > 0 ? sum / wsum : NAN;
 }
 
+float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz) {
+  const float c[8] = {p[0], p[1], p[b], p[b + 1], p[bb], p[bb + 1], p[bb + b], p[bb + b + 1]};
+  return RenormalisedCorners(c, fx, fy, fz);
+}
+
 __attribute__((target_clones("fma", "default"))) float MipRun(const Run& r) {
+  // Locals: the out-of-line blank path could otherwise be assumed to change *r.
+  const float* vals = r.vals;
+  const int shift = r.shift;
+  const float bx = r.bx, by = r.by, bz = r.bz, sx = r.sx, sy = r.sy, sz = r.sz;
+  const int64_t q1 = r.q1;
   float best = -INFINITY;
-  for (int64_t q = r.q0; q < r.q1; ++q) {
+  for (int64_t q = r.q0; q < q1; ++q) {
     const float f = static_cast<float>(q);
-    const float v = SampleInBrick(r.vals, r.shift, r.bx + f * r.sx, r.by + f * r.sy, r.bz + f * r.sz);
+    const float v = SampleInBrick(vals, shift, bx + f * sx, by + f * sy, bz + f * sz);
     if (v > best) best = v;  // false for NaN
   }
   return best;
 }
 
 __attribute__((target_clones("fma", "default"))) bool CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4]) {
-  for (int64_t q = r.q0; q < r.q1; ++q) {
-    const float f = static_cast<float>(q);
-    const float v = SampleInBrick(r.vals, r.shift, r.bx + f * r.sx, r.by + f * r.sy, r.bz + f * r.sz);
-    if (v == v && CompositeStep(v, lut, termination, acc)) return true;
+  // Locals, the accumulator included: through pointers the compiler would store and reload them
+  // every sample.
+  const float* vals = r.vals;
+  const int shift = r.shift;
+  const float bx = r.bx, by = r.by, bz = r.bz, sx = r.sx, sy = r.sy, sz = r.sz;
+  const int64_t q1 = r.q1;
+  const CompositeLut l = lut;
+  float a[4] = {acc[0], acc[1], acc[2], acc[3]};
+  bool finished = false;
+  if (l.nearest) {
+    // Without a branch on zero opacity (values below vmin are common and unpredictable): blending
+    // alpha 0 adds exactly 0 and multiplies the transmittance by exactly 1.
+    const float top = static_cast<float>(l.size);
+    for (int64_t q = r.q0; q < q1; ++q) {
+      const float f = static_cast<float>(q);
+      const float v = SampleInBrick(vals, shift, bx + f * sx, by + f * sy, bz + f * sz);
+      if (v != v) continue;
+      const float u = std::min(top, std::max(0.0f, (v - l.vmin) * l.scale));
+      const float* e = l.entries + static_cast<size_t>(static_cast<int>(u + 0.5f)) * 4;
+      if (Blend(e[0], e[1], e[2], e[3], termination, a)) {
+        finished = true;
+        break;
+      }
+    }
+  } else {
+    for (int64_t q = r.q0; q < q1; ++q) {
+      const float f = static_cast<float>(q);
+      const float v = SampleInBrick(vals, shift, bx + f * sx, by + f * sy, bz + f * sz);
+      if (v == v && CompositeStep(v, l, termination, a)) {
+        finished = true;
+        break;
+      }
+    }
   }
-  return false;
+  acc[0] = a[0], acc[1] = a[1], acc[2] = a[2], acc[3] = a[3];
+  return finished;
 }
 
 }  // namespace skybrick::detail

@@ -73,6 +73,8 @@ inline bool CompositeStep(float v, const CompositeLut& lut, float termination, f
 // NaN when all are blank. Out of line: only cells touching a blank come here, and the common path
 // keeps its registers.
 __attribute__((noinline)) float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz);
+// The same over corners c[m] at offset (m & 1, m >> 1 & 1, m >> 2).
+__attribute__((noinline)) float RenormalisedCorners(const float c[8], float fx, float fy, float fz);
 
 // Trilinear interpolation at local coordinates (ux, uy, uz) whose eight neighbours lie in the brick
 // `vals` of side 1 << shift, renormalised over the finite neighbours; NaN when all are blank.
@@ -88,5 +90,31 @@ inline __attribute__((always_inline)) float SampleInBrick(const float* vals, int
   return v == v ? v : Renormalised(p, b, bb, fx, fy, fz);  // NaN iff some corner is blank
 }
 
+// Trilinear for a cell whose upper corners on `axis` lie in the next brick along it: local
+// coordinates u in [b - 1, b) on that axis and in [0, b - 1) on the others; `up` is the next
+// brick's values (its layer 0 on that axis holds the upper corners). The same arithmetic as
+// SampleInBrick, so there is no seam at brick faces.
+inline float SampleAcross(const float* vals, const float* up, int shift, int axis, float ux, float uy, float uz) {
+  const int b = 1 << shift, bb = b << shift;
+  const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
+  const float fx = ux - static_cast<float>(i0), fy = uy - static_cast<float>(j0), fz = uz - static_cast<float>(k0);
+  const float* p = vals + (((k0 << shift) + j0) << shift) + i0;
+  float c[8];
+  if (axis == 0) {
+    const float* q = up + (((k0 << shift) + j0) << shift);
+    c[0] = p[0], c[1] = q[0], c[2] = p[b], c[3] = q[b], c[4] = p[bb], c[5] = q[bb], c[6] = p[bb + b], c[7] = q[bb + b];
+  } else if (axis == 1) {
+    const float* q = up + ((k0 << shift) << shift) + i0;
+    c[0] = p[0], c[1] = p[1], c[2] = q[0], c[3] = q[1], c[4] = p[bb], c[5] = p[bb + 1], c[6] = q[bb], c[7] = q[bb + 1];
+  } else {
+    const float* q = up + (j0 << shift) + i0;
+    c[0] = p[0], c[1] = p[1], c[2] = p[b], c[3] = p[b + 1], c[4] = q[0], c[5] = q[1], c[6] = q[b], c[7] = q[b + 1];
+  }
+  const float x00 = c[0] + (c[1] - c[0]) * fx, x10 = c[2] + (c[3] - c[2]) * fx;
+  const float x01 = c[4] + (c[5] - c[4]) * fx, x11 = c[6] + (c[7] - c[6]) * fx;
+  const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
+  const float v = y0 + (y1 - y0) * fz;
+  return v == v ? v : RenormalisedCorners(c, fx, fy, fz);
+}
 
 }  // namespace skybrick::detail

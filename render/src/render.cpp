@@ -234,6 +234,19 @@ class BrickTable {
     return wsum > 0 ? sum / wsum : kNaN;
   }
 
+  // The values of the next brick along `axis` from the brick at table coordinates c, when its
+  // first layer on that axis is inside the table and the crop and the brick is not blank; else
+  // null. nb and known are SampleEdge's cache.
+  const float* UpperNeighbour(const int64_t c[3], int axis, const Brick* nb[8], unsigned* known) {
+    if (c[axis] + 1 >= n_[axis] || ((lo_[axis] + c[axis] + 1) << shift_) >= crop_.exclusive_max()[axis]) return nullptr;
+    const unsigned which = 1u << axis;
+    if (!(*known & (1u << which))) {
+      nb[which] = Get(Index(c[0] + (axis == 0), c[1] + (axis == 1), c[2] + (axis == 2)));
+      *known |= 1u << which;
+    }
+    return nb[which] ? nb[which]->values.data() : nullptr;
+  }
+
   int64_t Linear(const int64_t c[3]) const { return static_cast<int64_t>(Index(c[0], c[1], c[2])); }
   // The first voxel corner of the brick at table coordinates c, in level coordinates.
   double Origin(const int64_t c[3], int a) const { return static_cast<double>((lo_[a] + c[a]) << shift_); }
@@ -562,7 +575,19 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
                  uz < fb) {
         const float u[3] = {ux, uy, uz};
-        v = table.SampleEdge(c, u, nb, &nb_known);
+        // Most such samples cross one face only, into a neighbour that is there: the fast path.
+        int axis = -1;
+        bool one_face = vals != nullptr;
+        for (int a = 0; a < 3; ++a) {
+          if (u[a] >= fmask) {
+            one_face &= axis < 0;
+            axis = a;
+          } else if (u[a] < 0) {
+            one_face = false;
+          }
+        }
+        const float* up = one_face && axis >= 0 ? table.UpperNeighbour(c, axis, nb, &nb_known) : nullptr;
+        v = up ? detail::SampleAcross(vals, up, table.shift(), axis, ux, uy, uz) : table.SampleEdge(c, u, nb, &nb_known);
       } else {
         const double tm = 0.5 * (ta + tb);
         v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
