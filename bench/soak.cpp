@@ -2,7 +2,7 @@
 // request at random from a weighted mix (metadata, ROI-LOD at several budgets, renders, tiles,
 // values, spectra) for a fixed time. Reports per route the count, errors, p50/p99/max latency, and
 // the server's RSS sampled every few seconds (from /proc/PID/status).
-//   soak HOST PORT CUBE_ID SERVER_PID [--seconds S] [--clients C]
+//   soak HOST PORT CUBE_ID SERVER_PID [--seconds S] [--clients C] [--render-weight W]
 #include <httplib.h>
 
 #include <algorithm>
@@ -37,15 +37,18 @@ long RssKb(int pid) {
 
 int main(int argc, char** argv) {
   if (argc < 5) {
-    std::fprintf(stderr, "usage: soak HOST PORT CUBE_ID SERVER_PID [--seconds S] [--clients C]\n");
+    std::fprintf(stderr, "usage: soak HOST PORT CUBE_ID SERVER_PID [--seconds S] [--clients C] [--render-weight W]\n");
     return 2;
   }
   const std::string host = argv[1], id = argv[3];
   const int port = std::atoi(argv[2]), pid = std::atoi(argv[4]);
-  int seconds = 180, clients = 16;
+  // Renders weigh 2 in 100 by default: each takes both cores for about 0.5 s, so with 16 closed-loop
+  // clients a larger share queues more renders than the one render slot clears in its 10 s wait.
+  int seconds = 180, clients = 16, render_weight = 2;
   for (int i = 5; i + 1 < argc; i += 2) {
     if (std::string(argv[i]) == "--seconds") seconds = std::atoi(argv[i + 1]);
     if (std::string(argv[i]) == "--clients") clients = std::atoi(argv[i + 1]);
+    if (std::string(argv[i]) == "--render-weight") render_weight = std::atoi(argv[i + 1]);
   }
   const std::string c = "/api/v1/cubes/" + id;
   std::vector<Route> routes = {
@@ -53,7 +56,7 @@ int main(int argc, char** argv) {
       {"roi 100-200KB", 15, {c + "/roi?budget=100KB&format=u8", c + "/roi?budget=200KB&method=mean"}},
       {"roi 1MB", 10, {c + "/roi?budget=1MB", c + "/roi?box=0:256,0:256,0:64&budget=1MB&format=f32"}},
       {"roi 10MB", 3, {c + "/roi?budget=10MB&format=u8", c + "/roi?box=100:400,100:400,0:128&budget=10MB"}},
-      {"render 256x256", 4, {c + "/render?width=256&height=256&mode=mip", c + "/render?width=256&height=256&level=2"}},
+      {"render 256x256", render_weight, {c + "/render?width=256&height=256&mode=mip", c + "/render?width=256&height=256&level=2"}},
       {"tile", 20, {c + "/tiles/z/100/0/0/0", c + "/tiles/z/200/1/0/0?format=f32", c + "/tiles/y/50/0/1/0"}},
       {"value", 20, {c + "/value?x=100&y=100&z=100", c + "/value?x=10&y=300&z=5"}},
       {"spectrum", 8, {c + "/spectrum?x=200&y=200", c + "/spectrum?box=100:116,100:116"}},

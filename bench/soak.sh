@@ -21,5 +21,5 @@ port=18517
 pid=$!
 trap 'kill $pid 2>/dev/null || true' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.05; done
-"$bin/bench/soak" 127.0.0.1 $port soak $pid --seconds "$secs" --clients 16 | tee "$out"
+"$bin/bench/soak" 127.0.0.1 $port soak $pid --seconds "$secs" --clients 16 ${SOAK_OPTS:-} | tee "$out"
 echo "written $out" >&2

@@ -156,7 +156,7 @@ const std::vector<ProductRoute>& ProductRoutes() {
 class ServerImpl final : public Server {
  public:
   explicit ServerImpl(ServerOptions o)
-      : opt_(std::move(o)), inflight_bytes_(opt_.max_inflight_bytes), renders_(std::max(1, opt_.max_renders)) {
+      : opt_(std::move(o)), inflight_bytes_(opt_.max_inflight_bytes), renders_(std::max(1, opt_.max_renders), /*fifo=*/true) {
     cache_ = std::make_shared<BrickCache>(opt_.cache_bytes);
     if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
   }

@@ -20,6 +20,7 @@
 #include <random>
 #include <thread>
 
+#include "admission.h"
 #include "common/test_util.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
@@ -765,6 +766,33 @@ TEST(ServerDoor, when_a_served_folder_holds_a_symlink_leading_outside_then_it_is
   EXPECT_EQ(cl.Get("/api/v1/cubes/alias")->status, 200);
   (*s)->Stop();
   run.join();
+}
+
+TEST(Admission, when_render_slots_are_fifo_then_waiters_get_them_in_arrival_order_and_a_timeout_leaves_no_trace) {
+  detail::ByteBudget slots(1, /*fifo=*/true);
+  ASSERT_TRUE(slots.Acquire(1, std::chrono::milliseconds(0)));
+  std::mutex mu;
+  std::vector<int> order;
+  std::vector<std::thread> waiters;
+  for (int i = 0; i < 6; ++i) {
+    waiters.emplace_back([&, i] {
+      ASSERT_TRUE(slots.Acquire(1, std::chrono::seconds(30)));
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        order.push_back(i);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      slots.Release(1);
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));  // queued before the next arrives
+  }
+  // One that gives up: it must not block those behind it.
+  EXPECT_FALSE(slots.Acquire(1, std::chrono::milliseconds(20)));
+  slots.Release(1);
+  for (auto& t : waiters) t.join();
+  EXPECT_EQ(order, (std::vector<int>{0, 1, 2, 3, 4, 5}));
+  EXPECT_EQ(slots.used(), 0);
+  EXPECT_TRUE(slots.Acquire(1, std::chrono::milliseconds(0)));
 }
 
 // A raw TCP connection to the server on loopback.
