@@ -872,6 +872,8 @@ TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the
   const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 200);
+  std::printf("a prompt request behind 8 trickling connections (4 threads, 1 s deadline) was answered after %.2f s\n",
+              waited);
   // Served once the deadline freed the threads, long before the trickles would have ended (20 s).
   EXPECT_LT(waited, 10.0);
   for (int i = 0; i < 100 && cut < 8; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
