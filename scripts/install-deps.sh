@@ -16,6 +16,8 @@ packages=(
   fitsverify wrk
   # The viewer's tests: Debian's chromium (headless, WebGL2 through SwiftShader).
   chromium
+  # The fuzz smoke run (tests/fuzz/run.sh): clang with libFuzzer and the sanitizers' runtime.
+  clang libclang-rt-14-dev
 )
 
 missing=()

@@ -3,6 +3,8 @@
 # growing the corpus in tests/fuzz/corpus/NAME and keeping any crash input there too (as
 # crash-*), so that `ctest -R Fuzz` replays it in every build from then on.
 #   tests/fuzz/run.sh [SECONDS_PER_TARGET=60] [TARGET...]
+# With FUZZ_SMOKE=1 (scripts/test.sh, CI) each target fuzzes a scratch copy of its corpus, so the
+# tree is left as it was; a crash input is still copied into tests/fuzz/corpus/NAME.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 secs=${1:-60}
@@ -13,13 +15,24 @@ command -v clang++ >/dev/null || { echo "fuzz: needs clang (apt-get install clan
 cmake --preset fuzz >/dev/null
 cmake --build --preset fuzz --target $(printf 'fuzz_%s ' "${targets[@]}") >/dev/null
 status=0
+scratch=""
+if [ "${FUZZ_SMOKE:-0}" = 1 ]; then
+  scratch=$(mktemp -d)
+  trap 'rm -rf "$scratch"' EXIT
+fi
 for t in "${targets[@]}"; do
   corpus=tests/fuzz/corpus/$t
   mkdir -p "$corpus"
+  if [ -n "$scratch" ]; then
+    cp -r "$corpus" "$scratch/$t"
+    run_corpus=$scratch/$t
+  else
+    run_corpus=$corpus
+  fi
   echo "fuzz: $t for ${secs}s"
   # -max_len bounds inputs; crashes land in the corpus folder as crash-<sha1>.
   if ! ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-      build/fuzz/tests/fuzz/fuzz_$t "$corpus" -max_total_time="$secs" -max_len=65536 \
+      build/fuzz/tests/fuzz/fuzz_$t "$run_corpus" -max_total_time="$secs" -max_len=65536 \
       -artifact_prefix="$corpus/" -print_final_stats=1 2>"build/fuzz/fuzz_$t.log"; then
     echo "fuzz: $t FOUND A CRASH (see build/fuzz/fuzz_$t.log and $corpus/crash-*)"
     status=1
