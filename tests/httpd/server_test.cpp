@@ -828,19 +828,42 @@ double Metric(httplib::Client& cl, const std::string& name) {
   return at == std::string::npos ? -1 : std::atof(r->body.c_str() + at + name.size() + 2);
 }
 
+// A server on an ephemeral port over one small cube "a", running until destroyed.
+class SmallServer {
+ public:
+  explicit SmallServer(ServerOptions so) {
+    testing::Cube c = testing::MakeCube({8, 8, 8}, 4);
+    EXPECT_FALSE(testing::IngestCube(dir_.path(), c, "a").empty());
+    so.port = 0;
+    so.access_log = false;
+    auto s = Server::Create({dir_ / "a.skyb"}, so);
+    if (!s.ok() || !(*s)->Bind().ok()) {
+      ADD_FAILURE() << "server did not start";
+      return;
+    }
+    server_ = std::move(*s);
+    run_ = std::thread([this] { server_->Run(); });
+  }
+  ~SmallServer() {
+    if (!server_) return;
+    server_->Stop();
+    run_.join();
+  }
+  int port() const { return server_ ? server_->port() : -1; }
+
+ private:
+  TempDir dir_;
+  std::unique_ptr<Server> server_;
+  std::thread run_;
+};
+
 TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the_deadline_and_others_are_served) {
-  TempDir t;
-  testing::Cube c = testing::MakeCube({8, 8, 8}, 4);
-  ASSERT_FALSE(testing::IngestCube(t.path(), c, "a").empty());
   ServerOptions so;
-  so.port = 0;
-  so.access_log = false;
   so.threads = 4;
   so.request_deadline_ms = 1000;
-  auto s = Server::Create({t / "a.skyb"}, so);
-  ASSERT_TRUE(s.ok()) << s.status().message();
-  ASSERT_TRUE((*s)->Bind().ok());
-  std::thread run([&] { (*s)->Run(); });
+  SmallServer srv(so);
+  const int port = srv.port();
+  ASSERT_GT(port, 0);
   // Eight slowloris clients, twice the threads: a header line every 200 ms, never the blank line,
   // for up to 20 s (httplib's own read timeout, 10 s per read, never fires).
   std::atomic<bool> stop{false};
@@ -848,7 +871,7 @@ TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the
   std::vector<std::thread> slow;
   for (int i = 0; i < 8; ++i)
     slow.emplace_back([&] {
-      const int fd = Connect((*s)->port());
+      const int fd = Connect(port);
       std::string line = "GET /healthz HTTP/1.1\r\nHost: a\r\n";
       for (int k = 0; k < 100 && !stop; ++k) {
         if (send(fd, line.data(), line.size(), MSG_NOSIGNAL) < 0) break;
@@ -865,7 +888,7 @@ TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the
       close(fd);
     });
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  httplib::Client cl("127.0.0.1", (*s)->port());
+  httplib::Client cl("127.0.0.1", port);
   cl.set_read_timeout(30);
   const auto t0 = std::chrono::steady_clock::now();
   auto r = cl.Get("/healthz");
@@ -883,7 +906,7 @@ TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the
   EXPECT_GE(Metric(cl, "skybrick_connections_timed_out_total"), 8);
   EXPECT_GE(Metric(cl, "skybrick_connections_accepted_total"), 9) << "the accept() wrapper sees connections";
   // A client that sends its request promptly on a kept-alive connection is never cut off.
-  httplib::Client keep("127.0.0.1", (*s)->port());
+  httplib::Client keep("127.0.0.1", port);
   keep.set_keep_alive(true);
   for (int i = 0; i < 4; ++i) {
     auto k = keep.Get("/api/v1/cubes/a");
@@ -891,27 +914,19 @@ TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the
     EXPECT_EQ(k->status, 200);
     std::this_thread::sleep_for(std::chrono::milliseconds(400));
   }
-  (*s)->Stop();
-  run.join();
 }
 
 TEST(ServerDoor, when_connections_exceed_the_cap_then_the_extra_ones_get_503_at_once_and_service_resumes) {
-  TempDir t;
-  testing::Cube c = testing::MakeCube({8, 8, 8}, 4);
-  ASSERT_FALSE(testing::IngestCube(t.path(), c, "a").empty());
   ServerOptions so;
-  so.port = 0;
-  so.access_log = false;
   so.threads = 2;
   so.max_connections = 4;
-  auto s = Server::Create({t / "a.skyb"}, so);
-  ASSERT_TRUE(s.ok()) << s.status().message();
-  ASSERT_TRUE((*s)->Bind().ok());
-  std::thread run([&] { (*s)->Run(); });
+  SmallServer srv(so);
+  const int port = srv.port();
+  ASSERT_GT(port, 0);
   std::vector<int> idle;
-  for (int i = 0; i < 4; ++i) idle.push_back(Connect((*s)->port()));  // 2 hold threads, 2 wait
+  for (int i = 0; i < 4; ++i) idle.push_back(Connect(port));  // 2 hold threads, 2 wait
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  const int extra = Connect((*s)->port());
+  const int extra = Connect(port);
   const std::string req = "GET /healthz HTTP/1.1\r\nHost: a\r\n\r\n";
   ASSERT_EQ(send(extra, req.data(), req.size(), MSG_NOSIGNAL), static_cast<ssize_t>(req.size()));
   const std::string answer = ReadUntilClosed(extra, 5000);
@@ -925,7 +940,7 @@ TEST(ServerDoor, when_connections_exceed_the_cap_then_the_extra_ones_get_503_at_
   EXPECT_EQ(j["error"]["status"], 503);
   for (int fd : idle) close(fd);
   // The closed ones are forgotten as the server notices (a read ends); then all is served again.
-  httplib::Client cl("127.0.0.1", (*s)->port());
+  httplib::Client cl("127.0.0.1", port);
   cl.set_read_timeout(30);
   int status = 0;
   for (int i = 0; i < 100 && status != 200; ++i) {
@@ -936,8 +951,6 @@ TEST(ServerDoor, when_connections_exceed_the_cap_then_the_extra_ones_get_503_at_
   EXPECT_EQ(status, 200);
   EXPECT_GE(Metric(cl, "skybrick_connections_refused_total"), 1);
   EXPECT_EQ(Metric(cl, "skybrick_connections_max"), 4);
-  (*s)->Stop();
-  run.join();
 }
 
 TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_gets_500_naming_it_and_others_are_served) {
