@@ -118,7 +118,7 @@ bool ConnectionGuard::OnAccept(int listen_fd, int fd) {
   c.fd = fd;
   c.id = next_id_++;
   c.listen_fd = listen_fd;
-  c.busy = false;
+  c.busy = true;  // waiting for a thread: SetCurrent starts its deadline
   c.since = Clock::now();
   c.peer_port = PeerPort(fd);
   ++p->counts.open;
@@ -138,6 +138,7 @@ void ConnectionGuard::LastAccepted(int* fd, uint64_t* id) {
 void ConnectionGuard::SetCurrent(int fd, uint64_t id) {
   tls_fd = fd;
   tls_id = id;
+  Busy(false);
 }
 
 void ConnectionGuard::Busy(bool busy) {

@@ -8,9 +8,10 @@
 //   - a connection over the server's cap is answered at once with a canned 503 (Retry-After: 1)
 //     and closed, so the queue of connections waiting for a thread has a bound;
 //   - every other connection is recorded, and a watchdog thread shuts down any that has not sent
-//     a whole request (line, headers and, for a POST, body) within the deadline, counted from its
-//     accept or from the end of its previous answer. Time spent in a handler or writing an answer
-//     does not count (writes have their own timeout).
+//     a whole request (line, headers and, for a POST, body) within the deadline, counted from when
+//     a thread takes it up or from the end of its previous answer. Time waiting for a thread (the
+//     server's fault, not the client's), in a handler or writing an answer does not count (writes
+//     have their own timeout).
 // The server's task queue (GuardedPool) tells the guard which connection each worker is serving,
 // and the server marks when a request starts and ends.
 #pragma once
@@ -48,7 +49,8 @@ class ConnectionGuard {
   // Called from accept(): true to hand the connection to the server, false when it was refused
   // (and closed).
   bool OnAccept(int listen_fd, int fd);
-  // Workers: the connection this thread serves (set by GuardedPool around each task).
+  // Workers: the connection this thread serves (set by GuardedPool around each task); its
+  // deadline starts now.
   static void SetCurrent(int fd, uint64_t id);
   // The request being served on this thread's connection has been read and is being handled
   // (true), or has been answered (false): the deadline clock is stopped, or restarted.
@@ -74,7 +76,7 @@ class ConnectionGuard {
     int fd = -1;
     uint64_t id = 0;
     int listen_fd = -1;
-    bool busy = false;
+    bool busy = true;  // until a thread takes it up
     std::chrono::steady_clock::time_point since;
     uint16_t peer_port = 0;  // checked again before a shutdown, in case the number was reused
   };

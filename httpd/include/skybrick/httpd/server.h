@@ -28,7 +28,8 @@ struct ServerOptions {
   // accept and closed. 0 = 4 x threads.
   int max_connections = 0;
   // A connection must send a whole request (line, headers, a POST's body) within this, counted
-  // from its accept or its previous answer, or it is closed: slow clients cannot hold threads.
+  // from when a thread takes it up or from its previous answer, or it is closed: slow clients
+  // cannot hold threads. Waiting for a thread does not count.
   int request_deadline_ms = 20000;
   std::string cors_origin;       // Access-Control-Allow-Origin; empty = "*" on loopback, none else
   bool access_log = true;        // one line per request on stderr
