@@ -5,8 +5,6 @@
 
 namespace skybrick::detail {
 
-// Renormalised trilinear over the finite corners of the cell at p (rows b apart, planes bb apart).
-// Out of line: only cells touching a blank come here, and the common path keeps its registers.
 float RenormalisedCorners(const float c[8], float fx, float fy, float fz) {
   float sum = 0, wsum = 0;
   for (int m = 0; m < 8; ++m) {
@@ -49,13 +47,11 @@ __attribute__((target_clones("fma", "default"))) bool CompositeRun(const Run& r,
   if (l.nearest) {
     // Without a branch on zero opacity (values below vmin are common and unpredictable): blending
     // alpha 0 adds exactly 0 and multiplies the transmittance by exactly 1.
-    const float top = static_cast<float>(l.size);
     for (int64_t q = r.q0; q < q1; ++q) {
       const float f = static_cast<float>(q);
       const float v = SampleInBrick(vals, shift, bx + f * sx, by + f * sy, bz + f * sz);
       if (v != v) continue;
-      const float u = std::min(top, std::max(0.0f, (v - l.vmin) * l.scale));
-      const float* e = l.entries + static_cast<size_t>(static_cast<int>(u + 0.5f)) * 4;
+      const float* e = NearestEntry(v, l);
       if (Blend(e[0], e[1], e[2], e[3], termination, a)) {
         finished = true;
         break;

@@ -45,17 +45,23 @@ inline bool Blend(float alpha, float cr, float cg, float cb, float termination, 
   return acc[3] < termination;
 }
 
+// The table's entry nearest to (finite) value v.
+inline const float* NearestEntry(float v, const CompositeLut& lut) {
+  const float u = std::min<float>(static_cast<float>(lut.size), std::max(0.0f, (v - lut.vmin) * lut.scale));
+  return lut.entries + static_cast<size_t>(static_cast<int>(u + 0.5f)) * 4;
+}
+
 // One composite step with (finite) value v through the table: false without blending when its
 // opacity is 0; else Blend's answer.
 inline bool CompositeStep(float v, const CompositeLut& lut, float termination, float acc[4]) {
-  const float u = std::min<float>(static_cast<float>(lut.size), std::max(0.0f, (v - lut.vmin) * lut.scale));
   float alpha, cr, cg, cb;
   if (lut.nearest) {
-    const float* e = lut.entries + static_cast<size_t>(static_cast<int>(u + 0.5f)) * 4;
+    const float* e = NearestEntry(v, lut);
     alpha = e[0];
     if (alpha <= 0) return false;
     cr = e[1], cg = e[2], cb = e[3];
   } else {
+    const float u = std::min<float>(static_cast<float>(lut.size), std::max(0.0f, (v - lut.vmin) * lut.scale));
     const int q = std::min(lut.size - 1, static_cast<int>(u));
     const float w = u - static_cast<float>(q);
     const float* e = lut.entries + static_cast<size_t>(q) * 4;
@@ -69,12 +75,22 @@ inline bool CompositeStep(float v, const CompositeLut& lut, float termination, f
 }
 
 
-// Renormalised trilinear over the finite corners of the cell at p (rows b apart, planes bb apart);
+// Trilinear over the finite corners c[m] (at offset (m & 1, m >> 1 & 1, m >> 2)), renormalised;
 // NaN when all are blank. Out of line: only cells touching a blank come here, and the common path
 // keeps its registers.
-__attribute__((noinline)) float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz);
-// The same over corners c[m] at offset (m & 1, m >> 1 & 1, m >> 2).
 __attribute__((noinline)) float RenormalisedCorners(const float c[8], float fx, float fy, float fz);
+// The same for the cell at p in a brick (rows b apart, planes bb apart).
+__attribute__((noinline)) float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz);
+
+// Trilinear over corners c[m] as above: the plain interpolation when all eight are finite, else
+// RenormalisedCorners. Every sampler ends here, so brick faces show no seam.
+inline __attribute__((always_inline)) float TrilinearCorners(const float c[8], float fx, float fy, float fz) {
+  const float x00 = c[0] + (c[1] - c[0]) * fx, x10 = c[2] + (c[3] - c[2]) * fx;
+  const float x01 = c[4] + (c[5] - c[4]) * fx, x11 = c[6] + (c[7] - c[6]) * fx;
+  const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
+  const float v = y0 + (y1 - y0) * fz;
+  return v == v ? v : RenormalisedCorners(c, fx, fy, fz);  // NaN iff some corner is blank
+}
 
 // Trilinear interpolation at local coordinates (ux, uy, uz) whose eight neighbours lie in the brick
 // `vals` of side 1 << shift, renormalised over the finite neighbours; NaN when all are blank.
@@ -83,17 +99,18 @@ inline __attribute__((always_inline)) float SampleInBrick(const float* vals, int
   const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
   const float fx = ux - static_cast<float>(i0), fy = uy - static_cast<float>(j0), fz = uz - static_cast<float>(k0);
   const float* p = vals + (((k0 << shift) + j0) << shift) + i0;
+  // TrilinearCorners' arithmetic on the brick directly, the blank path out of line: gathering the
+  // corners first costs the hot loop (measured 5-10 % slower).
   const float x00 = p[0] + (p[1] - p[0]) * fx, x10 = p[b] + (p[b + 1] - p[b]) * fx;
   const float x01 = p[bb] + (p[bb + 1] - p[bb]) * fx, x11 = p[bb + b] + (p[bb + b + 1] - p[bb + b]) * fx;
   const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
   const float v = y0 + (y1 - y0) * fz;
-  return v == v ? v : Renormalised(p, b, bb, fx, fy, fz);  // NaN iff some corner is blank
+  return v == v ? v : Renormalised(p, b, bb, fx, fy, fz);
 }
 
 // Trilinear for a cell whose upper corners on `axis` lie in the next brick along it: local
 // coordinates u in [b - 1, b) on that axis and in [0, b - 1) on the others; `up` is the next
-// brick's values (its layer 0 on that axis holds the upper corners). The same arithmetic as
-// SampleInBrick, so there is no seam at brick faces.
+// brick's values (its layer 0 on that axis holds the upper corners).
 inline float SampleAcross(const float* vals, const float* up, int shift, int axis, float ux, float uy, float uz) {
   const int b = 1 << shift, bb = b << shift;
   const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
@@ -110,11 +127,7 @@ inline float SampleAcross(const float* vals, const float* up, int shift, int axi
     const float* q = up + (j0 << shift) + i0;
     c[0] = p[0], c[1] = p[1], c[2] = p[b], c[3] = p[b + 1], c[4] = q[0], c[5] = q[1], c[6] = q[b], c[7] = q[b + 1];
   }
-  const float x00 = c[0] + (c[1] - c[0]) * fx, x10 = c[2] + (c[3] - c[2]) * fx;
-  const float x01 = c[4] + (c[5] - c[4]) * fx, x11 = c[6] + (c[7] - c[6]) * fx;
-  const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
-  const float v = y0 + (y1 - y0) * fz;
-  return v == v ? v : RenormalisedCorners(c, fx, fy, fz);
+  return TrilinearCorners(c, fx, fy, fz);
 }
 
 }  // namespace skybrick::detail

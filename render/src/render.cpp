@@ -200,7 +200,6 @@ class BrickTable {
       ok[a][1] = g + 1 < crop_.exclusive_max()[a] && (l0[a] + 1 < b || c[a] + 1 < n_[a]);
     }
     float v[8];
-    bool all = true;
     for (int m = 0; m < 8; ++m) {
       const int d[3] = {m & 1, (m >> 1) & 1, m >> 2};
       float x = kNaN;
@@ -218,20 +217,8 @@ class BrickTable {
         if (nb[which]) x = nb[which]->values[static_cast<size_t>((((li[2] << shift_) + li[1]) << shift_) + li[0])];
       }
       v[m] = x;
-      all &= x == x;
     }
-    if (all) {  // the same arithmetic as the kernels' SampleInBrick
-      const float x00 = v[0] + (v[1] - v[0]) * fr[0], x10 = v[2] + (v[3] - v[2]) * fr[0];
-      const float x01 = v[4] + (v[5] - v[4]) * fr[0], x11 = v[6] + (v[7] - v[6]) * fr[0];
-      const float y0 = x00 + (x10 - x00) * fr[1], y1 = x01 + (x11 - x01) * fr[1];
-      return y0 + (y1 - y0) * fr[2];
-    }
-    float sum = 0, wsum = 0;
-    for (int m = 0; m < 8; ++m) {
-      const float w = ((m & 1) ? fr[0] : 1 - fr[0]) * ((m & 2) ? fr[1] : 1 - fr[1]) * ((m & 4) ? fr[2] : 1 - fr[2]);
-      if (v[m] == v[m] && w > 0) sum += w * v[m], wsum += w;
-    }
-    return wsum > 0 ? sum / wsum : kNaN;
+    return detail::TrilinearCorners(v, fr[0], fr[1], fr[2]);
   }
 
   // The values of the next brick along `axis` from the brick at table coordinates c, when its
@@ -429,9 +416,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const float vmin_f = static_cast<float>(tf.vmin);
   const detail::CompositeLut clut{lut.data(), vmin_f, lut_scale_f, kLut, lut_nearest};
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
-  // Per ray: where it is and what it has gathered. A tile's rays are advanced together, one brick
-  // each per pass, so that the rays of a tile read the same few bricks while they are in cache
-  // (a ray alone would walk the whole depth of the cube through L2 before its neighbour starts).
+  // Per ray: where it is and what it has gathered; `advance` marches it one brick at a time.
   struct RayState {
     double oL[3], dL[3], inv_d[3];
     double t0, t1, dt, inv_dt, len0;
@@ -636,24 +621,13 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
         int64_t local_samples = 0;
-        const int tw = r.cols().end() - r.cols().begin(), th = r.rows().end() - r.rows().begin();
-        std::vector<RayState> rays(static_cast<size_t>(tw) * th);
-        for (int j = 0; j < th; ++j)
-          for (int i = 0; i < tw; ++i) start_ray(r.cols().begin() + i, r.rows().begin() + j, rays[j * tw + i]);
-        // Passes over the tile's rays, each advancing every unfinished ray by one brick. Rays are
-        // independent, so the order changes no pixel.
-        for (bool any = true; any;) {
-          any = false;
-          for (RayState& st : rays)
-            if (st.active) {
-              local_samples += advance(st);
-              any |= st.active;
-            }
-        }
-        for (int j = 0; j < th; ++j)
-          for (int i = 0; i < tw; ++i)
-            finish_ray(rays[j * tw + i],
-                       &img.rgba[(static_cast<size_t>(r.rows().begin() + j) * img.width + r.cols().begin() + i) * 4]);
+        for (int j = r.rows().begin(); j != r.rows().end(); ++j)
+          for (int i = r.cols().begin(); i != r.cols().end(); ++i) {
+            RayState st;
+            start_ray(i, j, st);
+            while (st.active) local_samples += advance(st);
+            finish_ray(st, &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4]);
+          }
         samples += local_samples;
       });
   SKYBRICK_RETURN_IF_ERROR(table.error());
