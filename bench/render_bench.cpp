@@ -1,5 +1,6 @@
 // Times renders in one process: the first (decoding bricks) and the median of warm repeats.
-//   render_bench STORE [--repeat N] [--name value ...]   (render parameters as for skybrick render)
+//   render_bench STORE [--repeat N] [--raw FILE] [--name value ...]   (render parameters as for
+//   skybrick render; --raw writes the last image's float RGBA, row 0 first, for comparing builds)
 #include <algorithm>
 #include <cstdio>
 #include <map>
@@ -17,11 +18,13 @@ int main(int argc, char** argv) {
     return 2;
   }
   int repeat = 5;
+  std::string raw;
   std::map<std::string, std::string> params;
   for (int i = 2; i + 1 < argc; i += 2) {
     std::string k = argv[i];
     if (k.rfind("--", 0) == 0) k = k.substr(2);
     if (k == "repeat") repeat = std::atoi(argv[i + 1]);
+    else if (k == "raw") raw = argv[i + 1];
     else params[k] = argv[i + 1];
   }
   StoreOptions so;
@@ -39,6 +42,12 @@ int main(int argc, char** argv) {
     if (!img.ok()) return std::fprintf(stderr, "%s\n", img.status().message().c_str()), 1;
     if (i == 0) first = st;
     else warm.push_back(st.ms);
+    if (i == repeat && !raw.empty()) {
+      FILE* f = std::fopen(raw.c_str(), "wb");
+      if (!f || std::fwrite(img->rgba.data(), sizeof(float), img->rgba.size(), f) != img->rgba.size())
+        return std::fprintf(stderr, "cannot write %s\n", raw.c_str()), 1;
+      std::fclose(f);
+    }
   }
   std::sort(warm.begin(), warm.end());
   std::printf("{\"level\":%d,\"first_ms\":%.1f,\"warm_ms\":%.1f,\"bricks_read\":%lld,\"skipped\":%lld,"

@@ -1,5 +1,7 @@
 #include "kernels.h"
 
+#include <emmintrin.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -19,56 +21,151 @@ float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz) 
   return RenormalisedCorners(c, fx, fy, fz);
 }
 
+namespace {
+
+// Four samples at a time, on the SSE2 registers every x86-64 has: positions, fractions and offsets
+// as vectors, each sample's eight corners loaded as four x-adjacent pairs (one 64-bit load each)
+// and transposed into corner vectors, the seven lerps as vectors. GCC's vector types keep the
+// arithmetic in plain operators, so the FMA clone contracts it exactly as it does the scalar
+// SampleInBrick (the two give the same bits). A lane with a blank corner is redone by
+// SampleInBrick, which renormalises.
+typedef float V4 __attribute__((vector_size(16)));
+typedef int I4 __attribute__((vector_size(16)));
+
+struct Four {
+  V4 v;        // the four samples (NaN where a corner is blank)
+  V4 ux, uy, uz;
+};
+
+// Corner pair (c, c + 1) at offset o of four cells: lo = the four c, hi = the four c + 1.
+inline __attribute__((always_inline)) void Pairs(const float* const p[4], int o, V4* lo, V4* hi) {
+  __m128 a = _mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(p[0] + o)));
+  a = _mm_loadh_pi(a, reinterpret_cast<const __m64*>(p[1] + o));
+  __m128 b = _mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(p[2] + o)));
+  b = _mm_loadh_pi(b, reinterpret_cast<const __m64*>(p[3] + o));
+  *lo = reinterpret_cast<V4>(_mm_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0)));
+  *hi = reinterpret_cast<V4>(_mm_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1)));
+}
+
+// Samples q, q + 1, q + 2, q + 3 of the run (fq = their indices as floats).
+inline __attribute__((always_inline)) Four SampleFour(const float* vals, int row, int plane, float bx,
+                                                      float by, float bz, float sx, float sy, float sz, V4 fq) {
+  Four r;
+  r.ux = bx + fq * sx, r.uy = by + fq * sy, r.uz = bz + fq * sz;
+  const I4 i0 = __builtin_convertvector(r.ux, I4), j0 = __builtin_convertvector(r.uy, I4),
+           k0 = __builtin_convertvector(r.uz, I4);
+  const V4 fi = __builtin_convertvector(i0, V4), fj = __builtin_convertvector(j0, V4),
+           fk = __builtin_convertvector(k0, V4);
+  const V4 fx = r.ux - fi, fy = r.uy - fj, fz = r.uz - fk;
+  // Offsets as floats: exact (a padded 65^3 brick has 274625 < 2^24 values).
+  const I4 off = __builtin_convertvector(fk * static_cast<float>(plane) + fj * static_cast<float>(row) + fi, I4);
+  const float* const p[4] = {vals + off[0], vals + off[1], vals + off[2], vals + off[3]};
+  V4 c0, c1, c2, c3, c4, c5, c6, c7;
+  Pairs(p, 0, &c0, &c1);
+  Pairs(p, row, &c2, &c3);
+  Pairs(p, plane, &c4, &c5);
+  Pairs(p, plane + row, &c6, &c7);
+  const V4 x00 = c0 + (c1 - c0) * fx, x10 = c2 + (c3 - c2) * fx;
+  const V4 x01 = c4 + (c5 - c4) * fx, x11 = c6 + (c7 - c6) * fx;
+  const V4 y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
+  r.v = y0 + (y1 - y0) * fz;
+  return r;
+}
+
+inline int BlankLanes(V4 v) {
+  const __m128 x = reinterpret_cast<__m128>(v);
+  return _mm_movemask_ps(_mm_cmpunord_ps(x, x));
+}
+
+}  // namespace
+
 __attribute__((target_clones("fma", "default"))) float MipRun(const Run& r) {
   // Locals: the out-of-line blank path could otherwise be assumed to change *r.
   const float* vals = r.vals;
-  const int shift = r.shift;
+  const int row = r.row, plane = r.plane;
   const float bx = r.bx, by = r.by, bz = r.bz, sx = r.sx, sy = r.sy, sz = r.sz;
   const int64_t q1 = r.q1;
   float best = -INFINITY;
-  for (int64_t q = r.q0; q < q1; ++q) {
+  int64_t q = r.q0;
+  if (q1 - q >= 4) {
+    V4 bestv = {-INFINITY, -INFINITY, -INFINITY, -INFINITY};
+    const float f0 = static_cast<float>(q);
+    V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
+    for (; q + 4 <= q1; q += 4, fq += 4) {
+      Four s = SampleFour(vals, row, plane, bx, by, bz, sx, sy, sz, fq);
+      if (__builtin_expect(BlankLanes(s.v) != 0, 0)) {
+        for (int l = 0; l < 4; ++l)
+          if (s.v[l] != s.v[l]) {
+            const float x = SampleInBrick(vals, row, plane, s.ux[l], s.uy[l], s.uz[l]);
+            s.v[l] = x == x ? x : -INFINITY;
+          }
+      }
+      bestv = reinterpret_cast<V4>(_mm_max_ps(reinterpret_cast<__m128>(bestv), reinterpret_cast<__m128>(s.v)));
+    }
+    best = std::max(std::max(bestv[0], bestv[1]), std::max(bestv[2], bestv[3]));
+  }
+  for (; q < q1; ++q) {
     const float f = static_cast<float>(q);
-    const float v = SampleInBrick(vals, shift, bx + f * sx, by + f * sy, bz + f * sz);
+    const float v = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
     if (v > best) best = v;  // false for NaN
   }
   return best;
 }
 
-__attribute__((target_clones("fma", "default"))) bool CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4]) {
+__attribute__((target_clones("fma", "default"))) int64_t CompositeRun(const Run& r, const CompositeLut& lut,
+                                                                    float termination, float acc[4]) {
   // Locals, the accumulator included: through pointers the compiler would store and reload them
   // every sample.
   const float* vals = r.vals;
-  const int shift = r.shift;
+  const int row = r.row, plane = r.plane;
   const float bx = r.bx, by = r.by, bz = r.bz, sx = r.sx, sy = r.sy, sz = r.sz;
-  const int64_t q1 = r.q1;
+  const int64_t q0 = r.q0, q1 = r.q1;
   const CompositeLut l = lut;
   float a[4] = {acc[0], acc[1], acc[2], acc[3]};
-  bool finished = false;
-  if (l.nearest) {
-    // Without a branch on zero opacity (values below vmin are common and unpredictable): blending
-    // alpha 0 adds exactly 0 and multiplies the transmittance by exactly 1.
-    for (int64_t q = r.q0; q < q1; ++q) {
-      const float f = static_cast<float>(q);
-      const float v = SampleInBrick(vals, shift, bx + f * sx, by + f * sy, bz + f * sz);
-      if (v != v) continue;
+  // One sample's blend: with the nearest entry, without a branch on zero opacity (values below
+  // vmin are common and unpredictable): blending alpha 0 adds exactly 0 and multiplies the
+  // transmittance by exactly 1.
+  auto step = [&](float v) {
+    if (v != v) return false;
+    if (l.nearest) {
       const float* e = NearestEntry(v, l);
-      if (Blend(e[0], e[1], e[2], e[3], termination, a)) {
-        finished = true;
-        break;
-      }
+      return Blend(e[0], e[1], e[2], e[3], termination, a);
     }
-  } else {
-    for (int64_t q = r.q0; q < q1; ++q) {
-      const float f = static_cast<float>(q);
-      const float v = SampleInBrick(vals, shift, bx + f * sx, by + f * sy, bz + f * sz);
-      if (v == v && CompositeStep(v, l, termination, a)) {
-        finished = true;
-        break;
+    return CompositeStep(v, l, termination, a);
+  };
+  int64_t q = q0;
+  bool finished = false;
+  // Software-pipelined: the next four samples' loads are issued before this four's blends, so
+  // that they are in flight while the blends (a dependency chain through acc) run.
+  if (q1 - q >= 4) {
+    const float f0 = static_cast<float>(q);
+    V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
+    V4 cur = SampleFour(vals, row, plane, bx, by, bz, sx, sy, sz, fq).v;
+    for (;;) {
+      const bool more = q + 8 <= q1;
+      V4 nxt = cur;
+      if (more) nxt = SampleFour(vals, row, plane, bx, by, bz, sx, sy, sz, fq + 4).v;
+      if (__builtin_expect(BlankLanes(cur) != 0, 0)) {
+        for (int k = 0; k < 4; ++k)
+          if (cur[k] != cur[k]) {
+            const float f = fq[k];
+            cur[k] = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
+          }
       }
+      int k = 0;
+      while (k < 4 && !finished) finished = step(cur[k++]);
+      q += k;  // the samples taken: all four, or up to the one that finished the ray
+      if (finished || !more) break;
+      cur = nxt;
+      fq += 4;
     }
   }
+  while (!finished && q < q1) {
+    const float f = static_cast<float>(q++);
+    finished = step(SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz));
+  }
   acc[0] = a[0], acc[1] = a[1], acc[2] = a[2], acc[3] = a[3];
-  return finished;
+  return q - q0;
 }
 
 }  // namespace skybrick::detail

@@ -1,7 +1,8 @@
 // The ray caster's inner loops: runs of samples along one ray whose eight trilinear neighbours all
 // lie inside one brick, so that no sample needs a bounds test. Blank (NaN) neighbours carry no
-// weight, exactly as in the general sampler. (An AVX2 version with gathers was measured and was no
-// faster on the project's machine: the loop is bound by loads, not arithmetic.)
+// weight, exactly as in the general sampler. The runs take four samples at a time in SSE2
+// registers (kernels.cpp); an AVX2 version with gather instructions was measured and was no faster
+// on the project's machine (a first-generation EPYC, whose gathers are microcoded).
 #pragma once
 
 #include <algorithm>
@@ -12,10 +13,12 @@
 namespace skybrick::detail {
 
 // Samples q = q0 .. q1-1 of a run sit at local brick coordinates (bx + q sx, by + q sy, bz + q sz),
-// voxel centres at integers; each coordinate is in [0, b - 1) for every q of the run.
+// voxel centres at integers; each coordinate c has both c and c + 1 inside the array for every q
+// of the run (a plain brick: [0, b - 1); a padded one, with its upper neighbours' first layers
+// copied in: [0, b)).
 struct Run {
-  const float* vals;  // the brick, b^3 values, x fastest
-  int shift;          // b = 1 << shift
+  const float* vals;  // the values, x fastest
+  int row, plane;     // the distance between rows (y) and planes (z) in `vals`
   float bx, by, bz, sx, sy, sz;
   int64_t q0, q1;
 };
@@ -31,9 +34,10 @@ struct CompositeLut {
 
 // The largest finite sample of the run; -infinity when none is finite.
 float MipRun(const Run& r);
-// Composites the run front to back into acc = (r, g, b, transmittance), skipping blank samples;
-// true when the transmittance fell below `termination` (the ray is finished).
-bool CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4]);
+// Composites the run front to back into acc = (r, g, b, transmittance), skipping blank samples,
+// until the transmittance falls below `termination` (the ray is finished: acc[3] < termination
+// afterwards). Returns the samples taken.
+int64_t CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4]);
 
 // One front-to-back step: opacity alpha and colour premultiplied by it over acc = (r, g, b,
 // transmittance); true when the transmittance fell below `termination`.
@@ -92,13 +96,13 @@ inline __attribute__((always_inline)) float TrilinearCorners(const float c[8], f
   return v == v ? v : RenormalisedCorners(c, fx, fy, fz);  // NaN iff some corner is blank
 }
 
-// Trilinear interpolation at local coordinates (ux, uy, uz) whose eight neighbours lie in the brick
-// `vals` of side 1 << shift, renormalised over the finite neighbours; NaN when all are blank.
-inline __attribute__((always_inline)) float SampleInBrick(const float* vals, int shift, float ux, float uy, float uz) {
-  const int b = 1 << shift, bb = b << shift;
+// Trilinear interpolation at local coordinates (ux, uy, uz) whose eight neighbours lie in the array
+// `vals` (rows b apart, planes bb apart), renormalised over the finite neighbours; NaN when all are
+// blank.
+inline __attribute__((always_inline)) float SampleInBrick(const float* vals, int b, int bb, float ux, float uy, float uz) {
   const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
   const float fx = ux - static_cast<float>(i0), fy = uy - static_cast<float>(j0), fz = uz - static_cast<float>(k0);
-  const float* p = vals + (((k0 << shift) + j0) << shift) + i0;
+  const float* p = vals + k0 * bb + j0 * b + i0;
   // TrilinearCorners' arithmetic on the brick directly, the blank path out of line: gathering the
   // corners first costs the hot loop (measured 5-10 % slower).
   const float x00 = p[0] + (p[1] - p[0]) * fx, x10 = p[b] + (p[b + 1] - p[b]) * fx;

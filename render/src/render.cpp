@@ -18,6 +18,8 @@ namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr int kTile = 16;
+// The store-cache variant of the renderer's padded bricks (Store::KeepDerived).
+constexpr int kPaddedVariant = 1;
 
 // floor(x) as an integer, for |x| < 2^62, without a libm call.
 inline int64_t FloorInt(double x) {
@@ -52,6 +54,10 @@ class BrickTable {
     bricks_.resize(count);
     ptr_ = std::vector<std::atomic<const Brick*>>(count);
     done_ = std::vector<std::atomic<uint8_t>>(count);
+    padded_.resize(count);
+    pptr_ = std::vector<std::atomic<const float*>>(count);
+    pdone_ = std::vector<std::atomic<uint8_t>>(count);
+    counted_ = std::vector<std::atomic<uint8_t>>(count);
     bound_.assign(count, kNaN);
   }
 
@@ -250,6 +256,54 @@ class BrickTable {
   }
   int shift() const { return shift_; }
 
+  // Whether the brick at table coordinates c and the first voxel layer above it on each axis (the
+  // padding of its padded brick) lie inside the crop wherever they lie inside the level, so that
+  // its padded brick may serve its samples without a crop test.
+  bool PaddedInteriorAt(const int64_t c[3]) const {
+    const int64_t b = grid_.brick;
+    for (int a = 0; a < 3; ++a) {
+      const int64_t s = (lo_[a] + c[a]) * b, e = std::min(s + b + 1, grid_.dims[a]);
+      if (s < crop_.inclusive_min()[a] || e > crop_.exclusive_max()[a]) return false;
+    }
+    return true;
+  }
+
+  // The padded brick of entry e: its b^3 values with one more layer on each axis's upper side,
+  // copied from the first layers of the bricks above it (NaN where they are blank or beyond the
+  // level): (b + 1)^3 values, rows b + 1 apart, so that every sample whose lower trilinear
+  // neighbour lies in the brick reads one array. Made on first use and kept in the store's brick
+  // cache, so warm renders neither copy nor look up neighbours. Null when the brick is blank (or on
+  // an error, kept for error()). Counts the brick and the stored neighbours it holds as read.
+  const float* GetPadded(size_t e) {
+    if (pdone_[e].load(std::memory_order_acquire)) return pptr_[e].load(std::memory_order_relaxed);
+    std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
+    if (pdone_[e].load(std::memory_order_relaxed)) return pptr_[e].load(std::memory_order_relaxed);
+    const Index3 bi = BrickOf(e);
+    std::shared_ptr<const Brick> pb = store_.FindDerived(kPaddedVariant, level_, method_, bi);
+    if (!pb) {
+      auto r = MakePadded(bi);
+      if (!r.ok()) {
+        std::lock_guard<std::mutex> elock(err_mu_);
+        if (err_.ok()) err_ = r.status();
+      } else if (*r) {
+        pb = *r;
+        store_.KeepDerived(kPaddedVariant, level_, method_, bi, pb);
+      }
+    }
+    if (pb) {
+      Count(e);
+      for (int m = 1; m < 8; ++m)
+        if (pb->aux & (1u << m)) {
+          const int64_t x = bi.x - lo_.x + (m & 1), y = bi.y - lo_.y + ((m >> 1) & 1), z = bi.z - lo_.z + (m >> 2);
+          if (x < n_.x && y < n_.y && z < n_.z) Count(Index(x, y, z));
+        }
+    }
+    padded_[e] = pb;
+    pptr_[e].store(pb ? pb->values.data() : nullptr, std::memory_order_relaxed);
+    pdone_[e].store(1, std::memory_order_release);
+    return pb ? pb->values.data() : nullptr;
+  }
+
   int64_t loaded() const { return loaded_.load(); }
   int64_t size() const { return static_cast<int64_t>(bricks_.size()); }
   Status error() {
@@ -263,15 +317,13 @@ class BrickTable {
     if (done_[e].load(std::memory_order_acquire)) return ptr_[e].load(std::memory_order_relaxed);
     std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
     if (done_[e].load(std::memory_order_relaxed)) return ptr_[e].load(std::memory_order_relaxed);
-    const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
-                  z = static_cast<int64_t>(e) / (n_.x * n_.y);
-    auto r = store_.ReadBrick(level_, method_, {lo_.x + x, lo_.y + y, lo_.z + z});
+    auto r = store_.ReadBrick(level_, method_, BrickOf(e));
     if (!r.ok()) {
       std::lock_guard<std::mutex> elock(err_mu_);
       if (err_.ok()) err_ = r.status();
     } else {
       bricks_[e] = *r;
-      if (bricks_[e]) ++loaded_;
+      if (bricks_[e]) Count(e);
     }
     ptr_[e].store(bricks_[e].get(), std::memory_order_relaxed);
     done_[e].store(1, std::memory_order_release);
@@ -281,6 +333,49 @@ class BrickTable {
  private:
   size_t Index(int64_t x, int64_t y, int64_t z) const {
     return static_cast<size_t>((z * n_.y + y) * n_.x + x);
+  }
+  // Entry e's brick, in level brick coordinates.
+  Index3 BrickOf(size_t e) const {
+    const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
+                  z = static_cast<int64_t>(e) / (n_.x * n_.y);
+    return {lo_.x + x, lo_.y + y, lo_.z + z};
+  }
+  // Counts entry e's (stored) brick as read, once.
+  void Count(size_t e) {
+    if (!counted_[e].exchange(1, std::memory_order_relaxed)) ++loaded_;
+  }
+  // Builds the padded brick of level brick bi (see GetPadded); aux bit m says the neighbour at
+  // offset (m & 1, m >> 1 & 1, m >> 2) is stored. Null when bi is blank.
+  Result<std::shared_ptr<const Brick>> MakePadded(const Index3& bi) const {
+    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi));
+    if (!own) return own;
+    const int b = grid_.brick, p = b + 1;
+    const Index3 count = grid_.BrickCount();
+    auto out = std::make_shared<Brick>();
+    out->values.assign(static_cast<size_t>(p) * p * p, kNaN);
+    out->min = own->min, out->max = own->max, out->finite_count = own->finite_count;
+    float* dst = out->values.data();
+    for (int m = 0; m < 8; ++m) {
+      const int d[3] = {m & 1, (m >> 1) & 1, m >> 2};
+      const Index3 nb{bi.x + d[0], bi.y + d[1], bi.z + d[2]};
+      std::shared_ptr<const Brick> src = own;
+      if (m) {
+        if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
+        SKYBRICK_ASSIGN_OR_RETURN(src, store_.ReadBrick(level_, method_, nb));
+        if (!src) continue;
+        out->aux |= 1u << m;
+      }
+      // The neighbour's part: its layer 0 on the axes it is offset along, all of it on the others.
+      const int nx = d[0] ? 1 : b, ny = d[1] ? 1 : b, nz = d[2] ? 1 : b;
+      const float* v = src->values.data();
+      for (int z = 0; z < nz; ++z)
+        for (int y = 0; y < ny; ++y) {
+          const float* from = v + (static_cast<size_t>(z) * b + y) * b;
+          float* to = dst + (static_cast<size_t>(z + d[2] * b) * p + (y + d[1] * b)) * p + d[0] * b;
+          std::copy(from, from + nx, to);
+        }
+    }
+    return std::shared_ptr<const Brick>(std::move(out));
   }
   const Store& store_;
   int level_;
@@ -294,6 +389,10 @@ class BrickTable {
   std::vector<std::shared_ptr<const Brick>> bricks_;
   std::vector<std::atomic<const Brick*>> ptr_;
   std::vector<std::atomic<uint8_t>> done_;
+  std::vector<std::shared_ptr<const Brick>> padded_;
+  std::vector<std::atomic<const float*>> pptr_;
+  std::vector<std::atomic<uint8_t>> pdone_;
+  std::vector<std::atomic<uint8_t>> counted_;
   std::mutex load_mu_[kStripes];
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;
@@ -492,12 +591,20 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       st.active = kend < n;
       return 0;
     }
-    const Brick* brick = table.Get(static_cast<size_t>(e));
+    // A brick whose padding lies inside the crop samples from its padded brick: every sample with
+    // its lower neighbour in the brick reads that one array. Otherwise (and for the few samples in
+    // a table's first half voxel) the plain brick and, at its upper faces, its neighbours.
+    const bool padded = table.PaddedInteriorAt(c);
+    const float* pvals = padded ? table.GetPadded(static_cast<size_t>(e)) : nullptr;
+    const Brick* brick = pvals ? nullptr : table.Get(static_cast<size_t>(e));
     const float* vals = brick ? brick->values.data() : nullptr;
     const Brick* nb[8] = {brick};
-    unsigned nb_known = 1;
-    // Fast samples need all eight neighbours inside this brick and inside the crop.
-    const bool inside_crop = table.InteriorAt(c);
+    unsigned nb_known = pvals ? 0 : 1;
+    // Fast samples need all eight neighbours inside the array they read and inside the crop.
+    const bool inside_crop = padded || table.InteriorAt(c);
+    const float* kv = pvals ? pvals : vals;                  // what the fast samples read
+    const int row = pvals ? b + 1 : b, plane = row * row;
+    const float fast_hi = pvals ? fb : fmask;               // their local coordinates' bound
     // Local coordinates of sample k0 in the brick (voxel centres at integers), and their change per
     // sample, in single precision: sample k is at base + (k - k0) * delta.
     const int64_t kfirst = k;
@@ -515,7 +622,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       const float base[3] = {bx, by, bz}, inc[3] = {sx, sy, sz};
       constexpr double kMargin = 1e-3;
       for (int a = 0; a < 3 && lo_q < hi_q; ++a) {
-        const double lim_lo = kMargin, lim_hi = b - 1 - kMargin;
+        const double lim_lo = kMargin, lim_hi = fast_hi - kMargin;
         if (inc[a] == 0) {
           if (!(base[a] >= lim_lo && base[a] <= lim_hi)) hi_q = lo_q;
           continue;
@@ -533,16 +640,20 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     }
     for (; k < kend; ++k) {
       if (k == core_a) {
-        const detail::Run run{vals, table.shift(), bx, by, bz, sx, sy, sz, core_a - kfirst, core_b - kfirst};
-        taken += core_b - core_a;
-        if (!vals) {
+        const detail::Run run{kv, row, plane, bx, by, bz, sx, sy, sz, core_a - kfirst, core_b - kfirst};
+        if (!kv) {
           // A blank brick: its samples away from its faces are all blank.
+          taken += core_b - core_a;
         } else if (mip) {
+          taken += core_b - core_a;
           const float m = detail::MipRun(run);
           if (m != -INFINITY && !(m <= best)) best = m;
-        } else if (detail::CompositeRun(run, clut, termination, acc)) {
-          done = true;
-          break;
+        } else {
+          taken += detail::CompositeRun(run, clut, termination, acc);
+          if (acc[3] < termination) {
+            done = true;
+            break;
+          }
         }
         k = core_b - 1;
         continue;
@@ -554,11 +665,17 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       float v;
       const float q = static_cast<float>(k - kfirst);
       const float ux = bx + q * sx, uy = by + q * sy, uz = bz + q * sz;
-      if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fmask && uy < fmask && uz < fmask) {
-        if (!vals) continue;  // a blank brick away from its faces
-        v = detail::SampleInBrick(vals, table.shift(), ux, uy, uz);
+      if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fast_hi && uy < fast_hi && uz < fast_hi) {
+        if (!kv) continue;  // a blank brick away from its faces
+        v = detail::SampleInBrick(kv, row, plane, ux, uy, uz);
       } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
                  uz < fb) {
+        if (pvals && !(nb_known & 1)) {
+          // The plain brick, for a sample in the table's first half voxel on some axis.
+          brick = nb[0] = table.Get(static_cast<size_t>(e));
+          vals = brick ? brick->values.data() : nullptr;
+          nb_known = 1;
+        }
         const float u[3] = {ux, uy, uz};
         // Most such samples cross one face only, into a neighbour that is there: the fast path.
         int axis = -1;
@@ -575,7 +692,14 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         v = up ? detail::SampleAcross(vals, up, table.shift(), axis, ux, uy, uz) : table.SampleEdge(c, u, nb, &nb_known);
       } else {
         const double tm = 0.5 * (ta + tb);
-        v = table.Sample(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
+        const double pm[3] = {oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]};
+        // The last segment's midpoint, from the padded brick when it lies in the brick.
+        const float lx = static_cast<float>(pm[0] - org[0] - 0.5), ly = static_cast<float>(pm[1] - org[1] - 0.5),
+                    lz = static_cast<float>(pm[2] - org[2] - 0.5);
+        if (pvals && lx >= 0 && ly >= 0 && lz >= 0 && lx < fb && ly < fb && lz < fb)
+          v = detail::SampleInBrick(pvals, row, plane, lx, ly, lz);
+        else
+          v = table.Sample(pm[0], pm[1], pm[2]);
       }
       if (v != v) continue;
       if (mip) {

@@ -236,6 +236,14 @@ class StoreImpl final : public Store {
   const std::string& id() const override { return id_; }
   CacheStats cache_stats() const override { return opt_.cache->Stats(); }
 
+  std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const override {
+    return opt_.cache->Find(DerivedKey(variant, level, method, brick));
+  }
+  void KeepDerived(int variant, int level, Method method, Index3 brick,
+                   std::shared_ptr<const Brick> derived) const override {
+    opt_.cache->Insert(DerivedKey(variant, level, method, brick), std::move(derived));
+  }
+
   OpenShardStats open_shard_stats() const override {
     std::lock_guard<std::mutex> lock(shards_mu_);
     OpenShardStats s;
@@ -360,6 +368,13 @@ class StoreImpl final : public Store {
     const auto& map = present_[static_cast<size_t>(level)];
     auto it = map.find(grids_[static_cast<size_t>(level)].ShardLinear(s));
     return it == map.end() ? nullptr : it->second;
+  }
+
+  // Derived bricks share the cache under method codes 16 * variant + the grid.
+  BrickKey DerivedKey(int variant, int level, Method method, Index3 brick) const {
+    const Index3 nb = grids_[static_cast<size_t>(level)].BrickCount();
+    return BrickKey{number_, level, 16 * variant + GridIndex(EffectiveMethod(level, method)),
+                    (brick.z * nb.y + brick.y) * nb.x + brick.x};
   }
 
   Result<std::shared_ptr<const Brick>> GetBrick(int level, Method method, Index3 brick,

@@ -7,6 +7,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
+#include "skybrick/render/camera.h"
 #include "skybrick/render/render.h"
 #include "skybrick/render/render_params.h"
 
@@ -102,6 +103,91 @@ bool AllFinite(const Image& img) {
   for (float v : img.rgba)
     if (!std::isfinite(v)) return false;
   return true;
+}
+
+// Trilinear at continuous voxel coordinates p (centres at i + 0.5), renormalised over the finite
+// neighbours inside the cube; NaN when none is. Written plainly, as the reference.
+double ReferenceSample(const Cube& c, double px, double py, double pz) {
+  const double u[3] = {px - 0.5, py - 0.5, pz - 0.5};
+  int64_t i0[3];
+  double f[3];
+  for (int a = 0; a < 3; ++a) i0[a] = static_cast<int64_t>(std::floor(u[a])), f[a] = u[a] - static_cast<double>(i0[a]);
+  double sum = 0, wsum = 0;
+  for (int m = 0; m < 8; ++m) {
+    const int64_t x = i0[0] + (m & 1), y = i0[1] + ((m >> 1) & 1), z = i0[2] + (m >> 2);
+    const double w = ((m & 1) ? f[0] : 1 - f[0]) * ((m & 2) ? f[1] : 1 - f[1]) * ((m & 4) ? f[2] : 1 - f[2]);
+    if (w <= 0 || x < 0 || y < 0 || z < 0 || x >= c.dims.x || y >= c.dims.y || z >= c.dims.z) continue;
+    const float v = c.at(x, y, z);
+    if (v != v) continue;
+    sum += w * v, wsum += w;
+  }
+  return wsum > 0 ? sum / wsum : std::nan("");
+}
+
+// Every sample of every ray, taken by the renderer through its brick-run kernels, padded bricks,
+// face and edge paths, against the plain trilinear of the whole cube at the same points: MIP
+// shows the largest, so each pixel checks all of its ray's samples' upper envelope. Odd sizes, 8^3
+// bricks (so partial bricks), scattered blanks, oblique rays from outside and from inside.
+TEST(Render, when_rays_cross_brick_faces_then_mip_equals_the_plain_trilinear_of_the_cube) {
+  TempDir t;
+  Cube c = testing::MakeCube({21, 19, 17}, 11, 0.f, 1.f);
+  for (size_t k = 0; k < c.v.size(); k += 13) c.v[k] = std::nanf("");
+  auto s = Make(t, c);
+  struct View {
+    std::optional<Vec3> eye;
+    double step;
+  };
+  for (const View& v : {View{std::nullopt, 0.5}, View{std::nullopt, 0.37}, View{Vec3{3.3, 4.1, 5.2}, 0.61}}) {
+    RenderRequest r = Basic(47, 41);
+    r.mode = RenderMode::kMip;
+    r.level = 0;
+    r.step = v.step;
+    r.camera.eye = v.eye;
+    if (v.eye) r.camera.center = Vec3{15, 12, 11};
+    auto img = Render(*s, r, nullptr);
+    ASSERT_TRUE(img.ok()) << img.status().message();
+    auto cam = Camera::Make(r.camera, Box3::FromDims(c.dims));
+    ASSERT_TRUE(cam.ok());
+    const double hi[3] = {21, 19, 17};
+    int hit = 0;
+    for (int j = 0; j < 41; ++j)
+      for (int i = 0; i < 47; ++i) {
+        Vec3 o, d;
+        cam->Ray(i, j, &o, &d);
+        const double od[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z};
+        double t0 = 0, t1 = INFINITY;
+        for (int a = 0; a < 3; ++a) {
+          if (dd[a] == 0) {
+            if (od[a] < 0 || od[a] >= hi[a]) t1 = -1;
+            continue;
+          }
+          double lo = (0 - od[a]) / dd[a], up = (hi[a] - od[a]) / dd[a];
+          if (lo > up) std::swap(lo, up);
+          t0 = std::max(t0, lo), t1 = std::min(t1, up);
+        }
+        double best = std::nan("");
+        if (t1 > t0) {
+          const double len = std::sqrt(dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]), dt = v.step / len;
+          const int64_t n = static_cast<int64_t>(std::ceil((t1 - t0) / dt));
+          for (int64_t k = 0; k < n; ++k) {
+            const double tm = k + 1 < n ? t0 + (k + 0.5) * dt : 0.5 * (t0 + k * dt + t1);
+            const double x = ReferenceSample(c, od[0] + tm * dd[0], od[1] + tm * dd[1], od[2] + tm * dd[2]);
+            if (x == x && !(x <= best)) best = x;
+          }
+        }
+        const float* p = Pixel(*img, i, j);
+        if (best != best) {
+          EXPECT_EQ(p[3], 0.f) << i << "," << j;
+          continue;
+        }
+        ++hit;
+        float col[3];
+        r.tf.Color(r.tf.Normalize(best), col);
+        ASSERT_NEAR(p[0], col[0], 2e-4) << i << "," << j << " step " << v.step;
+        EXPECT_EQ(p[3], 1.f);
+      }
+    EXPECT_GT(hit, 300);
+  }
 }
 
 TEST(Render, when_the_view_is_unusual_then_there_is_no_nan_and_pixels_are_as_expected) {

@@ -12,10 +12,12 @@
 namespace skybrick {
 
 // A decoded brick: brick^3 floats, x fastest, NaN for blank (and for voxels outside the cube).
+// Bricks derived from stored ones (Store::KeepDerived) may be laid out otherwise: their maker says.
 struct Brick {
   std::vector<float> values;
   float min = 0, max = 0;  // over finite voxels; meaningless when finite_count == 0
   int64_t finite_count = 0;
+  uint32_t aux = 0;  // for a derived brick's maker (the renderer's padded bricks: which neighbours)
   size_t Bytes() const { return values.size() * sizeof(float) + sizeof(Brick); }
 };
 

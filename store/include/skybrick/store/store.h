@@ -64,6 +64,13 @@ class Store {
   virtual Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
                                                          ReadStats* stats = nullptr) const = 0;
 
+  // Bricks derived from this store's bricks (the renderer's padded bricks), kept in the store's
+  // brick cache beside the decoded ones under their own `variant` (1..15), so that both share one
+  // byte budget and one LRU order. FindDerived: the cached one or null (a miss is not an error: the
+  // caller makes it and keeps it). Thread-safe.
+  virtual std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const = 0;
+  virtual void KeepDerived(int variant, int level, Method method, Index3 brick,
+                           std::shared_ptr<const Brick> derived) const = 0;
   // Whether the brick holds any finite voxel, from the shard topology (no voxel data is decoded).
   virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
                                      ReadStats* stats = nullptr) const = 0;
