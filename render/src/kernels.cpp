@@ -153,7 +153,21 @@ __attribute__((target_clones("fma", "default"))) int64_t CompositeRun(const Run&
           }
       }
       int k = 0;
-      while (k < 4 && !finished) finished = step(cur[k++]);
+      if (l.nearest) {
+        // The four table entries at once (a blank lane's is never read).
+        const V4 u = (cur - l.vmin) * l.scale;
+        const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
+                                    _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
+        const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
+        while (k < 4 && !finished) {
+          const float v = cur[k];
+          const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
+          ++k;
+          if (v == v) finished = Blend(e[0], e[1], e[2], e[3], termination, a);
+        }
+      } else {
+        while (k < 4 && !finished) finished = step(cur[k++]);
+      }
       q += k;  // the samples taken: all four, or up to the one that finished the ray
       if (finished || !more) break;
       cur = nxt;
