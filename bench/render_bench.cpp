@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include <tbb/task_arena.h>
+
 #include "skybrick/render/render_params.h"
 #include "skybrick/store/store.h"
 
@@ -50,9 +52,13 @@ int main(int argc, char** argv) {
     }
   }
   std::sort(warm.begin(), warm.end());
-  std::printf("{\"level\":%d,\"first_ms\":%.1f,\"warm_ms\":%.1f,\"bricks_read\":%lld,\"skipped\":%lld,"
+  auto cost = PredictRenderMs(**store, parsed->request, first.level, first.step, tbb::this_task_arena::max_concurrency());
+  if (!cost.ok()) return std::fprintf(stderr, "%s\n", cost.status().message().c_str()), 1;
+  std::printf("{\"level\":%d,\"step\":%g,\"first_ms\":%.1f,\"warm_ms\":%.1f,\"predicted_ms\":%.1f,"
+              "\"est_rays\":%.0f,\"est_samples\":%.0f,\"est_runs\":%.0f,\"bricks_read\":%lld,\"skipped\":%lld,"
               "\"samples\":%lld,\"ns_per_sample\":%.1f}\n",
-              first.level, first.ms, warm.empty() ? 0 : warm[warm.size() / 2],
+              first.level, first.step, first.ms, warm.empty() ? 0 : warm[warm.size() / 2], cost->ms, cost->rays,
+              cost->samples, cost->runs,
               (long long)first.bricks_read, (long long)first.bricks_skipped, (long long)first.samples,
               warm.empty() ? 0 : warm[warm.size() / 2] * 1e6 / std::max<int64_t>(1, first.samples) * 2);
   return 0;

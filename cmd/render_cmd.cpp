@@ -29,7 +29,8 @@ Runner AddRender(CLI::App& app) {
       {"background", "r,g,b in [0,1]"}, {"crop", "x0:x1,y0:y1,z0:z1 level-0 voxels"},
       {"level", "auto or a pyramid level"}, {"step", "sample step in voxels of the level (0.5)"},
       {"termination", "composite: stop below this transmittance (1e-3)"},
-      {"method", "pyramid above level 0: max or mean"}, {"format", "png jpeg exr (default: from -o)"}};
+      {"method", "pyramid above level 0: max or mean"}, {"format", "png jpeg exr (default: from -o)"},
+      {"budget", "time budget, ms: with level auto, coarser step/level until the predicted time fits"}};
   for (const std::string& name : RenderParamNames()) {
     auto it = help.find(name);
     app.add_option_function<std::string>(
@@ -62,9 +63,9 @@ Runner AddRender(CLI::App& app) {
       if (!out) return Fail("render", "cannot write " + *output);
     }
     if (std::rename(tmp.c_str(), output->c_str()) != 0) return Fail("render", "cannot write " + *output);
-    std::fprintf(stderr, "level %d, %lld bricks read, %lld skipped, %lld samples, %.0f ms\n", stats.level,
-                 (long long)stats.bricks_read, (long long)stats.bricks_skipped,
-                 (long long)stats.samples, stats.ms);
+    std::fprintf(stderr, "level %d, step %g, %lld bricks read, %lld skipped, %lld samples, %.0f ms (predicted %.0f)\n",
+                 stats.level, stats.step, (long long)stats.bricks_read, (long long)stats.bricks_skipped,
+                 (long long)stats.samples, stats.ms, stats.predicted_ms);
     return 0;
   };
 }

@@ -57,10 +57,10 @@ json Build() {
   json render_params = json::array();
   for (const char* n : {"width", "height", "eye", "center", "up", "fov", "ortho", "scale", "mode", "colormap", "vmin",
                         "vmax", "stretch", "opacity", "background", "crop", "level", "step", "termination", "method",
-                        "format"})
+                        "format", "budget"})
     render_params.push_back(Param(n, "query", "string", "see docs/rendering.md and docs/http-api.md"));
   json render = simple("HQ render: an image from the CPU ray caster (POST takes a JSON object)", render_params,
-                       "image/png, image/jpeg or image/x-exr; X-Skybrick-Level, -Bricks-Read, -Bricks-Skipped, -Render-Ms");
+                       "image/png, image/jpeg or image/x-exr; X-Skybrick-Level, -Step, -Bricks-Read, -Bricks-Skipped, -Render-Ms, -Predicted-Ms");
   render["post"] = render["get"];
   json value = simple("the value at a voxel and its world coordinates",
                       json::array({Param("x", "query", "integer", "level-0 voxel index"),

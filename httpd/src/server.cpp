@@ -374,7 +374,9 @@ class ServerImpl final : public Server {
     for (const auto& [k, v] : *params) key += k + "=" + v + "&";
     const std::string etag =
         "\"" + cube->fingerprint + "-r" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
-    if (NotModified(req, res, etag)) return;
+    // A budget's choice of level and step follows the machine and its load: no ETag, no caching.
+    if (parsed->request.budget_ms > 0) res.set_header("Cache-Control", "no-store");
+    else if (NotModified(req, res, etag)) return;
     const int64_t pixels = int64_t{parsed->request.camera.width} * parsed->request.camera.height;
     const int64_t need = pixels * 16 * 2 + (1 << 20);
     if (need > inflight_bytes_.capacity())
@@ -398,6 +400,10 @@ class ServerImpl final : public Server {
     char ms[32];
     std::snprintf(ms, sizeof ms, "%.1f", stats.ms);
     res.set_header("X-Skybrick-Render-Ms", ms);
+    std::snprintf(ms, sizeof ms, "%.1f", stats.predicted_ms);
+    res.set_header("X-Skybrick-Predicted-Ms", ms);
+    std::snprintf(ms, sizeof ms, "%g", stats.step);
+    res.set_header("X-Skybrick-Step", ms);
     const char* type = parsed->format == "png" ? "image/png" : parsed->format == "jpeg" ? "image/jpeg" : "image/x-exr";
     res.set_content(*bytes, type);
   }
@@ -458,7 +464,8 @@ class ServerImpl final : public Server {
         res.set_header("Access-Control-Expose-Headers",
                        "ETag, Content-Disposition, X-Skybrick-Level, X-Skybrick-Shape, "
                        "X-Skybrick-Box, X-Skybrick-Bricks-Read, X-Skybrick-Bricks-Decoded, "
-                       "X-Skybrick-Method, X-Skybrick-Render-Ms, X-Skybrick-Bricks-Skipped, X-Skybrick-Unit");
+                       "X-Skybrick-Method, X-Skybrick-Render-Ms, X-Skybrick-Bricks-Skipped, X-Skybrick-Unit, "
+                       "X-Skybrick-Step, X-Skybrick-Predicted-Ms");
         if (opt_.cors_origin != "*") res.set_header("Vary", "Origin");
       }
       res.set_header("X-Content-Type-Options", "nosniff");

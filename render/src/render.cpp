@@ -2,6 +2,7 @@
 
 #include <tbb/blocked_range2d.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <atomic>
 #include <chrono>
@@ -420,7 +421,63 @@ bool Clip(const double o[3], const double d[3], const double lo[3], const double
   return b > a;
 }
 
+// The cost model's coefficients, in nanoseconds of one core, fitted on the project's machine
+// (bench/render_cost.sh; a first-generation 2.0 GHz EPYC): per image pixel (ray set-up, misses
+// included), per ray that meets the volume, per brick run and per sample (MIP, composite).
+constexpr double kNsPerPixel = 65, kNsPerRay = 0, kNsPerRun = 160;
+constexpr double kNsPerSample[2] = {7.1, 6.2};  // composite, MIP
+
+// How the renders of each mode in this process took against their predictions: a running mean of
+// measured / predicted, each observation clamped to [0.5, 2] so that one cold read cannot swing it.
+std::mutex g_cost_mu;
+double g_cost_ratio[2] = {1.0, 1.0};
+
+int ModeIndex(RenderMode m) { return m == RenderMode::kMip ? 1 : 0; }
+
 }  // namespace
+
+Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req, int level, double step,
+                                   int threads) {
+  const Manifest& m = store.manifest();
+  if (level < 0 || level >= m.level_count()) return InvalidArgument("level " + std::to_string(level) + " does not exist");
+  const Box3 crop = req.crop.value_or(Box3::FromDims(m.dims));
+  SKYBRICK_ASSIGN_OR_RETURN(Camera cam, Camera::Make(req.camera, crop));
+  const double f = std::ldexp(1.0, level), b = m.brick;
+  double lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = static_cast<double>(crop.inclusive_min()[a]) / f;
+    hi[a] = static_cast<double>(crop.exclusive_max()[a]) / f;
+  }
+  const int gx = std::min(cam.width(), 48), gy = std::min(cam.height(), 48);
+  RenderCost c;
+  const Vec3 sc = cam.scale();
+  for (int v = 0; v < gy; ++v)
+    for (int u = 0; u < gx; ++u) {
+      const int i = static_cast<int>((u + 0.5) * cam.width() / gx), j = static_cast<int>((v + 0.5) * cam.height() / gy);
+      Vec3 o, d;
+      cam.Ray(i, j, &o, &d);
+      const double oL[3] = {o.x / sc.x / f, o.y / sc.y / f, o.z / sc.z / f};
+      const double dL[3] = {d.x / sc.x / f, d.y / sc.y / f, d.z / sc.z / f};
+      double t0, t1;
+      const double len = std::sqrt(dL[0] * dL[0] + dL[1] * dL[1] + dL[2] * dL[2]);
+      if (len <= 0 || !Clip(oL, dL, lo, hi, &t0, &t1)) continue;
+      c.rays += 1;
+      c.samples += std::ceil((t1 - t0) * len / step);
+      c.runs += 1 + (t1 - t0) * (std::fabs(dL[0]) + std::fabs(dL[1]) + std::fabs(dL[2])) / b;
+    }
+  const double pixels = static_cast<double>(cam.width()) * cam.height(), per = pixels / (gx * gy);
+  c.rays *= per, c.samples *= per, c.runs *= per;
+  const int mi = ModeIndex(req.mode);
+  double ratio;
+  {
+    std::lock_guard<std::mutex> lock(g_cost_mu);
+    ratio = g_cost_ratio[mi];
+  }
+  c.ms = ratio * 1e-6 *
+         (kNsPerPixel * pixels + kNsPerRay * c.rays + kNsPerRun * c.runs + kNsPerSample[mi] * c.samples) /
+         std::max(1, threads);
+  return c;
+}
 
 Result<int> AutoLevel(const Store& store, const RenderRequest& req, const Camera& cam) {
   const Manifest& m = store.manifest();
@@ -460,11 +517,32 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   }
   SKYBRICK_ASSIGN_OR_RETURN(Camera cam, Camera::Make(req.camera, crop));
   int level = req.level;
+  double step = req.step;
+  const int threads = tbb::this_task_arena::max_concurrency();
+  RenderCost cost;
+  bool costed = false;
   if (level < 0) {
     SKYBRICK_ASSIGN_OR_RETURN(level, AutoLevel(store, req, cam));
+    if (req.budget_ms > 0) {
+      costed = true;
+      // The budget ladder: halve the samples each rung, by the step first (at equal samples a
+      // finer level with a longer step is the more faithful; bench/RESULTS.md), then by levels.
+      SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));
+      if (cost.ms > req.budget_ms && step * 2 <= 64) {
+        step *= 2;
+        SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));
+      }
+      while (cost.ms > req.budget_ms && level + 1 < m.level_count()) {
+        ++level;
+        SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));
+      }
+    }
   } else if (level >= m.level_count()) {
     return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
                            std::to_string(m.level_count() - 1) + ")");
+  }
+  if (!costed) {
+    SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));
   }
   const Method method = level == 0 ? Method::kData : req.method;
   const double f = std::ldexp(1.0, level);
@@ -493,7 +571,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   // of a ray uses the exact formula.
   constexpr int kLut = 4096;
   const bool use_lut = !mip && tf.vmax > tf.vmin;
-  const double full_len = req.step * f;  // a whole segment in level-0 voxels
+  const double full_len = step * f;  // a whole segment in level-0 voxels
   // Entries are premultiplied: (alpha, alpha r, alpha g, alpha b).
   std::vector<float> lut(use_lut ? (kLut + 2) * 4 : 0);
   if (use_lut) {
@@ -542,7 +620,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     st.k = st.n = 0;
     st.active = Clip(st.oL, st.dL, blo, bhi, &st.t0, &st.t1) && lenL > 0;
     if (!st.active) return;
-    st.dt = req.step / lenL;
+    st.dt = step / lenL;
     st.n = static_cast<int64_t>(std::ceil((st.t1 - st.t0) / st.dt));
     // Per ray, so that nothing per brick divides.
     st.inv_dt = 1 / st.dt;
@@ -755,13 +833,22 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         samples += local_samples;
       });
   SKYBRICK_RETURN_IF_ERROR(table.error());
+  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  if (cost.ms > 0) {
+    std::lock_guard<std::mutex> lock(g_cost_mu);
+    double& ratio = g_cost_ratio[ModeIndex(req.mode)];
+    const double observed = std::min(2.0, std::max(0.5, ms / cost.ms)) * ratio;  // cost.ms had ratio in it
+    ratio = std::min(8.0, std::max(0.125, 0.75 * ratio + 0.25 * observed));
+  }
   if (stats) {
     stats->level = level;
+    stats->step = step;
+    stats->predicted_ms = cost.ms;
     stats->bricks_read = table.loaded();
     stats->bricks_skipped = 0;
     for (const auto& s : skipped) stats->bricks_skipped += s.load();
     stats->samples = samples.load();
-    stats->ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    stats->ms = ms;
   }
   return img;
 }

@@ -11,7 +11,7 @@ const std::vector<std::string>& RenderParamNames() {
   static const std::vector<std::string> names = {
       "width", "height", "eye",  "center", "up",      "fov",   "ortho", "scale",      "mode",
       "colormap", "vmin", "vmax", "stretch", "opacity", "background", "crop", "level", "step",
-      "termination", "method", "format"};
+      "termination", "method", "format", "budget"};
   return names;
 }
 
@@ -83,6 +83,12 @@ Result<ParsedRender> ParseRenderParams(const Manifest& m, const std::map<std::st
   if (!(r.step >= 0.01 && r.step <= 64)) return InvalidArgument("step must be in [0.01, 64] voxels");
   if (const std::string* v = get("termination")) { SKYBRICK_ASSIGN_OR_RETURN(r.termination, ParseDouble(*v, "termination")); }
   if (!(r.termination >= 0 && r.termination < 1)) return InvalidArgument("termination must be in [0, 1)");
+  if (const std::string* v = get("budget")) {
+    SKYBRICK_ASSIGN_OR_RETURN(r.budget_ms, ParseDouble(*v, "budget"));
+    if (!(r.budget_ms > 0 && r.budget_ms <= 600000))
+      return InvalidArgument("budget '" + *v + "' must be in (0, 600000] milliseconds");
+    if (r.level >= 0) return InvalidArgument("budget chooses the level: give it with level=auto (or no level)");
+  }
   if (const std::string* v = get("format")) {
     if (*v != "png" && *v != "jpeg" && *v != "jpg" && *v != "exr")
       return InvalidArgument("format '" + *v + "' is not png, jpeg or exr");

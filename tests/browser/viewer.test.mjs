@@ -113,6 +113,7 @@ try {
         'interaction returns to the LOD view at once');
   const hq2 = await waitHq(page, hq1);
   check(renders.length > before && hq2.url !== hq1.url && hq2.url.includes('eye='), 'after the drag an HQ render for the new camera is requested and shown');
+  check(renders.slice(before).some((u) => u.includes('budget=100')), 'the first HQ request after a pause is the quick one (budget=100)');
   await page.screenshot({ path: join(outDir, 'viewer-after-drag.png') });
   const lod2 = await page.evaluate(silhouette, 'lod');
   hq = await page.evaluate(silhouette, 'hq');

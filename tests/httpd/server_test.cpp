@@ -537,6 +537,16 @@ TEST_F(ServerTest, when_a_render_is_asked_then_an_image_comes_back_with_its_head
   ExpectError(c.Get("/api/v1/cubes/l1448/render?eye=1,2,3&center=1,2,3"), 400, "same point");
   ExpectError(c.Get("/api/v1/cubes/l1448/render?crop=0:200,0:1,0:1"), 400, "crop");
   ExpectError(c.Post("/api/v1/cubes/l1448/render", "not json", "application/json"), 400, "JSON");
+  // A time budget: the chosen step and the prediction come back; the answer is not cacheable.
+  auto quick = c.Get("/api/v1/cubes/l1448/render?width=64&height=48&budget=100");
+  ASSERT_EQ(quick->status, 200) << quick->body;
+  EXPECT_FALSE(quick->get_header_value("X-Skybrick-Step").empty());
+  EXPECT_GT(std::stod(quick->get_header_value("X-Skybrick-Predicted-Ms")), 0);
+  EXPECT_EQ(quick->get_header_value("ETag"), "");
+  EXPECT_EQ(quick->get_header_value("Cache-Control"), "no-store");
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Step"), "0.5");
+  ExpectError(c.Get("/api/v1/cubes/l1448/render?budget=100&level=0"), 400, "level=auto");
+  ExpectError(c.Get("/api/v1/cubes/l1448/render?budget=0"), 400, "budget");
 }
 
 TEST_F(ServerTest, when_metrics_are_scraped_then_requests_cache_and_bricks_are_counted) {

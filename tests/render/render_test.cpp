@@ -328,6 +328,48 @@ TEST(Render, when_level_is_auto_then_a_far_view_picks_a_coarser_level) {
   EXPECT_GT(b.level, a.level);
 }
 
+TEST(Render, when_a_budget_is_given_then_the_step_and_level_grow_until_the_prediction_fits) {
+  TempDir t;
+  Cube c = testing::MakeCube({64, 64, 64}, 6);
+  auto s = Make(t, c);
+  const int top = s->manifest().level_count() - 1;
+  RenderRequest r = Basic(256, 256);
+  RenderStats plain;
+  ASSERT_TRUE(Render(*s, r, &plain).ok());
+  ASSERT_EQ(plain.level, 0);
+  EXPECT_EQ(plain.step, 0.5);
+  EXPECT_GT(plain.predicted_ms, 0);
+  // The prediction halves, roughly, with each rung: twice the step, then each coarser level.
+  auto at = [&](int level, double step) { return PredictRenderMs(*s, r, level, step, 2)->samples; };
+  EXPECT_NEAR(at(0, 1.0) / at(0, 0.5), 0.5, 0.02);
+  EXPECT_NEAR(at(1, 1.0) / at(0, 1.0), 0.5, 0.05);
+  EXPECT_NEAR(at(2, 1.0) / at(1, 1.0), 0.5, 0.05);
+  // A generous budget changes nothing; a budget no render can meet takes the coarsest rung.
+  r.budget_ms = 1e5;
+  RenderStats generous;
+  auto img_generous = Render(*s, r, &generous);
+  ASSERT_TRUE(img_generous.ok());
+  EXPECT_EQ(generous.level, 0);
+  EXPECT_EQ(generous.step, 0.5);
+  r.budget_ms = 1e-6;
+  RenderStats tight;
+  auto img_tight = Render(*s, r, &tight);
+  ASSERT_TRUE(img_tight.ok());
+  EXPECT_EQ(tight.level, top);
+  EXPECT_EQ(tight.step, 1.0);
+  EXPECT_TRUE(AllFinite(*img_tight));
+  // In between: the first rung whose prediction fits, and the rung before it did not fit.
+  RenderRequest probe = r;
+  probe.budget_ms = 0;
+  const double full = PredictRenderMs(*s, probe, 0, 1.0, tbb::this_task_arena::max_concurrency())->ms;
+  r.budget_ms = full * 0.9;  // below (0, 1.0), above the coarser rungs (which at least halve)
+  RenderStats mid;
+  ASSERT_TRUE(Render(*s, r, &mid).ok());
+  EXPECT_EQ(mid.step, 1.0);
+  EXPECT_EQ(mid.level, 1);
+  EXPECT_LE(mid.predicted_ms, r.budget_ms);
+}
+
 TEST(Render, when_the_spectral_axis_is_stretched_then_a_voxel_covers_scale_times_more_rows) {
   TempDir t;
   Cube c{{16, 16, 8}, std::vector<float>(16 * 16 * 8, 0.f)};
@@ -433,6 +475,9 @@ TEST(RenderParams, when_parameters_are_bad_then_the_error_quotes_them) {
   bad({{"format", "gif"}}, "gif");
   bad({{"vmin", "2"}, {"vmax", "1"}}, "vmin");
   bad({{"bogus", "1"}}, "bogus");
+  bad({{"budget", "-5"}}, "budget '-5'");
+  bad({{"budget", "fast"}}, "budget");
+  bad({{"budget", "100"}, {"level", "0"}}, "level=auto");
   auto ok = ParseRenderParams(m, {{"mode", "mip"}, {"level", "auto"}, {"opacity", "0:0,0.5:0.2,1:0.9"}});
   ASSERT_TRUE(ok.ok()) << ok.status().message();
   EXPECT_EQ(ok->request.mode, RenderMode::kMip);

@@ -75,25 +75,47 @@ function changed() {
   state.hqTimer = setTimeout(requestHq, 200);
 }
 
+// The HQ image for what is on screen. With "quick HQ first", a render the server fits into a
+// 100 ms budget (`budget=100`: a longer step or a coarser level) replaces the LOD view first, then
+// the full render replaces it; when the budget needed no coarsening (X-Skybrick-Step is the full
+// step) the quick image is the full one. state.hqShown counts full images, state.hqQuick quick ones.
 async function requestHq() {
   if (!state.id) return;
   const params = renderParams();
-  const url = api.renderUrl(state.id, params);
   state.hqAbort = new AbortController();
+  const signal = state.hqAbort.signal;
   const t0 = performance.now();
-  status('HQ render…');
-  try {
-    const res = await api.authFetch(url, { signal: state.hqAbort.signal });
+  const fetchShow = async (p) => {
+    const url = api.renderUrl(state.id, p);
+    const res = await api.authFetch(url, { signal });
     if (!res.ok) throw new Error((await res.json()).error.message);
     const blob = await res.blob();
     const hq = $('hq');
     const obj = URL.createObjectURL(blob);
     await new Promise((ok, bad) => { hq.onload = ok; hq.onerror = bad; hq.src = obj; });
     hq.style.opacity = 1;  // cross-fade (CSS transition)
-    state.hqKey = url;
+    return { url, res };
+  };
+  const line = (what, res) => `${what} level ${res.headers.get('X-Skybrick-Level')}, step ${res.headers.get('X-Skybrick-Step')}, ` +
+    `${res.headers.get('X-Skybrick-Render-Ms')} ms render, ${(performance.now() - t0).toFixed(0)} ms total, ` +
+    `${res.headers.get('X-Skybrick-Bricks-Read')} bricks`;
+  status('HQ render…');
+  try {
+    if ($('quick').checked) {
+      const q = await fetchShow({ ...params, budget: 100 });
+      state.hqQuick = (state.hqQuick || 0) + 1;
+      if (Number(q.res.headers.get('X-Skybrick-Step')) === 0.5) {
+        state.hqKey = q.url;
+        state.hqShown = (state.hqShown || 0) + 1;
+        status(line('HQ', q.res));
+        return;
+      }
+      status(line('quick HQ', q.res) + '; full render…');
+    }
+    const full = await fetchShow(params);
+    state.hqKey = full.url;
     state.hqShown = (state.hqShown || 0) + 1;
-    status(`HQ level ${res.headers.get('X-Skybrick-Level')}, ${res.headers.get('X-Skybrick-Render-Ms')} ms render, ` +
-           `${(performance.now() - t0).toFixed(0)} ms total, ${res.headers.get('X-Skybrick-Bricks-Read')} bricks`);
+    status(line('HQ', full.res));
   } catch (e) {
     if (e.name !== 'AbortError') status(`HQ render: ${e.message}`);
   }

@@ -28,10 +28,16 @@ struct RenderRequest {
   double step = 0.5;         // in voxels of the chosen level
   double termination = 1e-3; // composite: stop when transmittance falls below this
   Method method = Method::kMax;  // pyramid used above level 0
+  // A time budget in milliseconds (0: none). With level auto, the renderer takes the first of
+  // (auto level, step), (auto level, 2 step), (auto + 1, 2 step), (auto + 2, 2 step), ... whose
+  // predicted time fits (else the coarsest): see PredictRenderMs.
+  double budget_ms = 0;
 };
 
 struct RenderStats {
   int level = 0;
+  double step = 0;             // the step taken, in voxels of `level`
+  double predicted_ms = 0;     // the cost model's prediction for that level and step
   int64_t bricks_read = 0;     // distinct stored bricks decoded or taken from the cache
   int64_t bricks_skipped = 0;  // stored bricks in view that the transfer function made invisible
   int64_t samples = 0;
@@ -47,6 +53,18 @@ struct Image {
 // store. Thread-safe; uses the TBB arena for tiles. The image does not depend on the thread count.
 Result<Image> Render(const Store& store, const RenderRequest& request, RenderStats* stats);
 
+// The cost model behind `budget`: the time a render of this request at `level` and `step` should
+// take on this machine with `threads` threads, from the rays, samples and brick runs its view
+// implies (measured on a 48 x 48 grid of its rays, so blank and invisible bricks and early
+// termination are not foreseen: the prediction errs high), with coefficients fitted on the
+// project's machine (bench/RESULTS.md) and scaled by how the previous renders of the same mode in
+// this process compared with their predictions.
+struct RenderCost {
+  double rays = 0, samples = 0, runs = 0;  // rays that meet the volume; samples; brick runs
+  double ms = 0;
+};
+Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& request, int level, double step,
+                                   int threads);
 // The level `auto` picks for this request (exposed for tests and the viewer).
 Result<int> AutoLevel(const Store& store, const RenderRequest& request, const Camera& camera);
 
