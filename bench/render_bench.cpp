@@ -1,5 +1,5 @@
 // Times renders in one process: the first (decoding bricks) and the median of warm repeats.
-//   render_bench STORE [--repeat N] [--raw FILE] [--name value ...]   (render parameters as for
+//   render_bench STORE [--repeat N] [--cache MiB] [--raw FILE] [--name value ...]   (render parameters as for
 //   skybrick render; --raw writes the last image's float RGBA, row 0 first, for comparing builds)
 #include <algorithm>
 #include <cstdio>
@@ -21,16 +21,18 @@ int main(int argc, char** argv) {
   }
   int repeat = 5;
   std::string raw;
+  int64_t cache_mib = 4096;
   std::map<std::string, std::string> params;
   for (int i = 2; i + 1 < argc; i += 2) {
     std::string k = argv[i];
     if (k.rfind("--", 0) == 0) k = k.substr(2);
     if (k == "repeat") repeat = std::atoi(argv[i + 1]);
     else if (k == "raw") raw = argv[i + 1];
+    else if (k == "cache") cache_mib = std::atoll(argv[i + 1]);
     else params[k] = argv[i + 1];
   }
   StoreOptions so;
-  so.cache = std::make_shared<BrickCache>(int64_t{4} << 30);
+  so.cache = std::make_shared<BrickCache>(cache_mib << 20);
   so.max_open_shard_bytes = int64_t{1} << 30;
   auto store = Store::Open(argv[1], so);
   if (!store.ok()) return std::fprintf(stderr, "%s\n", store.status().message().c_str()), 1;

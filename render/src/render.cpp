@@ -59,6 +59,7 @@ class BrickTable {
     pptr_ = std::vector<std::atomic<const float*>>(count);
     pdone_ = std::vector<std::atomic<uint8_t>>(count);
     counted_ = std::vector<std::atomic<uint8_t>>(count);
+    used_ = std::vector<std::atomic<uint8_t>>(count);
     bound_.assign(count, kNaN);
   }
 
@@ -163,6 +164,34 @@ class BrickTable {
       wsum += w;
     }
     return wsum > 0 ? static_cast<float>(sum / wsum) : kNaN;
+  }
+
+  // Sample() through the padded brick of p's brick when its padding lies inside the crop (the
+  // decoded bricks are then not needed at all). A local coordinate below 0 (only in the table's
+  // first half voxel, where the layer below the brick is outside the crop and so blank) is clamped
+  // to 0: with that layer blank the renormalised trilinear is the same.
+  float SampleAny(double px, double py, double pz) {
+    int64_t c[3];
+    if (BrickCoords(px, py, pz, c) && PaddedInteriorAt(c)) {
+      const float* pv = GetPadded(static_cast<size_t>(Linear(c)));
+      const double p[3] = {px, py, pz};
+      float u[3];
+      bool ok = pv != nullptr;
+      for (int a = 0; a < 3 && ok; ++a) {
+        const double o = Origin(c, a);
+        u[a] = static_cast<float>(p[a] - o - 0.5);
+        if (u[a] < 0) {
+          ok = u[a] >= -0.5f && o == static_cast<double>(crop_.inclusive_min()[a]);
+          u[a] = 0;
+        }
+        ok = ok && u[a] < static_cast<float>(grid_.brick);
+      }
+      if (ok) {
+        const int row = grid_.brick + 1;
+        return detail::SampleInBrick(pv, row, row * row, u[0], u[1], u[2]);
+      }
+    }
+    return Sample(px, py, pz);
   }
 
   float Bound(int64_t e) const { return bound_[static_cast<size_t>(e)]; }
@@ -306,6 +335,7 @@ class BrickTable {
   }
 
   int64_t loaded() const { return loaded_.load(); }
+
   int64_t size() const { return static_cast<int64_t>(bricks_.size()); }
   Status error() {
     std::lock_guard<std::mutex> lock(err_mu_);
@@ -324,7 +354,7 @@ class BrickTable {
       if (err_.ok()) err_ = r.status();
     } else {
       bricks_[e] = *r;
-      if (bricks_[e]) Count(e);
+      if (bricks_[e]) Count(e), used_[e].store(1, std::memory_order_relaxed);
     }
     ptr_[e].store(bricks_[e].get(), std::memory_order_relaxed);
     done_[e].store(1, std::memory_order_release);
@@ -341,15 +371,26 @@ class BrickTable {
                   z = static_cast<int64_t>(e) / (n_.x * n_.y);
     return {lo_.x + x, lo_.y + y, lo_.z + z};
   }
+  // A decoded brick just copied into a padded one goes to the cache's evict-first end (unless
+  // this render samples it directly), so that a cache too small for both keeps the padded bricks
+  // that warm renders use, rather than each render's copies evicting the next one's padded bricks.
+  void Copied(const Index3& bi) {
+    const int64_t x = bi.x - lo_.x, y = bi.y - lo_.y, z = bi.z - lo_.z;
+    if (x >= 0 && y >= 0 && z >= 0 && x < n_.x && y < n_.y && z < n_.z &&
+        used_[Index(x, y, z)].load(std::memory_order_relaxed))
+      return;
+    store_.Demote(level_, method_, bi);
+  }
   // Counts entry e's (stored) brick as read, once.
   void Count(size_t e) {
     if (!counted_[e].exchange(1, std::memory_order_relaxed)) ++loaded_;
   }
   // Builds the padded brick of level brick bi (see GetPadded); aux bit m says the neighbour at
   // offset (m & 1, m >> 1 & 1, m >> 2) is stored. Null when bi is blank.
-  Result<std::shared_ptr<const Brick>> MakePadded(const Index3& bi) const {
+  Result<std::shared_ptr<const Brick>> MakePadded(const Index3& bi) {
     SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi));
     if (!own) return own;
+    Copied(bi);
     const int b = grid_.brick, p = b + 1;
     const Index3 count = grid_.BrickCount();
     auto out = std::make_shared<Brick>();
@@ -365,6 +406,7 @@ class BrickTable {
         SKYBRICK_ASSIGN_OR_RETURN(src, store_.ReadBrick(level_, method_, nb));
         if (!src) continue;
         out->aux |= 1u << m;
+        Copied(nb);
       }
       // The neighbour's part: its layer 0 on the axes it is offset along, all of it on the others.
       const int nx = d[0] ? 1 : b, ny = d[1] ? 1 : b, nz = d[2] ? 1 : b;
@@ -394,6 +436,7 @@ class BrickTable {
   std::vector<std::atomic<const float*>> pptr_;
   std::vector<std::atomic<uint8_t>> pdone_;
   std::vector<std::atomic<uint8_t>> counted_;
+  std::vector<std::atomic<uint8_t>> used_;    // the decoded brick was sampled directly
   std::mutex load_mu_[kStripes];
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;
@@ -677,7 +720,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     const Brick* brick = pvals ? nullptr : table.Get(static_cast<size_t>(e));
     const float* vals = brick ? brick->values.data() : nullptr;
     const Brick* nb[8] = {brick};
-    unsigned nb_known = pvals ? 0 : 1;
+    unsigned nb_known = 1;
     // Fast samples need all eight neighbours inside the array they read and inside the crop.
     const bool inside_crop = padded || table.InteriorAt(c);
     const float* kv = pvals ? pvals : vals;                  // what the fast samples read
@@ -746,14 +789,13 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fast_hi && uy < fast_hi && uz < fast_hi) {
         if (!kv) continue;  // a blank brick away from its faces
         v = detail::SampleInBrick(kv, row, plane, ux, uy, uz);
+      } else if (pvals) {
+        // Near a face, the last segment, or the table's first half voxel: still from padded
+        // bricks (this one's or its neighbour's), so warm renders touch no decoded brick.
+        const double tm = 0.5 * (ta + tb);
+        v = table.SampleAny(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
       } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
                  uz < fb) {
-        if (pvals && !(nb_known & 1)) {
-          // The plain brick, for a sample in the table's first half voxel on some axis.
-          brick = nb[0] = table.Get(static_cast<size_t>(e));
-          vals = brick ? brick->values.data() : nullptr;
-          nb_known = 1;
-        }
         const float u[3] = {ux, uy, uz};
         // Most such samples cross one face only, into a neighbour that is there: the fast path.
         int axis = -1;
@@ -770,14 +812,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         v = up ? detail::SampleAcross(vals, up, table.shift(), axis, ux, uy, uz) : table.SampleEdge(c, u, nb, &nb_known);
       } else {
         const double tm = 0.5 * (ta + tb);
-        const double pm[3] = {oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]};
-        // The last segment's midpoint, from the padded brick when it lies in the brick.
-        const float lx = static_cast<float>(pm[0] - org[0] - 0.5), ly = static_cast<float>(pm[1] - org[1] - 0.5),
-                    lz = static_cast<float>(pm[2] - org[2] - 0.5);
-        if (pvals && lx >= 0 && ly >= 0 && lz >= 0 && lx < fb && ly < fb && lz < fb)
-          v = detail::SampleInBrick(pvals, row, plane, lx, ly, lz);
-        else
-          v = table.Sample(pm[0], pm[1], pm[2]);
+        v = table.SampleAny(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
       }
       if (v != v) continue;
       if (mip) {

@@ -35,6 +35,11 @@ void BrickCache::Insert(const BrickKey& key, std::shared_ptr<const Brick> brick)
   }
 }
 
+void BrickCache::Demote(const BrickKey& key) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (auto it = index_.find(key); it != index_.end()) lru_.splice(lru_.end(), lru_, it->second);
+}
+
 CacheStats BrickCache::Stats() const {
   std::lock_guard<std::mutex> lock(mu_);
   return {bytes_, capacity_, static_cast<int64_t>(lru_.size()), hits_, misses_, evictions_};

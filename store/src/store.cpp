@@ -370,6 +370,11 @@ class StoreImpl final : public Store {
     return it == map.end() ? nullptr : it->second;
   }
 
+  void Demote(int level, Method method, Index3 brick) const override {
+    if (level < 0 || level >= m_.level_count()) return;
+    opt_.cache->Demote(DerivedKey(0, level, method, brick));  // variant 0: the decoded brick
+  }
+
   // Derived bricks share the cache under method codes 16 * variant + the grid.
   BrickKey DerivedKey(int variant, int level, Method method, Index3 brick) const {
     const Index3 nb = grids_[static_cast<size_t>(level)].BrickCount();

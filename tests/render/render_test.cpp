@@ -292,6 +292,35 @@ TEST(Render, when_bricks_are_below_the_transparent_range_then_they_are_skipped_u
   EXPECT_EQ(st2.bricks_skipped, 0);
 }
 
+// Warm renders sample padded bricks only. With a cache that holds the padded bricks but not the
+// decoded ones as well, the decoded ones (copied, not sampled) are evicted first, so renders after
+// the first find everything cached instead of evicting each other's bricks in turn.
+TEST(Render, when_the_cache_fits_the_padded_bricks_only_then_warm_renders_miss_nothing) {
+  TempDir t;
+  Cube c = testing::MakeCube({64, 64, 64}, 21, 0.f, 1.f);
+  const std::string path = testing::IngestCube(t.path(), c, "c");
+  ASSERT_FALSE(path.empty());
+  // 512 bricks of 8^3: decoded 2 KiB each, padded 9^3 floats (2.9 KiB) each.
+  StoreOptions so;
+  so.cache = std::make_shared<BrickCache>(int64_t{1800} << 10);
+  auto s = Store::Open(path, so);
+  ASSERT_TRUE(s.ok());
+  RenderRequest r = Basic(96, 96);
+  r.mode = RenderMode::kMip;
+  r.level = 0;
+  std::vector<float> first;
+  int64_t misses_before = 0;
+  for (int k = 0; k < 4; ++k) {
+    misses_before = (*s)->cache_stats().misses;
+    auto img = Render(**s, r, nullptr);
+    ASSERT_TRUE(img.ok());
+    if (k == 0) first = img->rgba;
+    else EXPECT_EQ(img->rgba, first) << "render " << k;
+  }
+  EXPECT_EQ((*s)->cache_stats().misses - misses_before, 0) << "the fourth render still missed the cache";
+  EXPECT_LE((*s)->cache_stats().bytes, int64_t{1800} << 10);
+}
+
 TEST(Render, when_the_thread_count_changes_then_the_image_is_identical) {
   TempDir t;
   Cube c = testing::MakeCube({40, 36, 28}, 5, -0.2f, 1.f);

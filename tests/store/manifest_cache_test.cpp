@@ -102,6 +102,20 @@ TEST(BrickCache, when_over_budget_then_least_recently_used_bricks_go_first) {
   EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
 }
 
+TEST(BrickCache, when_a_brick_is_demoted_then_it_is_the_first_to_go) {
+  const size_t one = MakeBrick(1000)->Bytes();
+  BrickCache cache(static_cast<int64_t>(one * 3));
+  for (int64_t i = 0; i < 3; ++i) cache.Insert({1, 0, 0, i}, MakeBrick(1000));
+  cache.Demote({1, 0, 0, 2});  // the most recent becomes the least
+  cache.Demote({1, 0, 0, 7});  // not cached: nothing happens
+  cache.Insert({1, 0, 0, 3}, MakeBrick(1000));
+  EXPECT_FALSE(cache.Find({1, 0, 0, 2}));
+  EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
+  EXPECT_TRUE(cache.Find({1, 0, 0, 1}));
+  EXPECT_TRUE(cache.Find({1, 0, 0, 3}));
+  EXPECT_EQ(cache.Stats().evictions, 1);
+}
+
 }  // namespace
 }  // namespace skybrick
 

@@ -54,6 +54,9 @@ class BrickCache {
   // Inserts (or replaces) and evicts least-recently-used bricks beyond the byte budget. A brick
   // larger than the whole budget is not kept. O(1) amortised, thread-safe.
   void Insert(const BrickKey& key, std::shared_ptr<const Brick> brick);
+  // Moves the brick, if cached, to the least-recently-used end: it is evicted first. For bricks a
+  // caller has copied into a derived brick and will not read again soon. Thread-safe.
+  void Demote(const BrickKey& key);
   CacheStats Stats() const;
   void Clear();
 

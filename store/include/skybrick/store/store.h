@@ -71,6 +71,10 @@ class Store {
   virtual std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const = 0;
   virtual void KeepDerived(int variant, int level, Method method, Index3 brick,
                            std::shared_ptr<const Brick> derived) const = 0;
+  // Marks a decoded brick, if cached, as the first to evict (BrickCache::Demote): the renderer does
+  // so for bricks it only read to make padded ones, so that a cache too small for both keeps the
+  // padded ones.
+  virtual void Demote(int level, Method method, Index3 brick) const = 0;
   // Whether the brick holds any finite voxel, from the shard topology (no voxel data is decoded).
   virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
                                      ReadStats* stats = nullptr) const = 0;
