@@ -41,6 +41,8 @@ def main():
                 kind = ("s", "tab:orange")
             if r["setting"].startswith("termination"):
                 kind = ("^", "tab:green")
+            if r["setting"].startswith("budget"):
+                kind = ("D", "tab:purple")
             if r["setting"].startswith("default"):
                 kind = ("*", "tab:red")
             ax.scatter(r["ms"], r["psnr"], marker=kind[0], color=kind[1], s=120 if kind[0] == "*" else 40)
@@ -52,7 +54,7 @@ def main():
         ax.set_title(f"{mode}: speed against accuracy")
         ax.grid(True, which="both", alpha=0.3)
     fig.text(0.5, 0.005, "reference: level 0, step 0.125, no early termination; circles: step, "
-             "squares: level, triangles: termination, star: default", ha="center", fontsize=8)
+             "squares: level, triangles: termination, diamonds: budget, star: default", ha="center", fontsize=8)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     fig.savefig(f"{sys.argv[2]}/render-trade.png", dpi=110)
     return 0

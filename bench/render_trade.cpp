@@ -3,7 +3,8 @@
 //   render_trade STORE [--width W] [--height H] [--repeat N] [--name value ...]
 // The --name value pairs are shared render parameters (as for skybrick render) applied to every row.
 // Prints a Markdown table: mode, setting, level, warm ms, samples, RMSE and max error of the float
-// RGB image (linear [0, 1]), PSNR of the 8-bit image in dB.
+// RGB image (linear [0, 1]), PSNR of the 8-bit image in dB. The budget rows say the step their
+// budget took (the level is in its column); the budget follows this process's earlier renders.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -102,6 +103,8 @@ int main(int argc, char** argv) {
       {"termination 0.05", {{"termination", "0.05"}}},
       {"termination 0.2", {{"termination", "0.2"}}},
       {"level 1, step 1", {{"level", "1"}, {"step", "1"}}},
+      {"budget 250 ms", {{"budget", "250"}}},
+      {"budget 100 ms", {{"budget", "100"}}},
   };
   std::printf("| mode | setting | level | warm ms | samples | RMSE | max error | PSNR 8-bit dB |\n");
   std::printf("|---|---|---|---|---|---|---|---|\n");
@@ -124,7 +127,13 @@ int main(int argc, char** argv) {
       Timed t;
       if (!Run(**store, p, repeat, &t)) return 1;
       const Error e = Compare(t.img, ref.img);
-      std::printf("| %s | %s | %d | %.0f | %.1f M | %.4f | %.3f | %.1f |\n", mode, row.name.c_str(),
+      std::string name = row.name;
+      if (row.params.count("budget")) {  // what the budget chose
+        char chosen[64];
+        std::snprintf(chosen, sizeof chosen, " (took step %g)", t.stats.step);
+        name += chosen;
+      }
+      std::printf("| %s | %s | %d | %.0f | %.1f M | %.4f | %.3f | %.1f |\n", mode, name.c_str(),
                   t.stats.level, t.warm_ms, static_cast<double>(t.stats.samples) / 1e6, e.rmse, e.max,
                   e.psnr8);
       std::fflush(stdout);

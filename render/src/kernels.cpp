@@ -159,12 +159,22 @@ __attribute__((target_clones("fma", "default"))) int64_t CompositeRun(const Run&
         const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
                                     _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
         const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
+        // Blend as one multiply-add on (T, r, g, b): += T * (-alpha, alpha r, alpha g, alpha b).
+        __m128 acc4 = _mm_setr_ps(a[3], a[0], a[1], a[2]);
+        const __m128 sign = _mm_setr_ps(-0.0f, 0.0f, 0.0f, 0.0f), term = _mm_set_ss(termination);
         while (k < 4 && !finished) {
           const float v = cur[k];
           const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
           ++k;
-          if (v == v) finished = Blend(e[0], e[1], e[2], e[3], termination, a);
+          if (v == v) {
+            const V4 ev = reinterpret_cast<V4>(_mm_xor_ps(_mm_loadu_ps(e), sign));
+            const V4 tv = reinterpret_cast<V4>(_mm_shuffle_ps(acc4, acc4, 0));
+            acc4 = reinterpret_cast<__m128>(reinterpret_cast<V4>(acc4) + tv * ev);
+            finished = _mm_comilt_ss(acc4, term);
+          }
         }
+        const V4 out = reinterpret_cast<V4>(acc4);
+        a[3] = out[0], a[0] = out[1], a[1] = out[2], a[2] = out[3];
       } else {
         while (k < 4 && !finished) finished = step(cur[k++]);
       }
