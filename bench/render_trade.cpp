@@ -3,8 +3,10 @@
 //   render_trade STORE [--width W] [--height H] [--repeat N] [--name value ...]
 // The --name value pairs are shared render parameters (as for skybrick render) applied to every row.
 // Prints a Markdown table: mode, setting, level, warm ms, samples, RMSE and max error of the float
-// RGB image (linear [0, 1]), PSNR of the 8-bit image in dB. The budget rows say the step their
-// budget took (the level is in its column); the budget follows this process's earlier renders.
+// RGB image (linear [0, 1]), PSNR of the 8-bit image in dB. The budget rows list the level, step
+// and time of each warm render (the budget follows how this process's earlier renders compared
+// with their predictions, so it may change its choice between renders); their errors and level
+// are the last render's.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -26,8 +28,9 @@ struct Row {
 
 struct Timed {
   Image img;
-  RenderStats stats;
+  RenderStats stats;  // the last render's
   double warm_ms = 0;
+  std::string rungs;  // each warm render's level and step, "L0 s1, ..."
 };
 
 bool Run(const Store& store, std::map<std::string, std::string> p, int repeat, Timed* out) {
@@ -38,7 +41,12 @@ bool Run(const Store& store, std::map<std::string, std::string> p, int repeat, T
     RenderStats st;
     auto img = Render(store, parsed->request, &st);
     if (!img.ok()) return std::fprintf(stderr, "%s\n", img.status().message().c_str()), false;
-    if (i > 0 || repeat == 0) ms.push_back(st.ms);
+    if (i > 0 || repeat == 0) {
+      ms.push_back(st.ms);
+      char r[48];
+      std::snprintf(r, sizeof r, "%sL%d s%g %.0f ms", out->rungs.empty() ? "" : ", ", st.level, st.step, st.ms);
+      out->rungs += r;
+    }
     out->img = std::move(*img);
     out->stats = st;
   }
@@ -128,11 +136,7 @@ int main(int argc, char** argv) {
       if (!Run(**store, p, repeat, &t)) return 1;
       const Error e = Compare(t.img, ref.img);
       std::string name = row.name;
-      if (row.params.count("budget")) {  // what the budget chose
-        char chosen[64];
-        std::snprintf(chosen, sizeof chosen, " (took step %g)", t.stats.step);
-        name += chosen;
-      }
+      if (row.params.count("budget")) name += " (took " + t.rungs + ")";  // what the budget chose
       std::printf("| %s | %s | %d | %.0f | %.1f M | %.4f | %.3f | %.1f |\n", mode, name.c_str(),
                   t.stats.level, t.warm_ms, static_cast<double>(t.stats.samples) / 1e6, e.rmse, e.max,
                   e.psnr8);

@@ -465,10 +465,11 @@ bool Clip(const double o[3], const double d[3], const double lo[3], const double
 }
 
 // The cost model's coefficients, in nanoseconds of one core, fitted on the project's machine
-// (bench/render_cost.sh; a first-generation 2.0 GHz EPYC): per image pixel (ray set-up, misses
-// included), per ray that meets the volume, per brick run and per sample (MIP, composite).
-constexpr double kNsPerPixel = 65, kNsPerRay = 0, kNsPerRun = 160;
-constexpr double kNsPerSample[2] = {7.1, 6.2};  // composite, MIP
+// (bench/render_cost.sh, 2026-12-13: a first-generation 2.0 GHz EPYC; median error 6-8 % over 90
+// renders): per image pixel (ray set-up, misses included), per ray that meets the volume (the fit
+// gives it nothing beyond its runs), per brick run and per sample (composite, MIP).
+constexpr double kNsPerPixel = 62, kNsPerRay = 0, kNsPerRun = 166;
+constexpr double kNsPerSample[2] = {5.5, 5.65};  // composite, MIP
 
 // How the renders of each mode in this process took against their predictions: a running mean of
 // measured / predicted, each observation clamped to [0.5, 2] so that one cold read cannot swing it.
