@@ -478,6 +478,19 @@ double g_cost_ratio[2] = {1.0, 1.0};
 
 int ModeIndex(RenderMode m) { return m == RenderMode::kMip ? 1 : 0; }
 
+// The model's time for counted rays, samples and runs (ms ignored).
+double ModelMs(const RenderCost& c, RenderMode mode, double pixels, int threads) {
+  const int mi = ModeIndex(mode);
+  double ratio;
+  {
+    std::lock_guard<std::mutex> lock(g_cost_mu);
+    ratio = g_cost_ratio[mi];
+  }
+  return ratio * 1e-6 *
+         (kNsPerPixel * pixels + kNsPerRay * c.rays + kNsPerRun * c.runs + kNsPerSample[mi] * c.samples) /
+         std::max(1, threads);
+}
+
 }  // namespace
 
 Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req, int level, double step,
@@ -511,15 +524,7 @@ Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req,
     }
   const double pixels = static_cast<double>(cam.width()) * cam.height(), per = pixels / (gx * gy);
   c.rays *= per, c.samples *= per, c.runs *= per;
-  const int mi = ModeIndex(req.mode);
-  double ratio;
-  {
-    std::lock_guard<std::mutex> lock(g_cost_mu);
-    ratio = g_cost_ratio[mi];
-  }
-  c.ms = ratio * 1e-6 *
-         (kNsPerPixel * pixels + kNsPerRay * c.rays + kNsPerRun * c.runs + kNsPerSample[mi] * c.samples) /
-         std::max(1, threads);
+  c.ms = ModelMs(c, req.mode, pixels, threads);
   return c;
 }
 
@@ -569,16 +574,26 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     SKYBRICK_ASSIGN_OR_RETURN(level, AutoLevel(store, req, cam));
     if (req.budget_ms > 0) {
       costed = true;
-      // The budget ladder: halve the samples each rung, by the step first (at equal samples a
-      // finer level with a longer step is the more faithful; bench/RESULTS.md), then by levels.
-      SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));
-      if (cost.ms > req.budget_ms && step * 2 <= 64) {
-        step *= 2;
-        SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));
-      }
-      while (cost.ms > req.budget_ms && level + 1 < m.level_count()) {
-        ++level;
-        SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));
+      // The budget ladder: the finest level first (a coarser level costs more fidelity than a
+      // longer step does; bench/RESULTS.md), and in a level the shortest of step, 2 step and
+      // 4 step (not beyond 2 voxels unless step is) whose predicted time fits; the last rung
+      // (the coarsest level, its longest step) when none does. A level is counted once: a longer
+      // step divides its samples.
+      const double base = step, longest = std::min(64.0, std::max(2.0, base));
+      const double pixels = static_cast<double>(cam.width()) * cam.height();
+      bool fits = false;
+      for (int l = level; l < m.level_count() && !fits; ++l) {
+        SKYBRICK_ASSIGN_OR_RETURN(RenderCost at, PredictRenderMs(store, req, l, base, threads));
+        for (double s = base; s <= 4 * base && s <= longest; s *= 2) {
+          RenderCost c = at;
+          c.samples = at.samples * base / s;
+          c.ms = ModelMs(c, req.mode, pixels, threads);
+          level = l, step = s, cost = c;
+          if (c.ms <= req.budget_ms) {
+            fits = true;
+            break;
+          }
+        }
       }
     }
   } else if (level >= m.level_count()) {

@@ -385,18 +385,32 @@ TEST(Render, when_a_budget_is_given_then_the_step_and_level_grow_until_the_predi
   auto img_tight = Render(*s, r, &tight);
   ASSERT_TRUE(img_tight.ok());
   EXPECT_EQ(tight.level, top);
-  EXPECT_EQ(tight.step, 1.0);
+  EXPECT_EQ(tight.step, 2.0);  // the longest step tried: 4 x 0.5
   EXPECT_TRUE(AllFinite(*img_tight));
-  // In between: the first rung whose prediction fits, and the rung before it did not fit.
+  // In between: the finest level first, then the shortest step in it that fits.
   RenderRequest probe = r;
   probe.budget_ms = 0;
-  const double full = PredictRenderMs(*s, probe, 0, 1.0, tbb::this_task_arena::max_concurrency())->ms;
-  r.budget_ms = full * 0.9;  // below (0, 1.0), above the coarser rungs (which at least halve)
+  const int threads = tbb::this_task_arena::max_concurrency();
+  // (The first renders' ratio moves; the renders below see the same ratio as these predictions.)
+  const double l0s1 = PredictRenderMs(*s, probe, 0, 1.0, threads)->ms;
+  const double l0s2 = PredictRenderMs(*s, probe, 0, 2.0, threads)->ms;
+  ASSERT_LT(l0s2, l0s1);
+  r.budget_ms = 0.5 * (l0s1 + l0s2);  // level 0, step 1 does not fit; step 2 does
   RenderStats mid;
   ASSERT_TRUE(Render(*s, r, &mid).ok());
-  EXPECT_EQ(mid.step, 1.0);
-  EXPECT_EQ(mid.level, 1);
-  EXPECT_LE(mid.predicted_ms, r.budget_ms);
+  EXPECT_EQ(mid.level, 0);
+  EXPECT_EQ(mid.step, 2.0);
+  EXPECT_LE(mid.predicted_ms, r.budget_ms * 1.05);  // samples rescaled, not recounted, per step
+  // Below level 0's longest step: level 1 at its shortest step that fits. (Each render moves the
+  // model's ratio, so predict again.)
+  const double l0s2_now = PredictRenderMs(*s, probe, 0, 2.0, threads)->ms;
+  const double l1s05_now = PredictRenderMs(*s, probe, 1, 0.5, threads)->ms;
+  ASSERT_LT(l1s05_now * 1.01, l0s2_now);
+  r.budget_ms = l1s05_now * 1.01;
+  RenderStats lower;
+  ASSERT_TRUE(Render(*s, r, &lower).ok());
+  EXPECT_EQ(lower.level, 1);
+  EXPECT_EQ(lower.step, 0.5);
 }
 
 TEST(Render, when_the_spectral_axis_is_stretched_then_a_voxel_covers_scale_times_more_rows) {

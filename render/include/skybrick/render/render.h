@@ -28,9 +28,10 @@ struct RenderRequest {
   double step = 0.5;         // in voxels of the chosen level
   double termination = 1e-3; // composite: stop when transmittance falls below this
   Method method = Method::kMax;  // pyramid used above level 0
-  // A time budget in milliseconds (0: none). With level auto, the renderer takes the first of
-  // (auto level, step), (auto level, 2 step), (auto + 1, 2 step), (auto + 2, 2 step), ... whose
-  // predicted time fits (else the coarsest): see PredictRenderMs.
+  // A time budget in milliseconds (0: none). With level auto, the renderer takes the finest level
+  // from auto up, and in it the shortest of step, 2 step, 4 step (not beyond 2 voxels unless step
+  // is), whose predicted time fits; else the coarsest level at its longest step. See
+  // PredictRenderMs.
   double budget_ms = 0;
 };
 
