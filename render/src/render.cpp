@@ -472,7 +472,8 @@ constexpr double kNsPerPixel = 62, kNsPerRay = 0, kNsPerRun = 166;
 constexpr double kNsPerSample[2] = {5.5, 5.65};  // composite, MIP
 
 // How the renders of each mode in this process took against their predictions: a running mean of
-// measured / predicted, each observation clamped to [0.5, 2] so that one cold read cannot swing it.
+// measured / predicted, each observation clamped to [0.5, 2] so that one cold read cannot swing it,
+// and ignored within 15 % (see Render).
 std::mutex g_cost_mu;
 double g_cost_ratio[2] = {1.0, 1.0};
 
@@ -589,7 +590,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
           c.samples = at.samples * base / s;
           c.ms = ModelMs(c, req.mode, pixels, threads);
           level = l, step = s, cost = c;
-          if (c.ms <= req.budget_ms) {
+          if (c.ms <= kBudgetFill * req.budget_ms) {
             fits = true;
             break;
           }
@@ -888,8 +889,11 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   if (cost.ms > 0) {
     std::lock_guard<std::mutex> lock(g_cost_mu);
     double& ratio = g_cost_ratio[ModeIndex(req.mode)];
-    const double observed = std::min(2.0, std::max(0.5, ms / cost.ms)) * ratio;  // cost.ms had ratio in it
-    ratio = std::min(8.0, std::max(0.125, 0.75 * ratio + 0.25 * observed));
+    // cost.ms had the ratio in it. Inside a dead band of +-15 % (the model's own error from one
+    // rung to another) the ratio stays, so that a budget near the boundary of two rungs does not
+    // alternate between them; a machine or a load that differs by more moves it.
+    const double seen = std::min(2.0, std::max(0.5, ms / cost.ms));
+    if (seen < 0.85 || seen > 1.15) ratio = std::min(8.0, std::max(0.125, ratio * (0.75 + 0.25 * seen)));
   }
   if (stats) {
     stats->level = level;

@@ -395,18 +395,18 @@ TEST(Render, when_a_budget_is_given_then_the_step_and_level_grow_until_the_predi
   const double l0s1 = PredictRenderMs(*s, probe, 0, 1.0, threads)->ms;
   const double l0s2 = PredictRenderMs(*s, probe, 0, 2.0, threads)->ms;
   ASSERT_LT(l0s2, l0s1);
-  r.budget_ms = 0.5 * (l0s1 + l0s2);  // level 0, step 1 does not fit; step 2 does
+  r.budget_ms = 0.5 * (l0s1 + l0s2) / kBudgetFill;  // level 0, step 1 does not fit; step 2 does
   RenderStats mid;
   ASSERT_TRUE(Render(*s, r, &mid).ok());
   EXPECT_EQ(mid.level, 0);
   EXPECT_EQ(mid.step, 2.0);
-  EXPECT_LE(mid.predicted_ms, r.budget_ms * 1.05);  // samples rescaled, not recounted, per step
+  EXPECT_LE(mid.predicted_ms, kBudgetFill * r.budget_ms * 1.05);  // samples rescaled, not recounted
   // Below level 0's longest step: level 1 at its shortest step that fits. (Each render moves the
   // model's ratio, so predict again.)
   const double l0s2_now = PredictRenderMs(*s, probe, 0, 2.0, threads)->ms;
   const double l1s05_now = PredictRenderMs(*s, probe, 1, 0.5, threads)->ms;
   ASSERT_LT(l1s05_now * 1.01, l0s2_now);
-  r.budget_ms = l1s05_now * 1.01;
+  r.budget_ms = l1s05_now * 1.01 / kBudgetFill;
   RenderStats lower;
   ASSERT_TRUE(Render(*s, r, &lower).ok());
   EXPECT_EQ(lower.level, 1);

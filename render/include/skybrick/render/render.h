@@ -30,8 +30,8 @@ struct RenderRequest {
   Method method = Method::kMax;  // pyramid used above level 0
   // A time budget in milliseconds (0: none). With level auto, the renderer takes the finest level
   // from auto up, and in it the shortest of step, 2 step, 4 step (not beyond 2 voxels unless step
-  // is), whose predicted time fits; else the coarsest level at its longest step. See
-  // PredictRenderMs.
+  // is), whose predicted time fits (at most kBudgetFill of the budget); else the coarsest level at
+  // its longest step. See PredictRenderMs.
   double budget_ms = 0;
 };
 
@@ -60,6 +60,9 @@ Result<Image> Render(const Store& store, const RenderRequest& request, RenderSta
 // termination are not foreseen: the prediction errs high), with coefficients fitted on the
 // project's machine (bench/RESULTS.md) and scaled by how the previous renders of the same mode in
 // this process compared with their predictions.
+// A budget's rung fits when its predicted time is at most this share of the budget: the model's
+// median error is 6-8 %, so most renders then land within the budget.
+constexpr double kBudgetFill = 0.9;
 struct RenderCost {
   double rays = 0, samples = 0, runs = 0;  // rays that meet the volume; samples; brick runs
   double ms = 0;
