@@ -46,7 +46,7 @@ def main():
             if r["setting"].startswith("default"):
                 kind = ("*", "tab:red")
             ax.scatter(r["ms"], r["psnr"], marker=kind[0], color=kind[1], s=120 if kind[0] == "*" else 40)
-            ax.annotate(r["setting"].replace("slower: ", ""), (r["ms"], r["psnr"]), fontsize=7,
+            ax.annotate(r["setting"].replace("slower: ", "").split(" (took")[0], (r["ms"], r["psnr"]), fontsize=7,
                         xytext=(4, 3), textcoords="offset points")
         ax.set_xscale("log")
         ax.set_xlabel("warm render time, ms (1385x500, 2 threads)")
