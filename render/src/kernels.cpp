@@ -1,6 +1,15 @@
 #include "kernels.h"
 
+// x86-64 (the project's machines): four samples at a time in SSE2 registers, the kernels built
+// twice (plain and FMA, picked at run time). Elsewhere the scalar loops alone, built once.
+#if defined(__x86_64__) && defined(__SSE2__)
+#define SKYBRICK_SSE2 1
 #include <emmintrin.h>
+#define SKYBRICK_KERNEL_CLONES __attribute__((target_clones("fma", "default")))
+#else
+#define SKYBRICK_SSE2 0
+#define SKYBRICK_KERNEL_CLONES
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -21,6 +30,7 @@ float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz) 
   return RenormalisedCorners(c, fx, fy, fz);
 }
 
+#if SKYBRICK_SSE2
 namespace {
 
 // Four samples at a time, on the SSE2 registers every x86-64 has: positions, fractions and offsets
@@ -78,8 +88,9 @@ inline int BlankLanes(V4 v) {
 }
 
 }  // namespace
+#endif
 
-__attribute__((target_clones("fma", "default"))) float MipRun(const Run& r) {
+SKYBRICK_KERNEL_CLONES float MipRun(const Run& r) {
   // Locals: the out-of-line blank path could otherwise be assumed to change *r.
   const float* vals = r.vals;
   const int row = r.row, plane = r.plane;
@@ -87,6 +98,7 @@ __attribute__((target_clones("fma", "default"))) float MipRun(const Run& r) {
   const int64_t q1 = r.q1;
   float best = -INFINITY;
   int64_t q = r.q0;
+#if SKYBRICK_SSE2
   if (q1 - q >= 4) {
     V4 bestv = {-INFINITY, -INFINITY, -INFINITY, -INFINITY};
     const float f0 = static_cast<float>(q);
@@ -104,6 +116,7 @@ __attribute__((target_clones("fma", "default"))) float MipRun(const Run& r) {
     }
     best = std::max(std::max(bestv[0], bestv[1]), std::max(bestv[2], bestv[3]));
   }
+#endif
   for (; q < q1; ++q) {
     const float f = static_cast<float>(q);
     const float v = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
@@ -112,7 +125,7 @@ __attribute__((target_clones("fma", "default"))) float MipRun(const Run& r) {
   return best;
 }
 
-__attribute__((target_clones("fma", "default"))) int64_t CompositeRun(const Run& r, const CompositeLut& lut,
+SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lut,
                                                                     float termination, float acc[4]) {
   // Locals, the accumulator included: through pointers the compiler would store and reload them
   // every sample.
@@ -137,6 +150,7 @@ __attribute__((target_clones("fma", "default"))) int64_t CompositeRun(const Run&
   bool finished = false;
   // Software-pipelined: the next four samples' loads are issued before this four's blends, so
   // that they are in flight while the blends (a dependency chain through acc) run.
+#if SKYBRICK_SSE2
   if (q1 - q >= 4) {
     const float f0 = static_cast<float>(q);
     V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
@@ -184,6 +198,7 @@ __attribute__((target_clones("fma", "default"))) int64_t CompositeRun(const Run&
       fq += 4;
     }
   }
+#endif
   while (!finished && q < q1) {
     const float f = static_cast<float>(q++);
     finished = step(SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz));
