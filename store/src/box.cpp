@@ -42,6 +42,9 @@ Result<Box3> Box3::Make(Index3 lo, Index3 hi) {
 }
 
 namespace {
+// Box bounds beyond +-2^50 voxels are refused: their differences then never overflow.
+constexpr int64_t kMaxBound = int64_t{1} << 50;
+
 bool ParseBound(const std::string& s, int64_t* out) {
   if (s.empty() || s.size() > 19) return false;
   size_t i = (s[0] == '-' || s[0] == '+') ? 1 : 0;
@@ -52,6 +55,7 @@ bool ParseBound(const std::string& s, int64_t* out) {
   char* end = nullptr;
   long long v = std::strtoll(s.c_str(), &end, 10);
   if (errno != 0 || *end != '\0') return false;
+  if (v > kMaxBound || v < -kMaxBound) return false;  // far beyond any cube, and no overflow below
   *out = v;
   return true;
 }
@@ -78,7 +82,10 @@ Result<Box3> Box3::Parse(const std::string& text) {
 int64_t Box3::Volume() const {
   Index3 s = shape();
   if (s.x <= 0 || s.y <= 0 || s.z <= 0) return 0;
-  return s.x * s.y * s.z;
+  int64_t xy, xyz;
+  if (__builtin_mul_overflow(s.x, s.y, &xy) || __builtin_mul_overflow(xy, s.z, &xyz))
+    return std::numeric_limits<int64_t>::max();  // saturates: no such box fits anything
+  return xyz;
 }
 
 bool Box3::Contains(const Box3& o) const {

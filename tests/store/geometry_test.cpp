@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "skybrick/store/box.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/units.h"
@@ -27,6 +29,20 @@ TEST(Box3, when_box_is_malformed_or_reversed_then_the_error_quotes_it) {
   auto r = Box3::Parse("5:2,0:1,0:1");
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("reversed on axis x"), std::string::npos);
+}
+
+// Found by the fuzz smoke run: a box of huge bounds overflowed Volume() (undefined behaviour).
+TEST(Box3, when_bounds_are_huge_then_parse_refuses_them_and_volume_saturates) {
+  EXPECT_FALSE(Box3::Parse("1:5,0:888888888888444,0:8888888888888444").ok());  // beyond 2^50
+  EXPECT_FALSE(Box3::Parse("-9000000000000000000:9000000000000000000,0:1,0:1").ok());
+  auto edge = Box3::Parse("0:1125899906842624,0:1125899906842624,0:1125899906842624");  // 2^50 each
+  ASSERT_TRUE(edge.ok());
+  EXPECT_EQ(edge->Volume(), std::numeric_limits<int64_t>::max());
+  EXPECT_FALSE(edge->IsEmpty());
+  auto big = Box3::Parse("0:3000000,0:3000000,0:3000000");  // 2.7e19 voxels: over int64
+  ASSERT_TRUE(big.ok());
+  EXPECT_EQ(big->Volume(), std::numeric_limits<int64_t>::max());
+  EXPECT_EQ(Box3::Parse("0:100000,0:100000,0:1000")->Volume(), int64_t{10000000000000});  // > 2^31
 }
 
 TEST(Pyramid, when_axes_are_odd_or_length_1_then_level_dims_round_up_and_1_stays_1) {

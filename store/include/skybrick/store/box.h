@@ -32,13 +32,14 @@ class Box3 {
   static Box3 FromDims(Index3 dims) { return Box3({0, 0, 0}, dims); }
   // Checked, for parsed input: min <= max on each axis, or InvalidArgument quoting the box.
   static Result<Box3> Make(Index3 inclusive_min, Index3 exclusive_max);
-  // Parses "x0:x1,y0:y1,z0:z1". Every bound must be a plain integer; reversed bounds are an error.
+  // Parses "x0:x1,y0:y1,z0:z1". Every bound must be a plain integer within +-2^50; reversed bounds
+  // are an error.
   static Result<Box3> Parse(const std::string& text);
 
   const Index3& inclusive_min() const { return min_; }
   const Index3& exclusive_max() const { return max_; }
   Index3 shape() const { return {max_.x - min_.x, max_.y - min_.y, max_.z - min_.z}; }
-  int64_t Volume() const;  // 0 when empty on any axis
+  int64_t Volume() const;  // 0 when empty on any axis; INT64_MAX when the product overflows
   bool IsEmpty() const { return Volume() == 0; }
   bool Contains(const Box3& o) const;
   bool Contains(const Index3& p) const;
