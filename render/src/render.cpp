@@ -335,6 +335,8 @@ class BrickTable {
   }
 
   int64_t loaded() const { return loaded_.load(); }
+  // Whether this render decoded bricks from disk or made padded ones: it was not warm.
+  bool cold() const { return decoded_.load() > 0 || padded_made_.load() > 0; }
 
   int64_t size() const { return static_cast<int64_t>(bricks_.size()); }
   Status error() {
@@ -348,7 +350,9 @@ class BrickTable {
     if (done_[e].load(std::memory_order_acquire)) return ptr_[e].load(std::memory_order_relaxed);
     std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
     if (done_[e].load(std::memory_order_relaxed)) return ptr_[e].load(std::memory_order_relaxed);
-    auto r = store_.ReadBrick(level_, method_, BrickOf(e));
+    ReadStats rs;
+    auto r = store_.ReadBrick(level_, method_, BrickOf(e), &rs);
+    decoded_ += rs.bricks_loaded;
     if (!r.ok()) {
       std::lock_guard<std::mutex> elock(err_mu_);
       if (err_.ok()) err_ = r.status();
@@ -388,7 +392,9 @@ class BrickTable {
   // Builds the padded brick of level brick bi (see GetPadded); aux bit m says the neighbour at
   // offset (m & 1, m >> 1 & 1, m >> 2) is stored. Null when bi is blank.
   Result<std::shared_ptr<const Brick>> MakePadded(const Index3& bi) {
-    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi));
+    ReadStats rs;
+    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi, &rs));
+    ++padded_made_;
     if (!own) return own;
     Copied(bi);
     const int b = grid_.brick, p = b + 1;
@@ -403,7 +409,7 @@ class BrickTable {
       std::shared_ptr<const Brick> src = own;
       if (m) {
         if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
-        SKYBRICK_ASSIGN_OR_RETURN(src, store_.ReadBrick(level_, method_, nb));
+        SKYBRICK_ASSIGN_OR_RETURN(src, store_.ReadBrick(level_, method_, nb, &rs));
         if (!src) continue;
         out->aux |= 1u << m;
         Copied(nb);
@@ -418,6 +424,7 @@ class BrickTable {
           std::copy(from, from + nx, to);
         }
     }
+    decoded_ += rs.bricks_loaded;
     return std::shared_ptr<const Brick>(std::move(out));
   }
   const Store& store_;
@@ -441,6 +448,7 @@ class BrickTable {
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;
   std::atomic<int64_t> loaded_{0};
+  std::atomic<int64_t> decoded_{0}, padded_made_{0};
   std::mutex err_mu_;
   Status err_;
 };
@@ -472,8 +480,8 @@ constexpr double kNsPerPixel = 62, kNsPerRay = 0, kNsPerRun = 166;
 constexpr double kNsPerSample[2] = {5.5, 5.65};  // composite, MIP
 
 // How the renders of each mode in this process took against their predictions: a running mean of
-// measured / predicted, each observation clamped to [0.5, 2] so that one cold read cannot swing it,
-// and ignored within 15 % (see Render).
+// measured / predicted over warm renders (no brick decoded, no padded brick made), each observation
+// clamped to [0.5, 2] and ignored within 15 % (see Render).
 std::mutex g_cost_mu;
 double g_cost_ratio[2] = {1.0, 1.0};
 
@@ -886,7 +894,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       });
   SKYBRICK_RETURN_IF_ERROR(table.error());
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  if (cost.ms > 0) {
+  if (cost.ms > 0 && !table.cold()) {  // the model predicts warm renders: only they correct it
     std::lock_guard<std::mutex> lock(g_cost_mu);
     double& ratio = g_cost_ratio[ModeIndex(req.mode)];
     // cost.ms had the ratio in it. Inside a dead band of +-15 % (the model's own error from one
