@@ -15,3 +15,7 @@ target_include_directories(skybrick_httpd PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 target_link_libraries(skybrick_httpd
   PUBLIC skybrick::render skybrick::lod skybrick::store
   PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json skybrick::warnings ${CMAKE_DL_LIBS})
+# cpp-httplib listens with a backlog of 5: under a burst of new connections the kernel drops SYNs
+# (TcpExtListenOverflows) and those clients wait a full 1 s retransmit (the soak's 1.02 s maxima).
+# Every target that includes httplib.h with the server sees the same value (PUBLIC).
+target_compile_definitions(skybrick_httpd PUBLIC CPPHTTPLIB_LISTEN_BACKLOG=1024)
