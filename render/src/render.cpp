@@ -273,30 +273,20 @@ class BrickTable {
   int64_t Linear(const int64_t c[3]) const { return static_cast<int64_t>(Index(c[0], c[1], c[2])); }
   // The first voxel corner of the brick at table coordinates c, in level coordinates.
   double Origin(const int64_t c[3], int a) const { return static_cast<double>((lo_[a] + c[a]) << shift_); }
-  // Whether the crop leaves the brick at table coordinates c whole: every voxel of it that exists
-  // in the level is inside the crop (voxels beyond the level's edge are blank in the decoded brick,
-  // as the crop test would make them), so samples in it need no crop test.
-  bool InteriorAt(const int64_t c[3]) const {
+  // Whether the crop leaves the brick at table coordinates c whole, and with pad = 1 also the
+  // first voxel layer above it on each axis (the padding of its padded brick): every such voxel
+  // that exists in the level is inside the crop (voxels beyond the level's edge are blank anyway,
+  // as the crop test would make them), so samples from that array need no crop test.
+  bool InteriorAt(const int64_t c[3], int pad = 0) const {
     const int64_t b = grid_.brick;
     for (int a = 0; a < 3; ++a) {
-      const int64_t s = (lo_[a] + c[a]) * b, e = std::min(s + b, grid_.dims[a]);
+      const int64_t s = (lo_[a] + c[a]) * b, e = std::min(s + b + pad, grid_.dims[a]);
       if (s < crop_.inclusive_min()[a] || e > crop_.exclusive_max()[a]) return false;
     }
     return true;
   }
+  bool PaddedInteriorAt(const int64_t c[3]) const { return InteriorAt(c, 1); }
   int shift() const { return shift_; }
-
-  // Whether the brick at table coordinates c and the first voxel layer above it on each axis (the
-  // padding of its padded brick) lie inside the crop wherever they lie inside the level, so that
-  // its padded brick may serve its samples without a crop test.
-  bool PaddedInteriorAt(const int64_t c[3]) const {
-    const int64_t b = grid_.brick;
-    for (int a = 0; a < 3; ++a) {
-      const int64_t s = (lo_[a] + c[a]) * b, e = std::min(s + b + 1, grid_.dims[a]);
-      if (s < crop_.inclusive_min()[a] || e > crop_.exclusive_max()[a]) return false;
-    }
-    return true;
-  }
 
   // The padded brick of entry e: its b^3 values with one more layer on each axis's upper side,
   // copied from the first layers of the bricks above it (NaN where they are blank or beyond the
@@ -318,6 +308,10 @@ class BrickTable {
       } else if (*r) {
         pb = *r;
         store_.KeepDerived(kPaddedVariant, level_, method_, bi, pb);
+      } else if (!done_[e].load(std::memory_order_relaxed)) {
+        // The brick is blank: so is its decoded entry, which Get() need not read again.
+        ptr_[e].store(nullptr, std::memory_order_relaxed);
+        done_[e].store(1, std::memory_order_release);
       }
     }
     if (pb) {
@@ -394,8 +388,9 @@ class BrickTable {
   Result<std::shared_ptr<const Brick>> MakePadded(const Index3& bi) {
     ReadStats rs;
     SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi, &rs));
-    ++padded_made_;
+    decoded_ += rs.bricks_loaded;
     if (!own) return own;
+    ++padded_made_;
     Copied(bi);
     const int b = grid_.brick, p = b + 1;
     const Index3 count = grid_.BrickCount();
@@ -409,7 +404,9 @@ class BrickTable {
       std::shared_ptr<const Brick> src = own;
       if (m) {
         if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
+        rs = ReadStats();
         SKYBRICK_ASSIGN_OR_RETURN(src, store_.ReadBrick(level_, method_, nb, &rs));
+        decoded_ += rs.bricks_loaded;
         if (!src) continue;
         out->aux |= 1u << m;
         Copied(nb);
@@ -424,7 +421,6 @@ class BrickTable {
           std::copy(from, from + nx, to);
         }
     }
-    decoded_ += rs.bricks_loaded;
     return std::shared_ptr<const Brick>(std::move(out));
   }
   const Store& store_;
@@ -474,9 +470,10 @@ bool Clip(const double o[3], const double d[3], const double lo[3], const double
 
 // The cost model's coefficients, in nanoseconds of one core, fitted on the project's machine
 // (bench/render_cost.sh, 2026-12-13: a first-generation 2.0 GHz EPYC; median error 6-8 % over 90
-// renders): per image pixel (ray set-up, misses included), per ray that meets the volume (the fit
-// gives it nothing beyond its runs), per brick run and per sample (composite, MIP).
-constexpr double kNsPerPixel = 62, kNsPerRay = 0, kNsPerRun = 166;
+// renders): per image pixel (ray set-up, misses included), per brick run and per sample
+// (composite, MIP). The rays that meet the volume are counted too, but the fit gives them no cost
+// beyond their runs.
+constexpr double kNsPerPixel = 62, kNsPerRun = 166;
 constexpr double kNsPerSample[2] = {5.5, 5.65};  // composite, MIP
 
 // How the renders of each mode in this process took against their predictions: a running mean of
@@ -487,7 +484,7 @@ double g_cost_ratio[2] = {1.0, 1.0};
 
 int ModeIndex(RenderMode m) { return m == RenderMode::kMip ? 1 : 0; }
 
-// The model's time for counted rays, samples and runs (ms ignored).
+// The model's time for counted samples and runs (ms ignored).
 double ModelMs(const RenderCost& c, RenderMode mode, double pixels, int threads) {
   const int mi = ModeIndex(mode);
   double ratio;
@@ -496,7 +493,7 @@ double ModelMs(const RenderCost& c, RenderMode mode, double pixels, int threads)
     ratio = g_cost_ratio[mi];
   }
   return ratio * 1e-6 *
-         (kNsPerPixel * pixels + kNsPerRay * c.rays + kNsPerRun * c.runs + kNsPerSample[mi] * c.samples) /
+         (kNsPerPixel * pixels + kNsPerRun * c.runs + kNsPerSample[mi] * c.samples) /
          std::max(1, threads);
 }
 
@@ -738,8 +735,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       return 0;
     }
     // A brick whose padding lies inside the crop samples from its padded brick: every sample with
-    // its lower neighbour in the brick reads that one array. Otherwise (and for the few samples in
-    // a table's first half voxel) the plain brick and, at its upper faces, its neighbours.
+    // its lower neighbour in the brick reads that one array. Otherwise the plain brick and, at its
+    // upper faces, its neighbours.
     const bool padded = table.PaddedInteriorAt(c);
     const float* pvals = padded ? table.GetPadded(static_cast<size_t>(e)) : nullptr;
     const Brick* brick = pvals ? nullptr : table.Get(static_cast<size_t>(e));
@@ -814,12 +811,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fast_hi && uy < fast_hi && uz < fast_hi) {
         if (!kv) continue;  // a blank brick away from its faces
         v = detail::SampleInBrick(kv, row, plane, ux, uy, uz);
-      } else if (pvals) {
-        // Near a face, the last segment, or the table's first half voxel: still from padded
-        // bricks (this one's or its neighbour's), so warm renders touch no decoded brick.
-        const double tm = 0.5 * (ta + tb);
-        v = table.SampleAny(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
-      } else if (!last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
+      } else if (!pvals && !last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
                  uz < fb) {
         const float u[3] = {ux, uy, uz};
         // Most such samples cross one face only, into a neighbour that is there: the fast path.
@@ -836,6 +828,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         const float* up = one_face && axis >= 0 ? table.UpperNeighbour(c, axis, nb, &nb_known) : nullptr;
         v = up ? detail::SampleAcross(vals, up, table.shift(), axis, ux, uy, uz) : table.SampleEdge(c, u, nb, &nb_known);
       } else {
+        // The last segment, or near a face of a padded brick, or the table's first half voxel:
+        // padded bricks serve these too where they can, so warm renders touch no decoded brick.
         const double tm = 0.5 * (ta + tb);
         v = table.SampleAny(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
       }

@@ -237,11 +237,11 @@ class StoreImpl final : public Store {
   CacheStats cache_stats() const override { return opt_.cache->Stats(); }
 
   std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const override {
-    return opt_.cache->Find(DerivedKey(variant, level, method, brick));
+    return opt_.cache->Find(CacheKey(variant, level, method, brick));
   }
   void KeepDerived(int variant, int level, Method method, Index3 brick,
                    std::shared_ptr<const Brick> derived) const override {
-    opt_.cache->Insert(DerivedKey(variant, level, method, brick), std::move(derived));
+    opt_.cache->Insert(CacheKey(variant, level, method, brick), std::move(derived));
   }
 
   OpenShardStats open_shard_stats() const override {
@@ -372,11 +372,12 @@ class StoreImpl final : public Store {
 
   void Demote(int level, Method method, Index3 brick) const override {
     if (level < 0 || level >= m_.level_count()) return;
-    opt_.cache->Demote(DerivedKey(0, level, method, brick));  // variant 0: the decoded brick
+    opt_.cache->Demote(CacheKey(0, level, method, brick));
   }
 
-  // Derived bricks share the cache under method codes 16 * variant + the grid.
-  BrickKey DerivedKey(int variant, int level, Method method, Index3 brick) const {
+  // The cache key of a brick: variant 0 is the decoded brick, derived ones share the cache under
+  // method codes 16 * variant + the grid.
+  BrickKey CacheKey(int variant, int level, Method method, Index3 brick) const {
     const Index3 nb = grids_[static_cast<size_t>(level)].BrickCount();
     return BrickKey{number_, level, 16 * variant + GridIndex(EffectiveMethod(level, method)),
                     (brick.z * nb.y + brick.y) * nb.x + brick.x};
@@ -388,8 +389,7 @@ class StoreImpl final : public Store {
     const LevelGrid& grid = grids_[static_cast<size_t>(level)];
     const Index3 s = grid.ShardOfBrick(brick);
     if (!FindEntry(level, s)) return std::shared_ptr<const Brick>();
-    const Index3 nb = grid.BrickCount();
-    const BrickKey key{number_, level, GridIndex(method), (brick.z * nb.y + brick.y) * nb.x + brick.x};
+    const BrickKey key = CacheKey(0, level, method, brick);
     if (auto hit = opt_.cache->Find(key)) {
       ++stats->bricks_touched;
       return hit;
