@@ -34,19 +34,20 @@ Result<Index3> ParseDims(const std::string& s) {
 Runner AddIngest(CLI::App& app) {
   auto a = std::make_shared<IngestArgs>();
   app.description(
-      "Convert a raw or FITS cube into a skybrick store (a folder of OpenVDB files with an exact\n"
-      "max/mean pyramid). INPUT is FITS when it ends in .fits .fit .fts .fz or .gz, else raw.\n"
+      "Convert a raw, FITS or CASA cube into a skybrick store (a folder of OpenVDB files with an\n"
+      "exact max/mean pyramid). INPUT is a CASA (or MIRIAD) image when it is a folder holding\n"
+      "table.dat (or header and image), FITS when it ends in .fits .fit .fts .fz or .gz, else raw.\n"
       "The input is streamed: peak memory stays under --memory-limit whatever the cube size.\n"
       "Example: skybrick ingest cube.fits cube.skyb\n"
       "         skybrick ingest cube.raw cube.skyb --dims 853,384,431 --dtype f32");
-  app.add_option("INPUT", a->input, "Raw or FITS cube")->required();
+  app.add_option("INPUT", a->input, "Raw or FITS cube, or CASA/MIRIAD image folder")->required();
   app.add_option("OUTPUT", a->output, "Store folder to create (by convention NAME.skyb)")->required();
   app.add_option("--dims", a->dims, "Raw only: NX,NY,NZ (x fastest in the file)");
   app.add_option("--dtype", a->dtype, "Raw only: f32 f64 i16 i32 u8 u16")->capture_default_str();
   app.add_option("--endian", a->endian, "Raw only: little or big")->capture_default_str();
   app.add_option("--hdu", a->hdu, "FITS: HDU to read, 0 = primary (default: first with NAXIS>=3)")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--stokes", a->stokes, "FITS: index on a Stokes axis longer than 1 (from 0)")
+  app.add_option("--stokes", a->stokes, "FITS, CASA: index on a Stokes axis longer than 1 (from 0)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--memory-limit", a->memory, "Peak memory to plan for, e.g. 512MiB, 4GiB")
       ->capture_default_str();

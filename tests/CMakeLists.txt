@@ -24,6 +24,9 @@ skybrick_test(lod_test lod/roi_test.cpp lod/products_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp)
 skybrick_test(cmd_test cmd/cli_test.cpp)
+# CASA images and IDIA HDF5: inputs made at test time by ingest/radio_inputs.py.
+skybrick_test(radio_test ingest/radio_test.cpp)
+target_compile_definitions(radio_test PRIVATE SKYBRICK_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 skybrick_test(render_test render/render_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)

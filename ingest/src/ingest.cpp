@@ -208,20 +208,30 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   const int nthreads =
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
   std::error_code ec;
-  if (!fs::is_regular_file(o.input, ec))
-    return fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
-                                   : NotFound("input " + o.input + " does not exist");
-  const bool fits = IsFitsName(o.input);
-  if (fits && o.dims) return InvalidArgument("--dims is for raw input; FITS files carry their own");
-  if (!fits && !o.dims)
+  const bool casa = IsCasaImage(o.input);
+  if (!casa && !fs::is_regular_file(o.input, ec))
+    return fs::is_directory(o.input, ec)
+               ? InvalidArgument(o.input + " is a folder but not a CASA image (no table.dat) or MIRIAD image")
+           : fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
+                                     : NotFound("input " + o.input + " does not exist");
+  const bool fits = !casa && IsFitsName(o.input);
+  const bool raw = !casa && !fits;
+  if (!raw && o.dims) return InvalidArgument("--dims is for raw input; FITS and CASA images carry their own");
+  if (raw && !o.dims)
     return InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz) and needs --dims NX,NY,NZ");
-  if (!fits && (o.hdu >= 0 || o.stokes >= 0))
-    return InvalidArgument("--hdu and --stokes are for FITS input");
+  if (raw && (o.hdu >= 0 || o.stokes >= 0))
+    return InvalidArgument("--hdu and --stokes are for FITS and CASA input");
+  if (casa && o.hdu >= 0) return InvalidArgument("--hdu is for FITS input");
 
   SKYBRICK_ASSIGN_OR_RETURN(auto builder, StoreBuilder::Create(o.output, o.force));
   std::unique_ptr<VolumeSource> source;
   int input_bpv = 4;
-  if (fits) {
+  if (casa) {
+    ImageOptions io;
+    io.stokes = o.stokes;
+    io.memory_limit = o.memory_limit;
+    SKYBRICK_ASSIGN_OR_RETURN(source, OpenCasaSource(o.input, io));
+  } else if (fits) {
     FitsOptions fo;
     fo.hdu = o.hdu;
     fo.stokes = o.stokes;
@@ -237,7 +247,8 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   po.brick = o.brick;
   po.shard_xy = o.shard_xy;
   po.input_bytes_per_voxel = input_bpv;
-  po.memory_limit = o.memory_limit;
+  // What the reader holds itself (a CASA image's tile cache) is not the plan's to spend.
+  po.memory_limit = std::max<int64_t>(1, o.memory_limit - info.reader_bytes);
   po.threads = nthreads;
   po.force_column = o.force_column;
   SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, po));

@@ -24,6 +24,10 @@ struct SourceInfo {
   std::vector<std::string> header_cards;  // FITS only: the image HDU's cards, verbatim
   std::string description;      // e.g. "HDU 1, axis 3 fixed at index 0"
   int axes[3] = {1, 2, 3};      // FITS axis numbers (1-based) of x, y, z
+  // The planes of the image's Stokes axis by name ("I", "Q", ...), empty without one; for
+  // `--stokes all` and `--stokes NAME`.
+  std::vector<std::string> stokes_names;
+  int64_t reader_bytes = 0;     // memory the reader holds besides the caller's buffers (a tile cache)
 };
 
 class VolumeSource {
@@ -73,5 +77,20 @@ Result<std::unique_ptr<VolumeSource>> OpenFitsSource(const std::string& path,
 
 // Whether a name is read as FITS: .fits .fit .fts .fz .gz (case-insensitive).
 bool IsFitsName(const std::string& path);
+
+struct ImageOptions {
+  int stokes = -1;                          // index on a Stokes axis longer than 1; -1 = none given
+  int64_t memory_limit = int64_t{1} << 30;  // the reader's tile cache takes at most 1/8 of it
+};
+
+// A CASA image (a folder holding table.dat, what CASA's tclean and casacore write) or a MIRIAD
+// image (a folder holding `header` and `image`) through casacore: float32 data, the image's mask as
+// blank, and as header_cards the FITS header casacore's own FITS export (exportfits defaults:
+// frequency axes, Stokes last) would write: WCS, beam, rest frequency, BUNIT, SPECSYS. Read out of
+// core through the lattice API in boxes. Errors: InvalidArgument with one clear sentence.
+Result<std::unique_ptr<VolumeSource>> OpenCasaSource(const std::string& path, const ImageOptions& options);
+
+// Whether `path` is a folder casacore reads as an image (CASA or MIRIAD).
+bool IsCasaImage(const std::string& path);
 
 }  // namespace skybrick

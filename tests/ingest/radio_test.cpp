@@ -1,0 +1,264 @@
+// The radio formats: CASA images through casacore and (below) IDIA-schema HDF5, checked against
+// the ingest of the same cube as FITS. The inputs are made at test time from the bundled l1448
+// cube by tests/ingest/radio_inputs.py (python3-casacore, python3-h5py); a test skips, saying
+// why, only when such a module is missing.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+
+#include "common/test_util.h"
+#include "skybrick/ingest/ingest.h"
+#include "skybrick/lod/world.h"
+
+namespace skybrick {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::TempDir;
+
+// The interpreter that has the Debian modules (a pyenv python3 on PATH may not).
+std::string Python() { return fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3"; }
+
+// Runs radio_inputs.py; 0 on success, 3 when a module is missing (its message in *why).
+int MakeInputs(const std::string& args, std::string* why) {
+  TempDir t;
+  const std::string cmd = Python() + " " SKYBRICK_TEST_SOURCE_DIR "/ingest/radio_inputs.py " + args + " 2>" +
+                          t.path() + "/err >/dev/null </dev/null";
+  const int rc = std::system(cmd.c_str());
+  *why = testing::ReadBytes(t.path() + "/err");
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
+}
+
+// One folder of inputs for the whole suite: the FITS cubes, then each kind once.
+class Inputs {
+ public:
+  static Inputs& Get() {
+    static Inputs inputs;
+    return inputs;
+  }
+  std::string dir() const { return dir_.path(); }
+  std::string operator/(const std::string& n) const { return dir_ / n; }
+  // Empty when the kind's inputs were made; else why not (a missing module means skip).
+  const std::string& Kind(const std::string& kind) {
+    auto it = made_.find(kind);
+    if (it != made_.end()) return it->second;
+    std::string why;
+    const int rc = MakeInputs(kind + " " + dir_.path(), &why);
+    std::string& r = made_[kind];
+    if (rc == 0) r.clear();
+    else r = (rc == 3 ? "SKIP " : "FAIL ") + why;
+    return r;
+  }
+
+ private:
+  Inputs() {
+    std::string why;
+    fits_ok_ = MakeInputs("fits " SKYBRICK_SHARED_DATA "/l1448_13co.fits " + dir_.path(), &why) == 0;
+    if (!fits_ok_) made_["casa"] = made_["hdf5"] = "FAIL making the FITS inputs: " + why;
+  }
+  TempDir dir_;
+  bool fits_ok_ = false;
+  std::map<std::string, std::string> made_;
+};
+
+// Skips (python module missing) or fails (anything else) when a kind's inputs are not there.
+#define REQUIRE_INPUTS(kind)                                       \
+  do {                                                             \
+    const std::string& why_ = Inputs::Get().Kind(kind);            \
+    if (why_.rfind("SKIP ", 0) == 0) GTEST_SKIP() << why_.substr(5); \
+    ASSERT_TRUE(why_.empty()) << why_;                             \
+  } while (0)
+
+Result<IngestReport> IngestPath(const std::string& in, const std::string& out, int stokes = -1) {
+  IngestOptions o;
+  o.input = in;
+  o.output = out;
+  o.brick = 8;
+  o.shard_xy = 16;
+  o.stokes = stokes;
+  o.progress = false;
+  return Ingest(o);
+}
+
+std::shared_ptr<Store> Open(const std::string& path) {
+  auto s = Store::Open(path);
+  EXPECT_TRUE(s.ok()) << s.status().message();
+  return s.ok() ? *s : nullptr;
+}
+
+// Bit-exact, with every NaN equal to every NaN (a blank is a blank).
+void ExpectSameValues(const std::vector<float>& a, const std::vector<float>& b, const std::string& what) {
+  ASSERT_EQ(a.size(), b.size()) << what;
+  int64_t differ = 0, first = -1;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const bool same = (std::isnan(a[i]) && std::isnan(b[i])) || std::memcmp(&a[i], &b[i], 4) == 0;
+    if (!same && differ++ == 0) first = static_cast<int64_t>(i);
+  }
+  EXPECT_EQ(differ, 0) << what << ": first at " << first << ": " << a[static_cast<size_t>(std::max<int64_t>(first, 0))]
+                       << " vs " << b[static_cast<size_t>(std::max<int64_t>(first, 0))];
+}
+
+// Every level and grid equal: the stores hold the same cube.
+void ExpectSameStores(const Store& a, const Store& b) {
+  ASSERT_EQ(a.manifest().dims, b.manifest().dims);
+  ASSERT_EQ(a.manifest().level_count(), b.manifest().level_count());
+  ExpectSameValues(testing::ReadLevel(a, 0, Method::kData), testing::ReadLevel(b, 0, Method::kData), "level 0");
+  for (int l = 1; l < a.manifest().level_count(); ++l) {
+    ExpectSameValues(testing::ReadLevel(a, l, Method::kMax), testing::ReadLevel(b, l, Method::kMax),
+                     "max level " + std::to_string(l));
+    ExpectSameValues(testing::ReadLevel(a, l, Method::kMean), testing::ReadLevel(b, l, Method::kMean),
+                     "mean level " + std::to_string(l));
+  }
+  EXPECT_EQ(a.manifest().stats.blank, b.manifest().stats.blank);
+  EXPECT_EQ(a.manifest().stats.finite, b.manifest().stats.finite);
+}
+
+// The world coordinates of a spread of voxel centres, through the same wcslib code `/value` uses.
+void ExpectSameWorld(const Manifest& a, const Manifest& b) {
+  WorldCoordinates wa(a), wb(b);
+  ASSERT_TRUE(wa.valid()) << wa.message();
+  ASSERT_TRUE(wb.valid()) << wb.message();
+  const Index3 d = a.dims;
+  int checked = 0;
+  for (int64_t z : {int64_t{0}, d.z / 2, d.z - 1})
+    for (int64_t y : {int64_t{0}, d.y / 3, d.y - 1})
+      for (int64_t x : {int64_t{0}, d.x / 2, d.x - 1}) {
+        auto pa = wa.At(x + 0.5, y + 0.5, z + 0.5), pb = wb.At(x + 0.5, y + 0.5, z + 0.5);
+        ASSERT_TRUE(pa.ok() && pb.ok());
+        ASSERT_TRUE(pa->ra_deg && pb->ra_deg && pa->spectral && pb->spectral);
+        EXPECT_EQ(*pa->ra_deg, *pb->ra_deg) << x << "," << y << "," << z;
+        EXPECT_EQ(*pa->dec_deg, *pb->dec_deg) << x << "," << y << "," << z;
+        EXPECT_EQ(*pa->spectral, *pb->spectral) << x << "," << y << "," << z;
+        EXPECT_EQ(pa->spectral_type, pb->spectral_type);
+        EXPECT_EQ(pa->spectral_unit, pb->spectral_unit);
+        ASSERT_TRUE(pa->radio_velocity && pb->radio_velocity);
+        EXPECT_EQ(*pa->radio_velocity, *pb->radio_velocity);
+        ++checked;
+      }
+  EXPECT_EQ(checked, 27);
+}
+
+std::vector<std::string> CardsWithout(const Manifest& m, const std::string& key) {
+  std::vector<std::string> out;
+  for (const auto& c : m.header_cards)
+    if (c.compare(0, key.size(), key) != 0) out.push_back(c);
+  return out;
+}
+
+TEST(RadioCasa, when_casa_image_is_ingested_then_it_equals_the_ingest_of_its_fits_export) {
+  REQUIRE_INPUTS("casa");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  auto ra = IngestPath(in / "cube.image", t / "casa.skyb");
+  ASSERT_TRUE(ra.ok()) << ra.status().message();
+  auto rb = IngestPath(in / "cube_export.fits", t / "fits.skyb");
+  ASSERT_TRUE(rb.ok()) << rb.status().message();
+  auto a = Open(t / "casa.skyb"), b = Open(t / "fits.skyb");
+  ASSERT_TRUE(a && b);
+  ExpectSameStores(*a, *b);
+  const Manifest &ma = a->manifest(), &mb = b->manifest();
+  // The header is casacore's FITS export, card for card (only the export's time differs).
+  EXPECT_EQ(CardsWithout(ma, "DATE    ="), CardsWithout(mb, "DATE    ="));
+  for (int k = 0; k < 3; ++k) EXPECT_EQ(ma.axes[k], mb.axes[k]);
+  ExpectSameWorld(ma, mb);
+  // What the astronomer put in the original FITS survives: units, beam, rest frequency, frame.
+  EXPECT_EQ(HeaderValue(ma, "BUNIT").value_or(""), "Jy/beam");
+  EXPECT_DOUBLE_EQ(HeaderNumber(ma, "BMAJ").value_or(0), 1.25e-2);
+  EXPECT_DOUBLE_EQ(HeaderNumber(ma, "BMIN").value_or(0), 1.0e-2);
+  EXPECT_DOUBLE_EQ(HeaderNumber(ma, "BPA").value_or(0), 35.0);
+  EXPECT_DOUBLE_EQ(HeaderNumber(ma, "RESTFRQ").value_or(0), 110.2013541e9);
+  EXPECT_EQ(HeaderValue(ma, "SPECSYS").value_or(""), "LSRK");
+  EXPECT_EQ(HeaderValue(ma, "CTYPE3").value_or(""), "FREQ");
+  EXPECT_EQ(ma.source_type, "casa image float32");
+}
+
+TEST(RadioCasa, when_casa_image_has_a_mask_then_masked_voxels_are_blank) {
+  REQUIRE_INPUTS("casa");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  ASSERT_TRUE(IngestPath(in / "cube.image", t / "casa.skyb").ok());
+  ASSERT_TRUE(IngestPath(in / "cube.fits", t / "orig.skyb").ok());
+  auto a = Open(t / "casa.skyb"), o = Open(t / "orig.skyb");
+  ASSERT_TRUE(a && o);
+  const auto va = testing::ReadLevel(*a, 0, Method::kData), vo = testing::ReadLevel(*o, 0, Method::kData);
+  const Index3 d = a->manifest().dims;
+  ASSERT_EQ(d, (Index3{105, 105, 53}));
+  // radio_inputs.py masks numpy [10:14, 40:50, 30:60] = z 10..13, y 40..49, x 30..59 (finite in
+  // the original) and blanks x 0..8, y 0..5 with NaN in every plane.
+  int64_t masked = 0, kept = 0;
+  for (int64_t z = 0; z < d.z; ++z)
+    for (int64_t y = 0; y < d.y; ++y)
+      for (int64_t x = 0; x < d.x; ++x) {
+        const size_t i = static_cast<size_t>((z * d.y + y) * d.x + x);
+        const bool in_mask = z >= 10 && z < 14 && y >= 40 && y < 50 && x >= 30 && x < 60;
+        const bool in_corner = x < 9 && y < 6;
+        if (in_mask) {
+          ASSERT_TRUE(std::isfinite(vo[i]));
+          EXPECT_TRUE(std::isnan(va[i])) << x << "," << y << "," << z;
+          ++masked;
+        } else if (in_corner) {
+          EXPECT_TRUE(std::isnan(va[i]));
+        } else {
+          EXPECT_EQ(va[i], vo[i]);
+          ++kept;
+        }
+      }
+  EXPECT_EQ(masked, 4 * 10 * 30);
+  EXPECT_EQ(a->manifest().stats.blank, 53 * 6 * 9 + 4 * 10 * 30);
+  EXPECT_EQ(kept, d.Volume() - masked - 53 * 6 * 9);
+}
+
+TEST(RadioCasa, when_casa_image_has_stokes_in_tclean_order_then_a_plane_equals_the_fits_plane) {
+  REQUIRE_INPUTS("casa");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  // stokes.fits and stokes.image are RA, Dec, STOKES, FREQ (tclean's order); the CASA header is
+  // written Stokes last, as exportfits does, so z is FITS axis 3 there and axis 4 in the FITS.
+  for (int s : {0, 2}) {
+    const std::string sa = t / ("casa" + std::to_string(s) + ".skyb"), sb = t / ("fits" + std::to_string(s) + ".skyb");
+    auto ra = IngestPath(in / "stokes.image", sa, s);
+    ASSERT_TRUE(ra.ok()) << ra.status().message();
+    auto rb = IngestPath(in / "stokes.fits", sb, s);
+    ASSERT_TRUE(rb.ok()) << rb.status().message();
+    auto a = Open(sa), b = Open(sb);
+    ASSERT_TRUE(a && b);
+    ExpectSameStores(*a, *b);
+    ExpectSameWorld(a->manifest(), b->manifest());
+    EXPECT_EQ(a->manifest().axes[2], 3);
+    EXPECT_EQ(b->manifest().axes[2], 4);
+  }
+  auto bad = IngestPath(in / "stokes.image", t / "x.skyb", 4);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("beyond axis"), std::string::npos) << bad.status().message();
+  auto none = IngestPath(in / "stokes.image", t / "y.skyb");
+  ASSERT_FALSE(none.ok());
+  EXPECT_NE(none.status().message().find("choose one with --stokes"), std::string::npos);
+  EXPECT_FALSE(testing::Exists(t / "x.skyb"));
+}
+
+TEST(RadioCasa, when_a_folder_is_not_an_image_then_the_error_says_so) {
+  TempDir t;
+  fs::create_directories(t / "empty.image");
+  auto r = IngestPath(t / "empty.image", t / "o.skyb");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("not a CASA image"), std::string::npos) << r.status().message();
+  // A folder with a table.dat that is not a table: casacore's error, as one line.
+  fs::create_directories(t / "fake.image");
+  testing::WriteBytes(t / "fake.image/table.dat", "not a casacore table");
+  auto f = IngestPath(t / "fake.image", t / "o.skyb");
+  ASSERT_FALSE(f.ok());
+  EXPECT_EQ(f.status().message().find('\n'), std::string::npos) << f.status().message();
+  EXPECT_NE(f.status().message().find("fake.image"), std::string::npos) << f.status().message();
+  EXPECT_FALSE(testing::Exists(t / "o.skyb"));
+  std::string err;
+  EXPECT_EQ(testing::RunSkybrick("ingest " + (t / "fake.image") + " " + (t / "o.skyb") + " -q", &err), 1);
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+}
+
+}  // namespace
+}  // namespace skybrick
