@@ -1,5 +1,7 @@
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <csignal>
 #include <cstdio>
 
@@ -12,7 +14,8 @@ namespace skybrick::cmd {
 namespace {
 struct IngestArgs {
   std::string input, output, dims, dtype = "f32", endian = "little", memory = "1GiB";
-  int hdu = -1, stokes = -1, threads = 0, brick = 32, shard = 256;
+  std::string stokes;
+  int hdu = -1, threads = 0, brick = 32, shard = 256;
   bool force = false, quiet = false;
 };
 
@@ -47,8 +50,10 @@ Runner AddIngest(CLI::App& app) {
   app.add_option("--endian", a->endian, "Raw only: little or big")->capture_default_str();
   app.add_option("--hdu", a->hdu, "FITS: HDU to read, 0 = primary (default: first with NAXIS>=3)")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--stokes", a->stokes, "FITS, CASA: index on a Stokes axis longer than 1 (from 0)")
-      ->check(CLI::NonNegativeNumber);
+  app.add_option("--stokes", a->stokes,
+                 "FITS, CASA: the plane of a Stokes axis longer than 1: an index from 0, a name\n"
+                 "(I Q U V RR LL ... XX YY ...), or all: one store per plane, OUTPUT with -NAME\n"
+                 "before .skyb (cube.skyb -> cube-I.skyb, cube-Q.skyb, ...)");
   app.add_option("--memory-limit", a->memory, "Peak memory to plan for, e.g. 512MiB, 4GiB")
       ->capture_default_str();
   app.add_option("--threads", a->threads, "Worker threads (default: all cores)")
@@ -77,18 +82,43 @@ Runner AddIngest(CLI::App& app) {
     if (!mem.ok()) return Fail("ingest", "--memory-limit: " + mem.status().message());
     o.memory_limit = *mem;
     o.hdu = a->hdu;
-    o.stokes = a->stokes;
+    bool all_stokes = false;
+    if (!a->stokes.empty()) {
+      const std::string& v = a->stokes;
+      if (v == "all") {
+        all_stokes = true;
+      } else if (std::all_of(v.begin(), v.end(), [](unsigned char c) { return std::isdigit(c); })) {
+        if (v.size() > 6) return Fail("ingest", "--stokes " + v + " is not a plane index");
+        o.stokes = std::stoi(v);
+      } else if (std::all_of(v.begin(), v.end(), [](unsigned char c) { return std::isalpha(c); }) && v.size() <= 4) {
+        o.stokes_name = v;
+      } else {
+        return Fail("ingest", "--stokes '" + v + "' is not an index, a Stokes name (I Q U V ...) or all");
+      }
+    }
     o.threads = a->threads;
     o.force = a->force;
     o.brick = a->brick;
     o.shard_xy = a->shard;
     o.progress = !a->quiet;
     o.command_line = "skybrick ingest " + a->input + " " + a->output;
-    auto r = Ingest(o);
-    if (!r.ok()) return Fail("ingest", r.status().message());
-    if (r->clamped > 0)
-      std::fprintf(stderr, "skybrick ingest: warning: %lld values beyond float range were clamped\n",
-                   static_cast<long long>(r->clamped));
+    if (!a->stokes.empty()) o.command_line += " --stokes " + a->stokes;
+    std::vector<IngestReport> reports;
+    if (all_stokes) {
+      auto r = IngestEachStokes(o);
+      if (!r.ok()) return Fail("ingest", r.status().message());
+      reports = std::move(*r);
+    } else {
+      auto r = Ingest(o);
+      if (!r.ok()) return Fail("ingest", r.status().message());
+      reports.push_back(std::move(*r));
+    }
+    for (const IngestReport& r : reports) {
+      if (all_stokes && !a->quiet) std::fprintf(stderr, "skybrick ingest: wrote %s\n", r.output.c_str());
+      if (r.clamped > 0)
+        std::fprintf(stderr, "skybrick ingest: warning: %lld values beyond float range were clamped in %s\n",
+                     static_cast<long long>(r.clamped), r.output.c_str());
+    }
     return 0;
   };
 }

@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "convert.h"
+#include "cube_axes.h"
 #include "mapped_file.h"
 #include "skybrick/ingest/source.h"
 
@@ -136,6 +137,8 @@ class FitsSource final : public VolumeSource {
     hdu_ = chosen;
     SKYBRICK_RETURN_IF_ERROR(ReadAxes(opt));
     SKYBRICK_RETURN_IF_ERROR(ReadHeader());
+    if (stokes_axis_ >= 0)
+      info_.stokes_names = detail::StokesNamesFromCards(info_.header_cards, stokes_axis_ + 1, naxes_[stokes_axis_]);
     SKYBRICK_RETURN_IF_ERROR(CheckSize(open_path));
     SetUpDirect(open_path);
     return Status::Ok();
@@ -209,7 +212,7 @@ class FitsSource final : public VolumeSource {
         int s = 0;
         if (fits_read_key(fptr_, TSTRING, key, value, nullptr, &s) == 0 &&
             std::strncmp(value, "STOKES", 6) == 0)
-          drop = a;
+          drop = stokes_axis_ = a;
       }
       if (drop < 0)
         for (int a = 3; a >= 0 && drop < 0; --a)
@@ -223,7 +226,7 @@ class FitsSource final : public VolumeSource {
       if (len > 1 && opt.stokes < 0)
         return InvalidArgument(path_ + ": axis " + std::to_string(drop + 1) + " (Stokes) has " +
                                std::to_string(len) + " planes; choose one with --stokes N (0.." +
-                               std::to_string(len - 1) + ")");
+                               std::to_string(len - 1) + "), a name or all");
       if (opt.stokes >= len)
         return InvalidArgument("--stokes " + std::to_string(opt.stokes) + " is beyond axis " +
                                std::to_string(drop + 1) + " of length " + std::to_string(len));
@@ -350,6 +353,7 @@ class FitsSource final : public VolumeSource {
   std::string path_, temp_;
   fitsfile* fptr_ = nullptr;
   int hdu_ = 0, naxis_ = 0;
+  int stokes_axis_ = -1;  // 0-based FITS axis typed STOKES in a 4-D image
   int axis_[3] = {0, 1, 2};
   long fixed_[4] = {0, 0, 0, 0};
   long naxes_[9] = {0};

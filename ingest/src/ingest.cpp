@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -200,7 +201,96 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
 
 }  // namespace
 
-Result<IngestReport> Ingest(const IngestOptions& o) {
+namespace {
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// Opens the input as Ingest would, with Stokes plane `stokes`, for its SourceInfo.
+Result<std::unique_ptr<VolumeSource>> OpenForInfo(const IngestOptions& o, int stokes,
+                                                  const std::string& scratch_dir) {
+  if (IsCasaImage(o.input)) {
+    ImageOptions io;
+    io.stokes = stokes;
+    io.memory_limit = o.memory_limit;
+    return OpenCasaSource(o.input, io);
+  }
+  if (!IsFitsName(o.input)) return InvalidArgument("--stokes is for FITS and CASA input");
+  FitsOptions fo;
+  fo.hdu = o.hdu;
+  fo.stokes = stokes;
+  fo.scratch_dir = scratch_dir;
+  return OpenFitsSource(o.input, fo);
+}
+
+}  // namespace
+
+Result<std::vector<std::string>> ListStokes(const IngestOptions& o) {
+  std::error_code ec;
+  if (!fs::exists(o.input, ec)) return NotFound("input " + o.input + " does not exist");
+  fs::path parent = fs::absolute(o.output, ec).parent_path();
+  if (!fs::is_directory(parent, ec)) return NotFound("the folder of " + o.output + " does not exist");
+  SKYBRICK_ASSIGN_OR_RETURN(auto source, OpenForInfo(o, 0, parent.string()));
+  if (source->info().stokes_names.empty())
+    return InvalidArgument(o.input + " has no Stokes axis (CTYPE STOKES); drop --stokes");
+  return source->info().stokes_names;
+}
+
+std::string StokesOutputPath(const std::string& output, const std::string& name) {
+  std::string base = output;
+  while (base.size() > 1 && base.back() == '/') base.pop_back();
+  const std::string suffix = ".skyb";
+  if (base.size() > suffix.size() && Lower(base.substr(base.size() - suffix.size())) == suffix)
+    return base.substr(0, base.size() - suffix.size()) + "-" + name + base.substr(base.size() - suffix.size());
+  return base + "-" + name;
+}
+
+Result<std::vector<IngestReport>> IngestEachStokes(const IngestOptions& o) {
+  SKYBRICK_ASSIGN_OR_RETURN(std::vector<std::string> names, ListStokes(o));
+  std::vector<std::string> outputs;
+  for (size_t i = 0; i < names.size(); ++i) {
+    for (size_t j = 0; j < i; ++j)
+      if (Lower(names[j]) == Lower(names[i]))
+        return InvalidArgument(o.input + ": Stokes planes " + std::to_string(j) + " and " + std::to_string(i) +
+                               " are both " + names[i] + "; ingest them one by one with --stokes N");
+    outputs.push_back(StokesOutputPath(o.output, names[i]));
+    std::error_code ec;
+    if (!o.force && fs::exists(fs::symlink_status(outputs.back(), ec)))
+      return AlreadyExists("store " + outputs.back() + " exists; use --force to replace it");
+  }
+  std::vector<IngestReport> reports;
+  for (size_t i = 0; i < names.size(); ++i) {
+    IngestOptions one = o;
+    one.stokes = static_cast<int>(i);
+    one.stokes_name.clear();
+    one.output = outputs[i];
+    one.command_line = o.command_line;
+    auto r = Ingest(one);
+    if (!r.ok())
+      return Status(r.status().code(), "Stokes " + names[i] + " (plane " + std::to_string(i) + "): " +
+                                           r.status().message());
+    reports.push_back(std::move(*r));
+  }
+  return reports;
+}
+
+Result<IngestReport> Ingest(const IngestOptions& o_in) {
+  if (o_in.stokes == kAllStokes) return InvalidArgument("--stokes all makes several stores: use IngestEachStokes");
+  IngestOptions o = o_in;
+  if (!o.stokes_name.empty()) {
+    SKYBRICK_ASSIGN_OR_RETURN(std::vector<std::string> names, ListStokes(o));
+    o.stokes = -1;
+    for (size_t i = 0; i < names.size() && o.stokes < 0; ++i)
+      if (Lower(names[i]) == Lower(o.stokes_name)) o.stokes = static_cast<int>(i);
+    if (o.stokes < 0) {
+      std::string all;
+      for (const auto& n : names) all += (all.empty() ? "" : " ") + n;
+      return InvalidArgument("--stokes " + o.stokes_name + ": " + o.input + " has Stokes " + all);
+    }
+    o.stokes_name.clear();
+  }
   const auto t0 = std::chrono::steady_clock::now();
   std::optional<tbb::global_control> threads;
   if (o.threads > 0)
@@ -375,6 +465,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   SKYBRICK_RETURN_IF_ERROR(builder->Commit(m));
 
   IngestReport report;
+  report.output = o.output;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   report.store_bytes = writer.bytes();
   report.clamped = clamped;

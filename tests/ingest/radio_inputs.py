@@ -66,10 +66,9 @@ def make_casa(out):
             m = im.getmask()
             m[10:14, 40:50, 30:60] = True
             im.putmask(m)
-        # CASA exportfits' defaults: frequency axes (velocity=False), Stokes last.
-        im.tofits(os.path.join(out, name + "_export.fits"), overwrite=True, velocity=False, optical=False,
-                  stokeslast=True) if "stokeslast" in im.tofits.__code__.co_varnames else \
-            im.tofits(os.path.join(out, name + "_export.fits"), overwrite=True, velocity=False, optical=False)
+        # Frequency axes, as CASA's exportfits writes by default (python-casacore's tofits keeps
+        # the Stokes axis where it is; skybrick's header moves it last, as exportfits does).
+        im.tofits(os.path.join(out, name + "_export.fits"), overwrite=True, velocity=False, optical=False)
         del im
 
 

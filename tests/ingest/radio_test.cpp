@@ -42,6 +42,7 @@ class Inputs {
     return inputs;
   }
   std::string dir() const { return dir_.path(); }
+  bool fits_ok() const { return fits_ok_; }
   std::string operator/(const std::string& n) const { return dir_ / n; }
   // Empty when the kind's inputs were made; else why not (a missing module means skip).
   const std::string& Kind(const std::string& kind) {
@@ -74,12 +75,15 @@ class Inputs {
     ASSERT_TRUE(why_.empty()) << why_;                             \
   } while (0)
 
+// The FITS inputs need only numpy and astropy (installed with the project): never skipped.
+#define REQUIRE_FITS() ASSERT_TRUE(Inputs::Get().fits_ok()) << "radio_inputs.py fits failed"
+
 Result<IngestReport> IngestPath(const std::string& in, const std::string& out, int stokes = -1) {
   IngestOptions o;
   o.input = in;
   o.output = out;
-  o.brick = 8;
-  o.shard_xy = 16;
+  o.brick = 16;  // several bricks, shards and levels, without thousands of files
+  o.shard_xy = 32;
   o.stokes = stokes;
   o.progress = false;
   return Ingest(o);
@@ -258,6 +262,108 @@ TEST(RadioCasa, when_a_folder_is_not_an_image_then_the_error_says_so) {
   std::string err;
   EXPECT_EQ(testing::RunSkybrick("ingest " + (t / "fake.image") + " " + (t / "o.skyb") + " -q", &err), 1);
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+}
+
+IngestOptions AllStokes(const std::string& in, const std::string& out) {
+  IngestOptions o;
+  o.input = in;
+  o.output = out;
+  o.brick = 16;  // several bricks, shards and levels, without thousands of files
+  o.shard_xy = 32;
+  o.stokes = kAllStokes;
+  o.progress = false;
+  return o;
+}
+
+TEST(StokesAll, when_output_is_named_then_each_plane_gets_its_name_before_skyb) {
+  EXPECT_EQ(StokesOutputPath("cube.skyb", "I"), "cube-I.skyb");
+  EXPECT_EQ(StokesOutputPath("/a/b/cube.SKYB/", "RR"), "/a/b/cube-RR.SKYB");
+  EXPECT_EQ(StokesOutputPath("stores/cube", "V"), "stores/cube-V");
+}
+
+// `kind` "fits": stokes.fits; "casa": stokes.image. Every plane is its own store, equal to the
+// single-plane ingest of that plane, and the planes differ from each other.
+void CheckEveryPlane(const std::string& input) {
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  auto r = IngestEachStokes(AllStokes(in / input, t / "s.skyb"));
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  ASSERT_EQ(r->size(), 4u);
+  const char* names[] = {"I", "Q", "U", "V"};
+  std::vector<std::vector<float>> planes;
+  for (int i = 0; i < 4; ++i) {
+    const std::string out = t / (std::string("s-") + names[i] + ".skyb");
+    EXPECT_EQ((*r)[static_cast<size_t>(i)].output, out);
+    auto one = IngestPath(in / input, t / ("one" + std::to_string(i) + ".skyb"), i);
+    ASSERT_TRUE(one.ok()) << one.status().message();
+    auto a = Open(out), b = Open(t / ("one" + std::to_string(i) + ".skyb"));
+    ASSERT_TRUE(a && b);
+    ExpectSameStores(*a, *b);
+    ExpectSameWorld(a->manifest(), b->manifest());
+    EXPECT_NE(a->manifest().provenance.at("source_layout").find("fixed at index " + std::to_string(i)),
+              std::string::npos) << a->manifest().provenance.at("source_layout");
+    planes.push_back(testing::ReadLevel(*a, 0, Method::kData));
+  }
+  // radio_inputs.py: Q = 0.5 I - 0.01, U = -0.25 I + 0.02, V = 0.125 I (in float32).
+  const size_t probe = static_cast<size_t>((20 * 105 + 50) * 105 + 50);
+  const float i0 = planes[0][probe];
+  ASSERT_TRUE(std::isfinite(i0));
+  EXPECT_FLOAT_EQ(planes[1][probe], 0.5f * i0 - 0.01f);
+  EXPECT_FLOAT_EQ(planes[2][probe], -0.25f * i0 + 0.02f);
+  EXPECT_FLOAT_EQ(planes[3][probe], 0.125f * i0);
+}
+
+TEST(StokesAll, when_fits_has_four_stokes_then_all_gives_one_store_per_plane) {
+  REQUIRE_FITS();
+  CheckEveryPlane("stokes.fits");
+}
+
+TEST(StokesAll, when_casa_image_has_four_stokes_then_all_gives_one_store_per_plane_equal_to_fits) {
+  REQUIRE_INPUTS("casa");
+  CheckEveryPlane("stokes.image");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  ASSERT_TRUE(IngestEachStokes(AllStokes(in / "stokes.image", t / "c.skyb")).ok());
+  ASSERT_TRUE(IngestEachStokes(AllStokes(in / "stokes.fits", t / "f.skyb")).ok());
+  for (const char* n : {"I", "Q", "U", "V"}) {
+    auto a = Open(t / (std::string("c-") + n + ".skyb")), b = Open(t / (std::string("f-") + n + ".skyb"));
+    ASSERT_TRUE(a && b);
+    ExpectSameStores(*a, *b);
+    ExpectSameWorld(a->manifest(), b->manifest());
+  }
+}
+
+TEST(StokesAll, when_an_output_exists_or_the_cube_has_no_stokes_then_nothing_is_written) {
+  REQUIRE_FITS();
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  ASSERT_TRUE(IngestPath(in / "cube.fits", t / "s-U.skyb").ok());
+  auto r = IngestEachStokes(AllStokes(in / "stokes.fits", t / "s.skyb"));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("s-U.skyb exists"), std::string::npos) << r.status().message();
+  EXPECT_FALSE(testing::Exists(t / "s-I.skyb"));
+  auto n = IngestEachStokes(AllStokes(in / "cube.fits", t / "c.skyb"));
+  ASSERT_FALSE(n.ok());
+  EXPECT_NE(n.status().message().find("no Stokes axis"), std::string::npos) << n.status().message();
+  EXPECT_EQ(testing::ListDir(t.path()), std::vector<std::string>{"s-U.skyb"});
+}
+
+TEST(StokesAll, when_cli_is_given_all_or_a_name_then_it_ingests_those_planes) {
+  REQUIRE_FITS();
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  std::string err;
+  ASSERT_EQ(testing::RunSkybrick("ingest " + (in / "stokes.fits") + " " + (t / "p.skyb") + " --stokes all -q", &err), 0) << err;
+  EXPECT_EQ(testing::ListDir(t.path()), (std::vector<std::string>{"p-I.skyb", "p-Q.skyb", "p-U.skyb", "p-V.skyb"}));
+  ASSERT_EQ(testing::RunSkybrick("ingest " + (in / "stokes.fits") + " " + (t / "u.skyb") + " --stokes u -q", &err), 0) << err;
+  auto a = Open(t / "u.skyb"), b = Open(t / "p-U.skyb");
+  ASSERT_TRUE(a && b);
+  ExpectSameStores(*a, *b);
+  EXPECT_EQ(testing::RunSkybrick("ingest " + (in / "stokes.fits") + " " + (t / "x.skyb") + " --stokes RR -q", &err), 1);
+  EXPECT_NE(err.find("has Stokes I Q U V"), std::string::npos) << err;
+  EXPECT_EQ(testing::RunSkybrick("ingest " + (in / "stokes.fits") + " " + (t / "x.skyb") + " --stokes 1.5 -q", &err), 1);
+  EXPECT_NE(err.find("is not an index"), std::string::npos) << err;
+  EXPECT_FALSE(testing::Exists(t / "x.skyb"));
 }
 
 }  // namespace

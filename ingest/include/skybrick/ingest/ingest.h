@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "skybrick/ingest/plan.h"
 #include "skybrick/ingest/source.h"
@@ -17,7 +18,9 @@ struct IngestOptions {
   std::optional<Index3> dims;  // raw only
   RawType dtype = RawType::kF32;
   bool big_endian = false;
-  int hdu = -1, stokes = -1;
+  int hdu = -1;
+  int stokes = -1;          // plane of a Stokes axis; -1 = none given; kAllStokes: see IngestEachStokes
+  std::string stokes_name;  // or the plane by name (I, Q, U, V, RR, XX, ...; case-insensitive)
   int64_t memory_limit = int64_t{1} << 30;
   int threads = 0;  // 0 = all cores
   bool force = false;
@@ -29,6 +32,7 @@ struct IngestOptions {
 };
 
 struct IngestReport {
+  std::string output;  // the store written
   IngestPlan plan;
   Manifest manifest;
   double seconds = 0;
@@ -36,8 +40,25 @@ struct IngestReport {
   int64_t clamped = 0;
 };
 
+constexpr int kAllStokes = -2;
+
 // Streams the input, writes the store atomically. On any error nothing is left at output and the
-// status says what went wrong in one sentence.
+// status says what went wrong in one sentence. options.stokes must not be kAllStokes.
 Result<IngestReport> Ingest(const IngestOptions& options);
+
+// The names of the planes on the input's Stokes axis (FITS or CASA image), e.g. {"I","Q","U","V"}.
+// Opens the input's header only (a .gz FITS is decompressed to a scratch file beside `output`).
+// Errors: InvalidArgument when it has no Stokes axis or is raw.
+Result<std::vector<std::string>> ListStokes(const IngestOptions& options);
+
+// The store of Stokes plane `name` for OUTPUT: "-NAME" before a ".skyb" suffix, else appended
+// (cube.skyb -> cube-I.skyb, so the cube's id is cube-I; cube -> cube-I).
+std::string StokesOutputPath(const std::string& output, const std::string& name);
+
+// `--stokes all`: every plane of the Stokes axis to its own store (StokesOutputPath), one after
+// the other, each atomically as Ingest does. Before any is written, refuses when one of the
+// outputs exists (without force) or two planes share a name. A failure stops at that plane: the
+// stores already written stay (each is complete), the message names the plane.
+Result<std::vector<IngestReport>> IngestEachStokes(const IngestOptions& options);
 
 }  // namespace skybrick
