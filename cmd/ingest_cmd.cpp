@@ -37,13 +37,14 @@ Result<Index3> ParseDims(const std::string& s) {
 Runner AddIngest(CLI::App& app) {
   auto a = std::make_shared<IngestArgs>();
   app.description(
-      "Convert a raw, FITS or CASA cube into a skybrick store (a folder of OpenVDB files with an\n"
-      "exact max/mean pyramid). INPUT is a CASA (or MIRIAD) image when it is a folder holding\n"
-      "table.dat (or header and image), FITS when it ends in .fits .fit .fts .fz or .gz, else raw.\n"
+      "Convert a raw, FITS, CASA or HDF5 cube into a skybrick store (a folder of OpenVDB files with\n"
+      "an exact max/mean pyramid). INPUT is a CASA (or MIRIAD) image when it is a folder holding\n"
+      "table.dat (or header and image), HDF5 in CARTA's IDIA schema when it ends in .h5 or .hdf5,\n"
+      "FITS when it ends in .fits .fit .fts .fz or .gz, else raw.\n"
       "The input is streamed: peak memory stays under --memory-limit whatever the cube size.\n"
       "Example: skybrick ingest cube.fits cube.skyb\n"
       "         skybrick ingest cube.raw cube.skyb --dims 853,384,431 --dtype f32");
-  app.add_option("INPUT", a->input, "Raw or FITS cube, or CASA/MIRIAD image folder")->required();
+  app.add_option("INPUT", a->input, "Raw, FITS or IDIA HDF5 cube, or CASA/MIRIAD image folder")->required();
   app.add_option("OUTPUT", a->output, "Store folder to create (by convention NAME.skyb)")->required();
   app.add_option("--dims", a->dims, "Raw only: NX,NY,NZ (x fastest in the file)");
   app.add_option("--dtype", a->dtype, "Raw only: f32 f64 i16 i32 u8 u16")->capture_default_str();
@@ -51,7 +52,7 @@ Runner AddIngest(CLI::App& app) {
   app.add_option("--hdu", a->hdu, "FITS: HDU to read, 0 = primary (default: first with NAXIS>=3)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--stokes", a->stokes,
-                 "FITS, CASA: the plane of a Stokes axis longer than 1: an index from 0, a name\n"
+                 "FITS, CASA, HDF5: the plane of a Stokes axis longer than 1: an index from 0, a name\n"
                  "(I Q U V RR LL ... XX YY ...), or all: one store per plane, OUTPUT with -NAME\n"
                  "before .skyb (cube.skyb -> cube-I.skyb, cube-Q.skyb, ...)");
   app.add_option("--memory-limit", a->memory, "Peak memory to plan for, e.g. 512MiB, 4GiB")

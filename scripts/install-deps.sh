@@ -11,11 +11,13 @@ packages=(
   nlohmann-json3-dev libcli11-dev zlib1g-dev
   # CASA/MIRIAD images (casacore, with the measures tables it looks up for an image's telescope).
   casacore-dev casacore-data-observatories casacore-data-tai-utc
+  # IDIA-schema HDF5 images (CARTA's fits2idia).
+  libhdf5-dev
   libgtest-dev
   # Used by tests and benchmarks: reading .npy / FITS back, timing with peak RSS.
   python3-numpy python3-astropy time
-  # The radio-format tests make their CASA image inputs at test time.
-  python3-casacore
+  # The radio-format tests make their CASA image and HDF5 inputs at test time.
+  python3-casacore python3-h5py
   # FITS cutouts are checked with HEASARC's fitsverify; wrk drives the HTTP benchmarks.
   fitsverify wrk
   # The viewer's tests: Debian's chromium (headless, WebGL2 through SwiftShader).

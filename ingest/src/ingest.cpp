@@ -211,13 +211,12 @@ std::string Lower(std::string s) {
 // Opens the input as Ingest would, with Stokes plane `stokes`, for its SourceInfo.
 Result<std::unique_ptr<VolumeSource>> OpenForInfo(const IngestOptions& o, int stokes,
                                                   const std::string& scratch_dir) {
-  if (IsCasaImage(o.input)) {
-    ImageOptions io;
-    io.stokes = stokes;
-    io.memory_limit = o.memory_limit;
-    return OpenCasaSource(o.input, io);
-  }
-  if (!IsFitsName(o.input)) return InvalidArgument("--stokes is for FITS and CASA input");
+  ImageOptions io;
+  io.stokes = stokes;
+  io.memory_limit = o.memory_limit;
+  if (IsCasaImage(o.input)) return OpenCasaSource(o.input, io);
+  if (IsHdf5Name(o.input)) return OpenHdf5Source(o.input, io);
+  if (!IsFitsName(o.input)) return InvalidArgument("--stokes is for FITS, CASA and HDF5 input");
   FitsOptions fo;
   fo.hdu = o.hdu;
   fo.stokes = stokes;
@@ -304,23 +303,24 @@ Result<IngestReport> Ingest(const IngestOptions& o_in) {
                ? InvalidArgument(o.input + " is a folder but not a CASA image (no table.dat) or MIRIAD image")
            : fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
                                      : NotFound("input " + o.input + " does not exist");
-  const bool fits = !casa && IsFitsName(o.input);
-  const bool raw = !casa && !fits;
-  if (!raw && o.dims) return InvalidArgument("--dims is for raw input; FITS and CASA images carry their own");
+  const bool hdf5 = !casa && IsHdf5Name(o.input);
+  const bool fits = !casa && !hdf5 && IsFitsName(o.input);
+  const bool raw = !casa && !hdf5 && !fits;
+  if (!raw && o.dims) return InvalidArgument("--dims is for raw input; FITS, CASA and HDF5 images carry their own");
   if (raw && !o.dims)
-    return InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz) and needs --dims NX,NY,NZ");
+    return InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz/.h5/.hdf5) and needs --dims NX,NY,NZ");
   if (raw && (o.hdu >= 0 || o.stokes >= 0))
-    return InvalidArgument("--hdu and --stokes are for FITS and CASA input");
-  if (casa && o.hdu >= 0) return InvalidArgument("--hdu is for FITS input");
+    return InvalidArgument("--hdu and --stokes are for FITS, CASA and HDF5 input");
+  if ((casa || hdf5) && o.hdu >= 0) return InvalidArgument("--hdu is for FITS input");
 
   SKYBRICK_ASSIGN_OR_RETURN(auto builder, StoreBuilder::Create(o.output, o.force));
   std::unique_ptr<VolumeSource> source;
   int input_bpv = 4;
-  if (casa) {
+  if (casa || hdf5) {
     ImageOptions io;
     io.stokes = o.stokes;
     io.memory_limit = o.memory_limit;
-    SKYBRICK_ASSIGN_OR_RETURN(source, OpenCasaSource(o.input, io));
+    SKYBRICK_ASSIGN_OR_RETURN(source, casa ? OpenCasaSource(o.input, io) : OpenHdf5Source(o.input, io));
   } else if (fits) {
     FitsOptions fo;
     fo.hdu = o.hdu;

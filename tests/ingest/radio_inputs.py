@@ -72,6 +72,29 @@ def make_casa(out):
         del im
 
 
+def write_idia(np, h5py, path, hdr, data):
+    with h5py.File(path, "w") as f:
+        g = f.create_group("0")
+        g.attrs["SCHEMA_VERSION"] = "0.3"
+        g.attrs["HDF5_CONVERTER"] = "fits2idia"
+        g.attrs["HDF5_CONVERTER_VERSION"] = "0.5.0"
+        for card in hdr.cards:
+            key = card.keyword
+            if not key or key in ("COMMENT", "HISTORY") or key in g.attrs:
+                continue
+            v = card.value
+            if isinstance(v, bool):
+                g.attrs[key] = np.bool_(v)
+            elif isinstance(v, int):
+                g.attrs[key] = np.int64(v)
+            elif isinstance(v, float):
+                g.attrs[key] = np.float64(v)
+            else:
+                g.attrs.create(key, np.bytes_(str(v)))  # fits2idia writes fixed-length strings
+        chunks = (1,) * (data.ndim - 2) + (min(512, data.shape[-2]), min(512, data.shape[-1]))
+        g.create_dataset("DATA", data=data, chunks=chunks)
+
+
 def make_hdf5(out):
     """CARTA's IDIA schema as fits2idia writes it: group "0" holding dataset "DATA" (float32, the
     FITS axes reversed: [stokes,] depth, height, width) and one attribute per FITS header card
@@ -84,27 +107,12 @@ def make_hdf5(out):
         with fits.open(os.path.join(out, name + ".fits")) as hdul:
             hdr = hdul[0].header
             data = hdul[0].data.astype("<f4")
-        with h5py.File(os.path.join(out, name + ".h5"), "w") as f:
-            g = f.create_group("0")
-            g.attrs["SCHEMA_VERSION"] = "0.3"
-            g.attrs["HDF5_CONVERTER"] = "fits2idia"
-            g.attrs["HDF5_CONVERTER_VERSION"] = "0.5.0"
-            for card in hdr.cards:
-                key = card.keyword
-                if not key or key in ("COMMENT", "HISTORY") or key in g.attrs:
-                    continue
-                v = card.value
-                if isinstance(v, bool):
-                    g.attrs[key] = np.bool_(v)
-                elif isinstance(v, int):
-                    g.attrs[key] = np.int64(v)
-                elif isinstance(v, float):
-                    g.attrs[key] = np.float64(v)
-                else:
-                    # fits2idia writes fixed-length strings
-                    g.attrs.create(key, np.bytes_(str(v)))
-            chunks = (1,) * (data.ndim - 2) + (min(512, data.shape[-2]), min(512, data.shape[-1]))
-            g.create_dataset("DATA", data=data, chunks=chunks)
+        write_idia(np, h5py, os.path.join(out, name + ".h5"), hdr, data)
+        if name == "cube":
+            # The same values as float64: read through double, still bit-exact.
+            write_idia(np, h5py, os.path.join(out, "cube64.hdf5"), hdr, data.astype("<f8"))
+    with h5py.File(os.path.join(out, "nogroup.h5"), "w") as f:
+        f.create_group("other").create_dataset("DATA", data=np.zeros((2, 2, 2), "<f4"))
 
 
 def main():

@@ -1,4 +1,4 @@
-// The radio formats: CASA images through casacore and (below) IDIA-schema HDF5, checked against
+// The radio formats: CASA images through casacore, IDIA-schema HDF5 and full-Stokes cubes, checked against
 // the ingest of the same cube as FITS. The inputs are made at test time from the bundled l1448
 // cube by tests/ingest/radio_inputs.py (python3-casacore, python3-h5py); a test skips, saying
 // why, only when such a module is missing.
@@ -364,6 +364,70 @@ TEST(StokesAll, when_cli_is_given_all_or_a_name_then_it_ingests_those_planes) {
   EXPECT_EQ(testing::RunSkybrick("ingest " + (in / "stokes.fits") + " " + (t / "x.skyb") + " --stokes 1.5 -q", &err), 1);
   EXPECT_NE(err.find("is not an index"), std::string::npos) << err;
   EXPECT_FALSE(testing::Exists(t / "x.skyb"));
+}
+
+TEST(RadioHdf5, when_idia_hdf5_is_ingested_then_it_equals_the_ingest_of_the_fits) {
+  REQUIRE_INPUTS("hdf5");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  ASSERT_TRUE(IngestPath(in / "cube.fits", t / "fits.skyb").ok());
+  auto fits = Open(t / "fits.skyb");
+  ASSERT_TRUE(fits);
+  // float32 as fits2idia writes it, and float64 (read through double): the same store.
+  for (const char* name : {"cube.h5", "cube64.hdf5"}) {
+    const std::string out = t / (std::string(name) + ".skyb");
+    auto r = IngestPath(in / name, out);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    auto h = Open(out);
+    ASSERT_TRUE(h);
+    ExpectSameStores(*h, *fits);
+    ExpectSameWorld(h->manifest(), fits->manifest());
+    const Manifest& m = h->manifest();
+    EXPECT_EQ(HeaderValue(m, "BUNIT").value_or(""), "Jy/beam");
+    EXPECT_EQ(HeaderNumber(m, "BMAJ"), HeaderNumber(fits->manifest(), "BMAJ"));
+    EXPECT_EQ(HeaderNumber(m, "RESTFRQ"), HeaderNumber(fits->manifest(), "RESTFRQ"));
+    EXPECT_EQ(HeaderNumber(m, "CDELT3"), HeaderNumber(fits->manifest(), "CDELT3"));
+    EXPECT_EQ(HeaderValue(m, "SPECSYS").value_or(""), "LSRK");
+    EXPECT_EQ(HeaderValue(m, "SIMPLE").value_or(""), "T");
+    EXPECT_FALSE(HeaderValue(m, "SCHEMA_VERSION"));  // the converter's, not a FITS card
+    EXPECT_EQ(m.source_type, std::string(name) == "cube.h5" ? "hdf5 idia float32" : "hdf5 idia float64");
+  }
+}
+
+TEST(RadioHdf5, when_idia_hdf5_has_stokes_then_every_plane_equals_the_fits_plane) {
+  REQUIRE_INPUTS("hdf5");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  ASSERT_TRUE(IngestEachStokes(AllStokes(in / "stokes.h5", t / "h.skyb")).ok());
+  ASSERT_TRUE(IngestEachStokes(AllStokes(in / "stokes.fits", t / "f.skyb")).ok());
+  for (const char* n : {"I", "Q", "U", "V"}) {
+    auto a = Open(t / (std::string("h-") + n + ".skyb")), b = Open(t / (std::string("f-") + n + ".skyb"));
+    ASSERT_TRUE(a && b);
+    ExpectSameStores(*a, *b);
+    ExpectSameWorld(a->manifest(), b->manifest());
+  }
+}
+
+TEST(RadioHdf5, when_hdf5_is_not_in_the_idia_schema_or_not_hdf5_then_the_error_says_so) {
+  REQUIRE_INPUTS("hdf5");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  auto r = IngestPath(in / "nogroup.h5", t / "o.skyb");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("IDIA schema"), std::string::npos) << r.status().message();
+  testing::WriteBytes(t / "garbage.h5", std::string(4096, 'x'));
+  auto g = IngestPath(t / "garbage.h5", t / "o.skyb");
+  ASSERT_FALSE(g.ok());
+  EXPECT_NE(g.status().message().find("not an HDF5 file"), std::string::npos) << g.status().message();
+  // A valid file cut short: an error, not a crash or a partial store.
+  const std::string whole = testing::ReadBytes(in / "cube.h5");
+  testing::WriteBytes(t / "cut.h5", whole.substr(0, whole.size() / 2));
+  auto c = IngestPath(t / "cut.h5", t / "o.skyb");
+  EXPECT_FALSE(c.ok());
+  EXPECT_FALSE(testing::Exists(t / "o.skyb"));
+  std::string err;
+  EXPECT_EQ(testing::RunSkybrick("ingest " + (t / "cut.h5") + " " + (t / "o.skyb") + " -q", &err), 1);
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
 }
 
 }  // namespace

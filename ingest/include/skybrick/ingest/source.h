@@ -93,4 +93,13 @@ Result<std::unique_ptr<VolumeSource>> OpenCasaSource(const std::string& path, co
 // Whether `path` is a folder casacore reads as an image (CASA or MIRIAD).
 bool IsCasaImage(const std::string& path);
 
+// An HDF5 file in CARTA's IDIA schema (what fits2idia writes) through libhdf5: the dataset DATA of
+// group "0" ([stokes,] depth, height, width; float32, or any numeric type converted through
+// double) read by hyperslabs, and group 0's attributes back as FITS header cards. Errors:
+// InvalidArgument when the file is not HDF5 or not in that schema.
+Result<std::unique_ptr<VolumeSource>> OpenHdf5Source(const std::string& path, const ImageOptions& options);
+
+// Whether a name is read as IDIA HDF5: .h5 .hdf5 (case-insensitive).
+bool IsHdf5Name(const std::string& path);
+
 }  // namespace skybrick
