@@ -165,8 +165,9 @@ class Hdf5Source final : public VolumeSource {
         count[h(axes_.keep[2])] = 1;
       }
       Hid fspace(H5Dget_space(data_.get()), H5Sclose);
-      const hsize_t n = static_cast<hsize_t>(per_read);
-      Hid mspace(H5Screate_simple(1, &n, nullptr), H5Sclose);
+      // The memory space has the selection's shape: with a flat one HDF5 walks the selection
+      // element by element (measured 5x slower).
+      Hid mspace(H5Screate_simple(nd, count.data(), nullptr), H5Sclose);
       herr_t e = H5Sselect_hyperslab(fspace.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr);
       if (e >= 0)
         e = as_float_ ? H5Dread(data_.get(), H5T_NATIVE_FLOAT, mspace.get(), fspace.get(), H5P_DEFAULT, out)
