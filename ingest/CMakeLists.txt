@@ -2,7 +2,8 @@
 # casacore library (the Python bindings' too), so the ones the reader uses are found one by one.
 find_path(CASACORE_INCLUDE_DIR casacore/images/Images/ImageFITSConverter.h REQUIRED)
 set(SKYBRICK_CASACORE_LIBRARIES)
-foreach(lib casa_images casa_coordinates casa_lattices casa_fits casa_measures casa_tables casa_casa)
+foreach(lib casa_images casa_coordinates casa_lattices casa_fits casa_measures casa_tables casa_casa
+    casa_mirlib)
   find_library(CASACORE_LIB_${lib} ${lib} REQUIRED)
   list(APPEND SKYBRICK_CASACORE_LIBRARIES ${CASACORE_LIB_${lib}})
 endforeach()

@@ -27,6 +27,8 @@ skybrick_test(cmd_test cmd/cli_test.cpp)
 # CASA images and IDIA HDF5: inputs made at test time by ingest/radio_inputs.py.
 skybrick_test(radio_test ingest/radio_test.cpp)
 target_compile_definitions(radio_test PRIVATE SKYBRICK_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+# The MIRIAD test writes its image with casacore's copy of MIRIAD's I/O library.
+target_link_libraries(radio_test PRIVATE ${CASACORE_LIB_casa_mirlib})
 skybrick_test(render_test render/render_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)

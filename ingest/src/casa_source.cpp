@@ -12,6 +12,8 @@
 #include <casacore/images/Images/ImageInfo.h>
 #include <casacore/images/Images/ImageInterface.h>
 #include <casacore/images/Images/ImageOpener.h>
+#include <casacore/mirlib/maxdimc.h>
+#include <casacore/mirlib/miriad.h>
 
 #include <algorithm>
 #include <cmath>
@@ -58,6 +60,7 @@ int64_t FolderBytes(const std::string& path) {
 class CasaSource final : public VolumeSource {
  public:
   ~CasaSource() override {
+    if (mir_ >= 0) xyclose_c(mir_);
     try {
       image_.reset();
     } catch (...) {
@@ -90,7 +93,8 @@ class CasaSource final : public VolumeSource {
           std::clamp<int64_t>(opt.memory_limit / 8, int64_t{8} << 20, int64_t{256} << 20);
       image_->setMaximumCacheSize(static_cast<casacore::uInt>(cache_bytes / 4));
       masked_ = image_->isMasked();
-      info_.reader_bytes = cache_bytes + (masked_ ? info_.dims.x * info_.dims.y : 0);
+      if (kind_ == "miriad") SKYBRICK_RETURN_IF_ERROR(OpenMiriadFlags());
+      info_.reader_bytes = cache_bytes + (masked_ ? info_.dims.x * info_.dims.y : 0) + info_.dims.x * 4;
     } catch (const std::exception& e) {
       return InvalidArgument(path + " cannot be read as a CASA/MIRIAD image: " + OneLine(e.what()));
     }
@@ -118,7 +122,8 @@ class CasaSource final : public VolumeSource {
         std::memcpy(out, p, static_cast<size_t>(sh.Volume()) * 4);
         buf.freeStorage(p, del);
       }
-      if (masked_) {
+      if (mir_ >= 0) SKYBRICK_RETURN_IF_ERROR(ApplyMiriadFlags(box, out));
+      if (masked_ && mir_ < 0) {
         // The mask plane by plane: a bounded buffer whatever the box's depth.
         casacore::IPosition mlen = length;
         mlen[axes_.keep[2]] = 1;
@@ -202,6 +207,43 @@ class CasaSource final : public VolumeSource {
     return Status::Ok();
   }
 
+  // casacore's MIRIADImage ignores MIRIAD's pixel flags (its mask item: "hasBlanks_p = False; // for
+  // now"), so flagged pixels would come through as their stored values; they are read here with
+  // casacore's copy of MIRIAD's own I/O library instead, a row at a time.
+  Status OpenMiriadFlags() {
+    int axes[MAXNAX];
+    xyopen_c(&mir_, path_.c_str(), "old", MAXNAX, axes);
+    if (!hdprsnt_c(mir_, "mask")) {
+      xyclose_c(mir_);
+      mir_ = -1;
+      return Status::Ok();
+    }
+    if (axes_.keep[0] != 0 || axes_.keep[1] != 1)
+      return InvalidArgument(path_ + ": a MIRIAD image whose first two axes are not x and y (its flags go by rows)");
+    masked_ = false;  // the flags are the mask
+    return Status::Ok();
+  }
+
+  Status ApplyMiriadFlags(const Box3& box, float* out) {
+    const Index3 lo = box.inclusive_min(), sh = box.shape();
+    const int nd = static_cast<int>(shape_.nelements());
+    std::vector<int> flags(static_cast<size_t>(shape_[0]));
+    std::vector<int> plane(static_cast<size_t>(std::max(1, nd - 2)));
+    for (int64_t k = 0; k < sh.z; ++k) {
+      for (int a = 2; a < nd; ++a)
+        plane[static_cast<size_t>(a - 2)] =
+            static_cast<int>((a == axes_.keep[2] ? lo.z + k : a == axes_.drop ? axes_.fixed : 0) + 1);
+      xysetpl_c(mir_, nd - 2, plane.data());
+      for (int64_t y = 0; y < sh.y; ++y) {
+        xyflgrd_c(mir_, static_cast<int>(lo.y + y + 1), flags.data());
+        float* dst = out + (k * sh.y + y) * sh.x;
+        for (int64_t x = 0; x < sh.x; ++x)
+          if (!flags[static_cast<size_t>(lo.x + x)]) dst[x] = std::numeric_limits<float>::quiet_NaN();
+      }
+    }
+    return Status::Ok();
+  }
+
   std::string CardValueOf(const std::string& key) const { return detail::CardValue(info_.header_cards, key); }
 
   void AddRealCard(const char* key, double v, const char* comment) {
@@ -249,6 +291,7 @@ class CasaSource final : public VolumeSource {
   std::vector<int> fits_axis_;  // 1-based FITS axis number of each image axis
   detail::CubeAxes axes_;
   bool masked_ = false;
+  int mir_ = -1;  // mirlib handle of a MIRIAD image with flags
   SourceInfo info_;
 };
 

@@ -2,6 +2,8 @@
 // the ingest of the same cube as FITS. The inputs are made at test time from the bundled l1448
 // cube by tests/ingest/radio_inputs.py (python3-casacore, python3-h5py); a test skips, saying
 // why, only when such a module is missing.
+#include <casacore/mirlib/miriad.h>
+#include <fitsio.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -428,6 +430,95 @@ TEST(RadioHdf5, when_hdf5_is_not_in_the_idia_schema_or_not_hdf5_then_the_error_s
   std::string err;
   EXPECT_EQ(testing::RunSkybrick("ingest " + (t / "cut.h5") + " " + (t / "o.skyb") + " -q", &err), 1);
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+}
+
+// A MIRIAD image of cube.fits written with casacore's own copy of MIRIAD's I/O library (no MIRIAD
+// writer is packaged for Debian): MIRIAD's units (radians, GHz), NaN pixels flagged bad.
+void WriteMiriadFromFits(const std::string& fits_path, const std::string& out) {
+  fitsfile* f = nullptr;
+  int status = 0;
+  ASSERT_EQ(fits_open_diskfile(&f, fits_path.c_str(), READONLY, &status), 0);
+  long naxes[3] = {0, 0, 0};
+  int naxis = 0;
+  fits_get_img_dim(f, &naxis, &status);
+  fits_get_img_size(f, 3, naxes, &status);
+  std::vector<float> v(static_cast<size_t>(naxes[0] * naxes[1] * naxes[2]));
+  long first[3] = {1, 1, 1};
+  float nul = std::nanf("");
+  int anynul = 0;
+  fits_read_pix(f, TFLOAT, first, static_cast<LONGLONG>(v.size()), &nul, v.data(), &anynul, &status);
+  fits_close_file(f, &status);
+  ASSERT_EQ(status, 0);
+  int axes[3] = {static_cast<int>(naxes[0]), static_cast<int>(naxes[1]), static_cast<int>(naxes[2])};
+  int tno = 0;
+  xyopen_c(&tno, out.c_str(), "new", 3, axes);
+  const double rad = M_PI / 180;
+  wrhda_c(tno, "ctype1", "RA---SIN");
+  wrhdd_c(tno, "crval1", 51.4 * rad);
+  wrhdd_c(tno, "cdelt1", -2.5e-3 * rad);
+  wrhdd_c(tno, "crpix1", 53.0);
+  wrhda_c(tno, "ctype2", "DEC--SIN");
+  wrhdd_c(tno, "crval2", 30.75 * rad);
+  wrhdd_c(tno, "cdelt2", 2.5e-3 * rad);
+  wrhdd_c(tno, "crpix2", 52.0);
+  wrhda_c(tno, "ctype3", "FREQ-LSR");
+  wrhdd_c(tno, "crval3", 110.2013541);
+  wrhdd_c(tno, "cdelt3", -24414.0625e-9);
+  wrhdd_c(tno, "crpix3", 27.0);
+  wrhdd_c(tno, "restfreq", 110.2013541);
+  wrhdd_c(tno, "epoch", 2000.0);
+  wrhda_c(tno, "bunit", "JY/BEAM");
+  wrhdd_c(tno, "bmaj", 1.25e-2 * rad);
+  wrhdd_c(tno, "bmin", 1.0e-2 * rad);
+  wrhdd_c(tno, "bpa", 35.0);
+  std::vector<float> row(static_cast<size_t>(axes[0]));
+  std::vector<int> flags(static_cast<size_t>(axes[0]));
+  for (int z = 0; z < axes[2]; ++z) {
+    const int plane = z + 1;
+    xysetpl_c(tno, 1, &plane);
+    for (int y = 0; y < axes[1]; ++y) {
+      for (int x = 0; x < axes[0]; ++x) {
+        const float value = v[static_cast<size_t>((static_cast<int64_t>(z) * axes[1] + y) * axes[0] + x)];
+        flags[static_cast<size_t>(x)] = std::isnan(value) ? 0 : 1;
+        row[static_cast<size_t>(x)] = std::isnan(value) ? 0.0f : value;
+      }
+      xywrite_c(tno, y + 1, row.data());
+      xyflgwr_c(tno, y + 1, flags.data());
+    }
+  }
+  xyclose_c(tno);
+}
+
+TEST(RadioMiriad, when_miriad_image_is_ingested_then_data_mask_and_wcs_match_the_fits) {
+  REQUIRE_FITS();
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  WriteMiriadFromFits(in / "cube.fits", t / "cube.mir");
+  ASSERT_TRUE(testing::Exists(t / "cube.mir/header"));
+  auto r = IngestPath(t / "cube.mir", t / "mir.skyb");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  ASSERT_TRUE(IngestPath(in / "cube.fits", t / "fits.skyb").ok());
+  auto a = Open(t / "mir.skyb"), b = Open(t / "fits.skyb");
+  ASSERT_TRUE(a && b);
+  ExpectSameStores(*a, *b);  // flagged pixels are blank, the rest bit-exact
+  const Manifest& m = a->manifest();
+  EXPECT_EQ(m.source_type, "miriad image float32");
+  WorldCoordinates wa(m), wb(b->manifest());
+  ASSERT_TRUE(wa.valid()) << wa.message();
+  for (int64_t z : {int64_t{0}, int64_t{26}, int64_t{52}})
+    for (int64_t x : {int64_t{0}, int64_t{52}, int64_t{104}}) {
+      auto pa = wa.At(x + 0.5, 30.5, z + 0.5), pb = wb.At(x + 0.5, 30.5, z + 0.5);
+      ASSERT_TRUE(pa.ok() && pb.ok() && pa->ra_deg && pb->ra_deg && pa->spectral && pb->spectral);
+      // MIRIAD keeps radians and GHz: equal to the FITS to rounding, not bit for bit.
+      EXPECT_NEAR(*pa->ra_deg, *pb->ra_deg, 1e-9);
+      EXPECT_NEAR(*pa->dec_deg, *pb->dec_deg, 1e-9);
+      EXPECT_NEAR(*pa->spectral, *pb->spectral, 1e-3);  // Hz
+    }
+  EXPECT_NEAR(HeaderNumber(m, "BMAJ").value_or(0), 1.25e-2, 1e-12);
+  EXPECT_NEAR(HeaderNumber(m, "BPA").value_or(0), 35.0, 1e-9);
+  EXPECT_NEAR(HeaderNumber(m, "RESTFRQ").value_or(0), 110.2013541e9, 1e-3);
+  EXPECT_EQ(HeaderValue(m, "SPECSYS").value_or(""), "LSRK");
+  EXPECT_EQ(HeaderValue(m, "BUNIT").value_or(""), "Jy/beam");
 }
 
 }  // namespace
