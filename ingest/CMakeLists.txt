@@ -3,7 +3,7 @@
 find_path(CASACORE_INCLUDE_DIR casacore/images/Images/ImageFITSConverter.h REQUIRED)
 set(SKYBRICK_CASACORE_LIBRARIES)
 foreach(lib casa_images casa_coordinates casa_lattices casa_fits casa_measures casa_tables casa_casa
-    casa_mirlib)
+    casa_mirlib casa_scimath)
   find_library(CASACORE_LIB_${lib} ${lib} REQUIRED)
   list(APPEND SKYBRICK_CASACORE_LIBRARIES ${CASACORE_LIB_${lib}})
 endforeach()

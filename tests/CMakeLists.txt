@@ -27,8 +27,11 @@ skybrick_test(cmd_test cmd/cli_test.cpp)
 # CASA images and IDIA HDF5: inputs made at test time by ingest/radio_inputs.py.
 skybrick_test(radio_test ingest/radio_test.cpp)
 target_compile_definitions(radio_test PRIVATE SKYBRICK_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
-# The MIRIAD test writes its image with casacore's copy of MIRIAD's I/O library.
-target_link_libraries(radio_test PRIVATE ${CASACORE_LIB_casa_mirlib})
+# The MIRIAD test writes its image with casacore's copy of MIRIAD's I/O library,
+# and the per-channel beam test sets beams through casacore.
+target_link_libraries(radio_test PRIVATE ${CASACORE_LIB_casa_mirlib} ${CASACORE_LIB_casa_images}
+  ${CASACORE_LIB_casa_coordinates} ${CASACORE_LIB_casa_lattices} ${CASACORE_LIB_casa_tables}
+  ${CASACORE_LIB_casa_casa} ${CASACORE_LIB_casa_scimath})
 skybrick_test(render_test render/render_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)

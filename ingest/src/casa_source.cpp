@@ -181,7 +181,7 @@ class CasaSource final : public VolumeSource {
       std::string card = text.substr(at, 80);
       while (!card.empty() && card.back() == ' ') card.pop_back();
       if (card == "END") break;
-      info_.header_cards.push_back(card);
+      info_.header_cards.push_back(detail::PrintableCard(card));
     }
     shape_ = image_->shape();
     const size_t nd = shape_.nelements();

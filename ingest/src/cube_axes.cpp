@@ -11,10 +11,14 @@ Result<CubeAxes> ChooseCubeAxes(const std::string& path, const std::vector<int64
   CubeAxes c;
   if (n != 3 && n != 4)
     return InvalidArgument(path + " has " + std::to_string(n) + " axes; skybrick reads 3-D and 4-D images");
-  for (int a = 0; a < n; ++a)
-    if (lengths[static_cast<size_t>(a)] < 1)
-      return InvalidArgument(path + ": axis " + std::to_string(a + 1) + " has length " +
-                             std::to_string(lengths[static_cast<size_t>(a)]));
+  int64_t voxels = 1;
+  for (int a = 0; a < n; ++a) {
+    const int64_t len = lengths[static_cast<size_t>(a)];
+    if (len < 1)
+      return InvalidArgument(path + ": axis " + std::to_string(a + 1) + " has length " + std::to_string(len));
+    if (__builtin_mul_overflow(voxels, len, &voxels) || voxels > (int64_t{1} << 62))
+      return InvalidArgument(path + ": the image's axes multiply to more than 2^62 voxels");
+  }
   if (n == 3) {
     if (stokes >= 0 && stokes_axis < 0) return InvalidArgument(path + " has no Stokes axis; drop --stokes");
     if (stokes_axis >= 0 && stokes > 0)
@@ -43,6 +47,12 @@ Result<CubeAxes> ChooseCubeAxes(const std::string& path, const std::vector<int64
   for (int a = 0; a < 4; ++a)
     if (a != drop) c.keep[k++] = a;
   return c;
+}
+
+std::string PrintableCard(std::string card) {
+  for (char& c : card)
+    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) > 0x7e) c = '?';
+  return card;
 }
 
 std::string StokesCodeName(int code) {

@@ -20,6 +20,7 @@ struct CubeAxes {
 // plane asked for (-1 = none). Mirrors the FITS reader: a 4-D image drops its Stokes axis, else a
 // length-1 axis. Errors: InvalidArgument naming `path` (not 3-D/4-D, a Stokes axis longer than 1
 // with no plane chosen, a plane beyond it, --stokes without a Stokes axis).
+// Also InvalidArgument when the voxel count would not fit in 62 bits.
 Result<CubeAxes> ChooseCubeAxes(const std::string& path, const std::vector<int64_t>& lengths,
                                 int stokes_axis, int stokes);
 
@@ -29,6 +30,10 @@ std::string StokesCodeName(int code);
 // The names of the `n` planes of FITS axis `axis` (1-based) from its CRVAL/CDELT/CRPIX cards in
 // `cards`, e.g. {"I", "Q", "U", "V"}.
 std::vector<std::string> StokesNamesFromCards(const std::vector<std::string>& cards, int axis, int64_t n);
+
+// A header card as FITS allows it: bytes outside printable ASCII (0x20-0x7E) become '?', so a
+// manifest (JSON, UTF-8) can always hold it.
+std::string PrintableCard(std::string card);
 
 // The value of card `key` as text (quotes and comment removed, trimmed); empty when absent.
 std::string CardValue(const std::vector<std::string>& cards, const std::string& key);

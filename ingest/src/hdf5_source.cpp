@@ -75,6 +75,7 @@ std::string Key8(const std::string& key) {
 }
 
 std::string FitCard(std::string card) {
+  card = detail::PrintableCard(card);
   if (card.size() > 80) card.resize(80);
   while (!card.empty() && card.back() == ' ') card.pop_back();
   return card;
@@ -102,7 +103,6 @@ std::string StringCard(const std::string& key, const std::string& value) {
 
 // The shortest text that reads back as the same double, in FITS form (a '.' or an 'E').
 std::string RealText(double v) {
-  if (!std::isfinite(v)) return "0.0";  // FITS has no NaN literal; such a card carries nothing
   char buf[64];
   auto r = std::to_chars(buf, buf + sizeof buf, v);
   std::string s(buf, r.ptr);
@@ -298,7 +298,8 @@ class Hdf5Source final : public VolumeSource {
     } else if (cls == H5T_FLOAT) {
       double v = 0;
       if (H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &v) < 0) return InvalidArgument(path_ + ": cannot read attribute " + name);
-      info_.header_cards.push_back(ValueCard(card_key, RealText(v)));
+      // FITS has no literal for NaN or infinity: such an attribute gives no card rather than a made-up value.
+      if (std::isfinite(v)) info_.header_cards.push_back(ValueCard(card_key, RealText(v)));
     }
     return Status::Ok();
   }

@@ -111,6 +111,15 @@ def make_hdf5(out):
         if name == "cube":
             # The same values as float64: read through double, still bit-exact.
             write_idia(np, h5py, os.path.join(out, "cube64.hdf5"), hdr, data.astype("<f8"))
+    # Attributes a FITS header cannot hold as they are: bytes beyond ASCII, a NaN, a long key.
+    write_idia(np, h5py, os.path.join(out, "odd.h5"), fits.getheader(os.path.join(out, "cube.fits")),
+               fits.getdata(os.path.join(out, "cube.fits")).astype("<f4"))
+    with h5py.File(os.path.join(out, "odd.h5"), "a") as f:
+        g = f["0"]
+        del g.attrs["OBJECT"]
+        g.attrs.create("OBJECT", np.bytes_(b"caf\xe9 \x01L1448"))
+        g.attrs["DATAMIN"] = np.float64("nan")
+        g.attrs["LONGKEYNAME"] = np.float64(1.5)
     with h5py.File(os.path.join(out, "nogroup.h5"), "w") as f:
         f.create_group("other").create_dataset("DATA", data=np.zeros((2, 2, 2), "<f4"))
 

@@ -2,6 +2,9 @@
 // the ingest of the same cube as FITS. The inputs are made at test time from the bundled l1448
 // cube by tests/ingest/radio_inputs.py (python3-casacore, python3-h5py); a test skips, saying
 // why, only when such a module is missing.
+#include <casacore/casa/Quanta/Quantum.h>
+#include <casacore/images/Images/ImageInfo.h>
+#include <casacore/images/Images/PagedImage.h>
 #include <casacore/mirlib/miriad.h>
 #include <fitsio.h>
 #include <gtest/gtest.h>
@@ -519,6 +522,54 @@ TEST(RadioMiriad, when_miriad_image_is_ingested_then_data_mask_and_wcs_match_the
   EXPECT_NEAR(HeaderNumber(m, "RESTFRQ").value_or(0), 110.2013541e9, 1e-3);
   EXPECT_EQ(HeaderValue(m, "SPECSYS").value_or(""), "LSRK");
   EXPECT_EQ(HeaderValue(m, "BUNIT").value_or(""), "Jy/beam");
+}
+
+TEST(RadioHdf5, when_attributes_are_not_fits_values_then_cards_stay_ascii_and_nothing_is_made_up) {
+  REQUIRE_INPUTS("hdf5");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  auto r = IngestPath(in / "odd.h5", t / "odd.skyb");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  auto s = Open(t / "odd.skyb");
+  ASSERT_TRUE(s);
+  const Manifest& m = s->manifest();
+  EXPECT_EQ(HeaderValue(m, "OBJECT").value_or(""), "caf? ?L1448");
+  EXPECT_FALSE(HeaderValue(m, "DATAMIN"));  // NaN: no card
+  bool hierarch = false;
+  for (const auto& c : m.header_cards) hierarch = hierarch || c == "HIERARCH LONGKEYNAME =                  1.5";
+  EXPECT_TRUE(hierarch);
+  // The manifest is valid JSON (UTF-8) and reads back.
+  auto again = Store::Open(t / "odd.skyb");
+  EXPECT_TRUE(again.ok());
+}
+
+TEST(RadioCasa, when_casa_image_has_per_channel_beams_then_the_median_area_beam_is_given) {
+  REQUIRE_INPUTS("casa");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  std::filesystem::copy(in / "cube.image", t / "mb.image", std::filesystem::copy_options::recursive);
+  try {
+    // 53 channels, the beam growing with the channel (areas increase): the median is channel 26.
+    casacore::PagedImage<float> im(t / "mb.image");
+    casacore::ImageInfo ii = im.imageInfo();
+    ii.removeRestoringBeam();
+    ii.setAllBeams(53, 0, casacore::GaussianBeam());
+    for (int c = 0; c < 53; ++c)
+      ii.setBeam(c, -1, casacore::Quantity(36.0 + 0.1 * c, "arcsec"), casacore::Quantity(30.0, "arcsec"),
+                 casacore::Quantity(20.0, "deg"));
+    im.setImageInfo(ii);
+  } catch (const std::exception& e) {
+    FAIL() << "casacore: " << e.what();
+  }
+  auto r = IngestPath(t / "mb.image", t / "mb.skyb");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  auto s = Open(t / "mb.skyb");
+  ASSERT_TRUE(s);
+  const Manifest& m = s->manifest();
+  EXPECT_EQ(HeaderValue(m, "CASAMBM").value_or(""), "T");
+  EXPECT_NEAR(HeaderNumber(m, "BMAJ").value_or(0), (36.0 + 2.6) / 3600, 1e-12);
+  EXPECT_NEAR(HeaderNumber(m, "BMIN").value_or(0), 30.0 / 3600, 1e-12);
+  EXPECT_NEAR(HeaderNumber(m, "BPA").value_or(0), 20.0, 1e-9);
 }
 
 }  // namespace
