@@ -17,15 +17,26 @@ Runner AddInfo(CLI::App& app) {
                   "Example: skybrick info cube.skyb --json | python3 -m json.tool");
   app.add_option("STORE", *path, "Store folder")->required();
   app.add_flag("--json", *json, "Print the whole manifest as JSON");
-  app.add_flag("--verify", *verify, "Check every file's checksum (reads the whole store)");
+  app.add_flag("--verify", *verify,
+               "Check the whole store (reads every byte): each file's size and CRC-32C, each "
+               "shard's identity (store, level, shard), files missing or not listed; prints every "
+               "problem, exit 1 if any");
   return [path, json, verify]() -> int {
     auto store = Store::Open(*path);
     if (!store.ok()) return Fail("info", store.status().message());
+    const StoreHealth health = (*store)->Health();
+    if (!health.warning.empty())
+      std::fprintf(stderr, "info: warning: %s: %s\n", (*store)->path().c_str(), health.warning.c_str());
     if (*verify) {
-      Status st = (*store)->Verify();
-      if (!st.ok()) return Fail("info", (*store)->path() + ": " + st.message());
-      std::fprintf(stderr, "%s: all %zu files match their checksums\n", (*store)->path().c_str(),
-                   (*store)->manifest().files.size());
+      const auto problems = (*store)->VerifyAll();
+      for (const auto& p : problems) std::fprintf(stderr, "%s: %s\n", (*store)->path().c_str(), p.c_str());
+      if (!problems.empty())
+        return Fail("info", (*store)->path() + ": " + std::to_string(problems.size()) +
+                                (problems.size() == 1 ? " problem" : " problems") + " found");
+      std::fprintf(stderr,
+                   "%s: all %zu files match their sizes and checksums%s, no unlisted files\n",
+                   (*store)->path().c_str(), (*store)->manifest().files.size(),
+                   (*store)->manifest().store_uuid.empty() ? "" : " and every shard its identity");
     }
     const Manifest& m = (*store)->manifest();
     if (*json) {
@@ -52,6 +63,8 @@ Runner AddInfo(CLI::App& app) {
     std::printf("  robust range %.7g .. %.7g (0.5 and 99.5 percentiles)\n", m.robust_min,
                 m.robust_max);
     std::printf("  header       %zu cards\n", m.header_cards.size());
+    std::printf("  format       %d%s%s\n", m.format_version, m.store_uuid.empty() ? "" : ", store id ",
+                m.store_uuid.c_str());
     for (const char* k : {"source", "created", "skybrick_version"}) {
       auto it = m.provenance.find(k);
       if (it != m.provenance.end()) std::printf("  %-12s %s\n", k, it->second.c_str());

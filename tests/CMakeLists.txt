@@ -1,7 +1,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-add_library(skybrick_test_util STATIC common/test_util.cpp)
+add_library(skybrick_test_util STATIC common/test_util.cpp common/damage.cpp)
 target_include_directories(skybrick_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(skybrick_test_util PUBLIC skybrick::ingest skybrick::store GTest::gtest
   PkgConfig::CFITSIO ZLIB::ZLIB)
@@ -19,7 +19,8 @@ function(skybrick_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endfunction()
 
-skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp)
+skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp
+  store/damage_test.cpp)
 skybrick_test(lod_test lod/roi_test.cpp lod/products_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp)

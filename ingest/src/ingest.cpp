@@ -46,8 +46,8 @@ std::string UtcNow() {
 // Writes every shard of one brick row of a level, in parallel; records what was written.
 class RowWriter {
  public:
-  RowWriter(std::string dir, Index3 dims0, int brick, int shard_xy)
-      : dir_(std::move(dir)), dims0_(dims0), brick_(brick), shard_xy_(shard_xy) {}
+  RowWriter(std::string dir, Index3 dims0, int brick, int shard_xy, std::string uuid)
+      : dir_(std::move(dir)), dims0_(dims0), brick_(brick), shard_xy_(shard_xy), uuid_(std::move(uuid)) {}
 
   // Writes the shards of brick row `row` of `level` that `region` (global voxels of the level; its z
   // range is the row's planes) covers. The region starts on a shard boundary in x and y.
@@ -63,7 +63,7 @@ class RowWriter {
     Status first;
     tbb::parallel_for(int64_t{0}, nsx * nsy, [&](int64_t i) {
       const Index3 s{sx0 + i % nsx, sy0 + i / nsx, row};
-      auto r = WriteShard(dir_, level, s, grid, views);
+      auto r = WriteShard(dir_, level, s, grid, views, uuid_);
       std::lock_guard<std::mutex> lock(mu);
       if (!r.ok()) {
         if (first.ok()) first = r.status();
@@ -86,6 +86,7 @@ class RowWriter {
   std::string dir_;
   Index3 dims0_;
   int brick_, shard_xy_;
+  std::string uuid_;  // the store's, written into every shard
   std::map<std::string, FileEntry> files_;
   std::map<int, int64_t> shards_per_level_;
   int64_t bytes_ = 0;
@@ -243,7 +244,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, po));
   const Index3 dims = info.dims;
 
-  RowWriter writer(builder->dir(), dims, plan.brick, plan.shard_xy);
+  RowWriter writer(builder->dir(), dims, plan.brick, plan.shard_xy, builder->uuid());
   detail::RunningStats stats;
   int64_t total_work = plan.voxels * 4, work_done = 0;  // the histogram pass adds voxels * 4
   for (const StagePlan& st : plan.stages)

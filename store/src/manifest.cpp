@@ -6,6 +6,7 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 
+#include "skybrick/store/checksum.h"
 #include "skybrick/store/pyramid.h"
 
 namespace skybrick {
@@ -23,6 +24,15 @@ std::string Hex32(uint32_t v) {
   char buf[16];
   std::snprintf(buf, sizeof buf, "%08x", v);
   return buf;
+}
+
+constexpr const char* kSelfChecksum = "manifest_crc32c";
+
+// The checksum covers the canonical (compact, sorted keys) text of every other member, so any
+// whitespace or key order in the file is fine, and every value is covered.
+uint32_t CanonicalCrc(const json& j) {
+  const std::string text = j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return Crc32c(0, text.data(), text.size());
 }
 
 struct Parser {
@@ -120,7 +130,9 @@ std::string ManifestToJson(const Manifest& m, int indent) {
   json files = json::object();
   for (const auto& [path, e] : m.files) files[path] = {{"size", e.size}, {"crc32c", Hex32(e.crc32c)}};
   j["files"] = files;
-  return j.dump(indent) + "\n";
+  if (!m.store_uuid.empty()) j["store_uuid"] = m.store_uuid;
+  if (m.format_version >= 2) j[kSelfChecksum] = Hex32(CanonicalCrc(j));
+  return j.dump(indent, ' ', false, json::error_handler_t::replace) + "\n";
 }
 
 Result<Manifest> ManifestFromJson(const std::string& text) {
@@ -128,12 +140,30 @@ Result<Manifest> ManifestFromJson(const std::string& text) {
   if (j.is_discarded() || !j.is_object()) return DataLoss("manifest.json is not valid JSON");
   Parser p;
   Manifest m;
+
   if (p.String(j, "format", "") != "skybrick-store")
     return DataLoss("manifest.json is not a skybrick store manifest");
   m.format_version = static_cast<int>(p.Int(j, "format_version", "", 1, 1000));
   if (p.status.ok() && m.format_version > kStoreFormatVersion)
     return DataLoss("store format version " + std::to_string(m.format_version) +
                     " is newer than this skybrick reads (" + std::to_string(kStoreFormatVersion) + ")");
+  if (j.contains(kSelfChecksum)) {
+    const json c = j[kSelfChecksum];
+    j.erase(kSelfChecksum);
+    const std::string want = c.is_string() ? c.get<std::string>() : std::string();
+    const std::string got = Hex32(CanonicalCrc(j));
+    if (want != got)
+      return DataLoss("manifest.json is corrupt or was edited: its content's CRC-32C is " + got +
+                      ", its manifest_crc32c says " + (c.is_string() ? want : c.dump()));
+    m.self_checked = true;
+  }
+  if (p.status.ok() && m.format_version >= 2 && !m.self_checked)
+    return DataLoss("manifest.json of format version " + std::to_string(m.format_version) +
+                    " has no manifest_crc32c: it was cut or edited");
+  if (j.contains("store_uuid")) {
+    m.store_uuid = p.String(j, "store_uuid", "");
+    if (m.store_uuid.empty() || m.store_uuid.size() > 64) p.Fail("store_uuid", "is not a store id");
+  }
   m.dims = p.Dims3(j, "dims", "");
   m.brick = static_cast<int>(p.Int(j, "brick", "", 8, 256));
   m.shard_xy = static_cast<int>(p.Int(j, "shard_xy", "", 8, 65536));

@@ -14,10 +14,15 @@
 #include <list>
 #include <map>
 #include <mutex>
-#include <openvdb/io/File.h>
+#include <functional>
+#include <openvdb/io/Stream.h>
+#include <set>
+#include <tbb/task_arena.h>
 #include <sstream>
 #include <unordered_map>
 
+#include "skybrick/store/checksum.h"
+#include "skybrick/store/shard_source.h"
 #include "skybrick/store/writer.h"
 #include "vdb.h"
 
@@ -39,162 +44,53 @@ std::atomic<uint64_t> g_store_counter{1};
 
 int GridIndex(Method m) { return m == Method::kData ? 0 : (m == Method::kMax ? 1 : 2); }
 
-// One open shard file. Its topology is in memory; voxel buffers are decoded by OpenVDB on first
-// touch, copied into a Brick, and then stolen from the tree so the tree never holds decoded data:
-// decoded data lives only in the BrickCache, under its byte budget. A brick needed again after that
-// re-reads the grid's topology (cheap) and decodes again.
-class Shard {
+std::string Hex32(uint32_t v) {
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "%08x", v);
+  return buf;
+}
+
+// A read-only, seekable istream buffer over verified bytes in memory (OpenVDB's io::Stream parses
+// from any istream; nothing is memory-mapped or loaded later from the file).
+class MemoryInBuf : public std::streambuf {
  public:
-  Shard(std::string path, std::string rel, int level, Index3 shard, const LevelGrid& grid, int64_t expected_size)
-      : path_(std::move(path)), rel_(std::move(rel)), level_(level), shard_(shard), grid_(grid),
-        expected_size_(expected_size) {}
-
-  // The file must still have the size the manifest records: a file truncated under a memory
-  // mapping raises SIGBUS on access instead of an error, so decoding checks before touching it.
-  // (A truncation racing a decode already under way is not caught; see docs/operations.md.)
-  Status CheckSize() const {
-    struct stat st;
-    if (::stat(path_.c_str(), &st) != 0)
-      return DataLoss("store file " + rel_ + " is missing: " + std::strerror(errno));
-    if (expected_size_ >= 0 && st.st_size != expected_size_)
-      return DataLoss("store file " + rel_ + " changed on disk: " + std::to_string(st.st_size) +
-                      " bytes, the manifest records " + std::to_string(expected_size_));
-    return Status::Ok();
+  MemoryInBuf(const char* data, size_t size) {
+    char* p = const_cast<char*>(data);
+    setg(p, p, p + size);
   }
 
-  Status Open() {
-    SKYBRICK_RETURN_IF_ERROR(CheckSize());
-    try {
-      file_ = std::make_unique<openvdb::io::File>(path_);
-      // Files under the copy limit are otherwise first copied to a temporary file.
-      file_->setCopyMaxBytes(0);
-      file_->open(/*delayLoad=*/true);
-    } catch (const std::exception& e) {
-      return DataLoss("store file " + rel_ + " is corrupt: " + e.what());
-    }
-    return Status::Ok();
+ protected:
+  pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
+    const off_type base = dir == std::ios_base::beg   ? 0
+                          : dir == std::ios_base::cur ? static_cast<off_type>(gptr() - eback())
+                                                      : static_cast<off_type>(egptr() - eback());
+    const off_type p = base + off;
+    if (p < 0 || p > egptr() - eback()) return pos_type(off_type(-1));
+    setg(eback(), eback() + p, egptr());
+    return pos_type(p);
   }
-
-  // Fills `brick` (global brick index) into `out`; returns false when the brick is blank.
-  Result<bool> Decode(Method method, Index3 brick, Brick* out) {
-    std::lock_guard<std::mutex> lock(mu_);
-    SKYBRICK_RETURN_IF_ERROR(CheckSize());
-    SKYBRICK_RETURN_IF_ERROR(EnsureGrid(method));
-    const int g = GridIndex(method);
-    const int64_t local = LocalBrick(brick);
-    if (!occupied_[g][static_cast<size_t>(local)]) return false;
-    if (consumed_[g][static_cast<size_t>(local)]) {
-      grids_[g].reset();
-      SKYBRICK_RETURN_IF_ERROR(EnsureGrid(method));
-    }
-    const int b = grid_.brick;
-    out->values.assign(static_cast<size_t>(b) * b * b, kNaN);
-    const Box3 box = grid_.BrickBox(brick);
-    const Index3 o = {brick.x * b, brick.y * b, brick.z * b};
-    auto& tree = grids_[g]->tree();
-    try {
-      for (int64_t z = box.inclusive_min().z; z < box.exclusive_max().z; z += kLeaf)
-        for (int64_t y = box.inclusive_min().y; y < box.exclusive_max().y; y += kLeaf)
-          for (int64_t x = box.inclusive_min().x; x < box.exclusive_max().x; x += kLeaf) {
-            const openvdb::Coord c(static_cast<int>(x), static_cast<int>(y), static_cast<int>(z));
-            auto* leaf = tree.probeLeaf(c);
-            if (leaf) {
-              const float* data = leaf->buffer().data();  // decodes from the mapped file
-              for (int i = 0; i < 512; ++i) {
-                if (!leaf->isValueOn(static_cast<openvdb::Index>(i))) continue;
-                const int lx = i >> 6, ly = (i >> 3) & 7, lz = i & 7;
-                out->values[static_cast<size_t>(((z - o.z + lz) * b + (y - o.y + ly)) * b +
-                                                (x - o.x + lx))] = data[i];
-              }
-              delete tree.stealNode<openvdb::FloatTree::LeafNodeType>(c, 0.f, false);
-            } else {
-              float v;
-              if (!tree.probeValue(c, v)) continue;
-              for (int lz = 0; lz < kLeaf; ++lz)
-                for (int ly = 0; ly < kLeaf; ++ly)
-                  for (int lx = 0; lx < kLeaf; ++lx)
-                    out->values[static_cast<size_t>(((z - o.z + lz) * b + (y - o.y + ly)) * b +
-                                                    (x - o.x + lx))] = v;
-            }
-          }
-    } catch (const std::exception& e) {
-      grids_[g].reset();
-      return DataLoss("store file " + rel_ + " is corrupt: " + e.what());
-    }
-    consumed_[g][static_cast<size_t>(local)] = 1;
-    bytes_ += static_cast<int64_t>(b) * b * b * 4;
-    return true;
+  pos_type seekpos(pos_type p, std::ios_base::openmode m) override {
+    return seekoff(off_type(p), std::ios_base::beg, m);
   }
+};
 
-  // Topology of the grids read so far plus the mapped file bytes decoding touched: what this shard
-  // costs in RSS while open.
-  int64_t Bytes() const { return bytes_.load(); }
+// One shard file, read whole, verified and parsed: its grids (every voxel decoded, nothing loaded
+// later) and which of its brick columns hold data. Immutable once made, so any number of threads
+// decode bricks from it at once.
+struct ParsedShard {
+  openvdb::FloatGrid::ConstPtr grids[3];
+  int64_t bytes = 0;  // what the parsed trees hold in memory
+};
 
-  Result<bool> IsOccupied(Method method, Index3 brick) {
-    std::lock_guard<std::mutex> lock(mu_);
-    SKYBRICK_RETURN_IF_ERROR(EnsureGrid(method));
-    return occupied_[GridIndex(method)][static_cast<size_t>(LocalBrick(brick))] != 0;
-  }
-
- private:
-  int64_t PerSide() const { return grid_.shard_xy / grid_.brick; }
-  int64_t LocalBrick(Index3 b) const {
-    const int64_t per = PerSide();
-    return (b.y % per) * per + (b.x % per);
-  }
-
-  Status EnsureGrid(Method method) {
-    const int g = GridIndex(method);
-    if (grids_[g]) return Status::Ok();
-    try {
-      if (!file_->hasGrid(MethodName(method)))
-        return DataLoss("store file " + rel_ + " has no grid '" + MethodName(method) + "'");
-      grids_[g] = openvdb::gridPtrCast<openvdb::FloatGrid>(file_->readGrid(MethodName(method)));
-      if (!grids_[g])
-        return DataLoss("store file " + rel_ + ": grid '" + MethodName(method) + "' is not float");
-      bytes_ += static_cast<int64_t>(grids_[g]->tree().memUsage());
-    } catch (const std::exception& e) {
-      return DataLoss("store file " + rel_ + " is corrupt: " + e.what());
-    }
-    const int64_t per = PerSide();
-    auto& occ = occupied_[g];
-    if (occ.empty()) {
-      occ.assign(static_cast<size_t>(per * per), 0);
-      const auto& tree = grids_[g]->tree();
-      const Box3 sbox = grid_.ShardBox(shard_);
-      auto mark = [&](const openvdb::CoordBBox& bb) {
-        for (int64_t y = bb.min().y(); y <= bb.max().y(); y += grid_.brick)
-          for (int64_t x = bb.min().x(); x <= bb.max().x(); x += grid_.brick) {
-            if (!sbox.Contains(Index3{x, y, sbox.inclusive_min().z})) continue;
-            occ[static_cast<size_t>(LocalBrick({x / grid_.brick, y / grid_.brick, 0}))] = 1;
-          }
-      };
-      for (auto it = tree.cbeginLeaf(); it; ++it) {
-        openvdb::CoordBBox bb(it->origin(), it->origin().offsetBy(kLeaf - 1));
-        mark(bb);
-      }
-      auto vit = tree.cbeginValueOn();
-      vit.setMaxDepth(openvdb::FloatTree::RootNodeType::LEVEL - 1);  // tiles only: no buffer loads
-      for (; vit; ++vit) {
-        openvdb::CoordBBox bb;
-        vit.getBoundingBox(bb);
-        mark(bb);
-      }
-    }
-    consumed_[g].assign(static_cast<size_t>(per * per), 0);
-    return Status::Ok();
-  }
-
-  std::mutex mu_;
-  std::string path_, rel_;
-  int level_;
-  Index3 shard_;
-  LevelGrid grid_;
-  int64_t expected_size_;  // from the manifest; -1 when it lists none
-  std::unique_ptr<openvdb::io::File> file_;
-  openvdb::FloatGrid::Ptr grids_[3];
-  std::vector<uint8_t> occupied_[3], consumed_[3];
-  std::atomic<int64_t> bytes_{0};
+// Per shard, for the store's lifetime: the load lock (one parse of a shard at a time), the parsed
+// shard while someone holds it or the open-shard LRU keeps it, and its occupancy (a byte per brick
+// column and grid, kept after the parsed shard is dropped: IsBrickStored and blank bricks then need
+// no read).
+struct ShardSlot {
+  std::mutex mu;
+  std::weak_ptr<const ParsedShard> parsed;
+  std::atomic<bool> occupancy_known{false};
+  std::vector<uint8_t> occupied[3];
 };
 
 class StoreImpl final : public Store {
@@ -202,39 +98,60 @@ class StoreImpl final : public Store {
   StoreImpl(std::string path, Manifest m, StoreOptions opt)
       : path_(std::move(path)), id_(StoreIdFromPath(path_)), m_(std::move(m)), opt_(std::move(opt)) {
     if (!opt_.cache) opt_.cache = std::make_shared<BrickCache>(opt_.default_cache_bytes);
+    if (!opt_.source) opt_.source = LocalShardSource(path_);
     number_ = g_store_counter.fetch_add(1);
     for (const auto& l : m_.levels) grids_.push_back(LevelGrid{l.dims, m_.brick, m_.shard_xy});
     present_.resize(m_.levels.size());
+    slots_.resize(m_.levels.size());
+    if (m_.format_version < 2 || m_.store_uuid.empty())
+      health_.warning = "store format version " + std::to_string(m_.format_version) +
+                        " has no manifest checksum and no shard identity (every file's size and "
+                        "CRC-32C are still checked); re-ingest it to add them";
   }
 
+  // Checks what can be checked without reading voxel data: the manifest's file list against the
+  // shard naming, every listed file present with its recorded size, no file the manifest does not
+  // list. Errors: DataLoss naming the first file at fault.
   Status Init() {
+    if (m_.format_version >= 2 && m_.store_uuid.empty())
+      return DataLoss("manifest.json of format version " + std::to_string(m_.format_version) +
+                      " has no store_uuid");
     for (const auto& [rel, entry] : m_.files) {
       int level;
       long long sz, sx, sy;
       char tail;
       if (std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) != 5)
         continue;
-      if (level < 0 || level >= m_.level_count() || ShardPath(level, {sx, sy, sz}) != rel)
+      if (level < 0 || level >= m_.level_count() || ShardPath(level, {sx, sy, sz}) != rel ||
+          !Box3::FromDims(grids_[static_cast<size_t>(level)].ShardCount()).Contains(Index3{sx, sy, sz}))
         return DataLoss("manifest lists an unexpected file " + rel);
-      present_[static_cast<size_t>(level)][grids_[static_cast<size_t>(level)].ShardLinear(
-          {sx, sy, sz})] = &entry;
+      const int64_t linear = grids_[static_cast<size_t>(level)].ShardLinear({sx, sy, sz});
+      present_[static_cast<size_t>(level)][linear] = &entry;
+      slots_[static_cast<size_t>(level)][linear] = std::make_unique<ShardSlot>();
     }
     for (const auto& [rel, entry] : m_.files) {
-      struct stat st;
-      const std::string full = path_ + "/" + rel;
-      if (::stat(full.c_str(), &st) != 0) return DataLoss("store file " + rel + " is missing");
-      if (st.st_size != entry.size)
-        return DataLoss("store file " + rel + " is truncated or altered: " +
-                        std::to_string(st.st_size) + " bytes, the manifest says " +
-                        std::to_string(entry.size));
+      auto size = opt_.source->Size(rel);
+      if (!size.ok()) {
+        if (size.status().code() == StatusCode::kNotFound)
+          return DataLoss("store file " + rel + " is missing");
+        return DataLoss(size.status().message());
+      }
+      if (*size != entry.size)
+        return DataLoss("store file " + rel + " is truncated or altered: " + std::to_string(*size) +
+                        " bytes, the manifest says " + std::to_string(entry.size));
     }
-    return Status::Ok();
+    return CheckUnlisted(/*all=*/nullptr);
   }
 
   const Manifest& manifest() const override { return m_; }
   const std::string& path() const override { return path_; }
   const std::string& id() const override { return id_; }
   CacheStats cache_stats() const override { return opt_.cache->Stats(); }
+
+  StoreHealth Health() const override {
+    std::lock_guard<std::mutex> lock(health_mu_);
+    return health_;
+  }
 
   std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const override {
     return opt_.cache->Find(CacheKey(variant, level, method, brick));
@@ -249,52 +166,67 @@ class StoreImpl final : public Store {
     OpenShardStats s;
     for (const auto& e : shard_lru_) {
       ++s.shards;
-      s.bytes += e.second->Bytes();
+      s.bytes += e.second->bytes;
     }
     return s;
   }
 
   Status Verify() const override {
-    for (const auto& [rel, entry] : m_.files) {
-      auto actual = ChecksumFile(path_ + "/" + rel);
-      if (!actual.ok()) return DataLoss("store file " + rel + " cannot be read: " + actual.status().message());
-      if (actual->size != entry.size || actual->crc32c != entry.crc32c)
-        return DataLoss("store file " + rel + " is corrupt: its checksum differs from the manifest");
-    }
-    return Status::Ok();
+    auto problems = VerifyAll();
+    return problems.empty() ? Status::Ok() : DataLoss(problems.front());
+  }
+
+  std::vector<std::string> VerifyAll() const override {
+    std::vector<std::string> problems;
+    Status st = CheckUnlisted(&problems);
+    if (!st.ok() && problems.empty()) problems.push_back(st.message());
+    std::vector<std::pair<std::string, const FileEntry*>> files;
+    for (const auto& [rel, entry] : m_.files) files.emplace_back(rel, &entry);
+    std::vector<std::string> found(files.size());
+    tbb::parallel_for(size_t{0}, files.size(), [&](size_t i) {
+      int level;
+      long long sz, sx, sy;
+      char tail;
+      const std::string& rel = files[i].first;
+      if (std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) == 5) {
+        auto r = LoadShard(level, {sx, sy, sz}, *files[i].second);  // size, CRC, parse, identity
+        if (!r.ok()) found[i] = r.status().message();
+      } else {
+        std::vector<char> buf;
+        Status s = ReadVerified(rel, *files[i].second, &buf);
+        if (!s.ok()) found[i] = s.message();
+      }
+    });
+    for (auto& f : found)
+      if (!f.empty()) problems.push_back(std::move(f));
+    return problems;
   }
 
   Status ReadBox(int level, Method method, const Box3& box, float* out,
                  ReadStats* stats) const override {
     SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
+    method = EffectiveMethod(level, method);
     const LevelGrid& grid = grids_[static_cast<size_t>(level)];
     if (!Box3::FromDims(grid.dims).Contains(box) || box.IsEmpty())
       return InvalidArgument("box " + box.ToString() + " is empty or outside level " +
                              std::to_string(level) + " (dims " + grid.dims.ToString() + ")");
     const Index3 shape = box.shape();
     const int b = grid.brick;
-    std::vector<Index3> bricks;
+    // The bricks the box needs, grouped by shard: each shard is read, verified and parsed once,
+    // shards in parallel, the bricks of one shard decoded in parallel from the parsed shard.
+    std::map<int64_t, std::vector<Index3>> by_shard;
     for (int64_t z = box.inclusive_min().z / b; z <= (box.exclusive_max().z - 1) / b; ++z)
       for (int64_t y = box.inclusive_min().y / b; y <= (box.exclusive_max().y - 1) / b; ++y)
         for (int64_t x = box.inclusive_min().x / b; x <= (box.exclusive_max().x - 1) / b; ++x)
-          bricks.push_back({x, y, z});
+          by_shard[grid.ShardLinear(grid.ShardOfBrick({x, y, z}))].push_back({x, y, z});
+    std::vector<const std::vector<Index3>*> groups;
+    for (const auto& [k, v] : by_shard) groups.push_back(&v);
     std::atomic<int64_t> touched{0}, loaded{0}, opened{0};
     std::mutex err_mu;
     Status err;
-    tbb::parallel_for(size_t{0}, bricks.size(), [&](size_t i) {
-      ReadStats local;
-      auto r = GetBrick(level, method, bricks[i], &local);
-      touched += local.bricks_touched;
-      loaded += local.bricks_loaded;
-      opened += local.shards_opened;
-      if (!r.ok()) {
-        std::lock_guard<std::mutex> lock(err_mu);
-        if (err.ok()) err = r.status();
-        return;
-      }
-      const Box3 part = grid.BrickBox(bricks[i]).Intersect(box);
-      const Brick* brick = r.value().get();
-      const Index3 bo{bricks[i].x * b, bricks[i].y * b, bricks[i].z * b};
+    auto copy_brick = [&](Index3 bi, const Brick* brick) {
+      const Box3 part = grid.BrickBox(bi).Intersect(box);
+      const Index3 bo{bi.x * b, bi.y * b, bi.z * b};
       const Index3 lo = part.inclusive_min(), hi = part.exclusive_max();
       const int64_t row = hi.x - lo.x;
       for (int64_t z = lo.z; z < hi.z; ++z)
@@ -310,6 +242,20 @@ class StoreImpl final : public Store {
             std::copy(src, src + row, dst);
           }
         }
+    };
+    tbb::parallel_for(size_t{0}, groups.size(), [&](size_t gi) {
+      const std::vector<Index3>& bricks = *groups[gi];
+      ReadStats local;
+      auto r = GetBricks(level, method, bricks, &local, [&](size_t i, const Brick* brick) {
+        copy_brick(bricks[i], brick);
+      });
+      touched += local.bricks_touched;
+      loaded += local.bricks_loaded;
+      opened += local.shards_opened;
+      if (!r.ok()) {
+        std::lock_guard<std::mutex> lock(err_mu);
+        if (err.ok()) err = r;
+      }
     });
     if (stats) {
       stats->bricks_touched += touched;
@@ -322,33 +268,62 @@ class StoreImpl final : public Store {
   Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
                                                  ReadStats* stats) const override {
     SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
-    Index3 n = grids_[static_cast<size_t>(level)].BrickCount();
-    if (!Box3::FromDims(n).Contains(brick))
+    method = EffectiveMethod(level, method);
+    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
+    if (!Box3::FromDims(grid.BrickCount()).Contains(brick))
       return InvalidArgument("brick " + brick.ToString() + " is outside level " +
                              std::to_string(level));
     ReadStats local;
-    auto r = GetBrick(level, method, brick, &local);
+    std::shared_ptr<const Brick> result;
+    const BrickKey key = CacheKey(0, level, method, brick);
+    if (auto hit = opt_.cache->Find(key)) {
+      ++local.bricks_touched;
+      result = hit;
+    } else {
+      // A miss decodes every stored brick of the shard that is not cached (one read, one parse):
+      // a renderer asking brick by brick would otherwise parse the same shard once per brick.
+      const Index3 s = grid.ShardOfBrick(brick);
+      std::vector<Index3> all;
+      const Box3 sb = grid.ShardBox(s);
+      for (int64_t y = sb.inclusive_min().y / grid.brick; y <= (sb.exclusive_max().y - 1) / grid.brick; ++y)
+        for (int64_t x = sb.inclusive_min().x / grid.brick; x <= (sb.exclusive_max().x - 1) / grid.brick; ++x)
+          all.push_back({x, y, brick.z});
+      ReadStats bulk;
+      Status st = GetBricks(level, method, all, &bulk, [&](size_t i, const Brick* b) {
+        if (all[i] == brick && b && !result) result = opt_.cache->Find(key);
+      }, /*keep=*/&result, brick);
+      local.bricks_loaded = bulk.bricks_loaded;
+      local.shards_opened = bulk.shards_opened;
+      if (result) ++local.bricks_touched;
+      if (!st.ok()) return st;
+    }
     if (stats) {
       stats->bricks_touched += local.bricks_touched;
       stats->bricks_loaded += local.bricks_loaded;
       stats->shards_opened += local.shards_opened;
     }
-    return r;
+    return result;
   }
 
   Result<bool> IsBrickStored(int level, Method method, Index3 brick,
                              ReadStats* stats) const override {
     SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
+    method = EffectiveMethod(level, method);
     const LevelGrid& grid = grids_[static_cast<size_t>(level)];
     if (!Box3::FromDims(grid.BrickCount()).Contains(brick))
       return InvalidArgument("brick " + brick.ToString() + " is outside level " +
                              std::to_string(level));
     const Index3 s = grid.ShardOfBrick(brick);
-    if (!FindEntry(level, s)) return false;
-    ReadStats local;
-    SKYBRICK_ASSIGN_OR_RETURN(auto shard, GetShard(level, s, &local));
-    if (stats) stats->shards_opened += local.shards_opened;
-    return shard->IsOccupied(EffectiveMethod(level, method), brick);
+    ShardSlot* slot = FindSlot(level, s);
+    if (!slot) return false;
+    if (!slot->occupancy_known.load(std::memory_order_acquire)) {
+      ReadStats local;
+      SKYBRICK_ASSIGN_OR_RETURN(auto parsed, GetParsed(level, s, &local));
+      if (stats) stats->shards_opened += local.shards_opened;
+    }
+    const auto& occ = slot->occupied[GridIndex(method)];
+    const int64_t lb = LocalBrick(grid, brick);
+    return lb < static_cast<int64_t>(occ.size()) && occ[static_cast<size_t>(lb)] != 0;
   }
 
  private:
@@ -364,10 +339,20 @@ class StoreImpl final : public Store {
     return Status::Ok();
   }
 
+  static int64_t LocalBrick(const LevelGrid& grid, Index3 b) {
+    const int64_t per = grid.shard_xy / grid.brick;
+    return (b.y % per) * per + (b.x % per);
+  }
+
   const FileEntry* FindEntry(int level, Index3 s) const {
     const auto& map = present_[static_cast<size_t>(level)];
     auto it = map.find(grids_[static_cast<size_t>(level)].ShardLinear(s));
     return it == map.end() ? nullptr : it->second;
+  }
+  ShardSlot* FindSlot(int level, Index3 s) const {
+    const auto& map = slots_[static_cast<size_t>(level)];
+    auto it = map.find(grids_[static_cast<size_t>(level)].ShardLinear(s));
+    return it == map.end() ? nullptr : it->second.get();
   }
 
   void Demote(int level, Method method, Index3 brick) const override {
@@ -383,27 +368,198 @@ class StoreImpl final : public Store {
                     (brick.z * nb.y + brick.y) * nb.x + brick.x};
   }
 
-  Result<std::shared_ptr<const Brick>> GetBrick(int level, Method method, Index3 brick,
-                                                ReadStats* stats) const {
-    method = EffectiveMethod(level, method);
-    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
-    const Index3 s = grid.ShardOfBrick(brick);
-    if (!FindEntry(level, s)) return std::shared_ptr<const Brick>();
-    const BrickKey key = CacheKey(0, level, method, brick);
-    if (auto hit = opt_.cache->Find(key)) {
-      ++stats->bricks_touched;
-      return hit;
+  // Remembers the first damage found, for Health(); returns it.
+  Status Damaged(Status st) const {
+    if (st.code() == StatusCode::kDataLoss) {
+      std::lock_guard<std::mutex> lock(health_mu_);
+      if (!health_.damaged) {
+        health_.damaged = true;
+        health_.reason = st.message();
+      }
     }
-    SKYBRICK_ASSIGN_OR_RETURN(auto shard, GetShard(level, s, stats));
-    auto out = std::make_shared<Brick>();
-    SKYBRICK_ASSIGN_OR_RETURN(bool stored, shard->Decode(method, brick, out.get()));
-    {
+    return st;
+  }
+
+  // The whole file, checked against its manifest entry: only bytes that pass reach a parser.
+  Status ReadVerified(const std::string& rel, const FileEntry& entry, std::vector<char>* buf) const {
+    Status st = opt_.source->ReadWhole(rel, entry.size, buf);
+    if (st.code() == StatusCode::kNotFound) return DataLoss("store file " + rel + " is missing");
+    SKYBRICK_RETURN_IF_ERROR(st);
+    if (static_cast<int64_t>(buf->size()) != entry.size)
+      return DataLoss("store file " + rel + " is truncated or altered: " +
+                      (static_cast<int64_t>(buf->size()) > entry.size
+                           ? std::string("more than ") + std::to_string(entry.size)
+                           : std::to_string(buf->size())) +
+                      " bytes, the manifest says " + std::to_string(entry.size));
+    const uint32_t crc = Crc32c(0, buf->data(), buf->size());
+    if (crc != entry.crc32c)
+      return DataLoss("store file " + rel + " is corrupt: its CRC-32C is " + Hex32(crc) +
+                      ", the manifest records " + Hex32(entry.crc32c));
+    return Status::Ok();
+  }
+
+  // Reads, verifies and parses one shard, and checks it is the shard it should be.
+  Result<std::shared_ptr<ParsedShard>> LoadShard(int level, Index3 s, const FileEntry& entry) const {
+    const std::string rel = ShardPath(level, s);
+    std::vector<char> buf;
+    SKYBRICK_RETURN_IF_ERROR(ReadVerified(rel, entry, &buf));
+    auto parsed = std::make_shared<ParsedShard>();
+    openvdb::MetaMap::Ptr meta;
+    openvdb::GridPtrVecPtr grids;
+    try {
+      MemoryInBuf sb(buf.data(), buf.size());
+      std::istream is(&sb);
+      openvdb::io::Stream vs(is, /*delayLoad=*/false);
+      meta = vs.getMetadata();
+      grids = vs.getGrids();
+    } catch (const std::exception& e) {
+      return DataLoss("store file " + rel + " cannot be parsed: " + e.what());
+    } catch (...) {
+      return DataLoss("store file " + rel + " cannot be parsed");
+    }
+    if (!meta || !grids) return DataLoss("store file " + rel + " cannot be parsed");
+    if (!m_.store_uuid.empty()) {
+      // Identity: a shard of another store, level or place (a swap, a copy) is refused even when
+      // its bytes match a manifest entry.
+      auto str = [&](const char* k) {
+        auto v = meta->getMetadata<openvdb::StringMetadata>(k);
+        return v ? v->value() : std::string("(none)");
+      };
+      auto i64 = [&](const char* k) -> int64_t {
+        if (auto v = meta->getMetadata<openvdb::Int64Metadata>(k)) return v->value();
+        if (auto v = meta->getMetadata<openvdb::Int32Metadata>(k)) return v->value();
+        return -1;
+      };
+      const std::string uuid = str("skybrick_store");
+      const int64_t l = i64("skybrick_level"), x = i64("skybrick_shard_x"), y = i64("skybrick_shard_y"),
+                    z = i64("skybrick_shard_z");
+      if (uuid != m_.store_uuid)
+        return DataLoss("store file " + rel + " belongs to another store (store " + uuid +
+                        ", this store is " + m_.store_uuid + ")");
+      if (l != level || x != s.x || y != s.y || z != s.z)
+        return DataLoss("store file " + rel + " is in the wrong place: it holds level " +
+                        std::to_string(l) + " shard (" + std::to_string(x) + "," + std::to_string(y) +
+                        "," + std::to_string(z) + ")");
+    }
+    const Box3 sbox = grids_[static_cast<size_t>(level)].ShardBox(s);
+    for (Method method : level == 0 ? std::vector<Method>{Method::kData}
+                                    : std::vector<Method>{Method::kMax, Method::kMean}) {
+      openvdb::FloatGrid::Ptr g;
+      for (const auto& gb : *grids)
+        if (gb && gb->getName() == MethodName(method)) g = openvdb::gridPtrCast<openvdb::FloatGrid>(gb);
+      if (!g)
+        return DataLoss("store file " + rel + " has no float grid '" + MethodName(method) + "'");
+      // Leaves outside the shard's box are never read, but a verified file has none.
+      const openvdb::CoordBBox bb = g->evalActiveVoxelBoundingBox();
+      if (!bb.empty() &&
+          (bb.min().x() < sbox.inclusive_min().x || bb.min().y() < sbox.inclusive_min().y ||
+           bb.min().z() < sbox.inclusive_min().z || bb.max().x() >= sbox.exclusive_max().x ||
+           bb.max().y() >= sbox.exclusive_max().y || bb.max().z() >= sbox.exclusive_max().z))
+        return DataLoss("store file " + rel + " holds voxels outside its shard");
+      parsed->bytes += static_cast<int64_t>(g->tree().memUsage());
+      parsed->grids[GridIndex(method)] = g;
+    }
+    return parsed;
+  }
+
+  // Occupancy of every grid of a parsed shard: which brick columns hold an active leaf or tile.
+  void MarkOccupancy(const LevelGrid& grid, Index3 s, const ParsedShard& p, ShardSlot* slot) const {
+    const int64_t per = grid.shard_xy / grid.brick;
+    const Box3 sbox = grid.ShardBox(s);
+    for (int g = 0; g < 3; ++g) {
+      if (!p.grids[g]) continue;
+      auto& occ = slot->occupied[g];
+      occ.assign(static_cast<size_t>(per * per), 0);
+      const auto& tree = p.grids[g]->tree();
+      auto mark = [&](const openvdb::CoordBBox& bb) {
+        for (int64_t y = bb.min().y(); y <= bb.max().y(); y += grid.brick)
+          for (int64_t x = bb.min().x(); x <= bb.max().x(); x += grid.brick) {
+            if (!sbox.Contains(Index3{x, y, sbox.inclusive_min().z})) continue;
+            occ[static_cast<size_t>(LocalBrick(grid, {x / grid.brick, y / grid.brick, 0}))] = 1;
+          }
+      };
+      for (auto it = tree.cbeginLeaf(); it; ++it)
+        mark(openvdb::CoordBBox(it->origin(), it->origin().offsetBy(kLeaf - 1)));
+      auto vit = tree.cbeginValueOn();
+      vit.setMaxDepth(openvdb::FloatTree::RootNodeType::LEVEL - 1);  // tiles only
+      for (; vit; ++vit) {
+        openvdb::CoordBBox bb;
+        vit.getBoundingBox(bb);
+        mark(bb);
+      }
+    }
+    slot->occupancy_known.store(true, std::memory_order_release);
+  }
+
+  // The parsed shard: from the open-shard LRU or read now (one reader per shard at a time).
+  Result<std::shared_ptr<const ParsedShard>> GetParsed(int level, Index3 s, ReadStats* stats) const {
+    ShardSlot* slot = FindSlot(level, s);
+    const FileEntry* entry = FindEntry(level, s);
+    if (!slot || !entry) return Internal("no shard " + ShardPath(level, s));
+    const ShardKey key{level, grids_[static_cast<size_t>(level)].ShardLinear(s)};
+    std::lock_guard<std::mutex> load_lock(slot->mu);
+    if (auto p = slot->parsed.lock()) {
       std::lock_guard<std::mutex> lock(shards_mu_);
-      TrimShards();
+      auto it = shard_index_.find(key);
+      if (it != shard_index_.end()) shard_lru_.splice(shard_lru_.begin(), shard_lru_, it->second);
+      return p;
     }
-    if (!stored) return std::shared_ptr<const Brick>();
-    ++stats->bricks_touched;
-    ++stats->bricks_loaded;
+    auto loaded = LoadShard(level, s, *entry);
+    if (!loaded.ok()) return Damaged(loaded.status());
+    std::shared_ptr<const ParsedShard> p = std::move(loaded).value();
+    MarkOccupancy(grids_[static_cast<size_t>(level)], s, *p, slot);
+    slot->parsed = p;
+    ++stats->shards_opened;
+    std::lock_guard<std::mutex> lock(shards_mu_);
+    auto it = shard_index_.find(key);
+    if (it != shard_index_.end()) {
+      it->second->second = p;
+      shard_lru_.splice(shard_lru_.begin(), shard_lru_, it->second);
+    } else {
+      shard_lru_.emplace_front(key, p);
+      shard_index_[key] = shard_lru_.begin();
+    }
+    TrimShards();
+    return p;
+  }
+
+  // Decodes one brick from a parsed shard into a new Brick; null when it holds no finite voxel.
+  std::shared_ptr<Brick> DecodeBrick(const LevelGrid& grid, const openvdb::FloatTree& tree,
+                                     Index3 brick) const {
+    const int b = grid.brick;
+    auto out = std::make_shared<Brick>();
+    out->values.assign(static_cast<size_t>(b) * b * b, kNaN);
+    const Box3 box = grid.BrickBox(brick);
+    const Index3 o = {brick.x * b, brick.y * b, brick.z * b};
+    bool any = false;
+    for (int64_t z = box.inclusive_min().z; z < box.exclusive_max().z; z += kLeaf)
+      for (int64_t y = box.inclusive_min().y; y < box.exclusive_max().y; y += kLeaf)
+        for (int64_t x = box.inclusive_min().x; x < box.exclusive_max().x; x += kLeaf) {
+          const openvdb::Coord c(static_cast<int>(x), static_cast<int>(y), static_cast<int>(z));
+          if (const auto* leaf = tree.probeConstLeaf(c)) {
+            const float* data = leaf->buffer().data();
+            const auto& mask = leaf->getValueMask();
+            if (mask.isOff()) continue;
+            any = true;
+            for (int lx = 0; lx < kLeaf; ++lx)
+              for (int ly = 0; ly < kLeaf; ++ly) {
+                float* row = out->values.data() + ((z - o.z) * b + (y - o.y + ly)) * b + (x - o.x + lx);
+                const int base = (lx << 6) | (ly << 3);
+                for (int lz = 0; lz < kLeaf; ++lz)
+                  if (mask.isOn(static_cast<openvdb::Index>(base | lz))) row[lz * b * b] = data[base | lz];
+              }
+          } else {
+            float v;
+            if (!tree.probeValue(c, v)) continue;
+            any = true;
+            for (int lz = 0; lz < kLeaf; ++lz)
+              for (int ly = 0; ly < kLeaf; ++ly) {
+                float* row = out->values.data() + ((z - o.z + lz) * b + (y - o.y + ly)) * b + (x - o.x);
+                std::fill(row, row + kLeaf, v);
+              }
+          }
+        }
+    if (!any) return nullptr;
     float lo = std::numeric_limits<float>::infinity(), hi = -lo;
     int64_t n = 0;
     for (float v : out->values) {
@@ -413,50 +569,108 @@ class StoreImpl final : public Store {
         ++n;
       }
     }
+    if (n == 0) return nullptr;
     out->min = lo;
     out->max = hi;
     out->finite_count = n;
-    opt_.cache->Insert(key, out);
-    return std::shared_ptr<const Brick>(out);
+    return out;
   }
 
-  // Closes least recently used shards beyond the count or byte limit (never the newest). A shard
-  // still in use by a reader stays alive through its shared_ptr until that read ends.
+  // The bricks `bricks` (all in one shard) of grid `method`: each from the cache, blank from the
+  // shard's occupancy, or decoded (in parallel) from the shard read once. Calls fn(i, brick or null)
+  // once per brick, from any thread. `wanted` (with keep) is a brick the caller needs even if the
+  // cache is too small to keep it.
+  Status GetBricks(int level, Method method, const std::vector<Index3>& bricks, ReadStats* stats,
+                   const std::function<void(size_t, const Brick*)>& fn,
+                   std::shared_ptr<const Brick>* keep = nullptr, Index3 wanted = {}) const {
+    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
+    const Index3 s = grid.ShardOfBrick(bricks.front());
+    ShardSlot* slot = FindSlot(level, s);
+    if (!slot) {  // a blank shard is not stored
+      for (size_t i = 0; i < bricks.size(); ++i) fn(i, nullptr);
+      return Status::Ok();
+    }
+    const int g = GridIndex(method);
+    std::vector<size_t> missing;
+    for (size_t i = 0; i < bricks.size(); ++i) {
+      if (slot->occupancy_known.load(std::memory_order_acquire)) {
+        const auto& occ = slot->occupied[g];
+        if (occ.empty() || !occ[static_cast<size_t>(LocalBrick(grid, bricks[i]))]) {
+          fn(i, nullptr);
+          continue;
+        }
+      }
+      if (auto hit = opt_.cache->Find(CacheKey(0, level, method, bricks[i]))) {
+        ++stats->bricks_touched;
+        fn(i, hit.get());
+        continue;
+      }
+      missing.push_back(i);
+    }
+    if (missing.empty()) return Status::Ok();
+    SKYBRICK_ASSIGN_OR_RETURN(auto parsed, GetParsed(level, s, stats));
+    const auto& tree = parsed->grids[g]->tree();
+    std::atomic<int64_t> touched{0}, loaded{0};
+    std::mutex keep_mu;
+    // Isolated: a worker waiting here must not pick up an outer task that needs this shard's lock.
+    tbb::this_task_arena::isolate([&] {
+      tbb::parallel_for(size_t{0}, missing.size(), [&](size_t k) {
+        const size_t i = missing[k];
+        std::shared_ptr<Brick> brick = DecodeBrick(grid, tree, bricks[i]);
+        if (brick) {
+          ++touched;
+          ++loaded;
+          opt_.cache->Insert(CacheKey(0, level, method, bricks[i]), brick);
+          if (keep && bricks[i] == wanted) {
+            std::lock_guard<std::mutex> lock(keep_mu);
+            *keep = brick;
+          }
+        }
+        fn(i, brick.get());
+      });
+    });
+    stats->bricks_touched += touched;
+    stats->bricks_loaded += loaded;
+    std::lock_guard<std::mutex> lock(shards_mu_);
+    TrimShards();
+    return Status::Ok();
+  }
+
+  // Drops least recently used parsed shards beyond the count or byte limit (never the newest). A
+  // shard still in use by a reader stays alive through its shared_ptr until that read ends.
   void TrimShards() const {
     int64_t bytes = 0;
-    for (const auto& e : shard_lru_) bytes += e.second->Bytes();
+    for (const auto& e : shard_lru_) bytes += e.second->bytes;
     while (shard_lru_.size() > 1 &&
            (static_cast<int>(shard_lru_.size()) > std::max(1, opt_.max_open_shards) ||
             bytes > opt_.max_open_shard_bytes)) {
-      bytes -= shard_lru_.back().second->Bytes();
+      bytes -= shard_lru_.back().second->bytes;
       shard_index_.erase(shard_lru_.back().first);
       shard_lru_.pop_back();
     }
   }
 
-  Result<std::shared_ptr<Shard>> GetShard(int level, Index3 s, ReadStats* stats) const {
-    const auto key = std::make_pair(level, grids_[static_cast<size_t>(level)].ShardLinear(s));
-    {
-      std::lock_guard<std::mutex> lock(shards_mu_);
-      auto it = shard_index_.find(key);
-      if (it != shard_index_.end()) {
-        shard_lru_.splice(shard_lru_.begin(), shard_lru_, it->second);
-        return it->second->second;
-      }
+  // Every store entry that is not manifest.json and not listed: damage (a stray, a leftover, a
+  // shard whose entry was removed, a symlink). Appends all to *all when given; else the first is
+  // the error.
+  Status CheckUnlisted(std::vector<std::string>* all) const {
+    auto listed = opt_.source->List();
+    if (!listed.ok()) {
+      if (all) all->push_back(listed.status().message());
+      return listed.status();
     }
-    const std::string rel = ShardPath(level, s);
-    const auto f = m_.files.find(rel);
-    auto shard = std::make_shared<Shard>(path_ + "/" + rel, rel, level, s, grids_[static_cast<size_t>(level)],
-                                         f == m_.files.end() ? -1 : f->second.size);
-    SKYBRICK_RETURN_IF_ERROR(shard->Open());
-    ++stats->shards_opened;
-    std::lock_guard<std::mutex> lock(shards_mu_);
-    auto it = shard_index_.find(key);
-    if (it != shard_index_.end()) return it->second->second;  // another thread won the race
-    shard_lru_.emplace_front(key, shard);
-    shard_index_[key] = shard_lru_.begin();
-    TrimShards();
-    return shard;
+    for (const std::string& rel : *listed) {
+      if (rel == kManifestName || m_.files.count(rel)) continue;
+      const std::string why = "store holds a file the manifest does not list: " + rel;
+      if (!all) return DataLoss(why);
+      all->push_back(why);
+    }
+    if (all) {
+      std::set<std::string> on_disk(listed->begin(), listed->end());
+      for (const auto& [rel, e] : m_.files)
+        if (!on_disk.count(rel)) all->push_back("store file " + rel + " is missing");
+    }
+    return Status::Ok();
   }
 
   std::string path_, id_;
@@ -465,11 +679,14 @@ class StoreImpl final : public Store {
   uint64_t number_ = 0;
   std::vector<LevelGrid> grids_;
   std::vector<std::unordered_map<int64_t, const FileEntry*>> present_;
+  std::vector<std::unordered_map<int64_t, std::unique_ptr<ShardSlot>>> slots_;
   using ShardKey = std::pair<int, int64_t>;
   mutable std::mutex shards_mu_;
-  mutable std::list<std::pair<ShardKey, std::shared_ptr<Shard>>> shard_lru_;
-  mutable std::map<ShardKey, std::list<std::pair<ShardKey, std::shared_ptr<Shard>>>::iterator>
+  mutable std::list<std::pair<ShardKey, std::shared_ptr<const ParsedShard>>> shard_lru_;
+  mutable std::map<ShardKey, std::list<std::pair<ShardKey, std::shared_ptr<const ParsedShard>>>::iterator>
       shard_index_;
+  mutable std::mutex health_mu_;
+  mutable StoreHealth health_;
 };
 
 }  // namespace
@@ -480,12 +697,13 @@ Result<std::shared_ptr<Store>> Store::Open(const std::string& path_text, StoreOp
   while (path.size() > 1 && path.back() == '/') path.pop_back();
   std::error_code ec;
   if (!fs::is_directory(path, ec)) return NotFound("no store at " + path);
-  const std::string mpath = path + "/" + kManifestName;
-  std::ifstream in(mpath, std::ios::binary);
-  if (!in) return NotFound(path + " is not a skybrick store (no " + kManifestName + ")");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  auto m = ManifestFromJson(ss.str());
+  if (!options.source) options.source = LocalShardSource(path);
+  std::vector<char> text;
+  Status read = options.source->ReadWhole(kManifestName, -1, &text);
+  if (read.code() == StatusCode::kNotFound)
+    return NotFound(path + " is not a skybrick store (no " + kManifestName + ")");
+  if (!read.ok()) return DataLoss(path + ": " + read.message());
+  auto m = ManifestFromJson(std::string(text.data(), text.size()));
   if (!m.ok()) return DataLoss(path + ": " + m.status().message());
   if (m->level_count() != LevelCount(m->dims, m->brick))
     return DataLoss(path + ": manifest has " + std::to_string(m->level_count()) +

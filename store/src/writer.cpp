@@ -7,6 +7,8 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -150,7 +152,8 @@ Status WriteWhole(const std::string& path, const char* data, size_t size) {
 
 Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Index3 shard,
                                     const LevelGrid& grid,
-                                    const std::vector<std::pair<Method, DenseView>>& views) {
+                                    const std::vector<std::pair<Method, DenseView>>& views,
+                                    const std::string& store_uuid) {
   detail::InitVdb();
   const Box3 box = grid.ShardBox(shard);
   openvdb::GridPtrVec grids;
@@ -187,6 +190,12 @@ Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Ind
     archive.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
     openvdb::MetaMap meta;
     meta.insertMeta("creator", openvdb::StringMetadata("skybrick"));
+    // The shard's identity, checked by the reader against where it found the file.
+    if (!store_uuid.empty()) meta.insertMeta("skybrick_store", openvdb::StringMetadata(store_uuid));
+    meta.insertMeta("skybrick_level", openvdb::Int32Metadata(level));
+    meta.insertMeta("skybrick_shard_x", openvdb::Int64Metadata(shard.x));
+    meta.insertMeta("skybrick_shard_y", openvdb::Int64Metadata(shard.y));
+    meta.insertMeta("skybrick_shard_z", openvdb::Int64Metadata(shard.z));
     openvdb::GridCPtrVec cgrids(grids.begin(), grids.end());
     archive.WriteTo(os, cgrids, meta);
     if (!os) return IoError("cannot encode " + path.string());
@@ -328,7 +337,7 @@ Result<std::unique_ptr<StoreBuilder>> StoreBuilder::Create(const std::string& ou
   fs::remove_all(partial, ec);
   if (!fs::create_directory(partial, ec))
     return IoError("cannot create " + partial + ": " + (ec ? ec.message() : "exists"));
-  return std::unique_ptr<StoreBuilder>(new StoreBuilder(output.string(), partial, force));
+  return std::unique_ptr<StoreBuilder>(new StoreBuilder(output.string(), partial, force, NewStoreUuid()));
 }
 
 StoreBuilder::~StoreBuilder() {
@@ -338,7 +347,31 @@ StoreBuilder::~StoreBuilder() {
   }
 }
 
-Status StoreBuilder::Commit(const Manifest& manifest) {
+std::string NewStoreUuid() {
+  unsigned char b[16] = {0};
+  bool ok = false;
+  if (FILE* f = std::fopen("/dev/urandom", "rb")) {
+    ok = std::fread(b, 1, sizeof b, f) == sizeof b;
+    std::fclose(f);
+  }
+  if (!ok) {  // no /dev/urandom: time, pid and address bits (uniqueness, not secrecy, is the point)
+    uint64_t t = static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count()) ^
+                 (static_cast<uint64_t>(::getpid()) << 32) ^ reinterpret_cast<uintptr_t>(&b);
+    for (int i = 0; i < 16; ++i, t = t * 6364136223846793005ull + 1442695040888963407ull)
+      b[i] = static_cast<unsigned char>(t >> 56);
+  }
+  b[6] = static_cast<unsigned char>((b[6] & 0x0f) | 0x40);
+  b[8] = static_cast<unsigned char>((b[8] & 0x3f) | 0x80);
+  char out[40];
+  std::snprintf(out, sizeof out,
+                "%02x%02x%02x%02x-%02x%02x-%02x%02x-%02x%02x-%02x%02x%02x%02x%02x%02x", b[0], b[1],
+                b[2], b[3], b[4], b[5], b[6], b[7], b[8], b[9], b[10], b[11], b[12], b[13], b[14], b[15]);
+  return out;
+}
+
+Status StoreBuilder::Commit(const Manifest& manifest_in) {
+  Manifest manifest = manifest_in;
+  if (manifest.store_uuid.empty()) manifest.store_uuid = uuid_;
   const std::string tmp = partial_ + "/" + kManifestName + ".tmp";
   SKYBRICK_RETURN_IF_ERROR(WriteFileSynced(tmp, ManifestToJson(manifest)));
   if (::rename(tmp.c_str(), (partial_ + "/" + kManifestName).c_str()) != 0)

@@ -44,7 +44,11 @@ TEST(Manifest, when_written_and_parsed_then_every_field_survives) {
 }
 
 TEST(Manifest, when_fields_are_missing_or_wrong_then_the_error_names_the_field) {
-  std::string j = ManifestToJson(Sample());
+  // A version 1 manifest (no self-checksum), so that each broken field reaches its own check.
+  Manifest legacy = Sample();
+  legacy.format_version = 1;
+  std::string j = ManifestToJson(legacy);
+  ASSERT_EQ(j.find("manifest_crc32c"), std::string::npos);
   auto broken = [&](const std::string& from, const std::string& to) {
     std::string s = j;
     size_t at = s.find(from);
@@ -64,6 +68,45 @@ TEST(Manifest, when_fields_are_missing_or_wrong_then_the_error_names_the_field) 
   r = broken("\"format_version\": 1", "\"format_version\": 99");
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("newer"), std::string::npos);
+}
+
+TEST(Manifest, when_any_byte_of_a_version_2_manifest_changes_then_it_is_refused) {
+  Manifest m = Sample();
+  m.store_uuid = "0b7e8a52-64c1-4d3e-9f00-5a1e0c0ffee0";
+  const std::string j = ManifestToJson(m);
+  ASSERT_NE(j.find("\"manifest_crc32c\""), std::string::npos);
+  auto ok = ManifestFromJson(j);
+  ASSERT_TRUE(ok.ok()) << ok.status().message();
+  EXPECT_TRUE(ok->self_checked);
+  EXPECT_EQ(ok->store_uuid, m.store_uuid);
+  // Edited values that still parse: stats, histogram, a file's size and checksum, the grids list.
+  for (auto [from, to] : std::vector<std::pair<std::string, std::string>>{
+           {"\"sum\": 6000.0", "\"sum\": 6001.0"},
+           {"\"finite\": 23000", "\"finite\": 23001"},
+           {"\"size\": 1234", "\"size\": 1235"},
+           {"deadbeef", "deadbeee"},
+           {"\"max\",", "\"mean\","},
+           {"0b7e8a52", "0b7e8a53"}}) {
+    std::string s = j;
+    const size_t at = s.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    s.replace(at, from.size(), to);
+    auto r = ManifestFromJson(s);
+    ASSERT_FALSE(r.ok()) << from << " -> " << to;
+    EXPECT_EQ(r.status().code(), StatusCode::kDataLoss);
+    EXPECT_NE(r.status().message().find("manifest_crc32c"), std::string::npos) << r.status().message();
+  }
+  // Whitespace and key order are not content: the canonical text is what is checked.
+  std::string compact = ManifestToJson(m, -1);
+  EXPECT_TRUE(ManifestFromJson(compact).ok());
+  // A cut manifest is not JSON; one with its checksum removed is refused as version 2.
+  EXPECT_FALSE(ManifestFromJson(j.substr(0, j.size() / 2)).ok());
+  std::string stripped = j;
+  const size_t at = stripped.find("\"manifest_crc32c\"");
+  stripped.erase(at, stripped.find('\n', at) - at + 1);
+  auto r = ManifestFromJson(stripped);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("no manifest_crc32c"), std::string::npos) << r.status().message();
 }
 
 TEST(Manifest, when_a_cube_has_no_finite_voxel_then_stats_are_null_not_nan) {
@@ -128,10 +171,44 @@ TEST(Checksum, when_computing_crc32c_then_it_matches_the_published_check_values)
   EXPECT_EQ(Crc32c(0, zeros.data(), zeros.size()), 0x8A9136AAu);
   std::string ones(32, '\xff');
   EXPECT_EQ(Crc32c(0, ones.data(), ones.size()), 0x62A8AB43u);
+  // Ascending and descending bytes 0..31 (RFC 3720 B.4).
+  std::string up(32, '\0'), down(32, '\0');
+  for (int i = 0; i < 32; ++i) {
+    up[static_cast<size_t>(i)] = static_cast<char>(i);
+    down[static_cast<size_t>(i)] = static_cast<char>(31 - i);
+  }
+  EXPECT_EQ(Crc32c(0, up.data(), up.size()), 0x46DD794Eu);
+  EXPECT_EQ(Crc32c(0, down.data(), down.size()), 0x113FDB5Cu);
   // Split computation equals one pass.
   std::string text = "the quick brown fox jumps over the lazy dog, twice over";
   EXPECT_EQ(Crc32c(Crc32c(0, text.data(), 13), text.data() + 13, text.size() - 13),
             Crc32c(0, text.data(), text.size()));
 }
+
+// Both implementations on the published vectors, and on long random buffers at every alignment and
+// length around the hardware path's 3 x 8 KiB interleaved blocks (where its combine step works).
+TEST(Checksum, when_hardware_and_software_crc32c_run_then_both_match_the_vectors_and_each_other) {
+  std::vector<std::pair<std::string, uint32_t>> vectors = {
+      {"123456789", 0xE3069283u}, {std::string(32, '\0'), 0x8A9136AAu},
+      {std::string(32, '\xff'), 0x62A8AB43u}, {"", 0u}, {"a", 0xC1D04330u}};
+  for (const auto& [text, want] : vectors) {
+    EXPECT_EQ(Crc32cSoftware(0, text.data(), text.size()), want) << text;
+    if (HasHardwareCrc32c()) EXPECT_EQ(Crc32cHardware(0, text.data(), text.size()), want) << text;
+  }
+  if (!HasHardwareCrc32c()) GTEST_SKIP() << "no SSE4.2 on this CPU: only the table was checked";
+  std::vector<unsigned char> buf(3 * 3 * 8192 + 64);
+  uint64_t x = 88172645463325252ull;
+  for (auto& c : buf) {
+    x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+    c = static_cast<unsigned char>(x);
+  }
+  for (size_t len : {size_t{0}, size_t{7}, size_t{8}, size_t{24575}, size_t{24576}, size_t{24577},
+                     size_t{49152}, size_t{3 * 3 * 8192}, buf.size() - 9})
+    for (size_t off : {size_t{0}, size_t{1}, size_t{5}}) {
+      ASSERT_EQ(Crc32cHardware(7, buf.data() + off, len), Crc32cSoftware(7, buf.data() + off, len))
+          << len << " at " << off;
+    }
+}
+
 }  // namespace
 }  // namespace skybrick

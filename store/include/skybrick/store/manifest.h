@@ -14,7 +14,11 @@
 
 namespace skybrick {
 
-constexpr int kStoreFormatVersion = 1;
+// Version 2 adds the manifest's own checksum ("manifest_crc32c") and the store's identity
+// ("store_uuid", also written into every shard with the shard's level and index). Version 1 stores
+// (no checksum, no identity) are still read, with every file's size and CRC-32C verified; see
+// docs/store-format.md.
+constexpr int kStoreFormatVersion = 2;
 constexpr const char* kManifestName = "manifest.json";
 
 // Statistics of the finite level-0 voxels, accumulated in double.
@@ -55,11 +59,16 @@ struct Manifest {
   int axes[3] = {1, 2, 3};  // the source FITS axis numbers of x, y and z
   std::map<std::string, std::string> provenance;
   std::map<std::string, FileEntry> files;  // store-relative path -> size and checksum
+  std::string store_uuid;  // written at ingest; every shard carries it (empty in version 1 stores)
+  // Set by ManifestFromJson: whether the text carried a manifest_crc32c (always, from version 2).
+  bool self_checked = false;
 
   int level_count() const { return static_cast<int>(levels.size()); }
 };
 
 // Serialise and parse. Parse validates shape and ranges; a bad manifest is DataLoss naming the field.
+// The text carries "manifest_crc32c": the CRC-32C of the compact JSON of every other member (keys
+// sorted), written by ManifestToJson and checked by ManifestFromJson (a mismatch is DataLoss).
 std::string ManifestToJson(const Manifest& m, int indent = 1);
 
 // The value of the source header's card `key` (a quoted string without its quotes, or the value

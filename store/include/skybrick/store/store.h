@@ -4,11 +4,13 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "skybrick/store/box.h"
 #include "skybrick/store/brick_cache.h"
 #include "skybrick/store/manifest.h"
 #include "skybrick/store/pyramid.h"
+#include "skybrick/store/shard_source.h"
 #include "skybrick/store/status.h"
 
 namespace skybrick {
@@ -18,9 +20,12 @@ struct StoreOptions {
   // Null: the store makes its own cache of default_cache_bytes.
   std::shared_ptr<BrickCache> cache;
   int64_t default_cache_bytes = 256ll << 20;
-  // Shard files kept open. An open shard holds its topology in memory and the pages of its
-  // memory-mapped file that decoding touched (both count in the process's RSS); shards are closed,
-  // least recently used first, to keep either limit.
+  // Where the store's files are read from; null: the local folder (LocalShardSource(path)).
+  std::shared_ptr<ShardSource> source;
+  // Parsed shards kept open. Every shard is read whole, its size and CRC-32C checked against the
+  // manifest, then parsed from memory (no memory map, nothing loaded later); an open shard is that
+  // parsed tree, kept so that the next bricks of the same shard need no new read. Shards are
+  // dropped, least recently used first, to keep either limit.
   int max_open_shards = 64;
   int64_t max_open_shard_bytes = int64_t{64} << 20;
 };
@@ -33,6 +38,14 @@ struct ReadStats {
   int64_t shards_opened = 0;
 };
 
+// Whether a store has shown damage. A damaged store still answers reads that do not touch the
+// damaged file; every read that does gets DataLoss naming it.
+struct StoreHealth {
+  bool damaged = false;
+  std::string reason;   // the first damage found ("store file L0/... is corrupt: ..."), naming the file
+  std::string warning;  // not damage: e.g. an old store format without the manifest checksum
+};
+
 // What a store holds open, for metrics.
 struct OpenShardStats {
   int64_t shards = 0;
@@ -43,9 +56,10 @@ class Store {
  public:
   virtual ~Store() = default;
 
-  // Opens the store folder: parses and validates the manifest, checks every listed file exists with
-  // its recorded size. Does not read voxel data. Errors: NotFound (no such folder or not a store),
-  // DataLoss naming the missing, truncated or corrupt file.
+  // Opens the store folder: parses and validates the manifest (its own checksum included), checks
+  // every listed file exists with its recorded size and that the folder holds nothing else. Does
+  // not read voxel data. Errors: NotFound (no such folder or not a store), DataLoss naming the
+  // missing, truncated, unlisted or corrupt file.
   static Result<std::shared_ptr<Store>> Open(const std::string& path, StoreOptions options = {});
 
   virtual const Manifest& manifest() const = 0;
@@ -79,9 +93,16 @@ class Store {
   virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
                                      ReadStats* stats = nullptr) const = 0;
 
-  // Recomputes every file's CRC-32C and compares with the manifest. Reads the whole store.
-  // Errors: DataLoss naming the first file that differs.
+  // Recomputes every file's size and CRC-32C and compares with the manifest, parses every shard and
+  // checks its identity (store, level, shard), and looks for files the manifest does not list.
+  // Reads the whole store. Errors: DataLoss naming the first problem.
   virtual Status Verify() const = 0;
+  // The same, every problem found (empty when the store is sound), one line each naming the file.
+  virtual std::vector<std::string> VerifyAll() const = 0;
+
+  // Damage seen by reads so far (the first DataLoss), and any warning about the store's format.
+  // Thread-safe.
+  virtual StoreHealth Health() const = 0;
 
   virtual CacheStats cache_stats() const = 0;
   virtual OpenShardStats open_shard_stats() const = 0;
