@@ -18,6 +18,7 @@ struct ServeArgs {
               shard_memory = "64MiB", cors, token_file;
   int port = 8080, threads = 0, max_renders = 1, max_connections = 0;
   double request_deadline = 20;
+  double rescan = 2;
   bool quiet = false;
 };
 }  // namespace
@@ -26,7 +27,9 @@ Runner AddServe(CLI::App& app) {
   auto a = std::make_shared<ServeArgs>();
   app.description(
       "Serve stores over HTTP: ROI-LOD extraction (npy, fits, f32, u8, zfp), cube metadata,\n"
-      "Prometheus metrics. SIGINT or SIGTERM stops it cleanly. See docs/http-api.md.\n"
+      "Prometheus metrics. SIGINT or SIGTERM stops it cleanly; SIGHUP re-scans the stores now.\n"
+      "Damaged stores are listed as damaged (their routes answer 500) and the rest are served.\n"
+      "See docs/http-api.md and docs/operations.md.\n"
       "Example: skybrick serve stores/ --port 8080\n"
       "         curl -o cut.fits 'http://127.0.0.1:8080/api/v1/cubes/ID/roi?box=0:64,0:64,0:30&level=0&format=fits'");
   app.add_option("STORE_OR_FOLDER", a->paths, "Stores, or folders holding stores")->required();
@@ -49,6 +52,10 @@ Runner AddServe(CLI::App& app) {
   app.add_option("--request-deadline", a->request_deadline,
                  "Seconds a connection has to send a whole request before it is closed (slow clients)")
       ->capture_default_str()->check(CLI::Range(0.1, 3600.0));
+  app.add_option("--rescan", a->rescan,
+                 "Seconds between looks at the served folders for new, removed and replaced stores\n"
+                 "(0 = only on SIGHUP)")
+      ->capture_default_str()->check(CLI::Range(0.0, 86400.0));
   app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
   app.add_option("--token-file", a->token_file,
                  "Require 'Authorization: Bearer <token>' with a token from this file (one per line,\n"
@@ -62,6 +69,7 @@ Runner AddServe(CLI::App& app) {
     o.max_renders = a->max_renders;
     o.max_connections = a->max_connections;
     o.request_deadline_ms = static_cast<int>(a->request_deadline * 1000);
+    o.rescan_seconds = a->rescan;
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
     if (!a->token_file.empty()) {
@@ -89,6 +97,7 @@ Runner AddServe(CLI::App& app) {
     sigemptyset(&set);
     sigaddset(&set, SIGINT);
     sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGHUP);
     pthread_sigmask(SIG_BLOCK, &set, nullptr);
     auto server = Server::Create(a->paths, o);
     if (!server.ok()) return Fail("serve", server.status().message());
@@ -102,7 +111,11 @@ Runner AddServe(CLI::App& app) {
     Server* s = server->get();
     std::thread waiter([set, s]() mutable {
       int sig = 0;
-      sigwait(&set, &sig);
+      while (sigwait(&set, &sig) == 0 && sig == SIGHUP) {
+        std::fprintf(stderr, "skybrick serve: SIGHUP, re-scanning the stores\n");
+        s->Rescan();
+        std::fprintf(stderr, "skybrick serve: %zu cube%s listed\n", s->cube_count(), s->cube_count() == 1 ? "" : "s");
+      }
       std::fprintf(stderr, "skybrick serve: %s, stopping\n", sig == SIGINT ? "SIGINT" : "SIGTERM");
       s->Stop();
     });

@@ -5,6 +5,8 @@
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -15,6 +17,7 @@
 
 #include "admission.h"
 #include "connection_guard.h"
+#include "cube_registry.h"
 #include "http_status.h"
 #include "metrics.h"
 #include "openapi.h"
@@ -35,12 +38,7 @@ using nlohmann::json;
 
 namespace {
 
-struct Cube {
-  std::shared_ptr<Store> store;
-  std::string fingerprint;  // changes when the store does (part of every ETag)
-  std::string description;  // GET /api/v1/cubes/{id}, prebuilt
-  std::shared_ptr<WorldCoordinates> world;
-};
+using detail::Cube;
 
 json Dims(Index3 d) { return json::array({d.x, d.y, d.z}); }
 json Num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
@@ -161,26 +159,31 @@ class ServerImpl final : public Server {
     if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
   }
 
-  Status AddStore(const std::string& path) {
+  // A healthy cube from a store folder (the registry lists the ones this fails for as damaged).
+  Result<std::shared_ptr<Cube>> OpenCube(const std::string& path) {
     StoreOptions so;
     so.cache = cache_;
     so.max_open_shards = 256;
     so.max_open_shard_bytes = opt_.max_open_shard_bytes;
     SKYBRICK_ASSIGN_OR_RETURN(auto store, Store::Open(path, so));
-    const std::string id = store->id();
-    if (cubes_.count(id))
-      return InvalidArgument("two stores have the id '" + id + "': " + cubes_[id].store->path() +
-                             " and " + path);
-    Cube c;
-    c.store = store;
-    c.fingerprint = Fingerprint(*store);
-    c.description = Describe(*store);
-    c.world = std::make_shared<WorldCoordinates>(store->manifest());
-    cubes_[id] = std::move(c);
-    return Status::Ok();
+    auto c = std::make_shared<Cube>();
+    c->store = store;
+    c->fingerprint = Fingerprint(*store);
+    c->description = Describe(*store);
+    c->world = std::make_shared<WorldCoordinates>(store->manifest());
+    return c;
   }
 
-  size_t cube_count() const override { return cubes_.size(); }
+  Status Start(const std::vector<std::string>& paths) {
+    registry_ = std::make_unique<detail::CubeRegistry>(
+        paths, [this](const std::string& path) { return OpenCube(path); },
+        [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
+    return registry_->Start();
+  }
+
+  void Rescan() override { registry_->Rescan(/*retry_damaged=*/true); }
+
+  size_t cube_count() const override { return registry_->size(); }
   int port() const override { return port_; }
 
   Status Bind() override {
@@ -203,11 +206,26 @@ class ServerImpl final : public Server {
   }
 
   void Run() override {
+    std::thread rescans;
+    if (opt_.rescan_seconds > 0) rescans = std::thread([this] { RescanLoop(); });
     svr_.listen_after_bind();
+    {
+      std::lock_guard<std::mutex> lock(stop_mu_);
+      stopping_ = true;
+    }
+    stop_cv_.notify_all();
+    if (rescans.joinable()) rescans.join();
     if (listen_fd_ >= 0) detail::ConnectionGuard::Instance().Unwatch(listen_fd_);
     listen_fd_ = -1;
   }
-  void Stop() override { svr_.stop(); }
+  void Stop() override {
+    svr_.stop();
+    {
+      std::lock_guard<std::mutex> lock(stop_mu_);
+      stopping_ = true;
+    }
+    stop_cv_.notify_all();
+  }
 
  private:
   using Req = httplib::Request;
@@ -235,20 +253,38 @@ class ServerImpl final : public Server {
     return false;
   }
 
-  // The cube named in the path. A bad id is 400 (and never becomes a path), an unknown one 404.
-  const Cube* FindCube(const std::string& id, Res& res) {
+  // The cube named in the path. A bad id is 400 (and never becomes a path), an unknown one 404,
+  // a damaged one 500 with the reason (naming the file). The request keeps the Cube it got: a
+  // re-scan that replaces it meanwhile does not change what this answer reads.
+  std::shared_ptr<const Cube> FindCube(const std::string& id, Res& res) {
     if (id.empty() || id == "." || id.find("..") != std::string::npos ||
         id.find('/') != std::string::npos || id.find('\\') != std::string::npos ||
         id.find('\0') != std::string::npos) {
       Reply(res, InvalidArgument("cube id '" + std::string(id.c_str()) + "' is not valid"));
       return nullptr;
     }
-    auto it = cubes_.find(id);
-    if (it == cubes_.end()) {
+    auto cube = registry_->Find(id);
+    if (!cube) {
       Reply(res, NotFound("no cube '" + id + "'; GET /api/v1/cubes lists them"));
       return nullptr;
     }
-    return &it->second;
+    if (cube->damaged) {
+      Reply(res, DataLoss("cube '" + id + "' is damaged: " + cube->reason));
+      return nullptr;
+    }
+    return cube;
+  }
+
+  // An error while reading `cube`. DataLoss marks the cube damaged (its later requests get 500 at
+  // once), unless the store was replaced on disk meanwhile: then it is re-opened and this request
+  // is told to retry (503), since the new version answers it.
+  void ReplyRead(Res& res, const std::shared_ptr<const Cube>& cube, const Status& st) {
+    if (st.code() != StatusCode::kDataLoss) return Reply(res, st);
+    const std::string& m = st.message();
+    const std::string reason = m.rfind(cube->path, 0) == 0 ? m : cube->path + ": " + m;
+    if (!registry_->ReportDataLoss(cube, reason))
+      return Reply(res, ResourceExhausted("cube '" + cube->id + "' was replaced while this request read it; retry"));
+    Reply(res, DataLoss(reason));
   }
 
   // Paths that need no token: liveness and the viewer's static files (which hold no data).
@@ -289,7 +325,7 @@ class ServerImpl final : public Server {
   }
 
   void HandleRoi(const Req& req, Res& res) {
-    const Cube* cube = FindCube(req.matches[1], res);
+    const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
     if (!cube) return;
     auto params = Params(req, {"box", "budget", "level", "method", "format", "tolerance", "vmin",
                                "vmax", "clip"});
@@ -330,7 +366,7 @@ class ServerImpl final : public Server {
       return Reply(res, ResourceExhausted("the server is busy with other large answers; retry shortly"));
     detail::Reservation hold(&inflight_bytes_, need);
     auto payload = ExecuteRoi(store, *plan);
-    if (!payload.ok()) return Reply(res, payload.status());
+    if (!payload.ok()) return ReplyRead(res, cube, payload.status());
     metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
     res.set_header("X-Skybrick-Bricks-Read", std::to_string(payload->roi.stats.bricks_touched));
     res.set_header("X-Skybrick-Bricks-Decoded", std::to_string(payload->roi.stats.bricks_loaded));
@@ -348,7 +384,7 @@ class ServerImpl final : public Server {
   // The product routes: small answers (bounded by their regions), each with an ETag.
   void HandleProduct(const Req& req, Res& res, const std::vector<std::string>& names,
                      const std::function<Result<detail::Answer>(const Cube&, const detail::ParamMap&)>& make) {
-    const Cube* cube = FindCube(req.matches[1], res);
+    const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
     if (!cube) return;
     auto params = Params(req, names);
     if (!params.ok()) return Reply(res, params.status());
@@ -356,14 +392,14 @@ class ServerImpl final : public Server {
     for (const auto& [k, v] : *params) key += k + "=" + v + "&";
     const std::string etag = "\"" + cube->fingerprint + "-p" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
     auto answer = make(*cube, *params);
-    if (!answer.ok()) return Reply(res, answer.status());
+    if (!answer.ok()) return ReplyRead(res, cube, answer.status());
     if (NotModified(req, res, etag)) return;
     for (const auto& [k, v] : answer->headers) res.set_header(k, v);
     res.set_content(answer->body, answer->type);
   }
 
   void HandleRender(const Req& req, Res& res) {
-    const Cube* cube = FindCube(req.matches[1], res);
+    const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
     if (!cube) return;
     auto params = Params(req, RenderParamNames());
     if (!params.ok()) return Reply(res, params.status());
@@ -390,7 +426,7 @@ class ServerImpl final : public Server {
     detail::Reservation render_slot(&renders_, 1);
     RenderStats stats;
     auto image = Render(store, parsed->request, &stats);
-    if (!image.ok()) return Reply(res, image.status());
+    if (!image.ok()) return ReplyRead(res, cube, image.status());
     auto bytes = EncodeImage(*image, parsed->format);
     if (!bytes.ok()) return Reply(res, bytes.status());
     metrics_.AddBricks(stats.bricks_read, 0);
@@ -406,6 +442,31 @@ class ServerImpl final : public Server {
     res.set_header("X-Skybrick-Step", ms);
     const char* type = parsed->format == "png" ? "image/png" : parsed->format == "jpeg" ? "image/jpeg" : "image/x-exr";
     res.set_content(*bytes, type);
+  }
+
+  // The periodic re-scan (--rescan), until Stop.
+  void RescanLoop() {
+    const auto period = std::chrono::milliseconds(static_cast<int64_t>(opt_.rescan_seconds * 1000));
+    std::unique_lock<std::mutex> lock(stop_mu_);
+    while (!stop_cv_.wait_for(lock, period, [this] { return stopping_; })) {
+      lock.unlock();
+      registry_->Rescan(/*retry_damaged=*/false);
+      lock.lock();
+    }
+  }
+
+  // A Prometheus label value: backslash, quote and newline escaped.
+  static std::string LabelValue(const std::string& v) {
+    std::string out;
+    for (char ch : v) {
+      if (ch == '\\' || ch == '"') out += '\\';
+      if (ch == '\n') {
+        out += "\\n";
+        continue;
+      }
+      out += ch;
+    }
+    return out;
   }
 
   std::string MetricsText() {
@@ -429,11 +490,19 @@ class ServerImpl final : public Server {
     gauge("skybrick_connections_refused_total", "Connections answered 503 at once: over the cap.", "counter", cc.refused);
     gauge("skybrick_connections_timed_out_total",
           "Connections closed for not sending a whole request within the deadline.", "counter", cc.timed_out);
-    gauge("skybrick_cubes", "Cubes served.", "gauge", static_cast<int64_t>(cubes_.size()));
+    const auto cubes = registry_->List();
+    int64_t damaged = 0;
+    for (const auto& c : cubes) damaged += c->damaged;
+    gauge("skybrick_cubes", "Cubes listed (healthy and damaged).", "gauge", static_cast<int64_t>(cubes.size()));
+    gauge("skybrick_cubes_damaged", "Cubes listed as damaged (their data routes answer 500).", "gauge", damaged);
+    s += "# HELP skybrick_cube_damaged 1 for each damaged cube, by id.\n# TYPE skybrick_cube_damaged gauge\n";
+    for (const auto& c : cubes)
+      if (c->damaged) s += "skybrick_cube_damaged{cube=\"" + LabelValue(c->id) + "\"} 1\n";
     gauge("skybrick_inflight_bytes", "Bytes reserved by answers being built.", "gauge", inflight_bytes_.used());
     int64_t shards = 0, shard_bytes = 0;
-    for (const auto& [id, c] : cubes_) {
-      const OpenShardStats o = c.store->open_shard_stats();
+    for (const auto& c : cubes) {
+      if (!c->store) continue;
+      const OpenShardStats o = c->store->open_shard_stats();
       shards += o.shards;
       shard_bytes += o.bytes;
     }
@@ -553,14 +622,20 @@ class ServerImpl final : public Server {
       auto p = Params(req, {});
       if (!p.ok()) return Reply(res, p.status());
       json list = json::array();
-      for (const auto& [id, c] : cubes_) {
-        const Manifest& m = c.store->manifest();
-        list.push_back({{"id", id}, {"dims", Dims(m.dims)}, {"levels", m.level_count()}});
+      for (const auto& c : registry_->List()) {
+        json e = {{"id", c->id}, {"status", c->damaged ? "damaged" : "ok"}};
+        if (c->store) {
+          const Manifest& m = c->store->manifest();
+          e["dims"] = Dims(m.dims);
+          e["levels"] = m.level_count();
+        }
+        if (c->damaged) e["reason"] = c->reason;
+        list.push_back(e);
       }
-      Json(res, json{{"cubes", list}}.dump());
+      Json(res, json{{"cubes", list}}.dump(-1, ' ', false, json::error_handler_t::replace));
     });
     svr_.Get(R"(/api/v1/cubes/([^/]+))", [this](const Req& req, Res& res) {
-      const Cube* cube = FindCube(req.matches[1], res);
+      const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
       if (!cube) return;
       auto p = Params(req, {});
       if (!p.ok()) return Reply(res, p.status());
@@ -591,7 +666,10 @@ class ServerImpl final : public Server {
 
   ServerOptions opt_;
   std::shared_ptr<BrickCache> cache_;
-  std::map<std::string, Cube> cubes_;
+  std::unique_ptr<detail::CubeRegistry> registry_;
+  std::mutex stop_mu_;
+  std::condition_variable stop_cv_;
+  bool stopping_ = false;
   httplib::Server svr_;
   int listen_fd_ = -1;
   int max_connections_ = 0;
@@ -604,11 +682,6 @@ class ServerImpl final : public Server {
 };
 
 thread_local std::chrono::steady_clock::time_point ServerImpl::start_;
-
-bool IsStoreDir(const fs::path& p) {
-  std::error_code ec;
-  return fs::is_directory(p, ec) && fs::is_regular_file(p / kManifestName, ec);
-}
 
 }  // namespace
 
@@ -641,33 +714,7 @@ Result<std::vector<std::string>> ReadTokenFile(const std::string& path) {
 Result<std::unique_ptr<Server>> Server::Create(const std::vector<std::string>& paths,
                                                const ServerOptions& options) {
   auto server = std::make_unique<ServerImpl>(options);
-  for (const std::string& path : paths) {
-    std::error_code ec;
-    if (IsStoreDir(path)) {
-      SKYBRICK_RETURN_IF_ERROR(server->AddStore(path));
-      continue;
-    }
-    if (!fs::is_directory(path, ec)) return NotFound(path + " is neither a store nor a folder");
-    std::vector<std::string> found;
-    const fs::path root = fs::weakly_canonical(path, ec);
-    for (const auto& e : fs::directory_iterator(path, ec)) {
-      const std::string name = e.path().filename().string();
-      if (name.empty() || name[0] == '.') continue;  // partial and hidden folders
-      if (!IsStoreDir(e.path())) continue;
-      // A symbolic link that leaves the folder is not served.
-      std::error_code ec2;
-      const fs::path real = fs::weakly_canonical(e.path(), ec2);
-      const auto rel = real.lexically_relative(root);
-      if (ec2 || rel.empty() || rel.native().rfind("..", 0) == 0) {
-        std::fprintf(stderr, "skybrick serve: warning: %s leads outside %s; not served\n", e.path().c_str(),
-                     path.c_str());
-        continue;
-      }
-      found.push_back(e.path().string());
-    }
-    std::sort(found.begin(), found.end());
-    for (const auto& f : found) SKYBRICK_RETURN_IF_ERROR(server->AddStore(f));
-  }
+  SKYBRICK_RETURN_IF_ERROR(server->Start(paths));
   return std::unique_ptr<Server>(std::move(server));
 }
 

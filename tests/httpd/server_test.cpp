@@ -986,16 +986,35 @@ TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_get
   const size_t n = testing::ReadBytes(flipped).size();
   testing::WriteBytes(flipped, std::string(n, '\x5a'));
   std::filesystem::remove(gone);
-  for (int pass = 0; pass < 2; ++pass) {  // the same answer again: the server has not fallen over
-    auto r = cl.Get("/api/v1/cubes/bad/roi?box=0:8,0:8,0:8&level=0&format=f32");
-    ASSERT_TRUE(r);
-    EXPECT_EQ(r->status, 500) << r->body;
-    EXPECT_NE(r->body.find("x0000_y0000.vdb"), std::string::npos) << r->body;
+  {
     auto m = cl.Get("/api/v1/cubes/bad/value?x=1&y=1&z=12");
     ASSERT_TRUE(m);
     EXPECT_EQ(m->status, 500) << m->body;
-    EXPECT_NE(m->body.find("z00001"), std::string::npos) << m->body;
+    EXPECT_NE(m->body.find("z00001/x0000_y0000.vdb is missing"), std::string::npos) << m->body;
   }
+  // A read that met damage marked the cube damaged: every later request of it gets 500 at once,
+  // naming the file first found damaged, and the listing says so.
+  for (int pass = 0; pass < 2; ++pass) {
+    auto r = cl.Get("/api/v1/cubes/bad/roi?box=0:8,0:8,0:8&level=0&format=f32");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 500) << r->body;
+    EXPECT_NE(r->body.find("cube 'bad' is damaged: " + bad + ": store file L0/z00001/x0000_y0000.vdb is missing"),
+              std::string::npos) << r->body;
+  }
+  auto list = json::parse(cl.Get("/api/v1/cubes")->body);
+  ASSERT_EQ(list["cubes"].size(), 2u);
+  EXPECT_EQ(list["cubes"][0]["id"], "bad");
+  EXPECT_EQ(list["cubes"][0]["status"], "damaged");
+  EXPECT_EQ(list["cubes"][0]["dims"], json::array({40, 40, 20}));
+  EXPECT_EQ(list["cubes"][1]["status"], "ok");
+  EXPECT_EQ(list["cubes"][1].count("reason"), 0u);
+  EXPECT_EQ(cl.Get("/api/v1/cubes/good/roi?level=0&format=f32")->status, 200);
+  // Back in place (a new identity: re-ingested), the cube is served again; its other shards can
+  // still be cut in place under the open store.
+  std::filesystem::remove_all(bad);
+  ASSERT_EQ(testing::IngestCube(t / "stores", c, "bad", 8, 16), bad);
+  (*s)->Rescan();
+  ASSERT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=0:8,0:8,0:8&level=0&format=f32")->status, 200);
   // A shard already opened (and memory-mapped) and then truncated: reading more of it must be an
   // error for that request, not a SIGBUS that kills the server.
   const std::string cut = bad + "/L0/z00000/x0001_y0001.vdb";
@@ -1007,8 +1026,8 @@ TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_get
   EXPECT_NE(tr->body.find("x0001_y0001.vdb changed on disk"), std::string::npos) << tr->body;
   EXPECT_EQ(cl.Get("/healthz")->status, 200);
   EXPECT_EQ(cl.Get("/api/v1/cubes/good/roi?level=0&format=f32")->status, 200);
-  EXPECT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=0:8,16:24,0:8&level=0&format=f32")->status, 200)
-      << "the bad cube's undamaged shards still answer";
+  EXPECT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=0:8,16:24,0:8&level=0&format=f32")->status, 500)
+      << "a cube found damaged stays damaged until its store changes";
   (*s)->Stop();
   run.join();
 }

@@ -36,6 +36,9 @@ struct ServerOptions {
   // Bearer tokens: when non-empty, every route but /healthz and the viewer's static files needs
   // "Authorization: Bearer <token>" with one of them (compared in constant time); else 401.
   std::vector<std::string> tokens;
+  // Seconds between re-scans of the served paths (new, removed and replaced stores); 0 = none
+  // (Rescan and SIGHUP still work).
+  double rescan_seconds = 2;
 };
 
 // Reads a token file: one token per line, blank lines and '#' comments ignored; tokens are at
@@ -46,9 +49,13 @@ class Server {
  public:
   // Opens every store named, and every store inside the folders named (a store is a folder with a
   // manifest.json). Inside a folder, an entry that is a symbolic link to somewhere outside it is
-  // refused (skipped, with a warning on stderr), so only stores under the served folders are
-  // reachable. Errors: NotFound for a path that is neither; InvalidArgument for two stores with
-  // one id; DataLoss naming a broken store.
+  // refused (skipped, with a warning on stderr), and so is a store any of whose paths (its
+  // manifest, its level folders, its shard files) resolves outside the served folder (or, for a
+  // store named itself, outside that store): only files under the served folders are reachable.
+  // A store that cannot be opened (a truncated or missing shard, a cut manifest) is no error: it is
+  // listed as damaged, with one line on stderr, and its routes answer 500 naming the file.
+  // Errors: NotFound for a path that is neither a store nor a folder; InvalidArgument for two
+  // stores with one id.
   static Result<std::unique_ptr<Server>> Create(const std::vector<std::string>& paths,
                                                 const ServerOptions& options);
   virtual ~Server() = default;
@@ -61,7 +68,12 @@ class Server {
   virtual void Run() = 0;
   // Thread-safe; may be called from any thread.
   virtual void Stop() = 0;
+  // Cubes listed, damaged ones included.
   virtual size_t cube_count() const = 0;
+  // Looks at the served paths again now (as SIGHUP does): new stores are added, removed ones
+  // dropped, changed ones re-opened, damaged ones retried. Requests under way keep the version
+  // they started with. Thread-safe; blocks while stores are opened.
+  virtual void Rescan() = 0;
 };
 
 }  // namespace skybrick
