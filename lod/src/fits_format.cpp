@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <functional>
 #include <set>
 
 #include "wcs_fix.h"
@@ -38,6 +39,40 @@ std::string Pad80(const std::string& c) {
   return s;
 }
 
+// cfitsio writes only printable ASCII into a card (it blanks other bytes, and refuses them in a
+// keyword). A source card holding other bytes (Latin-1, control bytes) travels through cfitsio as
+// a placeholder COMMENT that names it, and its own bytes are put back in the finished file.
+bool IsPlainCard(const std::string& card) {
+  for (char ch : card)
+    if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7e) return false;
+  return true;
+}
+
+std::string Placeholder(size_t n, const std::string& raw) {
+  char b[81];
+  std::snprintf(b, sizeof b, "COMMENT skybrick:raw-card:%06zu:%08x", n,
+                static_cast<unsigned>(std::hash<std::string>{}(raw) & 0xffffffffu));
+  return Pad80(b);
+}
+
+// The FITS checksum of bytes [0, n) (n a multiple of 4): the 32-bit ones' complement sum of
+// big-endian words, as cfitsio's ffcsum.
+uint32_t OnesComplementSum(const unsigned char* p, size_t n) {
+  uint64_t hi = 0, lo = 0;
+  for (size_t i = 0; i + 4 <= n; i += 4) {
+    hi += uint32_t{p[i]} << 8 | p[i + 1];
+    lo += uint32_t{p[i + 2]} << 8 | p[i + 3];
+  }
+  uint64_t hicarry = hi >> 16, locarry = lo >> 16;
+  while (hicarry || locarry) {
+    hi = (hi & 0xffff) + locarry;
+    lo = (lo & 0xffff) + hicarry;
+    hicarry = hi >> 16;
+    locarry = lo >> 16;
+  }
+  return static_cast<uint32_t>((hi << 16) + lo);
+}
+
 struct MemFile {
   void* ptr = nullptr;
   size_t size = 0;
@@ -51,9 +86,15 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
                  std::string* non_wcs_out, std::vector<std::string>* wcs_cards, std::string* wcs_note) {
   std::string header;
   int nkeys = 0;
+  std::vector<std::pair<std::string, std::string>> raw;  // placeholder -> the card's own bytes
   for (const auto& card : m.header_cards) {
     if (IsStructural(Keyword(card))) continue;
-    header += Pad80(card);
+    if (IsPlainCard(card)) {
+      header += Pad80(card);
+    } else {
+      raw.emplace_back(Placeholder(raw.size(), card), Pad80(card));
+      header += raw.back().first;
+    }
     ++nkeys;
   }
   std::string non_wcs = header;
@@ -111,6 +152,14 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
     }
     if (wcs) wcsvfree(&nwcs, &wcs);
   }
+  // The cards kept carry their own bytes again (WriteFitsImage takes care of them).
+  for (const auto& [placeholder, bytes] : raw) {
+    for (size_t i = 0; i + 80 <= non_wcs.size(); i += 80)
+      if (non_wcs.compare(i, 80, placeholder) == 0) {
+        non_wcs.replace(i, 80, bytes);
+        break;
+      }
+  }
   *non_wcs_out = non_wcs;
 }
 
@@ -152,8 +201,13 @@ Result<std::string> WriteFitsImage(const FitsImage& img) {
   fits_create_memfile(&f, &mem.ptr, &mem.size, 2880 * 16, std::realloc, &status);
   std::vector<long> naxes = img.naxes;
   fits_create_img(f, FLOAT_IMG, static_cast<int>(naxes.size()), naxes.data(), &status);
+  std::vector<std::pair<std::string, std::string>> raw;  // placeholder -> the card's own bytes
   for (size_t i = 0; i + 80 <= img.non_wcs.size(); i += 80) {
     std::string card = img.non_wcs.substr(i, 80);
+    if (!IsPlainCard(card)) {
+      raw.emplace_back(Placeholder(raw.size(), card), card);
+      card = raw.back().first;
+    }
     while (!card.empty() && card.back() == ' ') card.pop_back();
     if (card.empty()) continue;
     fits_write_record(f, card.c_str(), &status);
@@ -218,7 +272,25 @@ Result<std::string> WriteFitsImage(const FitsImage& img) {
   }
   if (data_end <= 0 || static_cast<size_t>(data_end) > mem.size || data_end % 2880 != 0)
     return Internal("the FITS cutout has an unexpected size " + std::to_string(data_end));
-  return std::string(static_cast<const char*>(mem.ptr), static_cast<size_t>(data_end));
+  std::string out(static_cast<const char*>(mem.ptr), static_cast<size_t>(data_end));
+  if (!raw.empty()) {
+    // Put the source cards' own bytes back, then CHECKSUM anew (DATASUM is the data's: unchanged).
+    const size_t header_end = static_cast<size_t>(data_start);
+    size_t checksum_at = std::string::npos;
+    for (size_t i = 0; i + 80 <= header_end; i += 80) {
+      if (out.compare(i, 8, "CHECKSUM") == 0) checksum_at = i;
+      for (const auto& [placeholder, bytes] : raw)
+        if (out.compare(i, 80, placeholder) == 0) out.replace(i, 80, bytes);
+    }
+    if (checksum_at == std::string::npos || out.compare(checksum_at + 10, 1, "'") != 0)
+      return Internal("the FITS cutout has no CHECKSUM card where expected");
+    out.replace(checksum_at + 11, 16, std::string(16, '0'));
+    const uint32_t sum = OnesComplementSum(reinterpret_cast<const unsigned char*>(out.data()), out.size());
+    char ascii[17] = {0};
+    fits_encode_chksum(sum, TRUE, ascii);
+    out.replace(checksum_at + 11, 16, ascii, 16);
+  }
+  return out;
 }
 
 }  // namespace skybrick

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <nlohmann/json.hpp>
 
@@ -23,6 +24,93 @@ std::string Hex32(uint32_t v) {
   char buf[16];
   std::snprintf(buf, sizeof buf, "%08x", v);
   return buf;
+}
+
+// Header bytes that are not UTF-8 (Latin-1 from older writers, stray bytes): JSON strings hold
+// only UTF-8, so such a card is written as a display string (each bad byte as U+FFFD) in "header"
+// and its exact bytes, base64, in "header_raw" under its index (docs/store-format.md).
+bool IsUtf8(const std::string& s) {
+  size_t i = 0;
+  const size_t n = s.size();
+  while (i < n) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    size_t len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xe ? 3 : (c >> 3) == 0x1e ? 4 : 0;
+    if (len == 0 || i + len > n) return false;
+    uint32_t cp = len == 1 ? c : len == 2 ? (c & 0x1fu) : len == 3 ? (c & 0x0fu) : (c & 0x07u);
+    for (size_t k = 1; k < len; ++k) {
+      const unsigned char d = static_cast<unsigned char>(s[i + k]);
+      if ((d >> 6) != 0x2) return false;
+      cp = (cp << 6) | (d & 0x3fu);
+    }
+    // Overlong forms, surrogates and values beyond U+10FFFF are not UTF-8 either.
+    if ((len == 2 && cp < 0x80) || (len == 3 && cp < 0x800) || (len == 4 && cp < 0x10000) ||
+        (cp >= 0xd800 && cp <= 0xdfff) || cp > 0x10ffff)
+      return false;
+    i += len;
+  }
+  return true;
+}
+
+std::string DisplayString(const std::string& s) {
+  std::string out;
+  for (size_t i = 0; i < s.size(); ++i) {
+    // Take the longest valid UTF-8 sequence starting here, else one byte as U+FFFD.
+    bool taken = false;
+    for (size_t len = 4; len >= 1 && !taken; --len)
+      if (i + len <= s.size() && IsUtf8(s.substr(i, len)) &&
+          (len == 1 || static_cast<unsigned char>(s[i]) >= 0xc0)) {
+        out += s.substr(i, len);
+        i += len - 1;
+        taken = true;
+      }
+    if (!taken) out += "\xEF\xBF\xBD";
+  }
+  return out;
+}
+
+const char kBase64[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+
+std::string Base64(const std::string& in) {
+  std::string out;
+  size_t i = 0;
+  for (; i + 2 < in.size(); i += 3) {
+    const uint32_t v = uint32_t{static_cast<unsigned char>(in[i])} << 16 |
+                       uint32_t{static_cast<unsigned char>(in[i + 1])} << 8 | static_cast<unsigned char>(in[i + 2]);
+    for (int k = 18; k >= 0; k -= 6) out += kBase64[(v >> k) & 63];
+  }
+  if (i < in.size()) {
+    uint32_t v = uint32_t{static_cast<unsigned char>(in[i])} << 16;
+    if (i + 1 < in.size()) v |= uint32_t{static_cast<unsigned char>(in[i + 1])} << 8;
+    out += kBase64[(v >> 18) & 63];
+    out += kBase64[(v >> 12) & 63];
+    out += i + 1 < in.size() ? kBase64[(v >> 6) & 63] : '=';
+    out += '=';
+  }
+  return out;
+}
+
+std::optional<std::string> FromBase64(const std::string& in) {
+  if (in.size() % 4 != 0) return std::nullopt;
+  std::string out;
+  for (size_t i = 0; i < in.size(); i += 4) {
+    uint32_t v = 0;
+    int pad = 0;
+    for (size_t k = 0; k < 4; ++k) {
+      const char ch = in[i + k];
+      const char* at = ch ? std::strchr(kBase64, ch) : nullptr;
+      if (ch == '=' && i + 4 == in.size() && k >= 2) {
+        ++pad;
+        v <<= 6;
+        continue;
+      }
+      if (!at || pad) return std::nullopt;
+      v = (v << 6) | static_cast<uint32_t>(at - kBase64);
+    }
+    out += static_cast<char>((v >> 16) & 0xff);
+    if (pad < 2) out += static_cast<char>((v >> 8) & 0xff);
+    if (pad < 1) out += static_cast<char>(v & 0xff);
+  }
+  return out;
 }
 
 struct Parser {
@@ -114,13 +202,25 @@ std::string ManifestToJson(const Manifest& m, int indent) {
   j["histogram"] = {{"lo", Num(m.histogram.lo)}, {"hi", Num(m.histogram.hi)},
                     {"counts", m.histogram.counts}};
   j["robust_range"] = json::array({Num(m.robust_min), Num(m.robust_max)});
-  j["header"] = m.header_cards;
+  json header = json::array(), raw = json::object();
+  for (size_t i = 0; i < m.header_cards.size(); ++i) {
+    const std::string& card = m.header_cards[i];
+    if (IsUtf8(card)) {
+      header.push_back(card);
+    } else {
+      header.push_back(DisplayString(card));
+      raw[std::to_string(i)] = Base64(card);
+    }
+  }
+  j["header"] = header;
+  if (!raw.empty()) j["header_raw"] = raw;
   j["axes"] = json::array({m.axes[0], m.axes[1], m.axes[2]});
   j["provenance"] = m.provenance;
   json files = json::object();
   for (const auto& [path, e] : m.files) files[path] = {{"size", e.size}, {"crc32c", Hex32(e.crc32c)}};
   j["files"] = files;
-  return j.dump(indent) + "\n";
+  // Other strings (a source path in provenance) are not header bytes: shown, bad bytes replaced.
+  return j.dump(indent, ' ', false, json::error_handler_t::replace) + "\n";
 }
 
 Result<Manifest> ManifestFromJson(const std::string& text) {
@@ -184,6 +284,21 @@ Result<Manifest> ManifestFromJson(const std::string& text) {
   if (const json* hd = p.Get(j, "header", ""); hd && hd->is_array()) {
     for (const auto& c : *hd)
       if (c.is_string()) m.header_cards.push_back(c.get<std::string>());
+      else p.Fail("header", "holds a non-string");
+  }
+  if (j.contains("header_raw")) {
+    const json& raw = j["header_raw"];
+    if (!raw.is_object()) p.Fail("header_raw", "is not an object");
+    else
+      for (auto it = raw.begin(); it != raw.end(); ++it) {
+        char* end = nullptr;
+        const unsigned long i = std::strtoul(it.key().c_str(), &end, 10);
+        std::optional<std::string> bytes;
+        if (it->is_string()) bytes = FromBase64(it->get<std::string>());
+        if (it.key().empty() || *end != '\0' || i >= m.header_cards.size()) p.Fail("header_raw." + it.key(), "is not a card index");
+        else if (!bytes) p.Fail("header_raw." + it.key(), "is not base64");
+        else m.header_cards[i] = *bytes;
+      }
   }
   if (j.contains("axes")) {
     const json& ax = j["axes"];

@@ -51,7 +51,9 @@ struct Manifest {
   CubeStats stats;
   Histogram histogram;
   double robust_min = 0, robust_max = 0;  // 0.5 and 99.5 percentiles of finite values
-  std::vector<std::string> header_cards;  // the source FITS header, 80-character cards, verbatim
+  // The source FITS header, 80-character cards (trailing blanks dropped), byte for byte: a card
+  // need not be UTF-8 (manifest.json then holds it in "header_raw", see docs/store-format.md).
+  std::vector<std::string> header_cards;
   int axes[3] = {1, 2, 3};  // the source FITS axis numbers of x, y and z
   std::map<std::string, std::string> provenance;
   std::map<std::string, FileEntry> files;  // store-relative path -> size and checksum
