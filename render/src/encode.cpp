@@ -3,11 +3,15 @@
 
 #include <algorithm>
 
+#include "image_codecs.h"
 #include "skybrick/render/render.h"
 
+// This file is the image codecs module (libskybrick_image_codecs.so): only it links OpenImageIO,
+// and EncodeImage (image_codecs.cpp) loads it on the first encode.
 namespace skybrick {
 
-Result<std::string> EncodeImage(const Image& img, const std::string& format, int png_level) {
+namespace {
+Result<std::string> EncodeImageWithOiio(const Image& img, const std::string& format, int png_level) {
   std::string name;
   int channels = 4;
   OIIO::TypeDesc type = OIIO::TypeDesc::UINT8;
@@ -58,5 +62,22 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format, int
     return Internal("OpenImageIO could not encode " + format + ": " + out->geterror());
   return std::string(bytes.begin(), bytes.end());
 }
+}  // namespace
 
 }  // namespace skybrick
+
+extern "C" __attribute__((visibility("default"))) int SKYBRICK_IMAGE_CODECS_ENTRY(
+    const skybrick::Image* image, const char* format, int png_level, std::string* out, std::string* error) {
+  try {
+    auto r = skybrick::EncodeImageWithOiio(*image, format, png_level);
+    if (!r.ok()) {
+      *error = r.status().message();
+      return static_cast<int>(r.status().code());
+    }
+    *out = std::move(r).value();
+    return 0;
+  } catch (const std::exception& e) {  // nothing crosses the module boundary
+    *error = std::string("OpenImageIO failed: ") + e.what();
+    return static_cast<int>(skybrick::StatusCode::kInternal);
+  }
+}

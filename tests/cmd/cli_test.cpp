@@ -236,3 +236,55 @@ TEST(Cli, when_the_disk_fills_during_ingest_then_one_clear_error_and_nothing_ope
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+// The shared objects a run of `skybrick ARGS` loaded (LD_DEBUG=files lists each one on stderr,
+// those opened with dlopen included).
+std::string LoadedObjects(const std::string& args) {
+  TempDir t;
+  const std::string cmd = "LD_DEBUG=files LD_DEBUG_OUTPUT=" + (t / "ld") + " " + SKYBRICK_BIN + " " + args +
+                          " >/dev/null 2>&1 </dev/null";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::string all;
+  for (const auto& name : testing::ListDir(t.path())) all += testing::ReadBytes(t / name);
+  return all;
+}
+
+TEST(Cli, when_a_command_writes_no_image_then_openimageio_is_never_loaded_and_render_loads_it_on_demand) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
+  const std::string store = testing::IngestCube(t.path(), c, "c", 8, 16);
+  ASSERT_FALSE(store.empty());
+  for (const std::string& args : {std::string("--help"), "info " + store, "info --json " + store,
+                                  "roi " + store + " --box 3:4,3:4,0:8 --level 0 --format f32 -o " + (t / "s.f32"),
+                                  "ingest " + (t / "c.raw") + " " + (t / "d.skyb") + " --dims 16,16,8"}) {
+    const std::string loaded = LoadedObjects(args);
+    ASSERT_NE(loaded.find("libskybrick_store"), std::string::npos) << "LD_DEBUG listed nothing: " << args;
+    EXPECT_EQ(loaded.find("OpenImageIO"), std::string::npos) << args;
+    EXPECT_EQ(loaded.find("libskybrick_image_codecs"), std::string::npos) << args;
+  }
+  const std::string rendered = LoadedObjects("render " + store + " --width 32 --height 32 -o " + (t / "r.png"));
+  EXPECT_NE(rendered.find("libskybrick_image_codecs.so"), std::string::npos);
+  EXPECT_NE(rendered.find("libOpenImageIO"), std::string::npos);
+  EXPECT_EQ(testing::ReadBytes(t / "r.png").substr(1, 3), "PNG");
+}
+
+TEST(Cli, when_the_image_codecs_module_is_missing_then_render_fails_with_one_line_naming_it) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
+  const std::string store = testing::IngestCube(t.path(), c, "c", 8, 16);
+  // SKYBRICK_IMAGE_CODECS is tried first; a file that is no module is an error, not a fallback.
+  testing::WriteBytes(t / "bogus.so", "not an ELF file");
+  const std::string cmd = "SKYBRICK_IMAGE_CODECS=" + (t / "bogus.so") + " " + SKYBRICK_BIN + " render " + store +
+                          " --width 16 --height 16 -o " + (t / "r.png") + " 2>" + (t / "err");
+  const int rc = std::system(cmd.c_str());
+  EXPECT_EQ(WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, 1);
+  const std::string err = testing::ReadBytes(t / "err");
+  EXPECT_NE(err.find("bogus.so"), std::string::npos) << err;
+  EXPECT_EQ(Lines(err), 1) << err;
+}
+
+}  // namespace
+}  // namespace skybrick
