@@ -288,3 +288,40 @@ TEST(Cli, when_the_image_codecs_module_is_missing_then_render_fails_with_one_lin
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+TEST(Cli, when_serve_gets_sighup_then_it_rescans_and_a_damaged_store_does_not_keep_it_from_starting) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({8, 8, 8}, 6);
+  std::filesystem::create_directories(t / "stores");
+  ASSERT_FALSE(testing::IngestCube(t / "stores", c, "a").empty());
+  const std::string cut = testing::IngestCube(t / "stores", c, "cut");
+  testing::WriteBytes(cut + "/manifest.json", "{\"format\": \"skybrick-st");
+  // With --rescan 0 a new store appears only on SIGHUP. Each wait is bounded (10 s).
+  const std::string bin = SKYBRICK_BIN, err = t / "err";
+  const std::string wait_for = "for i in $(seq 200); do grep -q \"$1\" " + err + " && break; sleep 0.05; done";
+  const std::string script =
+      "w() { " + wait_for + "; }\n" + bin + " serve " + (t / "stores") + " --port 0 -q --rescan 0 2>" + err +
+      " & pid=$!\n"
+      "w 'cubes on http'\n" +
+      bin + " ingest " + (t / "stores/a.raw") + " " + (t / "stores/b.skyb") + " --dims 8,8,8 2>/dev/null\n"
+      "sleep 0.5; cp " + err + " " + (t / "before_hup") + "\n"
+      "kill -HUP $pid; w \"cube 'b' added\"; w 'listed'\n"
+      "kill -INT $pid; wait $pid\n";
+  testing::WriteBytes(t / "run.sh", script);
+  const int rc = std::system(("bash " + (t / "run.sh")).c_str());
+  const std::string log = testing::ReadBytes(err), before = testing::ReadBytes(t / "before_hup");
+  EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 0) << log;
+  EXPECT_NE(log.find("cube 'cut' is damaged: " + cut + ": manifest.json is not valid JSON"), std::string::npos) << log;
+  EXPECT_NE(log.find("2 cubes on http://127.0.0.1:"), std::string::npos) << log;
+  EXPECT_EQ(before.find("'b'"), std::string::npos) << "no periodic re-scan with --rescan 0: " << before;
+  EXPECT_NE(log.find("SIGHUP, re-scanning the stores"), std::string::npos) << log;
+  EXPECT_NE(log.find("cube 'b' added"), std::string::npos) << log;
+  EXPECT_NE(log.find("3 cubes listed"), std::string::npos) << log;
+  EXPECT_NE(log.find("SIGINT, stopping"), std::string::npos) << log;
+}
+
+}  // namespace
+}  // namespace skybrick
