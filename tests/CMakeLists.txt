@@ -23,7 +23,8 @@ skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp s
   store/damage_test.cpp)
 skybrick_test(lod_test lod/roi_test.cpp lod/products_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
-  ingest/plan_test.cpp)
+  ingest/plan_test.cpp ingest/header_bytes_test.cpp)
+target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json)
 skybrick_test(cmd_test cmd/cli_test.cpp)
 skybrick_test(render_test render/render_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
@@ -31,6 +32,8 @@ skybrick_test(httpd_test httpd/server_test.cpp)
 target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
   nlohmann_json::nlohmann_json)
 target_include_directories(httpd_test PRIVATE ${PROJECT_SOURCE_DIR}/httpd/src)  # admission.h
+skybrick_test(httpd_damage_test httpd/damage_serve_test.cpp)
+target_link_libraries(httpd_damage_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 
 # The viewer in a real browser (tests/browser/viewer.test.mjs): needs node, chromium and
 # `npm ci --prefix tests/browser` (scripts/test.sh does all three). Screenshots go to
