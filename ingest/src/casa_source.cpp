@@ -24,18 +24,11 @@
 #include <mutex>
 
 #include "cube_axes.h"
-#include "skybrick/ingest/source.h"
+#include "radio_module.h"
 
 namespace skybrick {
 
 namespace fs = std::filesystem;
-
-bool IsCasaImage(const std::string& path) {
-  std::error_code ec;
-  if (!fs::is_directory(path, ec)) return false;
-  const fs::path p(path);
-  return fs::exists(p / "table.dat", ec) || (fs::exists(p / "header", ec) && fs::exists(p / "image", ec));
-}
 
 namespace {
 
@@ -297,7 +290,7 @@ class CasaSource final : public VolumeSource {
 
 }  // namespace
 
-Result<std::unique_ptr<VolumeSource>> OpenCasaSource(const std::string& path, const ImageOptions& options) {
+Result<std::unique_ptr<VolumeSource>> OpenCasaSourceHere(const std::string& path, const ImageOptions& options) {
   auto src = std::make_unique<CasaSource>();
   SKYBRICK_RETURN_IF_ERROR(src->Open(path, options));
   return std::unique_ptr<VolumeSource>(std::move(src));

@@ -21,20 +21,9 @@
 
 #include "convert.h"
 #include "cube_axes.h"
-#include "skybrick/ingest/source.h"
+#include "radio_module.h"
 
 namespace skybrick {
-
-bool IsHdf5Name(const std::string& path) {
-  std::string lower = path;
-  std::transform(lower.begin(), lower.end(), lower.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  for (const char* ext : {".h5", ".hdf5"}) {
-    const size_t n = std::strlen(ext);
-    if (lower.size() > n && lower.compare(lower.size() - n, n, ext) == 0) return true;
-  }
-  return false;
-}
 
 namespace {
 
@@ -316,7 +305,7 @@ class Hdf5Source final : public VolumeSource {
 
 }  // namespace
 
-Result<std::unique_ptr<VolumeSource>> OpenHdf5Source(const std::string& path, const ImageOptions& options) {
+Result<std::unique_ptr<VolumeSource>> OpenHdf5SourceHere(const std::string& path, const ImageOptions& options) {
   auto src = std::make_unique<Hdf5Source>();
   SKYBRICK_RETURN_IF_ERROR(src->Open(path, options));
   return std::unique_ptr<VolumeSource>(std::move(src));

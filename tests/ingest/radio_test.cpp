@@ -572,5 +572,53 @@ TEST(RadioCasa, when_casa_image_has_per_channel_beams_then_the_median_area_beam_
   EXPECT_NEAR(HeaderNumber(m, "BPA").value_or(0), 20.0, 1e-9);
 }
 
+// The shared objects a run of `skybrick ARGS` loaded (LD_DEBUG=files lists each, dlopen'd ones too).
+std::string LoadedObjects(const std::string& args) {
+  TempDir t;
+  const std::string cmd = "LD_DEBUG=files LD_DEBUG_OUTPUT=" + (t / "ld") + " " + SKYBRICK_BIN + " " + args +
+                          " >/dev/null 2>&1 </dev/null";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::string all;
+  for (const auto& name : testing::ListDir(t.path())) all += testing::ReadBytes(t / name);
+  return all;
+}
+
+TEST(RadioModule, when_the_input_is_not_a_radio_format_then_casacore_and_hdf5_are_never_loaded) {
+  REQUIRE_FITS();
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  for (const std::string& args : {std::string("--help"), "ingest " + (in / "cube.fits") + " " + (t / "f.skyb") + " -q",
+                                  "info " + (t / "f.skyb")}) {
+    const std::string loaded = LoadedObjects(args);
+    ASSERT_NE(loaded.find("libskybrick_store"), std::string::npos) << "LD_DEBUG listed nothing: " << args;
+    EXPECT_EQ(loaded.find("libcasa_"), std::string::npos) << args;
+    EXPECT_EQ(loaded.find("libhdf5"), std::string::npos) << args;
+    EXPECT_EQ(loaded.find("libskybrick_radio_sources"), std::string::npos) << args;
+  }
+  const std::string casa = LoadedObjects("ingest " + (in / "stokes.fits") + " " + (t / "s.skyb") + " --stokes 0 -q");
+  EXPECT_EQ(casa.find("libcasa_"), std::string::npos);
+}
+
+TEST(RadioModule, when_a_casa_or_hdf5_input_is_ingested_then_the_module_is_loaded_on_demand) {
+  REQUIRE_INPUTS("casa");
+  REQUIRE_INPUTS("hdf5");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  for (const char* input : {"cube.image", "cube.h5"}) {
+    const std::string loaded = LoadedObjects("ingest " + (in / input) + " " + (t / (std::string(input) + ".skyb")) + " -q");
+    EXPECT_NE(loaded.find("libskybrick_radio_sources.so"), std::string::npos) << input;
+  }
+  // SKYBRICK_RADIO_SOURCES is tried first; a file that is no module is an error naming it.
+  testing::WriteBytes(t / "bogus.so", "not an ELF file");
+  const std::string cmd = "SKYBRICK_RADIO_SOURCES=" + (t / "bogus.so") + " " + SKYBRICK_BIN + " ingest " +
+                          (in / "cube.h5") + " " + (t / "b.skyb") + " -q 2>" + (t / "err");
+  const int rc = std::system(cmd.c_str());
+  EXPECT_EQ(WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, 1);
+  const std::string err = testing::ReadBytes(t / "err");
+  EXPECT_NE(err.find("bogus.so"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  EXPECT_FALSE(testing::Exists(t / "b.skyb"));
+}
+
 }  // namespace
 }  // namespace skybrick
