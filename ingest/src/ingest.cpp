@@ -257,8 +257,12 @@ Result<std::vector<IngestReport>> IngestEachStokes(const IngestOptions& o) {
                                " are both " + names[i] + "; ingest them one by one with --stokes N");
     outputs.push_back(StokesOutputPath(o.output, names[i]));
     std::error_code ec;
-    if (!o.force && fs::exists(fs::symlink_status(outputs.back(), ec)))
-      return AlreadyExists("store " + outputs.back() + " exists; use --force to replace it");
+    if (fs::exists(fs::symlink_status(outputs.back(), ec))) {
+      if (!o.force) return AlreadyExists("store " + outputs.back() + " exists; use --force to replace it");
+      // As Ingest would refuse, but before any plane is written.
+      if (!fs::is_regular_file(fs::path(outputs.back()) / kManifestName, ec))
+        return AlreadyExists(outputs.back() + " exists and is not a skybrick store; refusing to replace it");
+    }
   }
   std::vector<IngestReport> reports;
   for (size_t i = 0; i < names.size(); ++i) {

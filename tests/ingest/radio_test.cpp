@@ -347,6 +347,15 @@ TEST(StokesAll, when_an_output_exists_or_the_cube_has_no_stokes_then_nothing_is_
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("s-U.skyb exists"), std::string::npos) << r.status().message();
   EXPECT_FALSE(testing::Exists(t / "s-I.skyb"));
+  // With --force, a folder that is not a store is still never replaced: refused before plane I.
+  std::filesystem::create_directories(t / "k-V.skyb");
+  IngestOptions forced = AllStokes(in / "stokes.fits", t / "k.skyb");
+  forced.force = true;
+  auto k = IngestEachStokes(forced);
+  ASSERT_FALSE(k.ok());
+  EXPECT_NE(k.status().message().find("not a skybrick store"), std::string::npos) << k.status().message();
+  EXPECT_FALSE(testing::Exists(t / "k-I.skyb"));
+  std::filesystem::remove(t / "k-V.skyb");
   auto n = IngestEachStokes(AllStokes(in / "cube.fits", t / "c.skyb"));
   ASSERT_FALSE(n.ok());
   EXPECT_NE(n.status().message().find("no Stokes axis"), std::string::npos) << n.status().message();
