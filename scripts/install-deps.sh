@@ -11,7 +11,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev zlib1g-dev
   libgtest-dev
   # Used by tests and benchmarks: reading .npy / FITS back, timing with peak RSS.
-  python3-numpy python3-astropy time
+  python3-numpy python3-astropy python3-fitsio time
   # FITS cutouts are checked with HEASARC's fitsverify; wrk drives the HTTP benchmarks.
   fitsverify wrk
   # The viewer's tests: Debian's chromium (headless, WebGL2 through SwiftShader).

@@ -499,6 +499,25 @@ class StoreImpl final : public Store {
     const ShardKey key{level, grids_[static_cast<size_t>(level)].ShardLinear(s)};
     std::lock_guard<std::mutex> load_lock(slot->mu);
     if (auto p = slot->parsed.lock()) {
+      // Its bytes were verified when read; a file changed since (cut, replaced in place) is damage
+      // all the same, seen by one stat.
+      const std::string rel = ShardPath(level, s);
+      auto size = opt_.source->Size(rel);
+      if (!size.ok() || *size != entry->size) {
+        slot->parsed.reset();
+        {
+          std::lock_guard<std::mutex> lock(shards_mu_);
+          auto it = shard_index_.find(key);
+          if (it != shard_index_.end()) {
+            shard_lru_.erase(it->second);
+            shard_index_.erase(it);
+          }
+        }
+        return Damaged(DataLoss("store file " + rel + " changed on disk: " +
+                                (size.ok() ? std::to_string(*size) + " bytes, the manifest says " +
+                                                 std::to_string(entry->size)
+                                           : size.status().message())));
+      }
       std::lock_guard<std::mutex> lock(shards_mu_);
       auto it = shard_index_.find(key);
       if (it != shard_index_.end()) shard_lru_.splice(shard_lru_.begin(), shard_lru_, it->second);
@@ -620,10 +639,15 @@ class StoreImpl final : public Store {
         if (brick) {
           ++touched;
           ++loaded;
-          opt_.cache->Insert(CacheKey(0, level, method, bricks[i]), brick);
+          const BrickKey key = CacheKey(0, level, method, bricks[i]);
+          opt_.cache->Insert(key, brick);
           if (keep && bricks[i] == wanted) {
             std::lock_guard<std::mutex> lock(keep_mu);
             *keep = brick;
+          } else if (keep) {
+            // Decoded ahead of a single-brick read: evicted first, so that a small cache keeps
+            // what its users asked for (the renderer's padded bricks) over the guesses.
+            opt_.cache->Demote(key);
           }
         }
         fn(i, brick.get());
