@@ -19,7 +19,7 @@ class LocalSource final : public ShardSource {
   explicit LocalSource(std::string dir) : dir_(std::move(dir)) {}
 
   Status ReadWhole(const std::string& rel, int64_t expected_size,
-                   std::vector<char>* out) const override {
+                   ByteBuffer* out) const override {
     const std::string full = dir_ + "/" + rel;
     int fd = ::open(full.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
     if (fd < 0) {

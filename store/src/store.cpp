@@ -192,7 +192,7 @@ class StoreImpl final : public Store {
         auto r = LoadShard(level, {sx, sy, sz}, *files[i].second);  // size, CRC, parse, identity
         if (!r.ok()) found[i] = r.status().message();
       } else {
-        std::vector<char> buf;
+        ByteBuffer buf;
         Status s = ReadVerified(rel, *files[i].second, &buf);
         if (!s.ok()) found[i] = s.message();
       }
@@ -381,7 +381,7 @@ class StoreImpl final : public Store {
   }
 
   // The whole file, checked against its manifest entry: only bytes that pass reach a parser.
-  Status ReadVerified(const std::string& rel, const FileEntry& entry, std::vector<char>* buf) const {
+  Status ReadVerified(const std::string& rel, const FileEntry& entry, ByteBuffer* buf) const {
     Status st = opt_.source->ReadWhole(rel, entry.size, buf);
     if (st.code() == StatusCode::kNotFound) return DataLoss("store file " + rel + " is missing");
     SKYBRICK_RETURN_IF_ERROR(st);
@@ -401,7 +401,8 @@ class StoreImpl final : public Store {
   // Reads, verifies and parses one shard, and checks it is the shard it should be.
   Result<std::shared_ptr<ParsedShard>> LoadShard(int level, Index3 s, const FileEntry& entry) const {
     const std::string rel = ShardPath(level, s);
-    std::vector<char> buf;
+    // One buffer per thread, kept: its pages are faulted in once, not for every shard.
+    thread_local ByteBuffer buf;
     SKYBRICK_RETURN_IF_ERROR(ReadVerified(rel, entry, &buf));
     auto parsed = std::make_shared<ParsedShard>();
     openvdb::MetaMap::Ptr meta;
@@ -543,54 +544,84 @@ class StoreImpl final : public Store {
   }
 
   // Decodes one brick from a parsed shard into a new Brick; null when it holds no finite voxel.
+  // OpenVDB leaves are z fastest, bricks x fastest: each leaf is transposed into place. A brick
+  // made only of full leaves and tiles (the common case inside a cube) is written once, without
+  // the NaN fill first.
   std::shared_ptr<Brick> DecodeBrick(const LevelGrid& grid, const openvdb::FloatTree& tree,
                                      Index3 brick) const {
     const int b = grid.brick;
-    auto out = std::make_shared<Brick>();
-    out->values.assign(static_cast<size_t>(b) * b * b, kNaN);
     const Box3 box = grid.BrickBox(brick);
     const Index3 o = {brick.x * b, brick.y * b, brick.z * b};
+    const Index3 lo = box.inclusive_min(), hi = box.exclusive_max();
+    // First pass: what covers each 8^3 block (a leaf, a tile, or nothing).
+    struct Part {
+      const openvdb::FloatTree::LeafNodeType* leaf;
+      float tile;
+      int kind;  // 0 blank, 1 tile, 2 full leaf, 3 partial leaf
+      int64_t x, y, z;
+    };
+    thread_local std::vector<Part> parts;
+    parts.clear();
+    bool full = box.shape() == Index3{b, b, b};
     bool any = false;
-    for (int64_t z = box.inclusive_min().z; z < box.exclusive_max().z; z += kLeaf)
-      for (int64_t y = box.inclusive_min().y; y < box.exclusive_max().y; y += kLeaf)
-        for (int64_t x = box.inclusive_min().x; x < box.exclusive_max().x; x += kLeaf) {
+    for (int64_t z = lo.z; z < hi.z; z += kLeaf)
+      for (int64_t y = lo.y; y < hi.y; y += kLeaf)
+        for (int64_t x = lo.x; x < hi.x; x += kLeaf) {
           const openvdb::Coord c(static_cast<int>(x), static_cast<int>(y), static_cast<int>(z));
+          Part p{nullptr, 0.f, 0, x, y, z};
           if (const auto* leaf = tree.probeConstLeaf(c)) {
-            const float* data = leaf->buffer().data();
             const auto& mask = leaf->getValueMask();
-            if (mask.isOff()) continue;
-            any = true;
-            for (int lx = 0; lx < kLeaf; ++lx)
-              for (int ly = 0; ly < kLeaf; ++ly) {
-                float* row = out->values.data() + ((z - o.z) * b + (y - o.y + ly)) * b + (x - o.x + lx);
-                const int base = (lx << 6) | (ly << 3);
-                for (int lz = 0; lz < kLeaf; ++lz)
-                  if (mask.isOn(static_cast<openvdb::Index>(base | lz))) row[lz * b * b] = data[base | lz];
-              }
-          } else {
-            float v;
-            if (!tree.probeValue(c, v)) continue;
-            any = true;
-            for (int lz = 0; lz < kLeaf; ++lz)
-              for (int ly = 0; ly < kLeaf; ++ly) {
-                float* row = out->values.data() + ((z - o.z + lz) * b + (y - o.y + ly)) * b + (x - o.x);
-                std::fill(row, row + kLeaf, v);
-              }
+            if (!mask.isOff()) p = Part{leaf, 0.f, mask.isOn() ? 2 : 3, x, y, z};
+          } else if (tree.probeValue(c, p.tile)) {
+            p.kind = 1;
           }
+          full &= p.kind == 1 || p.kind == 2;
+          any |= p.kind != 0;
+          parts.push_back(p);
         }
     if (!any) return nullptr;
-    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+    auto out = std::make_shared<Brick>();
+    const size_t n3 = static_cast<size_t>(b) * b * b;
+    if (full) out->values.resize(n3);
+    else out->values.assign(n3, kNaN);
+    float* v = out->values.data();
+    for (const Part& p : parts) {
+      if (p.kind == 0) continue;
+      float* base = v + ((p.z - o.z) * b + (p.y - o.y)) * b + (p.x - o.x);
+      if (p.kind == 1) {
+        for (int lz = 0; lz < kLeaf; ++lz)
+          for (int ly = 0; ly < kLeaf; ++ly) std::fill_n(base + (lz * b + ly) * b, kLeaf, p.tile);
+        continue;
+      }
+      const float* data = p.leaf->buffer().data();
+      if (p.kind == 2) {
+        for (int lz = 0; lz < kLeaf; ++lz)
+          for (int ly = 0; ly < kLeaf; ++ly) {
+            float* row = base + (lz * b + ly) * b;
+            for (int lx = 0; lx < kLeaf; ++lx) row[lx] = data[(lx << 6) | (ly << 3) | lz];
+          }
+        continue;
+      }
+      const auto& mask = p.leaf->getValueMask();
+      for (auto it = mask.beginOn(); it; ++it) {
+        const openvdb::Index i = it.pos();
+        const int lx = static_cast<int>(i >> 6), ly = static_cast<int>((i >> 3) & 7), lz = static_cast<int>(i & 7);
+        base[(lz * b + ly) * b + lx] = data[i];
+      }
+    }
+    float mn = std::numeric_limits<float>::infinity(), mx = -mn;
     int64_t n = 0;
-    for (float v : out->values) {
-      if (v == v) {
-        lo = std::min(lo, v);
-        hi = std::max(hi, v);
+    for (size_t i = 0; i < n3; ++i) {
+      const float x = v[i];
+      if (x == x) {
+        mn = std::min(mn, x);
+        mx = std::max(mx, x);
         ++n;
       }
     }
     if (n == 0) return nullptr;
-    out->min = lo;
-    out->max = hi;
+    out->min = mn;
+    out->max = mx;
     out->finite_count = n;
     return out;
   }
@@ -722,7 +753,7 @@ Result<std::shared_ptr<Store>> Store::Open(const std::string& path_text, StoreOp
   std::error_code ec;
   if (!fs::is_directory(path, ec)) return NotFound("no store at " + path);
   if (!options.source) options.source = LocalShardSource(path);
-  std::vector<char> text;
+  ByteBuffer text;
   Status read = options.source->ReadWhole(kManifestName, -1, &text);
   if (read.code() == StatusCode::kNotFound)
     return NotFound(path + " is not a skybrick store (no " + kManifestName + ")");

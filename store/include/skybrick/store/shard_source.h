@@ -7,11 +7,34 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "skybrick/store/status.h"
 
 namespace skybrick {
+
+// An allocator whose resize() leaves new bytes uninitialised: a buffer about to be overwritten by a
+// read need not be zeroed first (8 MiB of memset per shard otherwise).
+template <typename T>
+struct UninitAllocator : std::allocator<T> {
+  template <typename U>
+  struct rebind {
+    using other = UninitAllocator<U>;
+  };
+  UninitAllocator() = default;
+  template <typename U>
+  UninitAllocator(const UninitAllocator<U>&) {}
+  template <typename U>
+  void construct(U* p) noexcept {
+    ::new (static_cast<void*>(p)) U;  // default-initialised: left as is for char
+  }
+  template <typename U, typename... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+using ByteBuffer = std::vector<char, UninitAllocator<char>>;
 
 class ShardSource {
  public:
@@ -22,7 +45,7 @@ class ShardSource {
   // without reading all of it; the caller compares sizes. Errors: NotFound when it does not exist,
   // IoError naming it otherwise.
   virtual Status ReadWhole(const std::string& rel, int64_t expected_size,
-                           std::vector<char>* out) const = 0;
+                           ByteBuffer* out) const = 0;
 
   // Size of `rel`, NotFound when absent.
   virtual Result<int64_t> Size(const std::string& rel) const = 0;
