@@ -1,6 +1,11 @@
 #include "cube_registry.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include <algorithm>
 #include <filesystem>
@@ -129,6 +134,14 @@ Status CubeRegistry::Candidates(std::map<std::string, Candidate>* out, bool stri
   return Status::Ok();
 }
 
+std::string ShowPath(const Cube& cube, std::string message) {
+  if (cube.open_path.empty() || cube.open_path == cube.path) return message;
+  for (size_t at = message.find(cube.open_path); at != std::string::npos;
+       at = message.find(cube.open_path, at + cube.path.size()))
+    message.replace(at, cube.open_path.size(), cube.path);
+  return message;
+}
+
 std::shared_ptr<Cube> CubeRegistry::Load(const Candidate& c, const std::string& id) {
   auto damaged = [&](DiskIdentity disk, const std::string& reason) {
     auto cube = std::make_shared<Cube>();
@@ -139,17 +152,31 @@ std::shared_ptr<Cube> CubeRegistry::Load(const Candidate& c, const std::string& 
     cube->reason = reason;
     return cube;
   };
-  // The identity first: a change while opening is seen by the next scan.
-  auto disk = IdentityOf(c.path);
-  if (!disk.ok()) return damaged({}, disk.status().message());
+  // The folder is pinned first, and its identity taken through the pin: what is opened is what
+  // was identified, and a change after this is seen by the next scan.
+  const int fd = ::open(c.path.c_str(), O_PATH | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return damaged({}, c.path + " cannot be opened: " + std::strerror(errno));
+  auto folder_fd = std::shared_ptr<const int>(new int(fd), [](const int* p) {
+    ::close(*p);
+    delete p;
+  });
+  std::string open_path = "/proc/self/fd/" + std::to_string(fd);
+  if (::access((open_path + "/" + kManifestName).c_str(), F_OK) != 0) open_path = c.path;  // no /proc
+  Cube shown;
+  shown.path = c.path;
+  shown.open_path = open_path;
+  auto disk = IdentityOf(open_path);
+  if (!disk.ok()) return damaged({}, ShowPath(shown, disk.status().message()));
   Status inside = CheckContained(c.path, c.root, nullptr);
   if (!inside.ok()) {
     Say("skybrick serve: warning: " + inside.message(), c.path);
     return nullptr;
   }
-  auto opened = open_(c.path);
-  if (!opened.ok()) return damaged(*disk, opened.status().message());
+  auto opened = open_(open_path, id);
+  if (!opened.ok()) return damaged(*disk, ShowPath(shown, opened.status().message()));
   std::shared_ptr<Cube> cube = std::move(opened).value();
+  cube->open_path = open_path;
+  cube->folder_fd = std::move(folder_fd);
   inside = CheckContained(c.path, c.root, &cube->store->manifest());
   if (!inside.ok()) {
     Say("skybrick serve: warning: " + inside.message(), c.path);
@@ -256,6 +283,7 @@ size_t CubeRegistry::size() const {
 }
 
 bool CubeRegistry::ReportDataLoss(const std::shared_ptr<const Cube>& cube, const std::string& reason) {
+  // The path as served now, not the pinned folder: has it become another store?
   auto disk = IdentityOf(cube->path);
   if (!disk.ok() || *disk != cube->disk) {
     Rescan(false);

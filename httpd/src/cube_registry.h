@@ -37,6 +37,11 @@ Result<DiskIdentity> IdentityOf(const std::string& store_path);
 
 struct Cube {
   std::string id, path;
+  // The store is opened through its folder's file descriptor (/proc/self/fd/N/...), kept open
+  // while the Store lives: a store swapped on disk later never mixes into this one's reads (files
+  // it has not opened yet are looked up in the folder it was opened from, or are missing).
+  std::string open_path;
+  std::shared_ptr<const int> folder_fd;
   std::shared_ptr<Store> store;  // null when the store could not be opened
   std::string fingerprint;       // changes when the store does (part of every ETag)
   std::string description;       // GET /api/v1/cubes/{id}, prebuilt
@@ -47,8 +52,13 @@ struct Cube {
   std::string reason;            // why it is damaged, naming the file
 };
 
-// Builds a healthy Cube from a store folder (opens it, describes it), or says why it cannot.
-using CubeOpener = std::function<Result<std::shared_ptr<Cube>>(const std::string& path)>;
+// Builds a healthy Cube from a store folder (opens the store at `open_path`, describes it as cube
+// `id`), or says why it cannot.
+using CubeOpener =
+    std::function<Result<std::shared_ptr<Cube>>(const std::string& open_path, const std::string& id)>;
+
+// `message` with the folder's pinned path (open_path) shown as the store's path.
+std::string ShowPath(const Cube& cube, std::string message);
 
 // No path inside the store (its manifest, its top-level entries, every file the manifest lists)
 // may resolve outside `root` (a served folder, or the store itself when it was named directly).

@@ -43,10 +43,10 @@ using detail::Cube;
 json Dims(Index3 d) { return json::array({d.x, d.y, d.z}); }
 json Num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
-std::string Describe(const Store& s) {
+std::string Describe(const Store& s, const std::string& id) {
   const Manifest& m = s.manifest();
   json j;
-  j["id"] = s.id();
+  j["id"] = id;
   j["dims"] = Dims(m.dims);
   j["brick"] = m.brick;
   j["source_type"] = m.source_type;
@@ -160,7 +160,7 @@ class ServerImpl final : public Server {
   }
 
   // A healthy cube from a store folder (the registry lists the ones this fails for as damaged).
-  Result<std::shared_ptr<Cube>> OpenCube(const std::string& path) {
+  Result<std::shared_ptr<Cube>> OpenCube(const std::string& path, const std::string& id) {
     StoreOptions so;
     so.cache = cache_;
     so.max_open_shards = 256;
@@ -169,14 +169,14 @@ class ServerImpl final : public Server {
     auto c = std::make_shared<Cube>();
     c->store = store;
     c->fingerprint = Fingerprint(*store);
-    c->description = Describe(*store);
+    c->description = Describe(*store, id);
     c->world = std::make_shared<WorldCoordinates>(store->manifest());
     return c;
   }
 
   Status Start(const std::vector<std::string>& paths) {
     registry_ = std::make_unique<detail::CubeRegistry>(
-        paths, [this](const std::string& path) { return OpenCube(path); },
+        paths, [this](const std::string& path, const std::string& id) { return OpenCube(path, id); },
         [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
     return registry_->Start();
   }
@@ -280,10 +280,10 @@ class ServerImpl final : public Server {
   // is told to retry (503), since the new version answers it.
   void ReplyRead(Res& res, const std::shared_ptr<const Cube>& cube, const Status& st) {
     if (st.code() != StatusCode::kDataLoss) return Reply(res, st);
-    const std::string& m = st.message();
+    const std::string m = detail::ShowPath(*cube, st.message());
     const std::string reason = m.rfind(cube->path, 0) == 0 ? m : cube->path + ": " + m;
     if (!registry_->ReportDataLoss(cube, reason))
-      return Reply(res, ResourceExhausted("cube '" + cube->id + "' was replaced while this request read it; retry"));
+      return Reply(res, ResourceExhausted("cube '" + cube->id + "' was replaced or removed while this request read it; retry"));
     Reply(res, DataLoss(reason));
   }
 
@@ -370,7 +370,7 @@ class ServerImpl final : public Server {
     metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
     res.set_header("X-Skybrick-Bricks-Read", std::to_string(payload->roi.stats.bricks_touched));
     res.set_header("X-Skybrick-Bricks-Decoded", std::to_string(payload->roi.stats.bricks_loaded));
-    res.set_header("Content-Disposition", "attachment; filename=\"" + store.id() + "_L" +
+    res.set_header("Content-Disposition", "attachment; filename=\"" + cube->id + "_L" +
                                               std::to_string(plan->level) + "." +
                                               RoiFormatName(plan->format) + "\"");
     auto body = std::make_shared<std::string>(std::move(payload->bytes));

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 #include <httplib.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -246,6 +248,55 @@ TEST(ServeAroundDamage, when_stores_are_added_removed_and_replaced_then_the_peri
   EXPECT_EQ(got, want2) << "the new version's data, not the old one's";
   EXPECT_EQ(Entry(Cubes(cl), "r")["status"], "ok");
   EXPECT_EQ(srv.server().cube_count(), 2u);  // r and added
+}
+
+TEST(ServeAroundDamage, when_a_store_is_replaced_under_a_request_then_no_answer_mixes_the_two_versions) {
+  TempDir t;
+  // Two versions whose shard files have the same sizes, so that only the folder tells them apart.
+  testing::Cube v1 = testing::MakeCube({32, 32, 16}, 1), v2 = v1;
+  std::fill(v1.v.begin(), v1.v.end(), 1.f);
+  std::fill(v2.v.begin(), v2.v.end(), 2.f);
+  fs::create_directories(t / "stores");
+  const std::string store = testing::IngestCube(t / "stores", v1, "v", 8, 16);
+  const std::string other = testing::IngestCube(t.path(), v2, "v", 8, 16);  // beside, to compare sizes
+  const std::string shard = "/L0/z00001/x0001_y0001.vdb";
+  ASSERT_EQ(fs::file_size(store + shard), fs::file_size(other + shard));
+  Running srv({t / "stores"});  // no periodic re-scan: the old version stays served until asked
+  ASSERT_TRUE(srv.ok());
+  auto cl = srv.Client();
+  // One shard of version 1 is opened (and kept open) by this read.
+  auto first = cl.Get("/api/v1/cubes/v/roi?box=0:8,0:8,0:8&level=0&format=f32");
+  ASSERT_TRUE(first && first->status == 200);
+  IngestOptions o;
+  o.input = t / "v.raw";
+  o.output = store;
+  o.dims = v2.dims;
+  o.brick = 8;
+  o.shard_xy = 16;
+  o.force = true;
+  o.progress = false;
+  ASSERT_TRUE(Ingest(o).ok());
+  // The whole cube, read by the old Store: the open shard is version 1, the others would be
+  // version 2 if they were looked up by path. The answer is never a mix: 503, then the new one.
+  const std::string whole = "/api/v1/cubes/v/roi?level=0&format=f32";
+  auto r = cl.Get(whole);
+  ASSERT_TRUE(r);
+  if (r->status == 200) {
+    std::vector<float> got(r->body.size() / 4);
+    std::memcpy(got.data(), r->body.data(), r->body.size());
+    EXPECT_EQ(std::count(got.begin(), got.end(), 1.f), static_cast<long>(got.size())) << "mixed versions";
+  } else {
+    EXPECT_EQ(r->status, 503) << r->body;
+    EXPECT_EQ(r->get_header_value("Retry-After"), "1");
+    EXPECT_NE(r->body.find("was replaced or removed while this request read it"), std::string::npos) << r->body;
+  }
+  auto again = cl.Get(whole);
+  ASSERT_TRUE(again);
+  ASSERT_EQ(again->status, 200) << again->body;
+  std::vector<float> got(again->body.size() / 4);
+  std::memcpy(got.data(), again->body.data(), again->body.size());
+  EXPECT_EQ(std::count(got.begin(), got.end(), 2.f), static_cast<long>(got.size())) << "the new version, whole";
+  EXPECT_EQ(Entry(Cubes(cl), "v")["status"], "ok") << "a replaced store is not damage";
 }
 
 TEST(ServeAroundDamage, when_a_store_holds_links_leading_outside_the_served_folder_then_it_is_not_served) {
