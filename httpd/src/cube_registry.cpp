@@ -142,6 +142,14 @@ std::string ShowPath(const Cube& cube, std::string message) {
   return message;
 }
 
+std::string ClientText(const Cube& cube, std::string message) {
+  if (cube.path.empty()) return message;
+  const std::string name = fs::path(cube.path).filename().string();
+  for (size_t at = message.find(cube.path); at != std::string::npos; at = message.find(cube.path, at + name.size()))
+    message.replace(at, cube.path.size(), name);
+  return message;
+}
+
 std::shared_ptr<Cube> CubeRegistry::Load(const Candidate& c, const std::string& id) {
   auto damaged = [&](DiskIdentity disk, const std::string& reason) {
     auto cube = std::make_shared<Cube>();

@@ -59,6 +59,9 @@ using CubeOpener =
 
 // `message` with the folder's pinned path (open_path) shown as the store's path.
 std::string ShowPath(const Cube& cube, std::string message);
+// `message` for HTTP clients: the store's path on this machine shown as its folder's name only
+// (the server's layout is not theirs to know; the log has the whole path).
+std::string ClientText(const Cube& cube, std::string message);
 
 // No path inside the store (its manifest, its top-level entries, every file the manifest lists)
 // may resolve outside `root` (a served folder, or the store itself when it was named directly).

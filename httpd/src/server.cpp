@@ -269,7 +269,7 @@ class ServerImpl final : public Server {
       return nullptr;
     }
     if (cube->damaged) {
-      Reply(res, DataLoss("cube '" + id + "' is damaged: " + cube->reason));
+      Reply(res, DataLoss("cube '" + id + "' is damaged: " + detail::ClientText(*cube, cube->reason)));
       return nullptr;
     }
     return cube;
@@ -284,7 +284,7 @@ class ServerImpl final : public Server {
     const std::string reason = m.rfind(cube->path, 0) == 0 ? m : cube->path + ": " + m;
     if (!registry_->ReportDataLoss(cube, reason))
       return Reply(res, ResourceExhausted("cube '" + cube->id + "' was replaced or removed while this request read it; retry"));
-    Reply(res, DataLoss(reason));
+    Reply(res, DataLoss(detail::ClientText(*cube, reason)));
   }
 
   // Paths that need no token: liveness and the viewer's static files (which hold no data).
@@ -629,7 +629,7 @@ class ServerImpl final : public Server {
           e["dims"] = Dims(m.dims);
           e["levels"] = m.level_count();
         }
-        if (c->damaged) e["reason"] = c->reason;
+        if (c->damaged) e["reason"] = detail::ClientText(*c, c->reason);
         list.push_back(e);
       }
       Json(res, json{{"cubes", list}}.dump(-1, ' ', false, json::error_handler_t::replace));

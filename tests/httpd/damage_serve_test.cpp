@@ -146,7 +146,9 @@ TEST(ServeAroundDamage, when_stores_are_damaged_then_serve_starts_lists_them_dam
   for (const Damage& d : damages) {
     const json e = Entry(list, d.id);
     EXPECT_EQ(e["status"], "damaged") << e.dump();
+    EXPECT_NE(e["reason"].get<std::string>().find(d.id + ".skyb: "), std::string::npos) << e.dump();
     EXPECT_NE(e["reason"].get<std::string>().find(d.file), std::string::npos) << e.dump();
+    EXPECT_EQ(e["reason"].get<std::string>().find(t.path()), std::string::npos) << e.dump();
     // One log line per damaged store, naming it.
     EXPECT_NE(log.find("cube '" + d.id + "' is damaged: "), std::string::npos) << log;
     ExpectDamagedAnswers(cl, d.id, d.file);
@@ -178,7 +180,8 @@ TEST(ServeAroundDamage, when_a_read_meets_damage_at_request_time_then_the_cube_b
   auto r = cl.Get("/api/v1/cubes/a/roi?box=0:8,0:8,0:8&level=0&format=f32");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 500) << r->body;
-  EXPECT_NE(r->body.find(a + ": store file L0/z00000/x0000_y0000.vdb"), std::string::npos) << r->body;
+  EXPECT_NE(r->body.find("a.skyb: store file L0/z00000/x0000_y0000.vdb"), std::string::npos) << r->body;
+  EXPECT_EQ(r->body.find(t.path()), std::string::npos) << "no path of the server's machine: " << r->body;
   const json e = Entry(Cubes(cl), "a");
   EXPECT_EQ(e["status"], "damaged");
   EXPECT_EQ(e["dims"], json::array({40, 40, 20})) << "a cube damaged at request time still says what it is";

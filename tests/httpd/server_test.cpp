@@ -998,7 +998,7 @@ TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_get
     auto r = cl.Get("/api/v1/cubes/bad/roi?box=0:8,0:8,0:8&level=0&format=f32");
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 500) << r->body;
-    EXPECT_NE(r->body.find("cube 'bad' is damaged: " + bad + ": store file L0/z00001/x0000_y0000.vdb is missing"),
+    EXPECT_NE(r->body.find("cube 'bad' is damaged: bad.skyb: store file L0/z00001/x0000_y0000.vdb is missing"),
               std::string::npos) << r->body;
   }
   auto list = json::parse(cl.Get("/api/v1/cubes")->body);

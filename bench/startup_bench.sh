@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Startup cost of commands that write no image (issue #14): `skybrick --help`, `info` and a
+# one-spectrum `roi` of the l1448 sample cube (53 values, level 0), each run 10 times; per command
+# the median wall time, user+system CPU time and peak RSS (ru_maxrss, which counts the pages of
+# shared libraries the process touched), and the shared objects it loaded (LD_DEBUG=files).
+# The same for an older build when given, side by side in one run.
+#   bench/startup_bench.sh [SKYBRICK] [OLD_SKYBRICK]
+# Prints a Markdown table; needs python3.
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+new=${1:-$here/../build/release/cmd/skybrick}
+old=${2:-}
+work=$(mktemp -d /tmp/skybrick-startup.XXXXXX)
+trap 'rm -rf "$work"' EXIT
+"$new" ingest "$here/../data-samples/l1448_13co.fits" "$work/l1448.skyb" >/dev/null 2>&1
+python3 - "$work" "$new" ${old:+"$old"} <<'PY'
+import os, statistics, subprocess, sys, time, glob
+work, bins = sys.argv[1], sys.argv[2:]
+store = os.path.join(work, "l1448.skyb")
+cmds = [("--help", ["--help"]), ("info", ["info", store]),
+        ("roi, one spectrum", ["roi", store, "--box", "52:53,52:53,0:53", "--level", "0",
+                               "--format", "f32", "-o", os.path.join(work, "spec.f32")])]
+
+def run(argv, env=None):
+    t0 = time.perf_counter()
+    p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t0
+    assert os.waitstatus_to_exitcode(status) == 0, argv
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
+
+def objects(argv):
+    out = os.path.join(work, "ld")
+    for f in glob.glob(out + ".*"): os.remove(f)
+    run(argv, dict(os.environ, LD_DEBUG="files", LD_DEBUG_OUTPUT=out))
+    text = "".join(open(f, errors="replace").read() for f in glob.glob(out + ".*"))
+    return text.count("calling init:"), "OpenImageIO" in text
+
+print("| build | command | wall ms (median of 10) | CPU ms | peak RSS MiB | shared objects | OpenImageIO |")
+print("|---|---|---|---|---|---|---|")
+for label, b in zip(["this", "old"], bins):
+    for name, args in cmds:
+        argv = [b] + args
+        run(argv)  # page cache warm
+        rs = [run(argv) for _ in range(10)]
+        n, oiio = objects(argv)
+        print("| %s | %s | %.1f | %.1f | %.1f | %d | %s |" % (
+            label, name, 1e3 * statistics.median(r[0] for r in rs), 1e3 * statistics.median(r[1] for r in rs),
+            statistics.median(r[2] for r in rs), n, "loaded" if oiio else "not loaded"))
+PY
