@@ -175,9 +175,10 @@ std::shared_ptr<Cube> CubeRegistry::Load(const Candidate& c, const std::string& 
   shown.open_path = open_path;
   auto disk = IdentityOf(open_path);
   if (!disk.ok()) return damaged({}, ShowPath(shown, disk.status().message()));
-  Status inside = CheckContained(c.path, c.root, nullptr);
+  // Checked through the pin too: the folder that is opened is the folder that is checked.
+  Status inside = CheckContained(open_path, c.root, nullptr);
   if (!inside.ok()) {
-    Say("skybrick serve: warning: " + inside.message(), c.path);
+    Say("skybrick serve: warning: " + ShowPath(shown, inside.message()), c.path);
     return nullptr;
   }
   auto opened = open_(open_path, id);
@@ -185,9 +186,9 @@ std::shared_ptr<Cube> CubeRegistry::Load(const Candidate& c, const std::string& 
   std::shared_ptr<Cube> cube = std::move(opened).value();
   cube->open_path = open_path;
   cube->folder_fd = std::move(folder_fd);
-  inside = CheckContained(c.path, c.root, &cube->store->manifest());
+  inside = CheckContained(open_path, c.root, &cube->store->manifest());
   if (!inside.ok()) {
-    Say("skybrick serve: warning: " + inside.message(), c.path);
+    Say("skybrick serve: warning: " + ShowPath(shown, inside.message()), c.path);
     return nullptr;
   }
   said_.erase(c.path);
