@@ -117,6 +117,31 @@ TEST(HeaderBytes, when_fits_cards_are_not_utf8_then_ingest_keeps_them_byte_for_b
   EXPECT_EQ(data_ok, 1);
   EXPECT_EQ(hdu_ok, 1) << "CHECKSUM covers the restored bytes";
 
+  // The 2-D products (slices, moments, PV) build their FITS from FitsHeaderFor + WriteFitsImage.
+  FitsImage plane;
+  std::vector<float> values(8 * 8, 1.5f);
+  plane.naxes = {8, 8};
+  plane.values = &values;
+  FitsHeaderFor(m, {0, 1}, 0, {0, 0, 0}, &plane);
+  auto moment = WriteFitsImage(plane);
+  ASSERT_TRUE(moment.ok()) << moment.status().message();
+  const size_t moment_end = moment->find(Card("END"));
+  ASSERT_NE(moment_end, std::string::npos);
+  for (const auto& c : OddCards()) {
+    bool found = false;
+    for (size_t i = 0; i < moment_end; i += 80) found |= moment->compare(i, 80, Card(c)) == 0;
+    EXPECT_TRUE(found) << "not in the 2-D product: " << c;
+  }
+  copy = *moment;
+  ptr = copy.data();
+  size = copy.size();
+  status = data_ok = hdu_ok = 0;
+  fits_open_memfile(&f, "plane.fits", READONLY, &ptr, &size, 0, nullptr, &status);
+  fits_verify_chksum(f, &data_ok, &hdu_ok, &status);
+  fits_close_file(f, &status);
+  EXPECT_EQ(status, 0);
+  EXPECT_EQ(hdu_ok, 1);
+
   // Through the CLI as well (the roi command writes the same encoder's bytes).
   ASSERT_EQ(testing::RunSkybrick("roi " + (t / "odd.skyb") + " --level 0 --format fits -o " + (t / "cut.fits"), &err), 0)
       << err;
