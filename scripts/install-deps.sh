@@ -15,7 +15,7 @@ packages=(
   libhdf5-dev
   libgtest-dev
   # Used by tests and benchmarks: reading .npy / FITS back, timing with peak RSS.
-  python3-numpy python3-astropy time
+  python3-numpy python3-astropy python3-fitsio time
   # The radio-format tests make their CASA image and HDF5 inputs at test time.
   python3-casacore python3-h5py
   # FITS cutouts are checked with HEASARC's fitsverify; wrk drives the HTTP benchmarks.
