@@ -63,10 +63,13 @@ Status CheckContained(const std::string& store_path, const std::string& root_tex
   if (!Inside(store, root, &resolved)) return refuse(".");
   if (!Inside(store / kManifestName, root, &resolved)) return refuse(kManifestName);
   if (!m) {
-    // The level folders (and anything else at the top) before any of their files is opened.
-    for (const auto& e : fs::directory_iterator(store, ec)) {
+    // Every link in the store (level folders, shard files, anything else) before any file is
+    // opened: links are not followed by the walk, each one is resolved and checked.
+    fs::recursive_directory_iterator it(store, fs::directory_options::none, ec), end;
+    for (; !ec && it != end; it.increment(ec)) {
       std::error_code ec2;
-      if (e.is_symlink(ec2) && !Inside(e.path(), root, &resolved)) return refuse(e.path().filename().string());
+      if (it->is_symlink(ec2) && !Inside(it->path(), root, &resolved))
+        return refuse(it->path().lexically_relative(store).generic_string());
     }
     return Status::Ok();
   }

@@ -73,7 +73,8 @@ class LocalSource final : public ShardSource {
       if (ec) return IoError("cannot list " + dir_ + ": " + ec.message());
       const auto st = it->symlink_status(ec);
       if (fs::is_directory(st)) continue;  // symlinks to folders are not followed: listed below
-      out.push_back(fs::relative(it->path(), dir_, ec).generic_string());
+      // Lexically: a link is named as the store holds it, not as where it leads.
+      out.push_back(it->path().lexically_relative(dir_).generic_string());
     }
     return out;
   }

@@ -324,7 +324,8 @@ TEST(ServeAroundDamage, when_a_store_holds_links_leading_outside_the_served_fold
   const std::string shard_link = testing::IngestCube(t / "served", c, "shard_link", 8, 16);
   fs::remove(shard_link + "/L0/z00000/x0000_y0000.vdb");
   fs::create_symlink(secret + "/L0/z00000/x0000_y0000.vdb", shard_link + "/L0/z00000/x0000_y0000.vdb");
-  // A link inside the served folder is fine: a store whose L2 is another served store's.
+  // A link that stays inside the served folder is not a way out, but a store holds no links of
+  // its own (ingest writes none): a store whose L1 is another served store's is damaged.
   const std::string inner = testing::IngestCube(t / "served", c, "inner_link", 8, 16);
   fs::remove_all(inner + "/L1");
   fs::create_directory_symlink(t / "served/plain.skyb/L1", inner + "/L1");
@@ -337,7 +338,9 @@ TEST(ServeAroundDamage, when_a_store_holds_links_leading_outside_the_served_fold
   const json list = Cubes(cl);
   EXPECT_EQ(list["cubes"].size(), 2u) << list.dump();
   EXPECT_EQ(Entry(list, "plain")["status"], "ok");
-  EXPECT_EQ(Entry(list, "inner_link")["status"], "ok");
+  EXPECT_EQ(Entry(list, "inner_link")["status"], "damaged");
+  EXPECT_EQ(Entry(list, "inner_link")["reason"], "inner_link.skyb: store holds a file the manifest does not list: L1")
+      << list.dump();
   for (const std::string& id : {"manifest_link", "level_link", "shard_link"}) {
     EXPECT_EQ(cl.Get("/api/v1/cubes/" + id + "/roi?level=0&format=f32")->status, 404) << id;
     EXPECT_NE(log.find(id + ".skyb: "), std::string::npos) << log;

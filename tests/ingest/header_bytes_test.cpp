@@ -3,6 +3,7 @@
 #include <fitsio.h>
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -10,6 +11,7 @@
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/roi.h"
+#include "skybrick/store/checksum.h"
 
 namespace skybrick {
 namespace {
@@ -159,6 +161,13 @@ TEST(HeaderBytes, when_a_manifest_header_raw_entry_is_bad_then_open_says_which_f
                                    {"x", "QUJD"}, {"", "QUJD"}, {"20", "not base64!"}, {"20", 5}}) {
     nlohmann::json bad = j;
     bad["header_raw"][key] = value;
+    // Re-checksummed, as someone who knows the format would, so that the header_raw check itself
+    // is what refuses it (not the manifest's own CRC-32C).
+    bad.erase("manifest_crc32c");
+    const std::string canonical = bad.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+    char hex[16];
+    std::snprintf(hex, sizeof hex, "%08x", Crc32c(0, canonical.data(), canonical.size()));
+    bad["manifest_crc32c"] = hex;
     auto m = ManifestFromJson(bad.dump());
     ASSERT_FALSE(m.ok()) << key;
     EXPECT_EQ(m.status().code(), StatusCode::kDataLoss);
