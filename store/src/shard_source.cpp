@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 
@@ -33,9 +34,15 @@ class LocalSource final : public ShardSource {
       ::close(fd);
       return DataLoss("store file " + rel + " is not a regular file");
     }
-    // Read what the manifest promises plus one byte (to see growth), or the current size.
-    const int64_t want = expected_size >= 0 ? expected_size + 1 : static_cast<int64_t>(st.st_size);
-    out->resize(static_cast<size_t>(want));
+    // What the manifest promises (never more than the file holds) plus one byte, to see growth.
+    const int64_t have = static_cast<int64_t>(st.st_size);
+    const int64_t want = (expected_size >= 0 ? std::min(expected_size, have) : have) + 1;
+    try {
+      out->resize(static_cast<size_t>(want));
+    } catch (const std::exception&) {
+      ::close(fd);
+      return IoError("cannot read store file " + rel + ": " + std::to_string(want) + " bytes do not fit in memory");
+    }
     ::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
     int64_t done = 0;
     while (done < want) {
@@ -73,7 +80,7 @@ class LocalSource final : public ShardSource {
       if (ec) return IoError("cannot list " + dir_ + ": " + ec.message());
       const auto st = it->symlink_status(ec);
       if (fs::is_directory(st)) continue;  // symlinks to folders are not followed: listed below
-      out.push_back(fs::relative(it->path(), dir_, ec).generic_string());
+      out.push_back(it->path().lexically_relative(dir_).generic_string());  // no link resolved
     }
     return out;
   }

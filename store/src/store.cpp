@@ -400,6 +400,13 @@ class StoreImpl final : public Store {
 
   // Reads, verifies and parses one shard, and checks it is the shard it should be.
   Result<std::shared_ptr<ParsedShard>> LoadShard(int level, Index3 s, const FileEntry& entry) const {
+    // Isolated: should the parse run parallel work, this thread must not take an outer task that
+    // would load another shard into the same per-thread buffer.
+    Result<std::shared_ptr<ParsedShard>> r = Internal("not loaded");
+    tbb::this_task_arena::isolate([&] { r = LoadShardIsolated(level, s, entry); });
+    return r;
+  }
+  Result<std::shared_ptr<ParsedShard>> LoadShardIsolated(int level, Index3 s, const FileEntry& entry) const {
     const std::string rel = ShardPath(level, s);
     // One buffer per thread, kept: its pages are faulted in once, not for every shard.
     thread_local ByteBuffer buf;
@@ -753,6 +760,10 @@ Result<std::shared_ptr<Store>> Store::Open(const std::string& path_text, StoreOp
   std::error_code ec;
   if (!fs::is_directory(path, ec)) return NotFound("no store at " + path);
   if (!options.source) options.source = LocalShardSource(path);
+  // A manifest lists one entry per file: even a 2^40-voxel cube's is well under this.
+  constexpr int64_t kMaxManifestBytes = int64_t{1} << 30;
+  if (auto size = options.source->Size(kManifestName); size.ok() && *size > kMaxManifestBytes)
+    return DataLoss(path + ": manifest.json is " + std::to_string(*size) + " bytes, more than any store needs");
   ByteBuffer text;
   Status read = options.source->ReadWhole(kManifestName, -1, &text);
   if (read.code() == StatusCode::kNotFound)
