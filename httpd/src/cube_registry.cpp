@@ -51,7 +51,7 @@ Result<DiskIdentity> IdentityOf(const std::string& store_path) {
   return id;
 }
 
-Status CheckContained(const std::string& store_path, const std::string& root_text, const Manifest* m) {
+Status CheckContained(const std::string& store_path, const std::string& root_text) {
   std::error_code ec;
   const fs::path root = fs::weakly_canonical(root_text, ec);
   if (ec) return InvalidArgument(root_text + " cannot be resolved: " + ec.message());
@@ -62,16 +62,14 @@ Status CheckContained(const std::string& store_path, const std::string& root_tex
   bool resolved = false;
   if (!Inside(store, root, &resolved)) return refuse(".");
   if (!Inside(store / kManifestName, root, &resolved)) return refuse(kManifestName);
-  if (!m) {
-    // The level folders (and anything else at the top) before any of their files is opened.
-    for (const auto& e : fs::directory_iterator(store, ec)) {
-      std::error_code ec2;
-      if (e.is_symlink(ec2) && !Inside(e.path(), root, &resolved)) return refuse(e.path().filename().string());
-    }
-    return Status::Ok();
+  // Every link in the store's tree (level folders, shard folders, shard files), before any of its
+  // files is opened. Links are not followed while walking, so one leading out is never entered.
+  fs::recursive_directory_iterator it(store, fs::directory_options::none, ec), end;
+  for (; !ec && it != end; it.increment(ec)) {
+    std::error_code ec2;
+    if (it->is_symlink(ec2) && !Inside(it->path(), root, &resolved))
+      return refuse(it->path().lexically_relative(store).string());
   }
-  for (const auto& [rel, entry] : m->files)
-    if (!Inside(store / rel, root, &resolved)) return refuse(rel);
   return Status::Ok();
 }
 
@@ -176,7 +174,7 @@ std::shared_ptr<Cube> CubeRegistry::Load(const Candidate& c, const std::string& 
   auto disk = IdentityOf(open_path);
   if (!disk.ok()) return damaged({}, ShowPath(shown, disk.status().message()));
   // Checked through the pin too: the folder that is opened is the folder that is checked.
-  Status inside = CheckContained(open_path, c.root, nullptr);
+  Status inside = CheckContained(open_path, c.root);
   if (!inside.ok()) {
     Say("skybrick serve: warning: " + ShowPath(shown, inside.message()), c.path);
     return nullptr;
@@ -186,11 +184,6 @@ std::shared_ptr<Cube> CubeRegistry::Load(const Candidate& c, const std::string& 
   std::shared_ptr<Cube> cube = std::move(opened).value();
   cube->open_path = open_path;
   cube->folder_fd = std::move(folder_fd);
-  inside = CheckContained(open_path, c.root, &cube->store->manifest());
-  if (!inside.ok()) {
-    Say("skybrick serve: warning: " + ShowPath(shown, inside.message()), c.path);
-    return nullptr;
-  }
   said_.erase(c.path);
   cube->id = id;
   cube->path = c.path;

@@ -63,10 +63,11 @@ std::string ShowPath(const Cube& cube, std::string message);
 // (the server's layout is not theirs to know; the log has the whole path).
 std::string ClientText(const Cube& cube, std::string message);
 
-// No path inside the store (its manifest, its top-level entries, every file the manifest lists)
-// may resolve outside `root` (a served folder, or the store itself when it was named directly).
-// Errors: InvalidArgument naming the entry that leads outside.
-Status CheckContained(const std::string& store_path, const std::string& root, const Manifest* m);
+// No path inside the store (the folder itself, its manifest, any link anywhere in its tree: level
+// folders, shard folders, shard files) may resolve outside `root` (a served folder, or the store
+// itself when it was named directly). Walks the tree without following links. Errors:
+// InvalidArgument naming the first entry that leads outside.
+Status CheckContained(const std::string& store_path, const std::string& root);
 
 struct RescanCounts {
   int added = 0, removed = 0, replaced = 0, damaged = 0;

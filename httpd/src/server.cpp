@@ -630,6 +630,10 @@ class ServerImpl final : public Server {
           e["levels"] = m.level_count();
         }
         if (c->damaged) e["reason"] = detail::ClientText(*c, c->reason);
+        if (c->store) {
+          const std::string warning = c->store->Health().warning;  // e.g. an old store format
+          if (!warning.empty()) e["warning"] = detail::ClientText(*c, detail::ShowPath(*c, warning));
+        }
         list.push_back(e);
       }
       Json(res, json{{"cubes", list}}.dump(-1, ' ', false, json::error_handler_t::replace));

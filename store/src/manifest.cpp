@@ -229,9 +229,9 @@ std::string ManifestToJson(const Manifest& m, int indent) {
   json files = json::object();
   for (const auto& [path, e] : m.files) files[path] = {{"size", e.size}, {"crc32c", Hex32(e.crc32c)}};
   j["files"] = files;
-  // Other strings (a source path in provenance) are not header bytes: shown, bad bytes replaced.
   if (!m.store_uuid.empty()) j["store_uuid"] = m.store_uuid;
   if (m.format_version >= 2) j[kSelfChecksum] = Hex32(CanonicalCrc(j));
+  // Other strings (a source path in provenance) are not header bytes: shown, bad bytes replaced.
   return j.dump(indent, ' ', false, json::error_handler_t::replace) + "\n";
 }
 

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "common/damage.h"
 #include "common/test_util.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
@@ -163,6 +164,70 @@ TEST(ServeAroundDamage, when_stores_are_damaged_then_serve_starts_lists_them_dam
     EXPECT_EQ(r->status, 200) << route;
     EXPECT_EQ(r->body, before[route]) << "the healthy cube answers byte for byte as before: " << route;
   }
+}
+
+TEST(ServeAroundDamage, when_every_case_of_the_damage_matrix_is_served_beside_a_healthy_cube_then_no_answer_is_wrong_data) {
+  TempDir t;
+  const testing::Cube c = testing::MakeCube({40, 40, 20}, 12);
+  fs::create_directories(t / "stores");
+  const std::string good = testing::IngestCube(t / "stores", c, "good", 8, 16);
+  ASSERT_FALSE(good.empty());
+  const std::vector<std::string> routes = {
+      "/roi?level=0&format=f32", "/roi?level=1&method=mean&format=f32", "/roi?level=1&method=max&format=f32",
+      "/render?width=48&height=32&mode=mip&level=0", "/spectrum?x=3&y=4", "/tiles/z/5/0/0/0?format=f32"};
+  std::map<std::string, std::string> before;
+  {
+    Running ref({good});
+    ASSERT_TRUE(ref.ok());
+    auto cl = ref.Client();
+    for (const std::string& route : routes) {
+      auto r = cl.Get("/api/v1/cubes/good" + route);
+      ASSERT_TRUE(r && r->status == 200) << route;
+      before[route] = r->body;
+    }
+  }
+  const auto cases = testing::DamageMatrix(good);
+  ASSERT_GE(cases.size(), 20u);
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const std::string copy = t / ("stores/d" + std::to_string(i) + ".skyb");
+    testing::CopyStore(good, copy);
+    cases[i].apply(copy);
+  }
+  ::testing::internal::CaptureStderr();
+  Running srv({t / "stores"});
+  const std::string log = ::testing::internal::GetCapturedStderr();
+  ASSERT_TRUE(srv.ok()) << "serve starts: " << log;
+  EXPECT_EQ(srv.server().cube_count(), cases.size() + 1);
+  auto cl = srv.Client();
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const auto& dc = cases[i];
+    SCOPED_TRACE(dc.label);
+    const std::string id = "d" + std::to_string(i);
+    int errors = 0;
+    for (const std::string& route : routes) {
+      auto r = cl.Get("/api/v1/cubes/" + id + route);
+      ASSERT_TRUE(r) << "the server died on " << route;
+      if (r->status == 200) {
+        EXPECT_EQ(r->body, before[route]) << "200 with different data: " << route;
+        continue;
+      }
+      ++errors;
+      EXPECT_EQ(r->status, 500) << route << ": " << r->body;
+      bool named = false;
+      for (const std::string& n : dc.names) named |= r->body.find(n) != std::string::npos;
+      EXPECT_TRUE(named) << route << ": " << r->body;
+    }
+    EXPECT_GT(errors, 0) << "the damage went unseen";
+    EXPECT_EQ(Entry(Cubes(cl), id)["status"], "damaged");
+  }
+  EXPECT_EQ(cl.Get("/healthz")->status, 200);
+  for (const std::string& route : routes) {
+    auto r = cl.Get("/api/v1/cubes/good" + route);
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200) << route;
+    EXPECT_EQ(r->body, before[route]) << "the healthy cube answers byte for byte as before: " << route;
+  }
+  EXPECT_EQ(Entry(Cubes(cl), "good")["status"], "ok");
 }
 
 TEST(ServeAroundDamage, when_a_read_meets_damage_at_request_time_then_the_cube_becomes_damaged_and_the_others_go_on) {
@@ -324,7 +389,8 @@ TEST(ServeAroundDamage, when_a_store_holds_links_leading_outside_the_served_fold
   const std::string shard_link = testing::IngestCube(t / "served", c, "shard_link", 8, 16);
   fs::remove(shard_link + "/L0/z00000/x0000_y0000.vdb");
   fs::create_symlink(secret + "/L0/z00000/x0000_y0000.vdb", shard_link + "/L0/z00000/x0000_y0000.vdb");
-  // A link inside the served folder is fine: a store whose L2 is another served store's.
+  // A link that stays inside the served folder leads nowhere forbidden, but a store reads only
+  // plain files of its own: such a store is served as damaged, with the store's reason.
   const std::string inner = testing::IngestCube(t / "served", c, "inner_link", 8, 16);
   fs::remove_all(inner + "/L1");
   fs::create_directory_symlink(t / "served/plain.skyb/L1", inner + "/L1");
@@ -337,7 +403,8 @@ TEST(ServeAroundDamage, when_a_store_holds_links_leading_outside_the_served_fold
   const json list = Cubes(cl);
   EXPECT_EQ(list["cubes"].size(), 2u) << list.dump();
   EXPECT_EQ(Entry(list, "plain")["status"], "ok");
-  EXPECT_EQ(Entry(list, "inner_link")["status"], "ok");
+  EXPECT_EQ(Entry(list, "inner_link")["status"], "damaged");
+  EXPECT_NE(Entry(list, "inner_link")["reason"].get<std::string>().find("L1"), std::string::npos) << list.dump();
   for (const std::string& id : {"manifest_link", "level_link", "shard_link"}) {
     EXPECT_EQ(cl.Get("/api/v1/cubes/" + id + "/roi?level=0&format=f32")->status, 404) << id;
     EXPECT_NE(log.find(id + ".skyb: "), std::string::npos) << log;

@@ -10,6 +10,7 @@
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/roi.h"
+#include "skybrick/store/checksum.h"
 
 namespace skybrick {
 namespace {
@@ -159,6 +160,12 @@ TEST(HeaderBytes, when_a_manifest_header_raw_entry_is_bad_then_open_says_which_f
                                    {"x", "QUJD"}, {"", "QUJD"}, {"20", "not base64!"}, {"20", 5}}) {
     nlohmann::json bad = j;
     bad["header_raw"][key] = value;
+    // Sealed again (the manifest's own checksum over its compact text), so that the field itself is judged.
+    bad.erase("manifest_crc32c");
+    const std::string text = bad.dump();
+    char crc[16];
+    std::snprintf(crc, sizeof crc, "%08x", Crc32c(0, text.data(), text.size()));
+    bad["manifest_crc32c"] = crc;
     auto m = ManifestFromJson(bad.dump());
     ASSERT_FALSE(m.ok()) << key;
     EXPECT_EQ(m.status().code(), StatusCode::kDataLoss);

@@ -49,9 +49,10 @@ class Server {
  public:
   // Opens every store named, and every store inside the folders named (a store is a folder with a
   // manifest.json). Inside a folder, an entry that is a symbolic link to somewhere outside it is
-  // refused (skipped, with a warning on stderr), and so is a store any of whose paths (its
-  // manifest, its level folders, its shard files) resolves outside the served folder (or, for a
-  // store named itself, outside that store): only files under the served folders are reachable.
+  // refused (skipped, with a warning on stderr), and so is a store with any link in its tree (its
+  // manifest, level folders, shard folders or files) that resolves outside the served folder (or,
+  // for a store named itself, outside that store): only files under the served folders are
+  // reachable.
   // A store that cannot be opened (a truncated or missing shard, a cut manifest) is no error: it is
   // listed as damaged, with one line on stderr, and its routes answer 500 naming the file.
   // Errors: NotFound for a path that is neither a store nor a folder; InvalidArgument for two
