@@ -1015,15 +1015,21 @@ TEST(ServerFaults, when_a_store_file_is_damaged_or_missing_then_that_request_get
   ASSERT_EQ(testing::IngestCube(t / "stores", c, "bad", 8, 16), bad);
   (*s)->Rescan();
   ASSERT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=0:8,0:8,0:8&level=0&format=f32")->status, 200);
-  // A shard already opened (and memory-mapped) and then truncated: reading more of it must be an
-  // error for that request, not a SIGBUS that kills the server.
+  // A shard already read and then cut in place: its verified bytes were read whole (no memory
+  // map), so what it answers is still right; a shard cut before its first read is an error for
+  // that request, never a SIGBUS that kills the server.
   const std::string cut = bad + "/L0/z00000/x0001_y0001.vdb";
-  ASSERT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=16:18,16:18,0:2&level=0&format=f32")->status, 200);
+  auto held = cl.Get("/api/v1/cubes/bad/roi?box=16:18,16:18,0:2&level=0&format=f32");
+  ASSERT_EQ(held->status, 200);
   std::filesystem::resize_file(cut, 2000);
-  auto tr = cl.Get("/api/v1/cubes/bad/roi?box=24:32,24:32,0:8&level=0&format=f32");
+  auto again = cl.Get("/api/v1/cubes/bad/roi?box=16:18,16:18,0:2&level=0&format=f32");
+  ASSERT_TRUE(again) << "the server died";
+  if (again->status == 200) EXPECT_EQ(again->body, held->body) << "200 must be the verified data";
+  std::filesystem::resize_file(bad + "/L0/z00000/x0002_y0002.vdb", 2000);
+  auto tr = cl.Get("/api/v1/cubes/bad/roi?box=32:40,32:40,0:8&level=0&format=f32");
   ASSERT_TRUE(tr) << "the server died";
   EXPECT_EQ(tr->status, 500) << tr->body;
-  EXPECT_NE(tr->body.find("x0001_y0001.vdb changed on disk"), std::string::npos) << tr->body;
+  EXPECT_NE(tr->body.find("x0002_y0002.vdb"), std::string::npos) << tr->body;
   EXPECT_EQ(cl.Get("/healthz")->status, 200);
   EXPECT_EQ(cl.Get("/api/v1/cubes/good/roi?level=0&format=f32")->status, 200);
   EXPECT_EQ(cl.Get("/api/v1/cubes/bad/roi?box=0:8,16:24,0:8&level=0&format=f32")->status, 500)
