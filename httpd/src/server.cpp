@@ -263,7 +263,7 @@ class ServerImpl final : public Server {
       Reply(res, InvalidArgument("cube id '" + std::string(id.c_str()) + "' is not valid"));
       return nullptr;
     }
-    auto cube = registry_->Find(id);
+    auto cube = Current(registry_->Find(id));
     if (!cube) {
       Reply(res, NotFound("no cube '" + id + "'; GET /api/v1/cubes lists them"));
       return nullptr;
@@ -273,6 +273,24 @@ class ServerImpl final : public Server {
       return nullptr;
     }
     return cube;
+  }
+
+  // `cube`, or its damaged form when its store has seen damage this server was not told of (a
+  // read whose error an answer did not pass on): the store's Health is the last word.
+  std::shared_ptr<const Cube> Current(std::shared_ptr<const Cube> cube) {
+    if (!cube || cube->damaged || !cube->store) return cube;
+    const StoreHealth h = cube->store->Health();
+    if (!h.damaged) return cube;
+    registry_->ReportDataLoss(cube, cube->path + ": " + detail::ShowPath(*cube, h.reason));
+    auto now = registry_->Find(cube->id);
+    return now ? now : cube;
+  }
+
+  std::vector<std::shared_ptr<const Cube>> CurrentCubes() {
+    std::vector<std::shared_ptr<const Cube>> out;
+    for (auto& c : registry_->List())
+      if (auto now = Current(c)) out.push_back(now);
+    return out;
   }
 
   // An error while reading `cube`. DataLoss marks the cube damaged (its later requests get 500 at
@@ -490,7 +508,7 @@ class ServerImpl final : public Server {
     gauge("skybrick_connections_refused_total", "Connections answered 503 at once: over the cap.", "counter", cc.refused);
     gauge("skybrick_connections_timed_out_total",
           "Connections closed for not sending a whole request within the deadline.", "counter", cc.timed_out);
-    const auto cubes = registry_->List();
+    const auto cubes = CurrentCubes();
     int64_t damaged = 0;
     for (const auto& c : cubes) damaged += c->damaged;
     gauge("skybrick_cubes", "Cubes listed (healthy and damaged).", "gauge", static_cast<int64_t>(cubes.size()));
@@ -622,7 +640,7 @@ class ServerImpl final : public Server {
       auto p = Params(req, {});
       if (!p.ok()) return Reply(res, p.status());
       json list = json::array();
-      for (const auto& c : registry_->List()) {
+      for (const auto& c : CurrentCubes()) {
         json e = {{"id", c->id}, {"status", c->damaged ? "damaged" : "ok"}};
         if (c->store) {
           const Manifest& m = c->store->manifest();
