@@ -245,6 +245,14 @@ Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int l
   return h;
 }
 
+ChannelBlock LevelChannelBlock(const Manifest& m, int level, int64_t k) {
+  const int shift = m.dims.z == 1 ? 0 : level;  // an axis of length 1 is never binned
+  ChannelBlock b;
+  b.first = std::min(m.dims.z, k << shift);
+  b.last = std::min(m.dims.z, (k + 1) << shift);
+  return b;
+}
+
 Index3 TileCount(const Manifest& m, int axis, int level) {
   const Index3 d = m.levels[static_cast<size_t>(level)].dims;
   const int64_t u = axis == 0 ? d.y : d.x, v = axis == 2 ? d.y : d.z;
@@ -341,46 +349,40 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
   const Box3 box0({xy.inclusive_min().x, xy.inclusive_min().y, z0}, {xy.exclusive_max().x, xy.exclusive_max().y, z1});
   const Box3 boxL = LevelBoxFromLevel0(box0, req.level);
   const Index3 sh = boxL.shape(), lo = boxL.inclusive_min();
-  const double f = std::ldexp(1.0, req.level);
-  // Spectral coordinate of each level channel (at the map's centre), shifted by the middle one so
-  // that the second moment does not cancel catastrophically.
+  // Spectral coordinate of each level channel (at the map's centre) and its width, shifted by
+  // the middle one so that the second moment does not cancel catastrophically. A level channel
+  // stands for the level-0 channels of its block clipped at the cube's edge (LevelChannelBlock):
+  // its coordinate is that clipped block's centre and its width the clipped block's true width,
+  // so the last block of a channel count that is not a multiple of 2^level weighs what it holds.
   WorldCoordinates wc(m);
-  std::vector<double> spec(static_cast<size_t>(sh.z));
-  bool have_world = true;
+  std::vector<double> spec(static_cast<size_t>(sh.z)), width(static_cast<size_t>(sh.z));
+  bool have_world = wc.valid();
   std::string sunit;
   const double cx = 0.5 * static_cast<double>(box0.inclusive_min().x + box0.exclusive_max().x);
   const double cy = 0.5 * static_cast<double>(box0.inclusive_min().y + box0.exclusive_max().y);
   for (int64_t k = 0; k < sh.z && have_world; ++k) {
-    const double z = std::min((static_cast<double>(lo.z + k) + 0.5) * f, static_cast<double>(d.z) - 0.5);
-    auto p = wc.valid() ? wc.At(cx, cy, z) : Result<WorldPoint>(InvalidArgument("no WCS"));
-    if (!p.ok() || !p->spectral) {
+    const ChannelBlock b = LevelChannelBlock(m, req.level, lo.z + k);
+    auto p = wc.At(cx, cy, b.centre());
+    auto e0 = wc.At(cx, cy, static_cast<double>(b.first)), e1 = wc.At(cx, cy, static_cast<double>(b.last));
+    if (!p.ok() || !p->spectral || !e0.ok() || !e1.ok() || !e0->spectral || !e1->spectral) {
       have_world = false;
       break;
     }
     spec[static_cast<size_t>(k)] = *p->spectral;
+    width[static_cast<size_t>(k)] = std::abs(*e1->spectral - *e0->spectral);
     sunit = p->spectral_unit;
   }
   if (!have_world) {
-    for (int64_t k = 0; k < sh.z; ++k) spec[static_cast<size_t>(k)] = (static_cast<double>(lo.z + k) + 0.5) * f - 0.5;
+    for (int64_t k = 0; k < sh.z; ++k) {
+      const ChannelBlock b = LevelChannelBlock(m, req.level, lo.z + k);
+      spec[static_cast<size_t>(k)] = b.centre() - 0.5;  // level-0 channel k is k
+      width[static_cast<size_t>(k)] = static_cast<double>(b.last - b.first);
+    }
     sunit = "channel";
   }
   const double sref = spec[static_cast<size_t>(sh.z / 2)];
-  // Channel width: the spacing of the level's channels (the difference of neighbours; one channel
-  // of a 1-channel cube has width |CDELT| from the next one's position).
-  double dv = 1;
-  if (have_world) {
-    if (sh.z > 1) {
-      dv = std::abs(spec[1] - spec[0]);
-    } else {
-      auto a = wc.At(cx, cy, std::min(static_cast<double>(lo.z) * f + 0.5, static_cast<double>(d.z) - 0.5));
-      auto b = wc.At(cx, cy, std::min(static_cast<double>(lo.z) * f + 0.5 + f, static_cast<double>(d.z) + 0.5));
-      if (a.ok() && b.ok() && a->spectral && b->spectral) dv = std::abs(*b->spectral - *a->spectral);
-    }
-  } else {
-    dv = f;
-  }
   const size_t npix = static_cast<size_t>(sh.x * sh.y);
-  std::vector<double> s0(npix, 0), s1(npix, 0), s2(npix, 0);
+  std::vector<double> s0(npix, 0), s1(npix, 0), s2(npix, 0), w0(npix, 0);  // w0: sum v_k dv_k
   std::vector<int32_t> n(npix, 0);
   ReadStats rs;
   const bool clip = req.clip.has_value();
@@ -393,6 +395,7 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
     tbb::parallel_for(tbb::blocked_range<int64_t>(0, cs.y), [&](const tbb::blocked_range<int64_t>& rows) {
       for (int64_t z = 0; z < cs.z; ++z) {
         const double sk = spec[static_cast<size_t>(cl.z + z - lo.z)] - sref;
+        const double wk = width[static_cast<size_t>(cl.z + z - lo.z)];
         for (int64_t y = rows.begin(); y < rows.end(); ++y) {
           const float* row = v + (z * cs.y + y) * cs.x;
           const size_t i0 = static_cast<size_t>((cl.y + y - lo.y) * sh.x + (cl.x - lo.x));
@@ -402,7 +405,10 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
             const size_t i = i0 + static_cast<size_t>(x);
             s0[i] += val;
             ++n[i];
-            if (first_only) continue;
+            if (first_only) {
+              w0[i] += val * wk;
+              continue;
+            }
             s1[i] += val * sk;
             s2[i] += val * sk * sk;
           }
@@ -423,7 +429,7 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
     double r = NAN;
     if (n[i] > 0) {
       if (req.order == 0) {
-        r = s0[i] * dv;
+        r = w0[i];
       } else if (s0[i] > 0) {
         const double m1 = s1[i] / s0[i];  // shifted
         if (req.order == 1) {

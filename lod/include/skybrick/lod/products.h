@@ -14,6 +14,16 @@
 
 namespace skybrick {
 
+// ---- The channel a binned level stands for -------------------------------------------------
+// Level channel k stands for level-0 channels [first, last) = [k 2^L, min((k+1) 2^L, nz)): the
+// last block of a channel count that is not a multiple of 2^L is clipped. Its spectral coordinate
+// is that of centre() (continuous level-0 z, voxel k's centre at k + 0.5) and its width last - first.
+struct ChannelBlock {
+  int64_t first = 0, last = 0;
+  double centre() const { return 0.5 * static_cast<double>(first + last); }
+};
+ChannelBlock LevelChannelBlock(const Manifest& m, int level, int64_t k);
+
 // ---- Spectra -------------------------------------------------------------------------------
 enum class SpectrumStat { kMean, kSum, kMax };
 Result<SpectrumStat> ParseSpectrumStat(const std::string& s);  // mean sum max
@@ -100,8 +110,9 @@ Result<Plane> ReadPlane(const Store& store, int axis, int64_t index, int level, 
 
 // Moment maps over level-0 channels [z0, z1) of the x-y box `box` (z range ignored), at `level`,
 // of the voxels above `clip` (all finite voxels when unset), with s_k the spectral world coordinate
-// of channel k (the channel index when the cube has no spectral WCS) and dv = |s_{k+1} - s_k|:
-//   0: sum_k v_k dv;   1: sum v_k s_k / sum v_k;   2: sqrt(sum v_k (s_k - M1)^2 / sum v_k).
+// of channel k (the channel index when the cube has no spectral WCS) at its clipped block's centre
+// and dv_k the world width of that clipped block (LevelChannelBlock):
+//   0: sum_k v_k dv_k;   1: sum v_k s_k / sum v_k;   2: sqrt(sum v_k (s_k - M1)^2 / sum v_k).
 // Pixels with no voxel kept are NaN; moments 1 and 2 are NaN where sum v_k <= 0, and moment 2
 // where negative values make the weighted variance negative.
 struct MomentMap {

@@ -1,0 +1,230 @@
+// Products checked the way a radio astronomer would, on cubes with odd channel counts: binned
+// levels against level 0, FITS headers read back with cfitsio and their WCS against astropy
+// (/usr/bin/python3 with python3-astropy, run at test time), units and edge blocks.
+#include <fitsio.h>
+#include <gtest/gtest.h>
+#include <httplib.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "common/test_util.h"
+#include "skybrick/httpd/server.h"
+#include "skybrick/ingest/ingest.h"
+#include "skybrick/lod/products.h"
+#include "skybrick/lod/world.h"
+#include "skybrick/store/pyramid.h"
+
+namespace skybrick {
+namespace {
+
+using nlohmann::json;
+using testing::TempDir;
+
+constexpr int64_t kNx = 16, kNy = 12, kNz = 23;  // 23 channels: clipped last blocks at levels 1 and 2
+constexpr double kRestFreq = 1420405751.77, kCdelt3 = -2.0e5, kCrval3 = 1.4200e9;
+
+// A CARMA/Miriad-like header: Jy/beam, a beam, a FREQ axis with a rest frequency, and the pixel-
+// and channel-bound cards that binned or offset products must not copy unchanged.
+std::vector<double> WriteRadioCube(const std::string& path) {
+  testing::FitsSpec spec;
+  spec.naxes = {kNx, kNy, kNz};
+  spec.string_keys = {{"BUNIT", "Jy/beam"}, {"CTYPE1", "RA---SIN"}, {"CTYPE2", "DEC--SIN"}, {"CTYPE3", "FREQ"},
+                      {"CUNIT1", "deg"},    {"CUNIT2", "deg"},      {"CUNIT3", "Hz"},       {"SPECSYS", "LSRK"},
+                      {"DTYPE3", "VELO"},   {"DUNIT3", "km/s"}};
+  spec.number_keys = {{"CRVAL1", 52.25},  {"CRVAL2", 31.3},     {"CRVAL3", kCrval3}, {"CDELT1", -0.0005},
+                      {"CDELT2", 0.0005}, {"CDELT3", kCdelt3},  {"CRPIX1", 8.5},     {"CRPIX2", 6.5},
+                      {"CRPIX3", 4.0},    {"RESTFRQ", kRestFreq}, {"BMAJ", 0.002},   {"BMIN", 0.0015},
+                      {"BPA", 30.0},      {"ALTRPIX", 4.0},     {"ALTRVAL", 1.0e3},  {"LSTART", 1.0},
+                      {"LSTEP", 1.0},     {"LWIDTH", 1.0},      {"RMS", 0.004},      {"DRVAL3", 1.5}};
+  std::vector<double> v(static_cast<size_t>(kNx * kNy * kNz));
+  for (int64_t z = 0; z < kNz; ++z)
+    for (int64_t y = 0; y < kNy; ++y)
+      for (int64_t x = 0; x < kNx; ++x)
+        v[static_cast<size_t>((z * kNy + y) * kNx + x)] =
+            0.01 * static_cast<double>((x * 7 + y * 13 + z * 5) % 23) + 0.002 * static_cast<double>(z) - 0.03;
+  testing::WriteFits(path, spec, v);
+  return v;
+}
+
+class AstroTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    std::filesystem::create_directories(*dir_ / "stores");
+    values_ = new std::vector<double>(WriteRadioCube(*dir_ / "radio.fits"));
+    IngestOptions o;
+    o.input = *dir_ / "radio.fits";
+    o.output = *dir_ / "stores/radio.skyb";
+    o.brick = 8;
+    o.shard_xy = 16;
+    o.progress = false;
+    ASSERT_TRUE(Ingest(o).ok());
+    o = IngestOptions();
+    o.input = std::string(SKYBRICK_SHARED_DATA) + "/l1448_13co.fits";
+    o.output = *dir_ / "stores/l1448.skyb";
+    o.brick = 16;
+    o.shard_xy = 32;
+    o.progress = false;
+    ASSERT_TRUE(Ingest(o).ok());
+    auto s = Store::Open(*dir_ / "stores/radio.skyb");
+    ASSERT_TRUE(s.ok());
+    store_ = new std::shared_ptr<Store>(*s);
+    ServerOptions so;
+    so.port = 0;
+    so.access_log = false;
+    auto srv = Server::Create({*dir_ / "stores"}, so);
+    ASSERT_TRUE(srv.ok()) << srv.status().message();
+    server_ = srv->release();
+    ASSERT_TRUE(server_->Bind().ok());
+    thread_ = new std::thread([] { server_->Run(); });
+  }
+  static void TearDownTestSuite() {
+    server_->Stop();
+    thread_->join();
+    delete thread_;
+    delete server_;
+    delete store_;
+    delete values_;
+    delete dir_;
+  }
+  static httplib::Result Get(const std::string& path) {
+    httplib::Client c("127.0.0.1", server_->port());
+    c.set_read_timeout(30);
+    return c.Get(path);
+  }
+  static std::string Body(const std::string& path) {
+    auto r = Get(path);
+    EXPECT_TRUE(r) << path;
+    if (!r) return "";
+    EXPECT_EQ(r->status, 200) << path << ": " << r->body;
+    return r->body;
+  }
+  static double At(int64_t x, int64_t y, int64_t z) {
+    return static_cast<float>((*values_)[static_cast<size_t>((z * kNy + y) * kNx + x)]);
+  }
+  // The FITS file's header cards (80 characters each, END excluded).
+  static std::vector<std::string> Cards(const std::string& fits) {
+    std::vector<std::string> out;
+    for (size_t i = 0; i + 80 <= fits.size(); i += 80) {
+      std::string c = fits.substr(i, 80);
+      if (c.rfind("END ", 0) == 0) break;
+      out.push_back(c);
+    }
+    return out;
+  }
+  static int CountKey(const std::vector<std::string>& cards, const std::string& key) {
+    int n = 0;
+    for (const auto& c : cards) {
+      std::string k = c.substr(0, 8);
+      while (!k.empty() && k.back() == ' ') k.pop_back();
+      n += k == key;
+    }
+    return n;
+  }
+  static std::string CardValue(const std::vector<std::string>& cards, const std::string& key) {
+    for (const auto& c : cards) {
+      std::string k = c.substr(0, 8);
+      while (!k.empty() && k.back() == ' ') k.pop_back();
+      if (k != key) continue;
+      std::string v = c.substr(10);
+      const size_t slash = v.find(" /");
+      if (v[0] != '\'' && slash != std::string::npos) v = v.substr(0, slash);
+      while (!v.empty() && v.back() == ' ') v.pop_back();
+      while (!v.empty() && v.front() == ' ') v.erase(v.begin());
+      return v;
+    }
+    return "";
+  }
+  // astropy's world coordinates of 0-based pixels (one per row of `pix`, as many columns as the
+  // file's WCS has axes), as JSON rows.
+  static json Astropy(const std::string& fits, const std::vector<std::vector<double>>& pix) {
+    TempDir t;
+    testing::WriteBytes(t / "a.fits", fits);
+    json in = pix;
+    testing::WriteBytes(t / "p.json", in.dump());
+    const std::string script =
+        "import json,sys,warnings\n"
+        "warnings.simplefilter('ignore')\n"
+        "from astropy.io import fits\n"
+        "from astropy.wcs import WCS\n"
+        "w = WCS(fits.getheader(sys.argv[1]))\n"
+        "p = json.load(open(sys.argv[2]))\n"
+        "print(json.dumps([list(map(float, w.wcs_pix2world([r], 0)[0])) for r in p]))\n";
+    testing::WriteBytes(t / "a.py", script);
+    const std::string cmd = "/usr/bin/python3 " + t / "a.py" + " " + t / "a.fits" + " " + t / "p.json" + " > " +
+                            t / "out.json";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    return json::parse(testing::ReadBytes(t / "out.json"));
+  }
+  static std::vector<float> NpyValues(const std::string& npy, std::string* dict = nullptr) {
+    const size_t h = 10 + (static_cast<unsigned char>(npy[8]) | static_cast<unsigned char>(npy[9]) << 8);
+    if (dict) *dict = npy.substr(10, h - 10);
+    std::vector<float> v((npy.size() - h) / 4);
+    std::memcpy(v.data(), npy.data() + h, v.size() * 4);
+    return v;
+  }
+
+  static TempDir* dir_;
+  static std::vector<double>* values_;
+  static std::shared_ptr<Store>* store_;
+  static Server* server_;
+  static std::thread* thread_;
+};
+TempDir* AstroTest::dir_;
+std::vector<double>* AstroTest::values_;
+std::shared_ptr<Store>* AstroTest::store_;
+Server* AstroTest::server_;
+std::thread* AstroTest::thread_;
+
+// ---- Defect 1: moment 0 weighs the clipped last channel block by its true width ---------------
+TEST_F(AstroTest, when_moment_0_is_read_at_binned_levels_then_the_total_flux_equals_level_0) {
+  const Store& s = **store_;
+  ASSERT_GE(s.manifest().level_count(), 3);
+  auto total = [&](int level, int64_t z0, int64_t z1) {
+    MomentRequest q;
+    q.order = 0;
+    q.level = level;
+    q.z0 = z0;
+    q.z1 = z1;
+    auto mm = ReadMoment(s, q);
+    EXPECT_TRUE(mm.ok()) << mm.status().message();
+    double sum = 0;
+    // x and y are multiples of 4: every level pixel stands for 4^level level-0 pixels.
+    for (float v : mm->values) sum += static_cast<double>(v) * std::ldexp(1.0, 2 * level);
+    return sum;
+  };
+  // Direct: sum_k v_k |CDELT3| over the level-0 channels [z0, z1).
+  auto direct = [&](int64_t z0, int64_t z1) {
+    double sum = 0;
+    for (int64_t z = z0; z < z1; ++z)
+      for (int64_t y = 0; y < kNy; ++y)
+        for (int64_t x = 0; x < kNx; ++x) sum += At(x, y, z) * std::abs(kCdelt3);
+    return sum;
+  };
+  const double all = direct(0, kNz);
+  EXPECT_NEAR(total(0, 0, kNz), all, 1e-6 * std::abs(all));
+  EXPECT_NEAR(total(1, 0, kNz), all, 1e-6 * std::abs(all)) << "level 1: last block holds 1 channel of 2";
+  EXPECT_NEAR(total(2, 0, kNz), all, 1e-6 * std::abs(all)) << "level 2: last block holds 3 channels of 4";
+  // channels=3:19 at level 1 integrates the whole blocks 2:20.
+  EXPECT_NEAR(total(1, 3, 19), direct(2, 20), 1e-6 * std::abs(direct(2, 20)));
+  // Moment 1 of the clipped block is at its own centre: at level 2 the last block [20, 23) has
+  // the frequency of level-0 channel 21.
+  MomentRequest q;
+  q.order = 1;
+  q.level = 2;
+  q.z0 = 20;
+  q.z1 = 23;
+  auto m1 = ReadMoment(s, q);
+  ASSERT_TRUE(m1.ok());
+  const double f21 = kCrval3 + (21 + 1 - 4.0) * kCdelt3;
+  for (float v : m1->values)
+    if (std::isfinite(v)) EXPECT_NEAR(v, f21, 1e-3 * std::abs(kCdelt3));
+}
+
+}  // namespace
+}  // namespace skybrick
