@@ -475,7 +475,17 @@ Result<Answer> SliceAnswer(const Store& s, const ParamMap& p) {
     FitsImage img;
     img.naxes = {pl.width, pl.height};
     img.values = &pl.values;
-    FitsHeaderFor(m, {ua, va}, level, pl.start0, &img);
+    // The plane's own axes binned from its first voxel; its normal axis as a degenerate third WCS
+    // axis at the centre of the (clipped) block the plane stands for, so that an x or y slice keeps
+    // its celestial pair (and a z slice its channel's spectral coordinate).
+    double bin[3], start[3];
+    for (int ax = 0; ax < 3; ++ax) {
+      bin[ax] = m.dims[ax] == 1 ? 1.0 : std::ldexp(1.0, level);
+      start[ax] = static_cast<double>(pl.start0[ax]);
+    }
+    start[axis] = static_cast<double>(pl.box0.inclusive_min()[axis]);
+    bin[axis] = static_cast<double>(pl.box0.shape()[axis]);
+    FitsHeaderForBlocks(m, {ua, va, axis}, bin, start, &img);
     img.extra = {{"SKYLEVEL", std::to_string(level), "skybrick pyramid level (0 = data)", false},
                  {"SKYMETH", level == 0 ? "data" : MethodName(method), "skybrick pyramid: data, max or mean", true},
                  {"SKYBOX", pl.box0.ToString(), "level-0 voxels covered, 0-based half-open", true},

@@ -47,8 +47,11 @@ struct MemFile {
 // The source header's non-structural, non-WCS cards, and WCS cards for the cube axes `keep`
 // (0 = x, 1 = y, 2 = z; in output order) rewritten for binning bin[] and level-0 start start[]
 // (indexed by cube axis). *note says why no WCS is given, when none is.
+// `image_axes` is the image's NAXIS: WCS axes beyond it (degenerate axes of length 1, e.g. the
+// fixed axis of a slice) need WCSAXES, which must come before every other WCS card.
 void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
-                 std::string* non_wcs_out, std::vector<std::string>* wcs_cards, std::string* wcs_note) {
+                 size_t image_axes, std::string* non_wcs_out, std::vector<std::string>* wcs_cards,
+                 std::string* wcs_note) {
   std::string header;
   int nkeys = 0;
   for (const auto& card : m.header_cards) {
@@ -91,6 +94,11 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
         int nout = 0;
         char* out = nullptr;
         if (wcsset(&sub) == 0 && wcshdo(WCSHDO_P17, &sub, &nout, &out) == 0) {
+          if (image_axes > 0 && keep.size() > image_axes) {
+            std::string c = "WCSAXES = " + std::string(20 - std::to_string(n).size(), ' ') + std::to_string(n) +
+                            " / Number of coordinate axes";
+            wcs_cards->push_back(Pad80(c));
+          }
           for (int i = 0; i < nout; ++i) {
             std::string c(out + 80 * i, 80);
             const std::string k = Keyword(c);
@@ -122,7 +130,12 @@ void FitsHeaderFor(const Manifest& m, const std::vector<int>& keep, int level, I
     bin[a] = m.dims[a] == 1 ? 1.0 : std::ldexp(1.0, level);
     start[a] = static_cast<double>(start0[a]);
   }
-  HeaderCards(m, keep, bin, start, &out->non_wcs, &out->wcs_cards, &out->wcs_note);
+  FitsHeaderForBlocks(m, keep, bin, start, out);
+}
+
+void FitsHeaderForBlocks(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
+                         FitsImage* out) {
+  HeaderCards(m, keep, bin, start, out->naxes.size(), &out->non_wcs, &out->wcs_cards, &out->wcs_note);
 }
 
 Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
@@ -136,7 +149,7 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
   FitsImage img;
   img.naxes = {static_cast<long>(shape.x), static_cast<long>(shape.y), static_cast<long>(shape.z)};
   img.values = &roi.values;
-  HeaderCards(m, {0, 1, 2}, bin, start, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
+  HeaderCards(m, {0, 1, 2}, bin, start, 3, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
   img.extra = {{"SKYLEVEL", std::to_string(roi.level), "skybrick pyramid level (0 = data)", false},
                {"SKYMETH", MethodName(roi.method), "skybrick pyramid: data, max or mean", true},
                {"SKYBOX", roi.box0.ToString(), "level-0 voxels covered, 0-based half-open", true}};

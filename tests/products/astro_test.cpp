@@ -141,25 +141,35 @@ class AstroTest : public ::testing::Test {
     return "";
   }
   // astropy's world coordinates of 0-based pixels (one per row of `pix`, as many columns as the
-  // file's WCS has axes), as JSON rows.
-  static json Astropy(const std::string& fits, const std::vector<std::vector<double>>& pix) {
+  // file's WCS has axes), as JSON rows, for several files in one python run (astropy takes a
+  // second to import).
+  using PixelQuery = std::pair<std::string, std::vector<std::vector<double>>>;  // FITS bytes, pixels
+  static std::vector<json> Astropy(const std::vector<PixelQuery>& queries) {
     TempDir t;
-    testing::WriteBytes(t / "a.fits", fits);
-    json in = pix;
+    json in = json::array();
+    for (size_t i = 0; i < queries.size(); ++i) {
+      testing::WriteBytes(t / ("a" + std::to_string(i) + ".fits"), queries[i].first);
+      in.push_back({{"file", t / ("a" + std::to_string(i) + ".fits")}, {"pix", queries[i].second}});
+    }
     testing::WriteBytes(t / "p.json", in.dump());
     const std::string script =
         "import json,sys,warnings\n"
         "warnings.simplefilter('ignore')\n"
         "from astropy.io import fits\n"
         "from astropy.wcs import WCS\n"
-        "w = WCS(fits.getheader(sys.argv[1]))\n"
-        "p = json.load(open(sys.argv[2]))\n"
-        "print(json.dumps([list(map(float, w.wcs_pix2world([r], 0)[0])) for r in p]))\n";
+        "out = []\n"
+        "for q in json.load(open(sys.argv[1])):\n"
+        "    w = WCS(fits.getheader(q['file']))\n"
+        "    out.append([list(map(float, w.wcs_pix2world([r], 0)[0])) for r in q['pix']])\n"
+        "print(json.dumps(out))\n";
     testing::WriteBytes(t / "a.py", script);
-    const std::string cmd = "/usr/bin/python3 " + t / "a.py" + " " + t / "a.fits" + " " + t / "p.json" + " > " +
-                            t / "out.json";
+    const std::string cmd = "/usr/bin/python3 " + t / "a.py" + " " + t / "p.json" + " > " + t / "out.json";
     EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
-    return json::parse(testing::ReadBytes(t / "out.json"));
+    json out = json::parse(testing::ReadBytes(t / "out.json"));
+    return std::vector<json>(out.begin(), out.end());
+  }
+  static json Astropy(const std::string& fits, const std::vector<std::vector<double>>& pix) {
+    return Astropy(std::vector<PixelQuery>{{fits, pix}})[0];
   }
   static std::vector<float> NpyValues(const std::string& npy, std::string* dict = nullptr) {
     const size_t h = 10 + (static_cast<unsigned char>(npy[8]) | static_cast<unsigned char>(npy[9]) << 8);
@@ -224,6 +234,59 @@ TEST_F(AstroTest, when_moment_0_is_read_at_binned_levels_then_the_total_flux_equ
   const double f21 = kCrval3 + (21 + 1 - 4.0) * kCdelt3;
   for (float v : m1->values)
     if (std::isfinite(v)) EXPECT_NEAR(v, f21, 1e-3 * std::abs(kCdelt3));
+}
+
+
+// ---- Defect 2: x and y slices (position-velocity planes) carry the WCS of both axes ------------
+TEST_F(AstroTest, when_x_and_y_slices_are_fits_then_astropy_gives_each_pixel_the_world_of_its_level_0_block) {
+  const std::string src = testing::ReadBytes(*dir_ / "radio.fits");
+  struct Case {
+    const char* axis;
+    int64_t index;
+    int level;
+  };
+  const std::vector<Case> cases = {{"x", 5, 0}, {"x", 5, 1}, {"y", 7, 1}, {"y", 10, 2}};
+  std::vector<PixelQuery> queries;
+  for (const Case& c : cases) {
+    const std::string fits = Body(std::string("/api/v1/cubes/radio/slice?format=fits&axis=") + c.axis +
+                                  "&index=" + std::to_string(c.index) + "&level=" + std::to_string(c.level));
+    const auto cards = Cards(fits);
+    EXPECT_EQ(CardValue(cards, "NAXIS"), "2");
+    EXPECT_EQ(CardValue(cards, "WCSAXES"), "3") << c.axis << c.level;
+    const int64_t f = int64_t{1} << c.level;
+    const bool is_x = c.axis[0] == 'x';
+    // The plane's normal block [b0, b0 + f): its centre in continuous level-0 coordinates.
+    const double normal = static_cast<double>((c.index / f) * f) + 0.5 * static_cast<double>(f);
+    const int64_t nu = (is_x ? kNy : kNx) / f;
+    std::vector<std::vector<double>> pix, src_pix;
+    for (int64_t v = 0; v < (kNz - 1) / f; ++v)  // whole channel blocks (the clipped last one: docs)
+      for (int64_t u = 0; u < nu; u += 3) {
+        pix.push_back({static_cast<double>(u), static_cast<double>(v), 0.0});
+        // The level-0 continuous centre of the block, as a 0-based pixel of the source (- 0.5).
+        const double cu = (static_cast<double>(u) + 0.5) * static_cast<double>(f) - 0.5;
+        const double cv = (static_cast<double>(v) + 0.5) * static_cast<double>(f) - 0.5;
+        src_pix.push_back(is_x ? std::vector<double>{normal - 0.5, cu, cv} : std::vector<double>{cu, normal - 0.5, cv});
+      }
+    queries.push_back({fits, pix});
+    queries.push_back({src, src_pix});
+  }
+  const std::vector<json> res = Astropy(queries);
+  for (size_t k = 0; k < cases.size(); ++k) {
+    SCOPED_TRACE(std::string(cases[k].axis) + "=" + std::to_string(cases[k].index) + " level " +
+                 std::to_string(cases[k].level));
+    const bool is_x = cases[k].axis[0] == 'x';
+    const json& got = res[2 * k];
+    const json& want = res[2 * k + 1];
+    ASSERT_EQ(got.size(), want.size());
+    for (size_t i = 0; i < got.size(); ++i) {
+      // Output axes (u, v, normal) = (y, z, x) or (x, z, y); the source's (x, y, z).
+      const double ra = is_x ? got[i][2].get<double>() : got[i][0].get<double>();
+      const double dec = is_x ? got[i][0].get<double>() : got[i][2].get<double>();
+      EXPECT_NEAR(ra, want[i][0].get<double>(), 1e-9) << i;
+      EXPECT_NEAR(dec, want[i][1].get<double>(), 1e-9) << i;
+      EXPECT_NEAR(got[i][1].get<double>(), want[i][2].get<double>(), 1e-3) << i;
+    }
+  }
 }
 
 }  // namespace

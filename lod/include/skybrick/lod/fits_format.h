@@ -38,6 +38,12 @@ Result<std::string> WriteFitsImage(const FitsImage& image);
 
 // The source header split as EncodeFits does, with a WCS for the cube axes `keep` (0 = x, 1 = y,
 // 2 = z, in output order) corrected for the binning 2^level and the level-0 start `start0`.
+// Set out->naxes first: axes of `keep` beyond the image's own are degenerate (length 1) WCS axes
+// (WCSAXES > NAXIS), e.g. the fixed axis of a slice, so that its celestial pair stays whole.
 void FitsHeaderFor(const Manifest& m, const std::vector<int>& keep, int level, Index3 start0, FitsImage* out);
+// The same with a bin factor and level-0 start per cube axis: output pixel 1 on axis a is the
+// centre of level-0 voxels [start[a], start[a] + bin[a]) (a degenerate axis: its clipped block).
+void FitsHeaderForBlocks(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
+                         FitsImage* out);
 
 }  // namespace skybrick
