@@ -540,11 +540,22 @@ Result<Answer> MomentAnswer(const Store& s, const ParamMap& p) {
     FitsImage img;
     img.naxes = {mm.width, mm.height};
     img.values = &mm.values;
-    FitsHeaderFor(m, {0, 1}, q.level, mm.box0.inclusive_min(), &img);
-    const int64_t z1 = q.z1 < 0 ? m.dims.z : q.z1;
+    // x and y binned; the channels integrated (whole level blocks, clipped at the cube's edge) as
+    // a degenerate third WCS axis at their centre, one pixel as wide as they are (as CASA's
+    // immoments writes it).
+    const Index3 b0 = mm.box0.inclusive_min(), bs = mm.box0.shape();
+    double bin[3], start[3];
+    for (int ax = 0; ax < 2; ++ax) {
+      bin[ax] = m.dims[ax] == 1 ? 1.0 : std::ldexp(1.0, q.level);
+      start[ax] = static_cast<double>(b0[ax]);
+    }
+    bin[2] = static_cast<double>(bs.z);
+    start[2] = static_cast<double>(b0.z);
+    FitsHeaderForBlocks(m, {0, 1, 2}, bin, start, &img);
     img.extra = {{"BUNIT", mm.unit, "moment map unit", true},
                  {"SKYMOM", std::to_string(q.order), "moment order", false},
-                 {"SKYCHAN", std::to_string(q.z0) + ":" + std::to_string(z1), "level-0 channels, half-open", true},
+                 {"SKYCHAN", std::to_string(b0.z) + ":" + std::to_string(b0.z + bs.z),
+                  "level-0 channels integrated, half-open", true},
                  {"SKYLEVEL", std::to_string(q.level), "skybrick pyramid level (0 = data)", false},
                  {"SKYBOX", mm.box0.ToString(), "level-0 voxels covered, 0-based half-open", true}};
     if (q.clip) {

@@ -132,10 +132,14 @@ class AstroTest : public ::testing::Test {
       while (!k.empty() && k.back() == ' ') k.pop_back();
       if (k != key) continue;
       std::string v = c.substr(10);
-      const size_t slash = v.find(" /");
-      if (v[0] != '\'' && slash != std::string::npos) v = v.substr(0, slash);
-      while (!v.empty() && v.back() == ' ') v.pop_back();
       while (!v.empty() && v.front() == ' ') v.erase(v.begin());
+      if (!v.empty() && v[0] == '\'') {  // a string: its text, trailing blanks dropped
+        const size_t end = v.find('\'', 1);
+        v = v.substr(1, end - 1);
+      } else {
+        v = v.substr(0, v.find(" /"));
+      }
+      while (!v.empty() && v.back() == ' ') v.pop_back();
       return v;
     }
     return "";
@@ -287,6 +291,25 @@ TEST_F(AstroTest, when_x_and_y_slices_are_fits_then_astropy_gives_each_pixel_the
       EXPECT_NEAR(got[i][1].get<double>(), want[i][2].get<double>(), 1e-3) << i;
     }
   }
+}
+
+// ---- Defect 3: SKYCHAN gives the channels integrated ------------------------------------------
+TEST_F(AstroTest, when_a_moment_map_is_fits_then_skychan_and_its_spectral_axis_are_the_channels_integrated) {
+  auto r = Get("/api/v1/cubes/radio/moment?order=0&level=1&channels=3:19&format=fits");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Box"), "0:16,0:12,2:20");
+  const auto cards = Cards(r->body);
+  EXPECT_EQ(CardValue(cards, "SKYCHAN"), "2:20");
+  // The degenerate spectral axis: pixel 1 at the centre of channels 2:20 (level-0 z = 11.0, the
+  // frequency half-way between channels 10 and 11), one pixel 18 channels wide.
+  const json w = Astropy(r->body, {{0, 0, 0}, {0, 0, 0.5}});
+  EXPECT_NEAR(w[0][2].get<double>(), kCrval3 + (10.5 + 1 - 4.0) * kCdelt3, 1e-3);
+  EXPECT_NEAR(w[1][2].get<double>() - w[0][2].get<double>(), 9 * kCdelt3, 1e-3);
+  // At level 2 the last block is clipped: channels=21:23 integrates 20:23.
+  r = Get("/api/v1/cubes/radio/moment?order=0&level=2&channels=21:23&format=fits");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(CardValue(Cards(r->body), "SKYCHAN"), "20:23");
 }
 
 }  // namespace
