@@ -329,6 +329,9 @@ Result<Answer> StatsAnswer(const Store& s, const ParamMap& p) {
             {"blank", st.blank}};
   if (level > 0) j["method"] = MethodName(method);
   j["flux_jy"] = st.flux_jy ? json(*st.flux_jy) : json(nullptr);
+  j["flux_jy_km_s"] = st.flux_jy_km_s ? json(*st.flux_jy_km_s) : json(nullptr);
+  j["flux_velocity"] = st.flux_jy_km_s ? json(st.flux_velocity) : json(nullptr);
+  if (!st.flux_reason.empty()) j["flux_reason"] = st.flux_reason;
   Answer a;
   a.body = j.dump();
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(st.bricks_read)});

@@ -63,6 +63,27 @@ Status ForEachChunk(const Store& store, int level, Method method, const Box3& bo
   return Status::Ok();
 }
 
+// |v(z1) - v(z0)| in m/s at continuous level-0 z0, z1: radio velocity where the spectral axis
+// converts to it (a rest frequency), else the axis itself when it is a velocity. *definition
+// names the velocity used ("radio", "optical", "relativistic").
+Result<double> VelocityWidth(const WorldCoordinates& wc, double cx, double cy, double z0, double z1,
+                             std::string* definition) {
+  if (!wc.valid()) return InvalidArgument("the cube has no WCS");
+  auto a = wc.At(cx, cy, z0), b = wc.At(cx, cy, z1);
+  if (!a.ok() || !b.ok() || !a->spectral) return InvalidArgument("the cube has no spectral axis");
+  if (a->radio_velocity && b->radio_velocity) {
+    *definition = "radio";
+    return std::abs(*b->radio_velocity - *a->radio_velocity);
+  }
+  const std::string t = a->spectral_type.substr(0, 4);
+  if ((t == "VRAD" || t == "VOPT" || t == "VELO") && (a->spectral_unit == "m/s" || a->spectral_unit == "km/s")) {
+    *definition = t == "VRAD" ? "radio" : t == "VOPT" ? "optical" : "relativistic";
+    return std::abs(*b->spectral - *a->spectral) * (a->spectral_unit == "km/s" ? 1000.0 : 1.0);
+  }
+  return InvalidArgument("the spectral axis (" + a->spectral_type +
+                         ") does not convert to a velocity: it needs a rest frequency (RESTFRQ)");
+}
+
 std::string Upper(std::string s) {
   for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   return s;
@@ -159,45 +180,95 @@ Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Me
   const Box3 boxL = LevelBoxFromLevel0(box, level);
   // Shifted sums (by the first finite value) keep the variance exact for large offsets.
   double shift = NAN, ssum = 0, ssq = 0, sum = 0, mn = INFINITY, mx = -INFINITY;
+  // Per level channel: sum of v times the level-0 voxels its x-y block stands for (clipped at the
+  // cube's edge), the level-0 sum it estimates.
+  const Index3 lo = boxL.inclusive_min(), shL = boxL.shape();
+  std::vector<double> chan(static_cast<size_t>(shL.z), 0.0);
+  auto block = [&](int a, int64_t i) {
+    if (m.dims[a] == 1) return 1.0;
+    return static_cast<double>(std::min(m.dims[a], (i + 1) << level) - std::min(m.dims[a], i << level));
+  };
   ReadStats rs;
   SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method, boxL, &rs,
                                         [&](const Box3& c, const float* v) {
-                                          const int64_t n = c.Volume();
-                                          for (int64_t i = 0; i < n; ++i) {
-                                            const double x = v[i];
-                                            if (x != x) {
-                                              ++s.blank;
-                                              continue;
+                                          const Index3 cl = c.inclusive_min(), cs = c.shape();
+                                          int64_t i = 0;
+                                          for (int64_t z = 0; z < cs.z; ++z)
+                                            for (int64_t y = 0; y < cs.y; ++y) {
+                                              const double wy = block(1, cl.y + y);
+                                              double row = 0;
+                                              for (int64_t x = 0; x < cs.x; ++x, ++i) {
+                                                const double val = v[i];
+                                                if (val != val) {
+                                                  ++s.blank;
+                                                  continue;
+                                                }
+                                                if (shift != shift) shift = val;
+                                                const double dx = val - shift;
+                                                ssum += dx;
+                                                ssq += dx * dx;
+                                                sum += val;
+                                                mn = std::min(mn, val);
+                                                mx = std::max(mx, val);
+                                                row += val * block(0, cl.x + x);
+                                                ++s.finite;
+                                              }
+                                              chan[static_cast<size_t>(cl.z + z - lo.z)] += row * wy;
                                             }
-                                            if (shift != shift) shift = x;
-                                            const double dx = x - shift;
-                                            ssum += dx;
-                                            ssq += dx * dx;
-                                            sum += x;
-                                            mn = std::min(mn, x);
-                                            mx = std::max(mx, x);
-                                            ++s.finite;
-                                          }
                                         }));
   s.bricks_read = rs.bricks_touched;
-  s.sum = sum;
   if (s.finite > 0) {
     const double n = static_cast<double>(s.finite);
+    s.sum = sum;
     s.min = mn;
     s.max = mx;
     s.mean = shift + ssum / n;
     s.std = std::sqrt(std::max(0.0, (ssq - ssum * ssum / n) / n));
   }
-  // Flux density: Jy/beam summed over pixels, times pixel area over beam area.
+  // Fluxes: Jy/beam summed over level-0 pixels times the pixel area over the beam area (Jy per
+  // channel), then either averaged over the channels (flux density, Jy) or integrated over their
+  // velocity widths (line flux, Jy km/s).
   const auto bunit = HeaderValue(m, "BUNIT");
   const auto bmaj = HeaderNumber(m, "BMAJ"), bmin = HeaderNumber(m, "BMIN");
   const auto c1 = HeaderNumber(m, "CDELT" + std::to_string(m.axes[0])), c2 = HeaderNumber(m, "CDELT" + std::to_string(m.axes[1]));
-  if (bunit && Upper(*bunit).find("JY/BEAM") != std::string::npos && bmaj && bmin && c1 && c2 && *bmaj > 0 &&
-      *bmin > 0 && *c1 != 0 && *c2 != 0) {
-    const double f = std::ldexp(1.0, level);
-    const double pixel_area = std::abs(*c1 * *c2) * f * f;  // deg^2 per level voxel
+  if (s.finite == 0) {
+    s.flux_reason = "the box has no finite voxel";
+  } else if (level > 0 && method != Method::kMean) {
+    s.flux_reason = "fluxes above level 0 need method=mean";
+  } else if (!bunit || Upper(*bunit).find("JY/BEAM") == std::string::npos) {
+    s.flux_reason = "BUNIT is not Jy/beam";
+  } else if (!bmaj || !bmin || !(*bmaj > 0) || !(*bmin > 0)) {
+    s.flux_reason = "the header has no beam (BMAJ, BMIN)";
+  } else if (!c1 || !c2 || *c1 == 0 || *c2 == 0) {
+    s.flux_reason = "the header has no celestial pixel size (CDELT1, CDELT2)";
+  } else {
+    const double pixel_area = std::abs(*c1 * *c2);  // deg^2 per level-0 pixel
     const double beam_area = M_PI / (4 * std::log(2.0)) * *bmaj * *bmin;
-    s.flux_jy = sum * pixel_area / beam_area;
+    const double k = pixel_area / beam_area;
+    double per_channel = 0;  // sum over level channels of Jy x level-0 channels
+    int64_t channels = 0;
+    for (int64_t z = 0; z < shL.z; ++z) {
+      const ChannelBlock b = LevelChannelBlock(m, level, lo.z + z);
+      per_channel += chan[static_cast<size_t>(z)] * k * static_cast<double>(b.last - b.first);
+      channels += b.last - b.first;
+    }
+    s.flux_jy = per_channel / static_cast<double>(channels);
+    // The velocity width of each (clipped) level channel, from its edges.
+    WorldCoordinates wc(m);
+    const double cx = 0.5 * static_cast<double>(box.inclusive_min().x + box.exclusive_max().x);
+    const double cy = 0.5 * static_cast<double>(box.inclusive_min().y + box.exclusive_max().y);
+    double line = 0;
+    for (int64_t z = 0; z < shL.z && s.flux_reason.empty(); ++z) {
+      const ChannelBlock b = LevelChannelBlock(m, level, lo.z + z);
+      auto dv = VelocityWidth(wc, cx, cy, static_cast<double>(b.first), static_cast<double>(b.last),
+                              &s.flux_velocity);
+      if (!dv.ok()) {
+        s.flux_reason = dv.status().message();
+        break;
+      }
+      line += chan[static_cast<size_t>(z)] * k * *dv / 1000.0;
+    }
+    if (s.flux_reason.empty()) s.flux_jy_km_s = line;
   }
   return s;
 }

@@ -32,6 +32,13 @@ bool PixToWorld(const struct wcsprm* w, const double pix[3], double world[3]) {
 
 }  // namespace
 
+std::string SpectralUnitName(const std::string& unit) {
+  // One spelling for velocities in every answer: FITS allows both "m s-1" and "m/s".
+  if (unit == "m s-1" || unit == "m.s-1" || unit == "m s^-1") return "m/s";
+  if (unit == "km s-1" || unit == "km.s-1" || unit == "km s^-1") return "km/s";
+  return unit;
+}
+
 struct WorldCoordinates::Impl {
   struct wcsprm* wcs = nullptr;     // native axes
   struct wcsprm* vrad = nullptr;    // the spectral axis as radio velocity, when convertible
@@ -83,7 +90,7 @@ Result<WorldPoint> WorldCoordinates::At(double x, double y, double z) const {
   if (impl_->spec >= 0) {
     p.spectral = world[impl_->spec];
     p.spectral_type = Trim(w->ctype[impl_->spec]);
-    p.spectral_unit = Trim(w->cunit[impl_->spec]);
+    p.spectral_unit = SpectralUnitName(Trim(w->cunit[impl_->spec]));
     if (impl_->vrad) {
       double vw[3];
       if (PixToWorld(impl_->vrad, pix, vw)) p.radio_velocity = vw[impl_->spec];

@@ -310,7 +310,7 @@ TEST(Products, when_the_cube_has_a_velocity_axis_then_moment_one_is_in_its_units
   q.clip = 0.5;
   auto mm = ReadMoment(**s, q);
   ASSERT_TRUE(mm.ok()) << mm.status().message();
-  EXPECT_EQ(mm->spectral_unit, "m s-1");
+  EXPECT_EQ(mm->spectral_unit, "m/s");
   // Direct: channel k has VOPT = CRVAL3 + (k + 1 - CRPIX3) CDELT3 (linear).
   const std::vector<float> l0 = testing::ReadLevel(**s, 0, Method::kData);
   const int64_t x = 52, y = 52;

@@ -47,6 +47,10 @@ std::vector<double> WriteRadioCube(const std::string& path) {
       for (int64_t x = 0; x < kNx; ++x)
         v[static_cast<size_t>((z * kNy + y) * kNx + x)] =
             0.01 * static_cast<double>((x * 7 + y * 13 + z * 5) % 23) + 0.002 * static_cast<double>(z) - 0.03;
+  // A blank 4x4x4 corner: whole blocks at levels 1 and 2, so binned sums stay exact.
+  for (int64_t z = 0; z < 4; ++z)
+    for (int64_t y = 0; y < 4; ++y)
+      for (int64_t x = 0; x < 4; ++x) v[static_cast<size_t>((z * kNy + y) * kNx + x)] = NAN;
   testing::WriteFits(path, spec, v);
   return v;
 }
@@ -209,7 +213,8 @@ TEST_F(AstroTest, when_moment_0_is_read_at_binned_levels_then_the_total_flux_equ
     EXPECT_TRUE(mm.ok()) << mm.status().message();
     double sum = 0;
     // x and y are multiples of 4: every level pixel stands for 4^level level-0 pixels.
-    for (float v : mm->values) sum += static_cast<double>(v) * std::ldexp(1.0, 2 * level);
+    for (float v : mm->values)
+      if (std::isfinite(v)) sum += static_cast<double>(v) * std::ldexp(1.0, 2 * level);
     return sum;
   };
   // Direct: sum_k v_k |CDELT3| over the level-0 channels [z0, z1).
@@ -217,7 +222,8 @@ TEST_F(AstroTest, when_moment_0_is_read_at_binned_levels_then_the_total_flux_equ
     double sum = 0;
     for (int64_t z = z0; z < z1; ++z)
       for (int64_t y = 0; y < kNy; ++y)
-        for (int64_t x = 0; x < kNx; ++x) sum += At(x, y, z) * std::abs(kCdelt3);
+        for (int64_t x = 0; x < kNx; ++x)
+          if (std::isfinite(At(x, y, z))) sum += At(x, y, z) * std::abs(kCdelt3);
     return sum;
   };
   const double all = direct(0, kNz);
@@ -310,6 +316,53 @@ TEST_F(AstroTest, when_a_moment_map_is_fits_then_skychan_and_its_spectral_axis_a
   r = Get("/api/v1/cubes/radio/moment?order=0&level=2&channels=21:23&format=fits");
   ASSERT_TRUE(r);
   EXPECT_EQ(CardValue(Cards(r->body), "SKYCHAN"), "20:23");
+}
+
+// ---- Defect 4: /stats fluxes are binning-aware and the line flux is in Jy km/s -----------------
+TEST_F(AstroTest, when_stats_give_fluxes_then_the_line_flux_is_jy_km_s_at_every_level_and_blank_gives_null) {
+  const double beam = M_PI / (4 * std::log(2.0)) * 0.002 * 0.0015, pixel = 0.0005 * 0.0005;
+  const double c = 299792458.0, dv_kms = c * std::abs(kCdelt3) / kRestFreq / 1000.0;  // radio velocity
+  auto direct = [&](int64_t z0, int64_t z1, double* mean_jy) {
+    double line = 0, density = 0;
+    for (int64_t z = z0; z < z1; ++z) {
+      double s = 0;
+      for (int64_t y = 0; y < kNy; ++y)
+        for (int64_t x = 0; x < kNx; ++x)
+          if (std::isfinite(At(x, y, z))) s += At(x, y, z);
+      line += s * pixel / beam * dv_kms;
+      density += s * pixel / beam;
+    }
+    *mean_jy = density / static_cast<double>(z1 - z0);
+    return line;
+  };
+  double jy = 0;
+  const double line = direct(0, kNz, &jy);
+  for (int level : {0, 1, 2}) {
+    SCOPED_TRACE(level);
+    const json j = json::parse(Body("/api/v1/cubes/radio/stats?level=" + std::to_string(level)));
+    ASSERT_TRUE(j["flux_jy_km_s"].is_number()) << j.dump();
+    EXPECT_NEAR(j["flux_jy_km_s"].get<double>(), line, 1e-6 * std::abs(line));
+    EXPECT_NEAR(j["flux_jy"].get<double>(), jy, 1e-6 * std::abs(jy));
+    EXPECT_EQ(j["flux_velocity"], "radio");
+    EXPECT_FALSE(j.contains("flux_reason"));
+  }
+  // A channel range at level 0.
+  const json j = json::parse(Body("/api/v1/cubes/radio/stats?box=0:16,0:12,5:9"));
+  EXPECT_NEAR(j["flux_jy_km_s"].get<double>(), direct(5, 9, &jy), 1e-9);
+  // All blank: no sum, no flux, and why.
+  const json b = json::parse(Body("/api/v1/cubes/radio/stats?box=0:4,0:4,0:4"));
+  EXPECT_EQ(b["finite"], 0);
+  EXPECT_TRUE(b["sum"].is_null()) << b.dump();
+  EXPECT_TRUE(b["min"].is_null());
+  EXPECT_TRUE(b["flux_jy_km_s"].is_null());
+  EXPECT_EQ(b["flux_reason"], "the box has no finite voxel");
+  // The max pyramid has no flux; a cube without Jy/beam neither.
+  const json mx = json::parse(Body("/api/v1/cubes/radio/stats?level=1&method=max"));
+  EXPECT_TRUE(mx["flux_jy"].is_null());
+  EXPECT_EQ(mx["flux_reason"], "fluxes above level 0 need method=mean");
+  const json l = json::parse(Body("/api/v1/cubes/l1448/stats?box=0:10,0:10,0:5"));
+  EXPECT_TRUE(l["flux_jy_km_s"].is_null());
+  EXPECT_EQ(l["flux_reason"], "BUNIT is not Jy/beam");
 }
 
 }  // namespace

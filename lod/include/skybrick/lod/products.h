@@ -56,11 +56,19 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req);
 struct BoxStats {
   int level = 0;
   Box3 box;  // level-0 box
-  double min = NAN, max = NAN, mean = NAN, std = NAN, sum = 0;
+  double min = NAN, max = NAN, mean = NAN, std = NAN, sum = NAN;  // NaN when no voxel is finite
   int64_t finite = 0, blank = 0;
-  // Flux density in Jy = sum x pixel area / beam area, when BUNIT is Jy/beam and the header has
-  // BMAJ, BMIN and a celestial pixel size (per channel summed over the box: Jy x channels).
-  std::optional<double> flux_jy;
+  // When BUNIT is Jy/beam and the header has BMAJ, BMIN and CDELT1/2, with S_k the flux density of
+  // channel k (sum of its level-0 pixels x pixel area / beam area; at a binned level each mean
+  // stands for the level-0 voxels of its clipped block, so method=mean is needed there):
+  //   flux_jy       = the mean of S_k over the box's level-0 channels (Jy; a 1-channel box: S)
+  //   flux_jy_km_s  = sum_k S_k dv_k, the integrated line flux (Jy km/s), dv_k the channel's
+  //                   width in radio velocity (a frequency axis needs a rest frequency), or in
+  //                   the axis's own velocity (VOPT, VELO) when it has no rest frequency.
+  // Unset with flux_reason saying why.
+  std::optional<double> flux_jy, flux_jy_km_s;
+  std::string flux_velocity;  // "radio", "optical", "relativistic"
+  std::string flux_reason;
   int64_t bricks_read = 0;
 };
 Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method);

@@ -47,6 +47,10 @@ class WorldCoordinates {
   std::string message_;
 };
 
+// The unit as answers spell it: velocities "m/s" and "km/s" whichever FITS spelling the header
+// uses ("m s-1", "m.s-1"); other units as they are.
+std::string SpectralUnitName(const std::string& unit);
+
 // Sexagesimal text: hours (RA) or degrees (Dec) with the given decimals of the last field.
 std::string FormatHms(double deg, int decimals = 3);
 std::string FormatDms(double deg, int decimals = 2);
