@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <tuple>
 #include <nlohmann/json.hpp>
 
 #include "skybrick/lod/fits_format.h"
@@ -247,14 +248,13 @@ Result<Answer> SpectrumAnswer(const Store& s, const WorldCoordinates& w, const P
   const std::string format = Get(p, "format").value_or("json");
   if (format != "json" && format != "csv") return InvalidArgument("format '" + format + "' is not json or csv");
   SKYBRICK_ASSIGN_OR_RETURN(Spectrum sp, ReadSpectrum(s, q));
-  const double f = std::ldexp(1.0, q.level);
   // The world coordinate of each channel at the footprint's centre.
   std::vector<json> world;
   std::string wtype, wunit;
   bool has_world = false;
   std::vector<double> wval, vrad;
   for (int64_t c : sp.channel) {
-    const double z = std::min((static_cast<double>(c) + 0.5) * f, static_cast<double>(m.dims.z) - 0.5);
+    const double z = LevelChannelBlock(m, q.level, c).centre();  // the clipped block's centre
     double sv = NAN, rv = NAN;
     if (w.valid()) {
       auto pt = w.At(cx, cy, z);
@@ -489,6 +489,10 @@ Result<Answer> SliceAnswer(const Store& s, const ParamMap& p) {
     start[axis] = static_cast<double>(pl.box0.inclusive_min()[axis]);
     bin[axis] = static_cast<double>(pl.box0.shape()[axis]);
     FitsHeaderForBlocks(m, {ua, va, axis}, bin, start, &img);
+    for (const auto& [ax, fits_axis, n] : {std::tuple<int, int, int64_t>{ua, 1, pl.width}, {va, 2, pl.height}}) {
+      const std::string note = EdgeBlockNote(m, ax, fits_axis, start[ax], level, n);
+      if (!note.empty()) img.history.push_back(note);
+    }
     img.extra = {{"SKYLEVEL", std::to_string(level), "skybrick pyramid level (0 = data)", false},
                  {"SKYMETH", level == 0 ? "data" : MethodName(method), "skybrick pyramid: data, max or mean", true},
                  {"SKYBOX", pl.box0.ToString(), "level-0 voxels covered, 0-based half-open", true},
@@ -642,6 +646,8 @@ Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
     img.non_wcs = spectral.non_wcs;
     for (const auto& c : spectral.wcs_cards) img.wcs_cards.push_back(RenumberAxis1To2(c));
     img.wcs_note = spectral.wcs_note;
+    const std::string note = EdgeBlockNote(m, 2, 2, static_cast<double>(pv.z0), pv.level, pv.height);
+    if (!note.empty()) img.history.push_back(note);
     // Axis 1: offset along the path from its first point, in degrees when the x pixel size is known.
     const std::optional<double> cdelt = HeaderNumber(m, "CDELT" + std::to_string(m.axes[0]));
     auto card = [](const std::string& k, const std::string& v, const std::string& comment) {

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <cstdio>
 #include <cstring>
 #include <set>
 
@@ -138,6 +139,21 @@ void FitsHeaderForBlocks(const Manifest& m, const std::vector<int>& keep, const 
   HeaderCards(m, keep, bin, start, out->naxes.size(), &out->non_wcs, &out->wcs_cards, &out->wcs_note);
 }
 
+std::string EdgeBlockNote(const Manifest& m, int cube_axis, int fits_axis, double start, int level, int64_t pixels) {
+  const int64_t n = m.dims[cube_axis];
+  if (n == 1 || level == 0 || pixels <= 0) return "";
+  const int64_t f = int64_t{1} << level;
+  const double s0 = start;
+  const double last_first = s0 + static_cast<double>((pixels - 1) * f);
+  const double end = std::min(static_cast<double>(n), last_first + static_cast<double>(f));
+  if (end >= last_first + static_cast<double>(f)) return "";  // the last block is whole
+  const double centre = 0.5 * (last_first + end);
+  char buf[128];  // under 72 characters: one HISTORY card
+  std::snprintf(buf, sizeof buf, "skybrick: axis %d last pixel is a clipped block of %lld, centre %.6g",
+                fits_axis, static_cast<long long>(end - last_first), (centre - s0) / static_cast<double>(f) + 0.5);
+  return buf;
+}
+
 Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
   const Index3 shape = roi.box_level.shape();
   // Bin factor and level-0 start per axis. An axis of length 1 is never binned.
@@ -150,6 +166,10 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
   img.naxes = {static_cast<long>(shape.x), static_cast<long>(shape.y), static_cast<long>(shape.z)};
   img.values = &roi.values;
   HeaderCards(m, {0, 1, 2}, bin, start, 3, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
+  for (int a = 0; a < 3; ++a) {
+    const std::string note = EdgeBlockNote(m, a, a + 1, start[a], roi.level, shape[a]);
+    if (!note.empty()) img.history.push_back(note);
+  }
   img.extra = {{"SKYLEVEL", std::to_string(roi.level), "skybrick pyramid level (0 = data)", false},
                {"SKYMETH", MethodName(roi.method), "skybrick pyramid: data, max or mean", true},
                {"SKYBOX", roi.box0.ToString(), "level-0 voxels covered, 0-based half-open", true}};

@@ -365,5 +365,34 @@ TEST_F(AstroTest, when_stats_give_fluxes_then_the_line_flux_is_jy_km_s_at_every_
   EXPECT_EQ(l["flux_reason"], "BUNIT is not Jy/beam");
 }
 
+// ---- Defect 5: one spectral coordinate for the clipped last channel -------------------------------
+TEST_F(AstroTest, when_the_last_binned_channel_is_clipped_then_spectra_moments_and_slices_put_it_at_its_centre) {
+  // Level 2: the last channel is the block [20, 23); its centre is level-0 channel 21.
+  const double f21 = kCrval3 + (21 + 1 - 4.0) * kCdelt3;
+  const json sp = json::parse(Body("/api/v1/cubes/radio/spectrum?x=9&y=9&level=2"));
+  ASSERT_EQ(sp["channels"].size(), 6u);
+  EXPECT_NEAR(sp["world"]["values"][5].get<double>(), f21, 1e-3);
+  EXPECT_NEAR(sp["world"]["values"][4].get<double>(), kCrval3 + (17.5 + 1 - 4.0) * kCdelt3, 1e-3);
+  // Moment 1 over that one block: the same coordinate (float32 map).
+  std::string npy = Body("/api/v1/cubes/radio/moment?order=1&level=2&channels=20:23&format=npy");
+  const std::vector<float> m1 = NpyValues(npy);
+  EXPECT_NEAR(m1[2 * 4 + 2], f21, 128.0);
+  // A z slice of that block: its degenerate spectral axis is exactly there too.
+  const std::string zs = Body("/api/v1/cubes/radio/slice?axis=z&index=22&level=2&format=fits");
+  EXPECT_NEAR(Astropy(zs, {{0, 0, 0}})[0][2].get<double>(), f21, 1e-3);
+  // Where the spectral axis is a linear image axis (cutouts, x/y slices, PV) the last pixel sits at
+  // the whole block's centre; a HISTORY card gives the clipped block's centre as a pixel.
+  const std::string roi = Body("/api/v1/cubes/radio/roi?level=2&format=fits");
+  bool noted = false;
+  for (const auto& c : Cards(roi))
+    noted |= c.find("axis 3 last pixel is a clipped block of 3, centre 5.875") != std::string::npos;
+  EXPECT_TRUE(noted);
+  const std::string pv = Body("/api/v1/cubes/radio/pv?path=0.5,6;15.5,6&level=2&format=fits");
+  noted = false;
+  for (const auto& c : Cards(pv))
+    noted |= c.find("axis 2 last pixel is a clipped block of 3, centre 5.875") != std::string::npos;
+  EXPECT_TRUE(noted);
+}
+
 }  // namespace
 }  // namespace skybrick

@@ -38,6 +38,13 @@ Result<std::string> WriteFitsImage(const FitsImage& image);
 
 // The source header split as EncodeFits does, with a WCS for the cube axes `keep` (0 = x, 1 = y,
 // 2 = z, in output order) corrected for the binning 2^level and the level-0 start `start0`.
+// A linear WCS puts every output pixel at the centre of a whole 2^level block; the last block of an
+// axis whose length is not a multiple of 2^level is clipped and its data stand for the clipped
+// block's centre. For an image axis `fits_axis` (1-based) from cube axis `cube_axis` starting at
+// level-0 voxel `start` with `pixels` pixels: a HISTORY line giving that centre as a (fractional)
+// pixel of the axis, or "" when the last block is whole.
+std::string EdgeBlockNote(const Manifest& m, int cube_axis, int fits_axis, double start, int level, int64_t pixels);
+
 // Set out->naxes first: axes of `keep` beyond the image's own are degenerate (length 1) WCS axes
 // (WCSAXES > NAXIS), e.g. the fixed axis of a slice, so that its celestial pair stays whole.
 void FitsHeaderFor(const Manifest& m, const std::vector<int>& keep, int level, Index3 start0, FitsImage* out);
