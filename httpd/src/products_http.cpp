@@ -279,7 +279,7 @@ Result<Answer> SpectrumAnswer(const Store& s, const WorldCoordinates& w, const P
     if (has_world) {
       std::string col = "spectral_" + wtype + (wunit.empty() ? "" : "_" + wunit);
       for (char& ch : col)
-        if (ch == ' ' || ch == ',' || ch == '"') ch = '_';
+        if (ch == ' ' || ch == ',' || ch == '"' || ch == '/') ch = '_';
       out += "," + col + ",radio_velocity_m_s";
     }
     out += "\n";
@@ -417,7 +417,7 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
   }
   if (format == "npy") {
     a.type = "application/octet-stream";
-    a.body = EncodeNpy(t.values, {t.width, t.height, 1});
+    a.body = EncodeNpyShape(t.values, {t.height, t.width});
     return a;
   }
   if (format == "zfp") {  // the container of docs/zfp-container.md, shape (width, height, 1)
@@ -441,7 +441,7 @@ Result<std::string> FormatParam(const ParamMap& p, const char* def) {
 
 void SetPlaneBody(const std::string& format, const std::vector<float>& values, int w, int h, Answer* a) {
   a->type = "application/octet-stream";
-  a->body = format == "npy" ? EncodeNpy(values, {w, h, 1}) : EncodeF32(values);
+  a->body = format == "npy" ? EncodeNpyShape(values, {h, w}) : EncodeF32(values);
 }
 
 }  // namespace

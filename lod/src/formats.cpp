@@ -15,10 +15,11 @@ void AppendLittleEndianFloats(std::string* out, const std::vector<float>& values
 }
 }  // namespace
 
-std::string EncodeNpy(const std::vector<float>& values, Index3 shape) {
-  std::string dict = "{'descr': '<f4', 'fortran_order': False, 'shape': (" +
-                     std::to_string(shape.z) + ", " + std::to_string(shape.y) + ", " +
-                     std::to_string(shape.x) + "), }";
+std::string EncodeNpyShape(const std::vector<float>& values, const std::vector<int64_t>& shape) {
+  std::string dims;
+  for (size_t i = 0; i < shape.size(); ++i) dims += (i ? ", " : "") + std::to_string(shape[i]);
+  if (shape.size() == 1) dims += ",";  // a 1-tuple in Python
+  std::string dict = "{'descr': '<f4', 'fortran_order': False, 'shape': (" + dims + "), }";
   // Magic (6) + version (2) + header length (2) + dict + padding + '\n' is a multiple of 64.
   size_t total = 10 + dict.size() + 1;
   dict.append((64 - total % 64) % 64, ' ');
@@ -30,6 +31,10 @@ std::string EncodeNpy(const std::vector<float>& values, Index3 shape) {
   out += dict;
   AppendLittleEndianFloats(&out, values);
   return out;
+}
+
+std::string EncodeNpy(const std::vector<float>& values, Index3 shape) {
+  return EncodeNpyShape(values, {shape.z, shape.y, shape.x});
 }
 
 std::string EncodeF32(const std::vector<float>& values) {

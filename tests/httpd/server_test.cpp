@@ -589,7 +589,7 @@ TEST_F(ServerTest, when_products_are_asked_then_values_spectra_stats_histograms_
   auto csv = c.Get("/api/v1/cubes/l1448/spectrum?circle=50,50,3&stat=sum&format=csv");
   ASSERT_TRUE(csv);
   EXPECT_EQ(csv->get_header_value("Content-Type"), "text/csv");
-  EXPECT_EQ(csv->body.rfind("channel,value,count,spectral_VOPT_m_s-1,radio_velocity_m_s\n", 0), 0u) << csv->body.substr(0, 80);
+  EXPECT_EQ(csv->body.rfind("channel,value,count,spectral_VOPT_m_s,radio_velocity_m_s\n", 0), 0u) << csv->body.substr(0, 80);
   EXPECT_EQ(std::count(csv->body.begin(), csv->body.end(), '\n'), 54);
   // Statistics and histograms.
   json st = Json(c.Get("/api/v1/cubes/synth/stats?box=0:50,0:40,0:30"));

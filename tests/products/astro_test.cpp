@@ -394,5 +394,24 @@ TEST_F(AstroTest, when_the_last_binned_channel_is_clipped_then_spectra_moments_a
   EXPECT_TRUE(noted);
 }
 
+// ---- Defect 6: 2-D products as npy have shape (H, W) ---------------------------------------------
+TEST_F(AstroTest, when_tiles_slices_moments_and_pv_are_npy_then_their_shape_is_height_width) {
+  struct Case {
+    std::string path, shape;
+  };
+  for (const Case& c : {Case{"/api/v1/cubes/radio/tiles/z/3/0/0/0?format=npy", "(12, 16)"},
+                        Case{"/api/v1/cubes/radio/slice?axis=x&index=3&format=npy", "(23, 12)"},
+                        Case{"/api/v1/cubes/radio/slice?axis=z&index=3&level=1&format=npy", "(6, 8)"},
+                        Case{"/api/v1/cubes/radio/moment?order=0&format=npy", "(12, 16)"},
+                        Case{"/api/v1/cubes/radio/pv?path=0.5,6;15.5,6&format=npy", "(23, 16)"}}) {
+    std::string dict;
+    const std::vector<float> v = NpyValues(Body(c.path), &dict);
+    EXPECT_NE(dict.find("'shape': " + c.shape), std::string::npos) << c.path << ": " << dict;
+  }
+  // The values row by row: row y of the z plane is x = 0..15 (index 3, level 0).
+  const std::vector<float> t = NpyValues(Body("/api/v1/cubes/radio/tiles/z/3/0/0/0?format=npy"));
+  EXPECT_EQ(t[5 * 16 + 9], static_cast<float>(At(9, 5, 3)));
+}
+
 }  // namespace
 }  // namespace skybrick
