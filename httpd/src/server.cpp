@@ -66,7 +66,7 @@ std::string Describe(const Store& s) {
     for (const auto& a : w.axes)
       axes.push_back({{"ctype", a.ctype}, {"cunit", a.cunit}, {"crval", a.crval},
                       {"cdelt", a.cdelt}, {"crpix", a.crpix}});
-    j["wcs"] = {{"axes", axes}, {"celestial", w.celestial}, {"specsys", w.specsys},
+    j["wcs"] = {{"axes", axes}, {"celestial", w.celestial}, {"specsys", w.specsys.empty() ? json(nullptr) : json(w.specsys)},
                 {"restfrq", w.restfrq > 0 ? json(w.restfrq) : json(nullptr)}};
   } else {
     j["wcs"] = nullptr;

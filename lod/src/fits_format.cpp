@@ -39,6 +39,73 @@ std::string Pad80(const std::string& c) {
   return s;
 }
 
+// The FITS standard's own COMMENT lines (cfitsio writes the current pair into every new primary
+// HDU; older writers wrote a four-line variant): never copied from the source, so they appear once.
+bool IsStandardComment(const std::string& card) {
+  if (Keyword(card) != "COMMENT") return false;
+  static const char* const kLines[] = {"FITS (Flexible Image Transport System) format",
+                                       "and Astrophysics', volume 376, page 359",
+                                       "Astrophysics Supplement Series v44/p363",
+                                       "Contact the NASA Science Office of Standards and Technology",
+                                       "FITS Definition document #100"};
+  for (const char* l : kLines)
+    if (card.find(l) != std::string::npos) return true;
+  return false;
+}
+
+// An 80-character card "KEY     = value / comment" with a number value.
+std::string NumberCard(const std::string& key, double v, const std::string& comment) {
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%-8s= %20.12G / %s", key.c_str(), v, comment.c_str());
+  return Pad80(buf);
+}
+
+// Drops or corrects the non-WCS cards bound to pixels or channels of the source (which an offset,
+// binned or re-axed product would otherwise copy wrong): the standard COMMENT lines; ALTRPIX (the
+// AIPS alternate reference pixel: moved with CRPIX of the spectral axis, dropped without one);
+// Miriad's LSTART, LSTEP, LWIDTH (channel numbers: kept only for an unbinned z axis from channel
+// 0); RMS (the noise of one source voxel: dropped where any axis is binned); DTYPEn, DRVALn, DUNITn
+// (kept only where the output's axes are the source's, so not in 2-D maps); IRAF's LTVn, LTMi_j
+// (kept only where the output's axes are the source's, unbinned from 0).
+std::string CleanNonWcs(const std::string& cards, const Manifest& m, const std::vector<int>& keep, size_t image_axes,
+                        const double bin[3], const double start[3]) {
+  const size_t n_image = image_axes == 0 ? keep.size() : std::min(image_axes, keep.size());
+  int z_out = -1;  // output image axis (0-based) of the cube's z, or -1
+  bool any_binned = false, all_plain = n_image == 3, same_axes = n_image == 3;
+  for (size_t j = 0; j < keep.size(); ++j) {
+    const int a = keep[j];
+    any_binned = any_binned || bin[a] != 1.0;
+    if (j < n_image) {
+      if (a == 2) z_out = static_cast<int>(j);
+      same_axes = same_axes && m.axes[a] == static_cast<int>(j) + 1;
+      all_plain = all_plain && same_axes && bin[a] == 1.0 && start[a] == 0.0;
+    }
+  }
+  const bool z_plain = z_out >= 0 && bin[2] == 1.0 && start[2] == 0.0;
+  std::string out;
+  for (size_t i = 0; i + 80 <= cards.size(); i += 80) {
+    const std::string card = cards.substr(i, 80);
+    const std::string key = Keyword(card);
+    if (IsStandardComment(card)) continue;
+    if (key == "LSTART" || key == "LSTEP" || key == "LWIDTH") {
+      if (!z_plain) continue;
+    } else if (key == "RMS") {
+      if (any_binned) continue;
+    } else if (key == "ALTRPIX") {
+      if (z_out < 0) continue;
+      const double p = std::strtod(card.c_str() + 10, nullptr);
+      out += NumberCard(key, (p - start[2] - 0.5) / bin[2] + 0.5, "alternate freq/vel reference pixel");
+      continue;
+    } else if (key.rfind("DTYPE", 0) == 0 || key.rfind("DRVAL", 0) == 0 || key.rfind("DUNIT", 0) == 0) {
+      if (!same_axes) continue;
+    } else if (key.rfind("LTV", 0) == 0 || key.rfind("LTM", 0) == 0) {
+      if (!all_plain) continue;
+    }
+    out += card;
+  }
+  return out;
+}
+
 struct MemFile {
   void* ptr = nullptr;
   size_t size = 0;
@@ -120,7 +187,7 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
     }
     if (wcs) wcsvfree(&nwcs, &wcs);
   }
-  *non_wcs_out = non_wcs;
+  *non_wcs_out = CleanNonWcs(non_wcs, m, keep, image_axes, bin, start);
 }
 
 }  // namespace

@@ -75,6 +75,16 @@ class AstroTest : public ::testing::Test {
     o.shard_xy = 32;
     o.progress = false;
     ASSERT_TRUE(Ingest(o).ok());
+    testing::FitsSpec plain;  // a spectral WCS without SPECSYS
+    plain.naxes = {4, 4, 3};
+    plain.string_keys = {{"CTYPE1", "RA---TAN"}, {"CTYPE2", "DEC--TAN"}, {"CTYPE3", "FREQ"}};
+    plain.number_keys = {{"CRVAL3", 1e9}, {"CDELT3", 1e6}, {"CRPIX3", 1.0}, {"CDELT1", -1e-3}, {"CDELT2", 1e-3}};
+    testing::WriteFits(*dir_ / "plain.fits", plain, std::vector<double>(48, 1.0));
+    o = IngestOptions();
+    o.input = *dir_ / "plain.fits";
+    o.output = *dir_ / "stores/plain.skyb";
+    o.progress = false;
+    ASSERT_TRUE(Ingest(o).ok());
     auto s = Store::Open(*dir_ / "stores/radio.skyb");
     ASSERT_TRUE(s.ok());
     store_ = new std::shared_ptr<Store>(*s);
@@ -411,6 +421,38 @@ TEST_F(AstroTest, when_tiles_slices_moments_and_pv_are_npy_then_their_shape_is_h
   // The values row by row: row y of the z plane is x = 0..15 (index 3, level 0).
   const std::vector<float> t = NpyValues(Body("/api/v1/cubes/radio/tiles/z/3/0/0/0?format=npy"));
   EXPECT_EQ(t[5 * 16 + 9], static_cast<float>(At(9, 5, 3)));
+}
+
+// ---- Defect 7: header hygiene --------------------------------------------------------------------
+TEST_F(AstroTest, when_products_are_fits_then_pixel_bound_cards_are_dropped_or_moved_and_comments_appear_once) {
+  auto count_standard = [](const std::vector<std::string>& cards) {
+    int n = 0;
+    for (const auto& c : cards) n += c.rfind("COMMENT   FITS (Flexible Image Transport System)", 0) == 0;
+    return n;
+  };
+  // Level 0 from the origin: everything of the source stays, the standard COMMENT once.
+  auto full = Cards(Body("/api/v1/cubes/radio/roi?level=0&format=fits"));
+  EXPECT_EQ(count_standard(full), 1);
+  EXPECT_EQ(CardValue(full, "LSTART"), "1.");
+  EXPECT_EQ(CountKey(full, "RMS"), 1);
+  EXPECT_EQ(std::stod(CardValue(full, "ALTRPIX")), 4.0);
+  EXPECT_EQ(CardValue(full, "DTYPE3"), "VELO");
+  // Level 1 from channel 2: ALTRPIX moves with CRPIX3, channel numbers and the noise go.
+  auto cut = Cards(Body("/api/v1/cubes/radio/roi?level=1&box=0:16,0:12,2:23&format=fits"));
+  EXPECT_EQ(count_standard(cut), 1);
+  EXPECT_EQ(std::stod(CardValue(cut, "ALTRPIX")), std::stod(CardValue(cut, "CRPIX3")));
+  EXPECT_DOUBLE_EQ(std::stod(CardValue(cut, "ALTRPIX")), (4.0 - 2 - 0.5) / 2 + 0.5);
+  for (const char* k : {"LSTART", "LSTEP", "LWIDTH", "RMS"}) EXPECT_EQ(CountKey(cut, k), 0) << k;
+  // A 2-D moment map: no spectral-axis cards of the source, no noise, no alternate pixel.
+  auto mom = Cards(Body("/api/v1/cubes/radio/moment?order=0&format=fits"));
+  EXPECT_EQ(count_standard(mom), 1);
+  for (const char* k : {"DTYPE3", "DRVAL3", "DUNIT3", "ALTRPIX", "LSTART", "RMS"}) EXPECT_EQ(CountKey(mom, k), 0) << k;
+  // specsys: null when the header has none; velocity units spelled m/s.
+  const json plain = json::parse(Body("/api/v1/cubes/plain"));
+  EXPECT_TRUE(plain["wcs"]["specsys"].is_null()) << plain["wcs"].dump();
+  EXPECT_EQ(json::parse(Body("/api/v1/cubes/radio"))["wcs"]["specsys"], "LSRK");
+  const json v = json::parse(Body("/api/v1/cubes/l1448/value?x=3&y=4&z=5"));
+  EXPECT_EQ(v["world"]["spectral"]["unit"], "m/s");
 }
 
 }  // namespace
