@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "skybrick/lod/products.h"
+#include "skybrick/products/products.h"
 #include "skybrick/store/store.h"
 
 using namespace skybrick;

@@ -3,7 +3,10 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <map>
 #include <string>
+
+#include "skybrick/store/status.h"
 
 namespace skybrick::cmd {
 
@@ -15,8 +18,13 @@ Runner AddInfo(CLI::App& app);
 Runner AddRoi(CLI::App& app);
 Runner AddServe(CLI::App& app);
 Runner AddRender(CLI::App& app);
+// The product commands (value, spectrum, stats, histogram, slice, moment, pv): one per
+// ProductSpec, named after it, with its parameters as --name options.
+void AddProducts(CLI::App& app, std::map<CLI::App*, Runner>* runners);
 
 // "skybrick <cmd>: error: <message>" on stderr; returns 1.
 int Fail(const std::string& command, const std::string& message);
+// The bytes to `path`, or stdout for "-"; written under PATH.partial and renamed (no half file).
+Status WriteOutput(const std::string& path, const std::string& bytes);
 
 }  // namespace skybrick::cmd

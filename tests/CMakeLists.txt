@@ -13,14 +13,14 @@ target_compile_definitions(skybrick_test_util PUBLIC
 
 function(skybrick_test name)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE skybrick_test_util skybrick::ingest skybrick::lod
+  target_link_libraries(${name} PRIVATE skybrick_test_util skybrick::ingest skybrick::products skybrick::lod
     skybrick::store PkgConfig::CFITSIO GTest::gtest_main)
   add_dependencies(${name} skybrick)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endfunction()
 
 skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp)
-skybrick_test(lod_test lod/roi_test.cpp lod/products_test.cpp)
+skybrick_test(lod_test lod/roi_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp)
 skybrick_test(cmd_test cmd/cli_test.cpp)
@@ -30,7 +30,7 @@ skybrick_test(httpd_test httpd/server_test.cpp)
 target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
   nlohmann_json::nlohmann_json)
 target_include_directories(httpd_test PRIVATE ${PROJECT_SOURCE_DIR}/httpd/src)  # admission.h
-skybrick_test(products_test products/astro_test.cpp)
+skybrick_test(products_test products/products_test.cpp products/astro_test.cpp)
 target_link_libraries(products_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 
 # The viewer in a real browser (tests/browser/viewer.test.mjs): needs node, chromium and

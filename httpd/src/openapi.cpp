@@ -1,6 +1,9 @@
 #include "openapi.h"
 
+#include <map>
 #include <nlohmann/json.hpp>
+
+#include "skybrick/products/product.h"
 
 namespace skybrick::detail {
 
@@ -62,81 +65,23 @@ json Build() {
   json render = simple("HQ render: an image from the CPU ray caster (POST takes a JSON object)", render_params,
                        "image/png, image/jpeg or image/x-exr; X-Skybrick-Level, -Step, -Bricks-Read, -Bricks-Skipped, -Render-Ms, -Predicted-Ms");
   render["post"] = render["get"];
-  json value = simple("the value at a voxel and its world coordinates",
-                      json::array({Param("x", "query", "integer", "level-0 voxel index"),
-                                   Param("y", "query", "integer", "level-0 voxel index"),
-                                   Param("z", "query", "integer", "level-0 voxel index"),
-                                   Param("level", "query", "integer", "read the value at this level (default 0)"),
-                                   Param("method", "query", "string", "max or mean above level 0 (default mean)")}),
-                      "{x,y,z,level,value,unit,world:{frame,ra_deg,dec_deg,ra_hms,dec_dms,spectral:{type,unit,value},radio_velocity_m_s}}");
-  json spectrum = simple("a spectrum along z: a point, or mean/sum/max over a box or circle",
-                         json::array({Param("x", "query", "integer", "point: level-0 x (with y)"),
-                                      Param("y", "query", "integer", "point: level-0 y (with x)"),
-                                      Param("box", "query", "string", "x0:x1,y0:y1 footprint"),
-                                      Param("circle", "query", "string", "cx,cy,r in level-0 voxel coordinates"),
-                                      Param("channels", "query", "string", "z0:z1 level-0 channels (default all)"),
-                                      Param("stat", "query", "string", "mean (default), sum or max"),
-                                      Param("level", "query", "integer", "pyramid level (default 0)"),
-                                      Param("method", "query", "string", "max or mean above level 0"),
-                                      Param("format", "query", "string", "json (default) or csv")}),
-                         "{level,stat,channels,values,counts,world:{type,unit,values,radio_velocity_m_s}} or CSV");
-  json box_params = json::array({Param("box", "query", "string", "x0:x1,y0:y1,z0:z1 (default the cube)"),
-                                 Param("level", "query", "integer", "pyramid level (default 0)"),
-                                 Param("method", "query", "string", "max or mean above level 0 (default mean)")});
-  json stats = simple("statistics of a box", box_params,
-                      "{box,level,min,max,mean,std,sum,finite,blank,flux_jy}");
-  json hist_params = box_params;
-  hist_params.push_back(Param("bins", "query", "integer", "1..65536 (default 256)"));
-  hist_params.push_back(Param("lo", "query", "number", "binned range start (default the box minimum)"));
-  hist_params.push_back(Param("hi", "query", "number", "binned range end (default the box maximum)"));
-  json histogram = simple("a histogram: the whole cube's (from the manifest) with no parameters, or of a box",
-                          hist_params, "{source,lo,hi,counts,under,over,blank}");
+  // The product routes from the parameter tables that parse their requests (and the CLI's).
+  auto table = [](const std::vector<ParamSpec>& params, const char* in) {
+    json out = json::array();
+    for (const ParamSpec& p : params) out.push_back(Param(p.name, in, p.type, p.description));
+    return out;
+  };
+  std::map<std::string, json> products;
+  for (const ProductSpec& spec : ProductSpecs())
+    products[spec.name] = simple(spec.summary, table(spec.params, "query"), spec.output);
   json tile_params = json::array({Param("axis", "path", "string", "x, y or z: the plane's normal"),
                                   Param("index", "path", "integer", "level-0 index along the axis"),
                                   Param("level", "path", "integer", "pyramid level"),
                                   Param("tu", "path", "integer", "tile column (256 level voxels each)"),
-                                  Param("tv", "path", "integer", "tile row"),
-                                  Param("format", "query", "string", "png (default), f32 or npy"),
-                                  Param("method", "query", "string", "max or mean above level 0 (default mean)"),
-                                  Param("colormap", "query", "string", "png: grey viridis inferno magma plasma"),
-                                  Param("vmin", "query", "number", "png: default the robust minimum"),
-                                  Param("vmax", "query", "number", "png: default the robust maximum"),
-                                  Param("stretch", "query", "string", "png: linear sqrt log asinh")});
+                                  Param("tv", "path", "integer", "tile row")});
+  for (const auto& p : table(TileParams(), "query")) tile_params.push_back(p);
   json tile = simple("a 256x256 tile of an axis-aligned plane", tile_params,
                      "image/png or float32 values; X-Skybrick-Shape, X-Skybrick-Box; 404 outside the plane");
-  json colour = json::array({Param("colormap", "query", "string", "png: grey viridis inferno magma plasma"),
-                              Param("vmin", "query", "number", "png: colour range start"),
-                              Param("vmax", "query", "number", "png: colour range end"),
-                              Param("stretch", "query", "string", "png: linear sqrt log asinh")});
-  auto with_colour = [&](json params) {
-    for (const auto& c : colour) params.push_back(c);
-    return params;
-  };
-  json slice = simple("an axis-aligned plane or rectangle at a level",
-                      with_colour(json::array({Param("axis", "query", "string", "x, y or z (default z)"),
-                                               Param("index", "query", "integer", "level-0 index along the axis (required)"),
-                                               Param("level", "query", "integer", "pyramid level (default 0)"),
-                                               Param("rect", "query", "string", "u0:u1,v0:v1 level-0 range of the plane"),
-                                               Param("method", "query", "string", "max or mean above level 0"),
-                                               Param("format", "query", "string", "png (default), fits (2-D WCS), npy or f32")})),
-                      "the plane; X-Skybrick-Shape, X-Skybrick-Box");
-  json moment = simple("a moment map (0, 1 or 2) over a channel range",
-                       with_colour(json::array({Param("order", "query", "integer", "0 (default), 1 or 2"),
-                                                Param("box", "query", "string", "x0:x1,y0:y1 (default the whole plane)"),
-                                                Param("channels", "query", "string", "z0:z1 level-0 channels"),
-                                                Param("clip", "query", "number", "only voxels above this value"),
-                                                Param("level", "query", "integer", "pyramid level (default 0)"),
-                                                Param("method", "query", "string", "max or mean above level 0"),
-                                                Param("format", "query", "string", "fits (default), png, npy or f32")})),
-                       "the map; X-Skybrick-Unit");
-  json pv = simple("a position-velocity slice along a polyline",
-                   with_colour(json::array({Param("path", "query", "string", "x0,y0;x1,y1;... level-0 coordinates"),
-                                            Param("width", "query", "number", "level-0 voxels across the path (default 1)"),
-                                            Param("channels", "query", "string", "z0:z1 level-0 channels"),
-                                            Param("level", "query", "integer", "pyramid level (default 0)"),
-                                            Param("method", "query", "string", "max or mean above level 0"),
-                                            Param("format", "query", "string", "fits (default), png, npy or f32")})),
-                   "the slice: positions along u, channels along v");
   json j = {
       {"openapi", "3.0.3"},
       {"info", {{"title", "skybrick"}, {"version", "1"},
@@ -152,13 +97,13 @@ json Build() {
                                          {"responses", {{"200", {{"description", "the description"}}}, {"404", Error()}}}}}}},
         {"/api/v1/cubes/{id}/roi", {{"get", roi_op}, {"post", roi_op}}},
         {"/api/v1/cubes/{id}/render", render},
-        {"/api/v1/cubes/{id}/value", value},
-        {"/api/v1/cubes/{id}/spectrum", spectrum},
-        {"/api/v1/cubes/{id}/stats", stats},
-        {"/api/v1/cubes/{id}/histogram", histogram},
-        {"/api/v1/cubes/{id}/slice", slice},
-        {"/api/v1/cubes/{id}/moment", moment},
-        {"/api/v1/cubes/{id}/pv", pv},
+        {"/api/v1/cubes/{id}/value", products["value"]},
+        {"/api/v1/cubes/{id}/spectrum", products["spectrum"]},
+        {"/api/v1/cubes/{id}/stats", products["stats"]},
+        {"/api/v1/cubes/{id}/histogram", products["histogram"]},
+        {"/api/v1/cubes/{id}/slice", products["slice"]},
+        {"/api/v1/cubes/{id}/moment", products["moment"]},
+        {"/api/v1/cubes/{id}/pv", products["pv"]},
         {"/api/v1/cubes/{id}/tiles/{axis}/{index}/{level}/{tu}/{tv}", tile}}},
       {"components",
        {{"schemas",

@@ -18,7 +18,7 @@
 #include "http_status.h"
 #include "metrics.h"
 #include "openapi.h"
-#include "products_http.h"
+#include "skybrick/products/product.h"
 #include "web_assets.h"
 #include "skybrick/lod/roi_request.h"
 #include "skybrick/render/render_params.h"
@@ -126,31 +126,6 @@ std::optional<std::string> Opt(const std::map<std::string, std::string>& p, cons
   auto it = p.find(k);
   if (it == p.end()) return std::nullopt;
   return it->second;
-}
-
-// The 2-D and 1-D product routes, GET /api/v1/cubes/{id}/NAME: their parameters and answers.
-struct ProductRoute {
-  const char* name;
-  const std::vector<std::string>& (*names)();
-  Result<detail::Answer> (*answer)(const Cube&, const detail::ParamMap&);
-};
-const std::vector<ProductRoute>& ProductRoutes() {
-  static const std::vector<ProductRoute> routes = {
-      {"value", detail::ValueParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::ValueAnswer(*c.store, *c.world, p); }},
-      {"spectrum", detail::SpectrumParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::SpectrumAnswer(*c.store, *c.world, p); }},
-      {"stats", detail::StatsParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::StatsAnswer(*c.store, p); }},
-      {"histogram", detail::HistogramParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::HistogramAnswer(*c.store, p); }},
-      {"slice", detail::SliceParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::SliceAnswer(*c.store, p); }},
-      {"moment", detail::MomentParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::MomentAnswer(*c.store, p); }},
-      {"pv", detail::PvParamNames, [](const Cube& c, const detail::ParamMap& p) { return detail::PvAnswer(*c.store, p); }},
-  };
-  return routes;
 }
 
 class ServerImpl final : public Server {
@@ -276,7 +251,7 @@ class ServerImpl final : public Server {
     if (p.rfind("/api/v1/cubes/", 0) == 0) {
       if (p.size() > 4 && p.compare(p.size() - 4, 4, "/roi") == 0) return "/api/v1/cubes/{id}/roi";
       if (p.size() > 7 && p.compare(p.size() - 7, 7, "/render") == 0) return "/api/v1/cubes/{id}/render";
-      for (const ProductRoute& r : ProductRoutes()) {
+      for (const ProductSpec& r : ProductSpecs()) {
         const std::string tail = std::string("/") + r.name;
         if (p.size() > tail.size() && p.compare(p.size() - tail.size(), tail.size(), tail) == 0)
           return "/api/v1/cubes/{id}" + tail;
@@ -347,7 +322,7 @@ class ServerImpl final : public Server {
 
   // The product routes: small answers (bounded by their regions), each with an ETag.
   void HandleProduct(const Req& req, Res& res, const std::vector<std::string>& names,
-                     const std::function<Result<detail::Answer>(const Cube&, const detail::ParamMap&)>& make) {
+                     const std::function<Result<Answer>(const Cube&, const ParamMap&)>& make) {
     const Cube* cube = FindCube(req.matches[1], res);
     if (!cube) return;
     auto params = Params(req, names);
@@ -573,14 +548,18 @@ class ServerImpl final : public Server {
       HandleRoi(req, res);
     });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
-    for (const ProductRoute& r : ProductRoutes())
-      svr_.Get("/api/v1/cubes/([^/]+)/" + std::string(r.name), [this, &r](const Req& req, Res& res) {
-        HandleProduct(req, res, r.names(), [&r](const Cube& c, const detail::ParamMap& p) { return r.answer(c, p); });
+    // The 2-D and 1-D products: transport only; parsing, reading and encoding are products/.
+    for (const ProductSpec& r : ProductSpecs()) {
+      const std::string kind = r.name;
+      svr_.Get("/api/v1/cubes/([^/]+)/" + kind, [this, kind, names = ParamNames(r.params)](const Req& req, Res& res) {
+        HandleProduct(req, res, names,
+                      [&kind](const Cube& c, const ParamMap& p) { return RunProduct(kind, *c.store, *c.world, p); });
       });
+    }
     svr_.Get(R"(/api/v1/cubes/([^/]+)/tiles/([^/]+)/([^/]+)/([^/]+)/([^/]+)/([^/]+))", [this](const Req& req, Res& res) {
       const std::vector<std::string> m(req.matches.begin() + 2, req.matches.end());
-      HandleProduct(req, res, detail::TileParamNames(), [m](const Cube& c, const detail::ParamMap& p) {
-        return detail::TileAnswer(*c.store, m[0], m[1], m[2], m[3], m[4], p);
+      HandleProduct(req, res, ParamNames(TileParams()), [m](const Cube& c, const ParamMap& p) {
+        return TileAnswer(*c.store, m[0], m[1], m[2], m[3], m[4], p);
       });
     });
     svr_.Post(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) {

@@ -36,9 +36,7 @@ Result<int> ChooseLevel(const Manifest& m, const Box3& box0, int bytes_per_voxel
 Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {
   const Manifest& m = store.manifest();
   SKYBRICK_ASSIGN_OR_RETURN(Box3 box0, CheckBox(req.box0, m.dims, false));
-  if (req.level < 0 || req.level >= m.level_count())
-    return InvalidArgument("level " + std::to_string(req.level) + " does not exist (levels 0.." +
-                           std::to_string(m.level_count() - 1) + ")");
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(req.level, m.level_count()));
   Roi roi;
   roi.level = req.level;
   roi.method = req.level == 0 ? Method::kData : req.method;

@@ -65,9 +65,7 @@ Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& q, const RoiLimits& 
   if (q.level && q.budget) return InvalidArgument("give budget or level, not both");
   if (q.level) {
     SKYBRICK_ASSIGN_OR_RETURN(int64_t level, ParseInt(*q.level, "level"));
-    if (level < 0 || level >= m.level_count())
-      return InvalidArgument("level " + *q.level + " does not exist (levels 0.." +
-                             std::to_string(m.level_count() - 1) + ")");
+    SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, m.level_count()));
     p.level = static_cast<int>(level);
   } else {
     // The default never exceeds the cap; an explicit budget above it is refused.

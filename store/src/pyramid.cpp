@@ -33,6 +33,13 @@ Index3 LevelDims(Index3 dims0, int level) {
   return {CeilShift(dims0.x, level), CeilShift(dims0.y, level), CeilShift(dims0.z, level)};
 }
 
+Status CheckLevel(int64_t level, int level_count) {
+  if (level < 0 || level >= level_count)
+    return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
+                           std::to_string(level_count - 1) + ")");
+  return Status::Ok();
+}
+
 int LevelCount(Index3 dims0, int brick) {
   int levels = 1;
   while (levels < kMaxLevels) {

@@ -358,10 +358,7 @@ class StoreImpl final : public Store {
   }
 
   Status CheckLevel(int level, Method) const {
-    if (level < 0 || level >= m_.level_count())
-      return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
-                             std::to_string(m_.level_count() - 1) + ")");
-    return Status::Ok();
+    return skybrick::CheckLevel(level, m_.level_count());
   }
 
   const FileEntry* FindEntry(int level, Index3 s) const {

@@ -1,10 +1,11 @@
-// The request parameters of /roi and /render (query strings and JSON bodies become these maps):
+// The request parameters of /roi, /render and the products (query strings and JSON bodies become these maps):
 // lines "name=value" go to both parsers; plans and cameras built from them must never crash,
 // and a plan's level and box must be inside the cube.
 #include <map>
 
 #include "fuzz_common.h"
 #include "skybrick/lod/roi_request.h"
+#include "skybrick/products/product.h"
 #include "skybrick/render/render_params.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -42,5 +43,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       cam->Ray(cam->width() - 1, cam->height() - 1, &o, &d);
     }
   }
+  // Every product's parser: a parsed request is inside the cube.
+  if (auto q = ParseValueRequest(m, p); q.ok() && (q->x < 0 || q->x >= m.dims.x || q->z >= m.dims.z)) __builtin_trap();
+  if (auto q = ParseStatsRequest(m, p); q.ok() && !Box3::FromDims(m.dims).Contains(q->box)) __builtin_trap();
+  (void)ParseSpectrumRequest(m, p);
+  (void)ParseHistogramRequest(m, p);
+  (void)ParseSliceRequest(m, p);
+  (void)ParseMomentRequest(m, p);
+  (void)ParsePvRequest(m, p);
   return 0;
 }

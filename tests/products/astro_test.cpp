@@ -15,7 +15,7 @@
 #include "common/test_util.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/lod/products.h"
+#include "skybrick/products/products.h"
 #include "skybrick/lod/world.h"
 #include "skybrick/store/pyramid.h"
 
@@ -453,6 +453,52 @@ TEST_F(AstroTest, when_products_are_fits_then_pixel_bound_cards_are_dropped_or_m
   EXPECT_EQ(json::parse(Body("/api/v1/cubes/radio"))["wcs"]["specsys"], "LSRK");
   const json v = json::parse(Body("/api/v1/cubes/l1448/value?x=3&y=4&z=5"));
   EXPECT_EQ(v["world"]["spectral"]["unit"], "m/s");
+}
+
+// ---- The products module: the CLI and HTTP give the same bytes -----------------------------------
+TEST_F(AstroTest, when_a_product_is_asked_by_cli_and_http_then_the_bytes_are_identical) {
+  // Each product, several formats and levels; the query string's parameters become --name value.
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"value", "x=3&y=4&z=21&level=2"},
+      {"spectrum", "circle=8,6,3.5&stat=sum&format=csv"},
+      {"spectrum", "box=2:9,3:7&channels=1:22&level=1"},
+      {"stats", "box=0:16,0:12,5:9"},
+      {"histogram", "bins=16&lo=-0.05&hi=0.3"},
+      {"histogram", ""},
+      {"slice", "axis=x&index=5&level=1&format=fits"},
+      {"slice", "axis=z&index=7&format=png&colormap=inferno"},
+      {"moment", "order=1&clip=0.01&format=fits"},
+      {"moment", "order=0&level=1&channels=3:19&format=npy"},
+      {"pv", "path=0.5,6;15.5,6;10,1&width=2&format=fits"},
+  };
+  for (const auto& [kind, query] : cases) {
+    SCOPED_TRACE(kind + "?" + query);
+    const std::string http = Body("/api/v1/cubes/radio/" + kind + (query.empty() ? "" : "?" + query));
+    std::string args = kind + " " + *dir_ / "stores/radio.skyb";
+    for (size_t pos = 0; pos < query.size();) {
+      size_t amp = query.find('&', pos);
+      if (amp == std::string::npos) amp = query.size();
+      const std::string kv = query.substr(pos, amp - pos);
+      const size_t eq = kv.find('=');
+      args += " --" + kv.substr(0, eq) + " '" + kv.substr(eq + 1) + "'";
+      pos = amp + 1;
+    }
+    TempDir t;
+    std::string err;
+    ASSERT_EQ(testing::RunSkybrick(args + " -o " + t / "out", &err), 0) << args << ": " << err;
+    const std::string cli = testing::ReadBytes(t / "out");
+    EXPECT_EQ(cli.size(), http.size());
+    EXPECT_TRUE(cli == http);
+  }
+  // Bad input: one line on stderr, exit 1 (a bad value) or 2 (a bad option).
+  std::string err;
+  EXPECT_EQ(testing::RunSkybrick("moment " + *dir_ / "stores/radio.skyb --level 7", &err), 1);
+  EXPECT_EQ(err, "skybrick moment: error: level 7 does not exist (levels 0..2)\n");
+  EXPECT_EQ(testing::RunSkybrick("pv " + *dir_ / "stores/radio.skyb --nope 1", &err), 2);
+  auto r = Get("/api/v1/cubes/radio/moment?level=7");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400);
+  EXPECT_NE(r->body.find("level 7 does not exist (levels 0..2)"), std::string::npos);
 }
 
 }  // namespace

@@ -20,6 +20,10 @@ Result<Method> ParseMethod(const std::string&);  // "max" or "mean"
 
 constexpr int kMaxLevels = 40;
 
+// The one level check of every module: InvalidArgument "level N does not exist (levels 0..K)"
+// unless 0 <= level < level_count.
+Status CheckLevel(int64_t level, int level_count);
+
 // ceil(dims0 / 2^level) per axis.
 Index3 LevelDims(Index3 dims0, int level);
 

@@ -1,4 +1,4 @@
-#include "products_http.h"
+#include "skybrick/products/product.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,14 +8,13 @@
 
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/formats.h"
-#include "skybrick/lod/products.h"
 #include "skybrick/lod/zfp_format.h"
 #include "skybrick/render/render.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/units.h"
 
-namespace skybrick::detail {
+namespace skybrick {
 
 namespace {
 
@@ -27,15 +26,6 @@ std::optional<std::string> Get(const ParamMap& p, const char* k) {
   auto it = p.find(k);
   if (it == p.end()) return std::nullopt;
   return it->second;
-}
-
-Result<int> LevelParam(const ParamMap& p, const Manifest& m) {
-  auto v = Get(p, "level");
-  if (!v) return 0;
-  SKYBRICK_ASSIGN_OR_RETURN(int64_t l, ParseInt(*v, "level"));
-  if (l < 0 || l >= m.level_count())
-    return InvalidArgument("level " + *v + " does not exist (levels 0.." + std::to_string(m.level_count() - 1) + ")");
-  return static_cast<int>(l);
 }
 
 Result<Method> MethodParam(const ParamMap& p, Method def) {
@@ -83,6 +73,14 @@ json WorldJson(const WorldCoordinates& w, double x, double y, double z) {
 
 
 // The colour parameters shared by tiles, slices and moment maps (as for /render).
+// The colour parameters of p, alone.
+ParamMap ColourParams(const ParamMap& p) {
+  ParamMap c;
+  for (const char* k : {"colormap", "stretch", "vmin", "vmax"})
+    if (auto v = Get(p, k)) c[k] = *v;
+  return c;
+}
+
 Status ParseColour(const ParamMap& p, double default_vmin, double default_vmax, TransferFunction* tf) {
   tf->vmin = default_vmin;
   tf->vmax = default_vmax;
@@ -125,44 +123,109 @@ Result<std::string> ColourPng(const std::vector<float>& values, int width, int h
 
 }  // namespace
 
-const std::vector<std::string>& ValueParamNames() {
-  static const std::vector<std::string> n = {"x", "y", "z", "level", "method"};
-  return n;
+namespace {
+
+const std::vector<ParamSpec> kColour = {
+    {"colormap", "string", "png: grey viridis inferno magma plasma"},
+    {"vmin", "number", "png: colour range start"},
+    {"vmax", "number", "png: colour range end"},
+    {"stretch", "string", "png: linear sqrt log asinh"}};
+
+std::vector<ParamSpec> WithColour(std::vector<ParamSpec> p) {
+  p.insert(p.end(), kColour.begin(), kColour.end());
+  return p;
 }
-const std::vector<std::string>& SpectrumParamNames() {
-  static const std::vector<std::string> n = {"x", "y", "box", "circle", "channels", "stat", "level", "method", "format"};
-  return n;
+
+}  // namespace
+
+const std::vector<ProductSpec>& ProductSpecs() {
+  static const std::vector<ProductSpec> specs = {
+      {"value", "the value at a voxel and its world coordinates",
+       "{x,y,z,level,value,unit,world:{frame,ra_deg,dec_deg,ra_hms,dec_dms,spectral:{type,unit,value},radio_velocity_m_s}}",
+       {{"x", "integer", "level-0 voxel index (required)"},
+        {"y", "integer", "level-0 voxel index (required)"},
+        {"z", "integer", "level-0 voxel index (required)"},
+        {"level", "integer", "read the value at this level (default 0)"},
+        {"method", "string", "max or mean above level 0 (default mean)"}}},
+      {"spectrum", "a spectrum along z: a point, or mean/sum/max over a box or circle",
+       "{level,stat,channels,values,counts,world:{type,unit,values,radio_velocity_m_s}} or CSV",
+       {{"x", "integer", "point: level-0 x (with y)"},
+        {"y", "integer", "point: level-0 y (with x)"},
+        {"box", "string", "x0:x1,y0:y1 footprint"},
+        {"circle", "string", "cx,cy,r in level-0 voxel coordinates"},
+        {"channels", "string", "z0:z1 level-0 channels (default all)"},
+        {"stat", "string", "mean (default), sum or max"},
+        {"level", "integer", "pyramid level (default 0)"},
+        {"method", "string", "max or mean above level 0"},
+        {"format", "string", "json (default) or csv"}}},
+      {"stats", "statistics of a box",
+       "{box,level,min,max,mean,std,sum,finite,blank,flux_jy,flux_jy_km_s,flux_velocity,flux_reason}",
+       {{"box", "string", "x0:x1,y0:y1,z0:z1 (default the cube)"},
+        {"level", "integer", "pyramid level (default 0)"},
+        {"method", "string", "max or mean above level 0 (default mean)"}}},
+      {"histogram", "a histogram: the whole cube's (from the manifest) with no parameters, or of a box",
+       "{source,lo,hi,counts,under,over,blank}",
+       {{"box", "string", "x0:x1,y0:y1,z0:z1 (default the cube)"},
+        {"level", "integer", "pyramid level (default 0)"},
+        {"method", "string", "max or mean above level 0 (default mean)"},
+        {"bins", "integer", "1..65536 (default 256)"},
+        {"lo", "number", "binned range start (default the box minimum)"},
+        {"hi", "number", "binned range end (default the box maximum)"}}},
+      {"slice", "an axis-aligned plane or rectangle at a level", "the plane; X-Skybrick-Shape, X-Skybrick-Box",
+       WithColour({{"axis", "string", "x, y or z (default z)"},
+                   {"index", "integer", "level-0 index along the axis (required)"},
+                   {"level", "integer", "pyramid level (default 0)"},
+                   {"rect", "string", "u0:u1,v0:v1 level-0 range of the plane"},
+                   {"method", "string", "max or mean above level 0"},
+                   {"format", "string", "png (default), fits (WCS of both axes and the plane's), npy or f32"}})},
+      {"moment", "a moment map (0, 1 or 2) over a channel range", "the map; X-Skybrick-Unit",
+       WithColour({{"order", "integer", "0 (default), 1 or 2"},
+                   {"box", "string", "x0:x1,y0:y1 (default the whole plane)"},
+                   {"channels", "string", "z0:z1 level-0 channels"},
+                   {"clip", "number", "only voxels above this value"},
+                   {"level", "integer", "pyramid level (default 0)"},
+                   {"method", "string", "max or mean above level 0"},
+                   {"format", "string", "fits (default), png, npy or f32"}})},
+      {"pv", "a position-velocity slice along a polyline", "the slice: positions along u, channels along v",
+       WithColour({{"path", "string", "x0,y0;x1,y1;... level-0 coordinates (required)"},
+                   {"width", "number", "level-0 voxels across the path (default 1)"},
+                   {"channels", "string", "z0:z1 level-0 channels"},
+                   {"level", "integer", "pyramid level (default 0)"},
+                   {"method", "string", "max or mean above level 0"},
+                   {"format", "string", "fits (default), png, npy or f32"}})},
+  };
+  return specs;
 }
-const std::vector<std::string>& StatsParamNames() {
-  static const std::vector<std::string> n = {"box", "level", "method"};
-  return n;
+
+const ProductSpec* FindProductSpec(const std::string& name) {
+  for (const auto& s : ProductSpecs())
+    if (name == s.name) return &s;
+  return nullptr;
 }
-const std::vector<std::string>& HistogramParamNames() {
-  static const std::vector<std::string> n = {"box", "level", "method", "bins", "lo", "hi"};
-  return n;
+
+const std::vector<ParamSpec>& TileParams() {
+  static const std::vector<ParamSpec> p = WithColour({{"format", "string", "png (default), f32, npy or zfp"},
+                                                      {"method", "string", "max or mean above level 0 (default mean)"},
+                                                      {"tolerance", "number", "zfp: absolute error bound (0 = lossless)"}});
+  return p;
 }
-const std::vector<std::string>& SliceParamNames() {
-  static const std::vector<std::string> n = {"axis", "index", "level", "rect", "method", "format",
-                                             "colormap", "vmin", "vmax", "stretch"};
-  return n;
-}
-const std::vector<std::string>& MomentParamNames() {
-  static const std::vector<std::string> n = {"order", "box", "channels", "clip", "level", "method", "format",
-                                             "colormap", "vmin", "vmax", "stretch"};
-  return n;
-}
-const std::vector<std::string>& PvParamNames() {
-  static const std::vector<std::string> n = {"path", "width", "channels", "level", "method", "format",
-                                             "colormap", "vmin", "vmax", "stretch"};
-  return n;
-}
-const std::vector<std::string>& TileParamNames() {
-  static const std::vector<std::string> n = {"format", "method", "colormap", "vmin", "vmax", "stretch", "tolerance"};
+
+std::vector<std::string> ParamNames(const std::vector<ParamSpec>& params) {
+  std::vector<std::string> n;
+  for (const auto& p : params) n.push_back(p.name);
   return n;
 }
 
-Result<Answer> ValueAnswer(const Store& s, const WorldCoordinates& w, const ParamMap& p) {
-  const Manifest& m = s.manifest();
+Result<int> ParseLevel(const ParamMap& p, const Manifest& m) {
+  auto v = Get(p, "level");
+  if (!v) return 0;
+  SKYBRICK_ASSIGN_OR_RETURN(int64_t l, ParseInt(*v, "level"));
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(l, m.level_count()));
+  return static_cast<int>(l);
+}
+
+Result<ValueQuery> ParseValueRequest(const Manifest& m, const ParamMap& p) {
+  ValueQuery q;
   int64_t c[3];
   for (int a = 0; a < 3; ++a) {
     const char* k = a == 0 ? "x" : a == 1 ? "y" : "z";
@@ -172,8 +235,17 @@ Result<Answer> ValueAnswer(const Store& s, const WorldCoordinates& w, const Para
     if (c[a] < 0 || c[a] >= m.dims[a])
       return InvalidArgument(std::string(k) + "=" + *v + " is outside 0:" + std::to_string(m.dims[a]));
   }
-  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
-  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
+  q.x = c[0], q.y = c[1], q.z = c[2];
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, ParseLevel(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
+  return q;
+}
+
+Result<Answer> ExecuteValue(const Store& s, const WorldCoordinates& w, const ValueQuery& q) {
+  const Manifest& m = s.manifest();
+  const int64_t c[3] = {q.x, q.y, q.z};
+  const int level = q.level;
+  const Method method = q.method;
   const Box3 b0({c[0], c[1], c[2]}, {c[0] + 1, c[1] + 1, c[2] + 1});
   const Box3 bl = LevelBoxFromLevel0(b0, level);
   float v = NAN;
@@ -197,9 +269,9 @@ Result<Answer> ValueAnswer(const Store& s, const WorldCoordinates& w, const Para
   return a;
 }
 
-Result<Answer> SpectrumAnswer(const Store& s, const WorldCoordinates& w, const ParamMap& p) {
-  const Manifest& m = s.manifest();
-  SpectrumRequest q;
+Result<SpectrumQuery> ParseSpectrumRequest(const Manifest& m, const ParamMap& p) {
+  SpectrumQuery out;
+  SpectrumRequest& q = out.read;
   const bool point = Get(p, "x") || Get(p, "y"), box = Get(p, "box").has_value(), circle = Get(p, "circle").has_value();
   if (point + box + circle != 1) return InvalidArgument("give exactly one of x and y, box, or circle");
   double cx = 0, cy = 0;
@@ -243,10 +315,21 @@ Result<Answer> SpectrumAnswer(const Store& s, const WorldCoordinates& w, const P
   if (auto st = Get(p, "stat")) {
     SKYBRICK_ASSIGN_OR_RETURN(q.stat, ParseSpectrumStat(*st));
   }
-  SKYBRICK_ASSIGN_OR_RETURN(q.level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, ParseLevel(p, m));
   SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
-  const std::string format = Get(p, "format").value_or("json");
-  if (format != "json" && format != "csv") return InvalidArgument("format '" + format + "' is not json or csv");
+  out.format = Get(p, "format").value_or("json");
+  if (out.format != "json" && out.format != "csv")
+    return InvalidArgument("format '" + out.format + "' is not json or csv");
+  out.cx = cx;
+  out.cy = cy;
+  return out;
+}
+
+Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& w, const SpectrumQuery& query) {
+  const Manifest& m = s.manifest();
+  const SpectrumRequest& q = query.read;
+  const double cx = query.cx, cy = query.cy;
+  const std::string& format = query.format;
   SKYBRICK_ASSIGN_OR_RETURN(Spectrum sp, ReadSpectrum(s, q));
   // The world coordinate of each channel at the footprint's centre.
   std::vector<json> world;
@@ -318,11 +401,18 @@ Result<Answer> SpectrumAnswer(const Store& s, const WorldCoordinates& w, const P
   return a;
 }
 
-Result<Answer> StatsAnswer(const Store& s, const ParamMap& p) {
-  const Manifest& m = s.manifest();
-  SKYBRICK_ASSIGN_OR_RETURN(Box3 box, BoxParam(p, m));
-  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
-  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
+Result<StatsQuery> ParseStatsRequest(const Manifest& m, const ParamMap& p) {
+  StatsQuery q;
+  SKYBRICK_ASSIGN_OR_RETURN(q.box, BoxParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, ParseLevel(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
+  return q;
+}
+
+Result<Answer> ExecuteStats(const Store& s, const StatsQuery& q) {
+  const Box3& box = q.box;
+  const int level = q.level;
+  const Method method = q.method;
   SKYBRICK_ASSIGN_OR_RETURN(BoxStats st, ReadBoxStats(s, box, level, method));
   json j = {{"box", box.ToString()}, {"level", level}, {"min", Num(st.min)}, {"max", Num(st.max)},
             {"mean", Num(st.mean)}, {"std", Num(st.std)}, {"sum", Num(st.sum)}, {"finite", st.finite},
@@ -338,39 +428,43 @@ Result<Answer> StatsAnswer(const Store& s, const ParamMap& p) {
   return a;
 }
 
-Result<Answer> HistogramAnswer(const Store& s, const ParamMap& p) {
+Result<HistogramQuery> ParseHistogramRequest(const Manifest& m, const ParamMap& p) {
+  HistogramQuery q;
+  // No region given: the whole cube's exact histogram from the manifest (no voxel read).
+  q.whole_cube = !Get(p, "box") && !Get(p, "level") && !Get(p, "bins") && !Get(p, "lo") && !Get(p, "hi") &&
+                 !Get(p, "method");
+  if (q.whole_cube) return q;
+  SKYBRICK_ASSIGN_OR_RETURN(q.box, BoxParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, ParseLevel(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
+  if (auto v = Get(p, "bins")) {
+    SKYBRICK_ASSIGN_OR_RETURN(int64_t b, ParseInt(*v, "bins"));
+    if (b < 1 || b > 65536) return InvalidArgument("bins " + *v + " must be 1..65536");
+    q.bins = static_cast<int>(b);
+  }
+  if (auto v = Get(p, "lo")) {
+    SKYBRICK_ASSIGN_OR_RETURN(double d, ParseDouble(*v, "lo"));
+    q.lo = d;
+  }
+  if (auto v = Get(p, "hi")) {
+    SKYBRICK_ASSIGN_OR_RETURN(double d, ParseDouble(*v, "hi"));
+    q.hi = d;
+  }
+  return q;
+}
+
+Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q) {
   const Manifest& m = s.manifest();
   Answer a;
-  // No region given: the whole cube's exact histogram from the manifest (no voxel read).
-  const bool whole = !Get(p, "box") && !Get(p, "level") && !Get(p, "bins") && !Get(p, "lo") && !Get(p, "hi") &&
-                     !Get(p, "method");
-  if (whole) {
+  if (q.whole_cube) {
     json j = {{"source", "manifest"}, {"lo", Num(m.histogram.lo)}, {"hi", Num(m.histogram.hi)},
               {"counts", m.histogram.counts}, {"blank", m.stats.blank}, {"under", 0}, {"over", 0}};
     a.body = j.dump();
     a.headers.push_back({"X-Skybrick-Bricks-Read", "0"});
     return a;
   }
-  SKYBRICK_ASSIGN_OR_RETURN(Box3 box, BoxParam(p, m));
-  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
-  SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
-  int bins = 256;
-  if (auto v = Get(p, "bins")) {
-    SKYBRICK_ASSIGN_OR_RETURN(int64_t b, ParseInt(*v, "bins"));
-    if (b < 1 || b > 65536) return InvalidArgument("bins " + *v + " must be 1..65536");
-    bins = static_cast<int>(b);
-  }
-  std::optional<double> lo, hi;
-  if (auto v = Get(p, "lo")) {
-    SKYBRICK_ASSIGN_OR_RETURN(double d, ParseDouble(*v, "lo"));
-    lo = d;
-  }
-  if (auto v = Get(p, "hi")) {
-    SKYBRICK_ASSIGN_OR_RETURN(double d, ParseDouble(*v, "hi"));
-    hi = d;
-  }
-  SKYBRICK_ASSIGN_OR_RETURN(BoxHistogram h, ReadBoxHistogram(s, box, level, method, bins, lo, hi));
-  json j = {{"source", "box"}, {"box", box.ToString()}, {"level", level}, {"lo", h.lo}, {"hi", h.hi},
+  SKYBRICK_ASSIGN_OR_RETURN(BoxHistogram h, ReadBoxHistogram(s, q.box, q.level, q.method, q.bins, q.lo, q.hi));
+  json j = {{"source", "box"}, {"box", q.box.ToString()}, {"level", q.level}, {"lo", h.lo}, {"hi", h.hi},
             {"counts", h.counts}, {"blank", h.blank}, {"under", h.under}, {"over", h.over}};
   a.body = j.dump();
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(h.bricks_read)});
@@ -390,8 +484,7 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
   SKYBRICK_ASSIGN_OR_RETURN(int64_t level, ParseInt(level_text, "level"));
   SKYBRICK_ASSIGN_OR_RETURN(int64_t tu, ParseInt(tu_text, "tile u"));
   SKYBRICK_ASSIGN_OR_RETURN(int64_t tv, ParseInt(tv_text, "tile v"));
-  if (level < 0 || level >= m.level_count())
-    return InvalidArgument("level " + level_text + " does not exist (levels 0.." + std::to_string(m.level_count() - 1) + ")");
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, m.level_count()));
   SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
   const std::string format = Get(p, "format").value_or("png");
   if (format != "png" && format != "f32" && format != "npy" && format != "zfp")
@@ -446,15 +539,15 @@ void SetPlaneBody(const std::string& format, const std::vector<float>& values, i
 
 }  // namespace
 
-Result<Answer> SliceAnswer(const Store& s, const ParamMap& p) {
-  const Manifest& m = s.manifest();
+Result<SliceQuery> ParseSliceRequest(const Manifest& m, const ParamMap& p) {
+  SliceQuery q;
   const std::string axis_text = Get(p, "axis").value_or("z");
   const int axis = axis_text == "x" ? 0 : axis_text == "y" ? 1 : axis_text == "z" ? 2 : -1;
   if (axis < 0) return InvalidArgument("axis '" + axis_text + "' is not x, y or z");
   auto index_text = Get(p, "index");
   if (!index_text) return InvalidArgument("parameter 'index' is required");
   SKYBRICK_ASSIGN_OR_RETURN(int64_t index, ParseInt(*index_text, "index"));
-  SKYBRICK_ASSIGN_OR_RETURN(int level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(int level, ParseLevel(p, m));
   SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
   SKYBRICK_ASSIGN_OR_RETURN(std::string format, FormatParam(p, "png"));
   std::optional<Box3> rect;
@@ -464,7 +557,25 @@ Result<Answer> SliceAnswer(const Store& s, const ParamMap& p) {
   }
   TransferFunction tf;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
-  SKYBRICK_ASSIGN_OR_RETURN(Plane pl, ReadPlane(s, axis, index, level, method, rect));
+  q.axis = axis;
+  q.index = index;
+  q.level = level;
+  q.method = method;
+  q.format = format;
+  q.rect = rect;
+  q.colour = ColourParams(p);
+  return q;
+}
+
+Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q) {
+  const Manifest& m = s.manifest();
+  const int axis = q.axis, level = q.level;
+  const int64_t index = q.index;
+  const Method method = q.method;
+  const std::string& format = q.format;
+  TransferFunction tf;
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(q.colour, m.robust_min, m.robust_max, &tf));
+  SKYBRICK_ASSIGN_OR_RETURN(Plane pl, ReadPlane(s, axis, index, level, method, q.rect));
   Answer a;
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(pl.bricks_read)});
   a.headers.push_back({"X-Skybrick-Shape", std::to_string(pl.width) + "," + std::to_string(pl.height)});
@@ -505,9 +616,9 @@ Result<Answer> SliceAnswer(const Store& s, const ParamMap& p) {
   return a;
 }
 
-Result<Answer> MomentAnswer(const Store& s, const ParamMap& p) {
-  const Manifest& m = s.manifest();
-  MomentRequest q;
+Result<MomentQuery> ParseMomentRequest(const Manifest& m, const ParamMap& p) {
+  MomentQuery out;
+  MomentRequest& q = out.read;
   if (auto o = Get(p, "order")) {
     SKYBRICK_ASSIGN_OR_RETURN(int64_t order, ParseInt(*o, "order"));
     if (order < 0 || order > 2) return InvalidArgument("order " + *o + " is not 0, 1 or 2");
@@ -526,15 +637,25 @@ Result<Answer> MomentAnswer(const Store& s, const ParamMap& p) {
     SKYBRICK_ASSIGN_OR_RETURN(double v, ParseDouble(*c, "clip"));
     q.clip = v;
   }
-  SKYBRICK_ASSIGN_OR_RETURN(q.level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, ParseLevel(p, m));
   SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
-  SKYBRICK_ASSIGN_OR_RETURN(std::string format, FormatParam(p, "fits"));
+  SKYBRICK_ASSIGN_OR_RETURN(out.format, FormatParam(p, "fits"));
+  TransferFunction check;
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(p, 0, 1, &check));  // bad names and numbers fail before any read
+  out.colour = ColourParams(p);
+  return out;
+}
+
+Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query) {
+  const Manifest& m = s.manifest();
+  const MomentRequest& q = query.read;
+  const std::string& format = query.format;
   SKYBRICK_ASSIGN_OR_RETURN(MomentMap mm, ReadMoment(s, q));
   double lo = INFINITY, hi = -INFINITY;
   for (float v : mm.values)
     if (std::isfinite(v)) lo = std::min(lo, static_cast<double>(v)), hi = std::max(hi, static_cast<double>(v));
   TransferFunction tf;
-  SKYBRICK_RETURN_IF_ERROR(ParseColour(p, lo, hi, &tf));
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(query.colour, lo, hi, &tf));
   Answer a;
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(mm.bricks_read)});
   a.headers.push_back({"X-Skybrick-Shape", std::to_string(mm.width) + "," + std::to_string(mm.height)});
@@ -600,9 +721,9 @@ std::string RenumberAxis1To2(const std::string& card) {
 
 }  // namespace
 
-Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
-  const Manifest& m = s.manifest();
-  PvRequest q;
+Result<PvQuery> ParsePvRequest(const Manifest& m, const ParamMap& p) {
+  PvQuery out;
+  PvRequest& q = out.read;
   auto path = Get(p, "path");
   if (!path) return InvalidArgument("parameter 'path' is required: x0,y0;x1,y1;...");
   for (size_t pos = 0; pos <= path->size();) {
@@ -624,11 +745,21 @@ Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
     q.z0 = r.first;
     q.z1 = r.second;
   }
-  SKYBRICK_ASSIGN_OR_RETURN(q.level, LevelParam(p, m));
+  SKYBRICK_ASSIGN_OR_RETURN(q.level, ParseLevel(p, m));
   SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
-  SKYBRICK_ASSIGN_OR_RETURN(std::string format, FormatParam(p, "fits"));
+  SKYBRICK_ASSIGN_OR_RETURN(out.format, FormatParam(p, "fits"));
   TransferFunction tf;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
+  out.colour = ColourParams(p);
+  return out;
+}
+
+Result<Answer> ExecutePv(const Store& s, const PvQuery& query) {
+  const Manifest& m = s.manifest();
+  const PvRequest& q = query.read;
+  const std::string& format = query.format;
+  TransferFunction tf;
+  SKYBRICK_RETURN_IF_ERROR(ParseColour(query.colour, m.robust_min, m.robust_max, &tf));
   SKYBRICK_ASSIGN_OR_RETURN(PvSlice pv, ReadPv(s, q));
   Answer a;
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(pv.bricks_read)});
@@ -686,4 +817,37 @@ Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
   return a;
 }
 
-}  // namespace skybrick::detail
+Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCoordinates& w, const ParamMap& p) {
+  const Manifest& m = s.manifest();
+  if (kind == "value") {
+    SKYBRICK_ASSIGN_OR_RETURN(ValueQuery q, ParseValueRequest(m, p));
+    return ExecuteValue(s, w, q);
+  }
+  if (kind == "spectrum") {
+    SKYBRICK_ASSIGN_OR_RETURN(SpectrumQuery q, ParseSpectrumRequest(m, p));
+    return ExecuteSpectrum(s, w, q);
+  }
+  if (kind == "stats") {
+    SKYBRICK_ASSIGN_OR_RETURN(StatsQuery q, ParseStatsRequest(m, p));
+    return ExecuteStats(s, q);
+  }
+  if (kind == "histogram") {
+    SKYBRICK_ASSIGN_OR_RETURN(HistogramQuery q, ParseHistogramRequest(m, p));
+    return ExecuteHistogram(s, q);
+  }
+  if (kind == "slice") {
+    SKYBRICK_ASSIGN_OR_RETURN(SliceQuery q, ParseSliceRequest(m, p));
+    return ExecuteSlice(s, q);
+  }
+  if (kind == "moment") {
+    SKYBRICK_ASSIGN_OR_RETURN(MomentQuery q, ParseMomentRequest(m, p));
+    return ExecuteMoment(s, q);
+  }
+  if (kind == "pv") {
+    SKYBRICK_ASSIGN_OR_RETURN(PvQuery q, ParsePvRequest(m, p));
+    return ExecutePv(s, q);
+  }
+  return InvalidArgument("no product '" + kind + "'");
+}
+
+}  // namespace skybrick

@@ -1,4 +1,4 @@
-#include "skybrick/lod/products.h"
+#include "skybrick/products/products.h"
 
 #include <algorithm>
 #include <cctype>
@@ -17,12 +17,7 @@ namespace {
 
 constexpr int64_t kChunkVoxels = int64_t{8} << 20;  // 32 MiB of floats per read
 
-Status CheckLevel(const Manifest& m, int level) {
-  if (level < 0 || level >= m.level_count())
-    return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
-                           std::to_string(m.level_count() - 1) + ")");
-  return Status::Ok();
-}
+Status CheckLevel(const Manifest& m, int level) { return skybrick::CheckLevel(level, m.level_count()); }
 
 // An axis (0..2), a level-0 index on it and a level, all inside the cube.
 Status CheckPlane(const Manifest& m, int axis, int64_t index, int level) {

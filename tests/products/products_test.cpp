@@ -7,7 +7,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/lod/products.h"
+#include "skybrick/products/products.h"
 #include "skybrick/lod/world.h"
 #include "skybrick/store/pyramid.h"
 

@@ -1,0 +1,131 @@
+// The products as requests: each kind is a parameter table, a Parse<Kind>Request that turns a
+// parameter map into a checked request, and an Execute<Kind> that reads the store and encodes the
+// answer (JSON, CSV, FITS, PNG, npy, f32, zfp). HTTP (`GET /api/v1/cubes/{id}/<kind>`) and the CLI
+// (`skybrick <kind> STORE --name value`) both go through here, so their bytes are the same; the
+// OpenAPI document is generated from the same tables.
+#pragma once
+
+#include <map>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "skybrick/lod/world.h"
+#include "skybrick/products/products.h"
+#include "skybrick/products/spectral.h"
+#include "skybrick/store/store.h"
+
+namespace skybrick {
+
+using ParamMap = std::map<std::string, std::string>;
+
+// A product's bytes, their media type and the X-Skybrick-* headers that describe them.
+struct Answer {
+  std::string body;
+  std::string type = "application/json";
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+// One parameter of a product: its name (query key and --name), JSON-schema type and a sentence.
+struct ParamSpec {
+  const char* name;
+  const char* type;  // "integer", "number", "string"
+  const char* description;
+};
+struct ProductSpec {
+  const char* name;     // the route's and the command's name
+  const char* summary;  // one line
+  const char* output;   // what comes back
+  std::vector<ParamSpec> params;
+};
+// value, spectrum, stats, histogram, slice, moment, pv (the tiles route has its path parameters and
+// TileParams). Never fails; the same object for the life of the process.
+const std::vector<ProductSpec>& ProductSpecs();
+const ProductSpec* FindProductSpec(const std::string& name);
+const std::vector<ParamSpec>& TileParams();
+// The names of a spec's parameters (what a request may carry).
+std::vector<std::string> ParamNames(const std::vector<ParamSpec>& params);
+
+// The one level check: `level` (default 0) is an integer naming an existing level.
+// Errors: InvalidArgument "level N does not exist (levels 0..K)".
+Result<int> ParseLevel(const ParamMap& p, const Manifest& m);
+
+// ---- Requests: parsed and checked against the cube, nothing read yet ----------------------------
+struct ValueQuery {
+  int64_t x = 0, y = 0, z = 0;
+  int level = 0;
+  Method method = Method::kMean;
+  SpectralOptions spectral;
+};
+struct SpectrumQuery {
+  SpectrumRequest read;
+  double cx = 0, cy = 0;  // the footprint's centre (level-0 continuous), where world coordinates are taken
+  std::string format = "json";  // json or csv
+  SpectralOptions spectral;
+};
+struct StatsQuery {
+  Box3 box;
+  int level = 0;
+  Method method = Method::kMean;
+};
+struct HistogramQuery {
+  bool whole_cube = false;  // no region asked: the manifest's exact histogram, no voxel read
+  Box3 box;
+  int level = 0;
+  Method method = Method::kMean;
+  int bins = 256;
+  std::optional<double> lo, hi;
+};
+struct SliceQuery {
+  int axis = 2;
+  int64_t index = 0;
+  int level = 0;
+  Method method = Method::kMean;
+  std::optional<Box3> rect;
+  std::string format = "png";
+  ParamMap colour;  // colormap, stretch, vmin, vmax as given (png), checked
+  SpectralOptions spectral;
+};
+struct MomentQuery {
+  MomentRequest read;
+  std::string format = "fits";
+  ParamMap colour;  // colormap, stretch, vmin, vmax as given (png), checked
+  SpectralOptions spectral;
+};
+struct PvQuery {
+  PvRequest read;
+  std::string format = "fits";
+  ParamMap colour;  // colormap, stretch, vmin, vmax as given (png), checked
+  SpectralOptions spectral;
+};
+
+// Errors: InvalidArgument quoting the bad parameter.
+Result<ValueQuery> ParseValueRequest(const Manifest& m, const ParamMap& p);
+Result<SpectrumQuery> ParseSpectrumRequest(const Manifest& m, const ParamMap& p);
+Result<StatsQuery> ParseStatsRequest(const Manifest& m, const ParamMap& p);
+Result<HistogramQuery> ParseHistogramRequest(const Manifest& m, const ParamMap& p);
+Result<SliceQuery> ParseSliceRequest(const Manifest& m, const ParamMap& p);
+Result<MomentQuery> ParseMomentRequest(const Manifest& m, const ParamMap& p);
+Result<PvQuery> ParsePvRequest(const Manifest& m, const ParamMap& p);
+
+// ---- Execution: read the store, encode the answer ------------------------------------------------
+// Cost: the bricks of the request's region (bounded chunks). Thread-safe (the Store is).
+Result<Answer> ExecuteValue(const Store& s, const WorldCoordinates& w, const ValueQuery& q);
+Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& w, const SpectrumQuery& q);
+Result<Answer> ExecuteStats(const Store& s, const StatsQuery& q);
+Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q);
+Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q);
+Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& q);
+Result<Answer> ExecutePv(const Store& s, const PvQuery& q);
+
+// Parse then execute the product `kind` (a ProductSpecs() name). Errors: InvalidArgument for a
+// bad parameter or an unknown kind, as Parse/Execute.
+Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCoordinates& w, const ParamMap& p);
+
+// axis, index, level, tu, tv come from the path /tiles/{axis}/{index}/{level}/{tu}/{tv}. Errors:
+// InvalidArgument quoting the bad parameter; NotFound for a tile outside its plane.
+Result<Answer> TileAnswer(const Store& s, const std::string& axis, const std::string& index, const std::string& level,
+                          const std::string& tu, const std::string& tv, const ParamMap& p);
+
+}  // namespace skybrick
