@@ -118,8 +118,8 @@ struct MemFile {
 // `image_axes` is the image's NAXIS: WCS axes beyond it (degenerate axes of length 1, e.g. the
 // fixed axis of a slice) need WCSAXES, which must come before every other WCS card.
 void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
-                 size_t image_axes, std::string* non_wcs_out, std::vector<std::string>* wcs_cards,
-                 std::string* wcs_note) {
+                 size_t image_axes, const std::string& spectral_ctype, double restfreq, std::string* non_wcs_out,
+                 std::vector<std::string>* wcs_cards, std::string* wcs_note) {
   std::string header;
   int nkeys = 0;
   for (const auto& card : m.header_cards) {
@@ -148,7 +148,9 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
         axes[j] = m.axes[keep[static_cast<size_t>(j)]];
         ok = ok && axes[j] <= wcs[0].naxis;
       }
-      if (ok && wcssub(1, &wcs[0], &nsub, axes, &sub) == 0 && wcsset(&sub) == 0) {
+      std::string why;
+      if (ok && wcssub(1, &wcs[0], &nsub, axes, &sub) == 0 && wcsset(&sub) == 0 &&
+          ((spectral_ctype.empty() && !(restfreq > 0)) || detail::ConvertSpectral(&sub, spectral_ctype, restfreq, &why))) {
         for (int j = 0; j < n; ++j) {
           const int a = keep[static_cast<size_t>(j)];
           sub.crpix[j] = (sub.crpix[j] - start[a] - 0.5) / bin[a] + 0.5;
@@ -203,7 +205,8 @@ void FitsHeaderFor(const Manifest& m, const std::vector<int>& keep, int level, I
 
 void FitsHeaderForBlocks(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
                          FitsImage* out) {
-  HeaderCards(m, keep, bin, start, out->naxes.size(), &out->non_wcs, &out->wcs_cards, &out->wcs_note);
+  HeaderCards(m, keep, bin, start, out->naxes.size(), out->spectral_ctype, out->restfreq, &out->non_wcs,
+              &out->wcs_cards, &out->wcs_note);
 }
 
 std::string EdgeBlockNote(const Manifest& m, int cube_axis, int fits_axis, double start, int level, int64_t pixels) {
@@ -232,7 +235,7 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
   FitsImage img;
   img.naxes = {static_cast<long>(shape.x), static_cast<long>(shape.y), static_cast<long>(shape.z)};
   img.values = &roi.values;
-  HeaderCards(m, {0, 1, 2}, bin, start, 3, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
+  HeaderCards(m, {0, 1, 2}, bin, start, 3, "", 0, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
   for (int a = 0; a < 3; ++a) {
     const std::string note = EdgeBlockNote(m, a, a + 1, start[a], roi.level, shape[a]);
     if (!note.empty()) img.history.push_back(note);

@@ -6,6 +6,7 @@
 #include <wcslib/wcsfix.h>
 #include <wcslib/wcshdr.h>
 
+#include <cstdio>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -78,6 +79,34 @@ inline struct wcsprm* ParseCubeWcs(const Manifest& m, std::string* why) {
     return nullptr;
   }
   return sub;
+}
+
+// The spectral axis of `w` (set) translated by wcssptr to `ctype` ("FREQ", "VRAD", "VOPT", "WAVE";
+// "" leaves it), with `restfreq` (Hz, > 0) replacing the header's rest frequency and wavelength.
+// False with *why when the axis cannot be translated (no spectral axis, no rest frequency).
+inline bool ConvertSpectral(struct wcsprm* w, const std::string& ctype, double restfreq, std::string* why) {
+  if (restfreq > 0) {
+    w->restfrq = restfreq;
+    w->restwav = 0;
+    w->flag = 0;
+  }
+  if (ctype.empty()) return wcsset(w) == 0;
+  if (wcsset(w) != 0 || w->spec < 0) {
+    *why = "the cube has no spectral axis";
+    return false;
+  }
+  int i = w->spec;
+  char code[9] = "";
+  std::snprintf(code, sizeof code, "%.4s-???", ctype.c_str());
+  const bool needs_rest = std::strncmp(w->ctype[i], code, 4) != 0;
+  if (wcssptr(w, &i, code) != 0 || wcsset(w) != 0) {
+    *why = needs_rest && !(w->restfrq > 0) && !(w->restwav > 0)
+               ? "the spectral axis (" + std::string(w->ctype[i]).substr(0, 8) + ") converts to " + ctype +
+                     " only with a rest frequency: give restfreq= (Hz)"
+               : "the spectral axis (" + std::string(w->ctype[i]).substr(0, 8) + ") does not convert to " + ctype;
+    return false;
+  }
+  return true;
 }
 
 inline void FreeWcs(struct wcsprm* w) {

@@ -69,6 +69,27 @@ WorldCoordinates::WorldCoordinates(const Manifest& m) : impl_(std::make_unique<I
 
 WorldCoordinates::~WorldCoordinates() = default;
 
+Result<std::unique_ptr<WorldCoordinates>> WorldCoordinates::Converted(const Manifest& m, const std::string& ctype,
+                                                                      double restfreq) {
+  std::unique_ptr<WorldCoordinates> w(new WorldCoordinates(m));
+  if (!w->valid_) return InvalidArgument(w->message_);
+  if (ctype.empty() && !(restfreq > 0)) return w;
+  std::string why;
+  if (!detail::ConvertSpectral(w->impl_->wcs, ctype, restfreq, &why)) return InvalidArgument(why);
+  w->impl_->spec = w->impl_->wcs->spec;
+  // The radio velocity beside it follows the rest frequency asked for.
+  detail::FreeWcs(w->impl_->vrad);
+  w->impl_->vrad = nullptr;
+  std::string ignore;
+  struct wcsprm* v = detail::ParseCubeWcs(m, &ignore);
+  if (v && detail::ConvertSpectral(v, "VRAD", restfreq, &ignore)) {
+    w->impl_->vrad = v;
+  } else {
+    detail::FreeWcs(v);
+  }
+  return w;
+}
+
 Result<WorldPoint> WorldCoordinates::At(double x, double y, double z) const {
   if (!valid_) return InvalidArgument(message_);
   // FITS pixel coordinates are 1-based at voxel centres: voxel i's centre i + 0.5 is pixel i + 1.

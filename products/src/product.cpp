@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <tuple>
 #include <nlohmann/json.hpp>
 
@@ -73,6 +74,45 @@ json WorldJson(const WorldCoordinates& w, double x, double y, double z) {
 
 
 // The colour parameters shared by tiles, slices and moment maps (as for /render).
+const char* SpectralCtype(SpectralKind k) {
+  switch (k) {
+    case SpectralKind::kFreq: return "FREQ";
+    case SpectralKind::kVrad: return "VRAD";
+    case SpectralKind::kVopt: return "VOPT";
+    case SpectralKind::kWave: return "WAVE";
+    case SpectralKind::kNative: break;
+  }
+  return "";
+}
+
+// The cube's WCS with the spectral axis as asked (null: the cube's own will do).
+Result<std::unique_ptr<WorldCoordinates>> SpectralWorld(const Manifest& m, const SpectralOptions& o) {
+  if (o.kind == SpectralKind::kNative && !o.restfreq) return std::unique_ptr<WorldCoordinates>();
+  return WorldCoordinates::Converted(m, SpectralCtype(o.kind), o.restfreq.value_or(0));
+}
+
+// spectral=native|freq|vrad|vopt|wave and restfreq= (Hz), checked against the cube's WCS.
+Result<SpectralOptions> SpectralParams(const ParamMap& p, const Manifest& m) {
+  SpectralOptions o;
+  if (auto v = Get(p, "spectral")) {
+    if (*v == "native") o.kind = SpectralKind::kNative;
+    else if (*v == "freq") o.kind = SpectralKind::kFreq;
+    else if (*v == "vrad") o.kind = SpectralKind::kVrad;
+    else if (*v == "vopt") o.kind = SpectralKind::kVopt;
+    else if (*v == "wave") o.kind = SpectralKind::kWave;
+    else return InvalidArgument("spectral '" + *v + "' is not native, freq, vrad, vopt or wave");
+  }
+  if (auto v = Get(p, "restfreq")) {
+    SKYBRICK_ASSIGN_OR_RETURN(double f, ParseDouble(*v, "restfreq"));
+    if (!(f > 0) || !std::isfinite(f)) return InvalidArgument("restfreq " + *v + " must be a positive frequency in Hz");
+    o.restfreq = f;
+  }
+  auto w = SpectralWorld(m, o);
+  if (!w.ok()) return InvalidArgument("spectral=" + std::string(Get(p, "spectral").value_or("native")) + ": " +
+                                      w.status().message());
+  return o;
+}
+
 // The colour parameters of p, alone.
 ParamMap ColourParams(const ParamMap& p) {
   ParamMap c;
@@ -146,7 +186,9 @@ const std::vector<ProductSpec>& ProductSpecs() {
         {"y", "integer", "level-0 voxel index (required)"},
         {"z", "integer", "level-0 voxel index (required)"},
         {"level", "integer", "read the value at this level (default 0)"},
-        {"method", "string", "max or mean above level 0 (default mean)"}}},
+        {"method", "string", "max or mean above level 0 (default mean)"},
+        {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
+        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}}},
       {"spectrum", "a spectrum along z: a point, or mean/sum/max over a box or circle",
        "{level,stat,channels,values,counts,world:{type,unit,values,radio_velocity_m_s}} or CSV",
        {{"x", "integer", "point: level-0 x (with y)"},
@@ -157,7 +199,9 @@ const std::vector<ProductSpec>& ProductSpecs() {
         {"stat", "string", "mean (default), sum or max"},
         {"level", "integer", "pyramid level (default 0)"},
         {"method", "string", "max or mean above level 0"},
-        {"format", "string", "json (default) or csv"}}},
+        {"format", "string", "json (default) or csv"},
+        {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
+        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}}},
       {"stats", "statistics of a box",
        "{box,level,min,max,mean,std,sum,finite,blank,flux_jy,flux_jy_km_s,flux_velocity,flux_reason}",
        {{"box", "string", "x0:x1,y0:y1,z0:z1 (default the cube)"},
@@ -177,7 +221,9 @@ const std::vector<ProductSpec>& ProductSpecs() {
                    {"level", "integer", "pyramid level (default 0)"},
                    {"rect", "string", "u0:u1,v0:v1 level-0 range of the plane"},
                    {"method", "string", "max or mean above level 0"},
-                   {"format", "string", "png (default), fits (WCS of both axes and the plane's), npy or f32"}})},
+                   {"format", "string", "png (default), fits (WCS of both axes and the plane's), npy or f32"},
+                   {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
+        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}})},
       {"moment", "a moment map (0, 1 or 2) over a channel range", "the map; X-Skybrick-Unit",
        WithColour({{"order", "integer", "0 (default), 1 or 2"},
                    {"box", "string", "x0:x1,y0:y1 (default the whole plane)"},
@@ -185,14 +231,18 @@ const std::vector<ProductSpec>& ProductSpecs() {
                    {"clip", "number", "only voxels above this value"},
                    {"level", "integer", "pyramid level (default 0)"},
                    {"method", "string", "max or mean above level 0"},
-                   {"format", "string", "fits (default), png, npy or f32"}})},
+                   {"format", "string", "fits (default), png, npy or f32"},
+                   {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
+        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}})},
       {"pv", "a position-velocity slice along a polyline", "the slice: positions along u, channels along v",
        WithColour({{"path", "string", "x0,y0;x1,y1;... level-0 coordinates (required)"},
                    {"width", "number", "level-0 voxels across the path (default 1)"},
                    {"channels", "string", "z0:z1 level-0 channels"},
                    {"level", "integer", "pyramid level (default 0)"},
                    {"method", "string", "max or mean above level 0"},
-                   {"format", "string", "fits (default), png, npy or f32"}})},
+                   {"format", "string", "fits (default), png, npy or f32"},
+                   {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
+        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}})},
   };
   return specs;
 }
@@ -238,11 +288,14 @@ Result<ValueQuery> ParseValueRequest(const Manifest& m, const ParamMap& p) {
   q.x = c[0], q.y = c[1], q.z = c[2];
   SKYBRICK_ASSIGN_OR_RETURN(q.level, ParseLevel(p, m));
   SKYBRICK_ASSIGN_OR_RETURN(q.method, MethodParam(p, Method::kMean));
+  SKYBRICK_ASSIGN_OR_RETURN(q.spectral, SpectralParams(p, m));
   return q;
 }
 
-Result<Answer> ExecuteValue(const Store& s, const WorldCoordinates& w, const ValueQuery& q) {
+Result<Answer> ExecuteValue(const Store& s, const WorldCoordinates& native, const ValueQuery& q) {
   const Manifest& m = s.manifest();
+  SKYBRICK_ASSIGN_OR_RETURN(auto converted, SpectralWorld(m, q.spectral));
+  const WorldCoordinates& w = converted ? *converted : native;
   const int64_t c[3] = {q.x, q.y, q.z};
   const int level = q.level;
   const Method method = q.method;
@@ -322,11 +375,14 @@ Result<SpectrumQuery> ParseSpectrumRequest(const Manifest& m, const ParamMap& p)
     return InvalidArgument("format '" + out.format + "' is not json or csv");
   out.cx = cx;
   out.cy = cy;
+  SKYBRICK_ASSIGN_OR_RETURN(out.spectral, SpectralParams(p, m));
   return out;
 }
 
-Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& w, const SpectrumQuery& query) {
+Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& native, const SpectrumQuery& query) {
   const Manifest& m = s.manifest();
+  SKYBRICK_ASSIGN_OR_RETURN(auto converted, SpectralWorld(m, query.spectral));
+  const WorldCoordinates& w = converted ? *converted : native;
   const SpectrumRequest& q = query.read;
   const double cx = query.cx, cy = query.cy;
   const std::string& format = query.format;
@@ -564,6 +620,7 @@ Result<SliceQuery> ParseSliceRequest(const Manifest& m, const ParamMap& p) {
   q.format = format;
   q.rect = rect;
   q.colour = ColourParams(p);
+  SKYBRICK_ASSIGN_OR_RETURN(q.spectral, SpectralParams(p, m));
   return q;
 }
 
@@ -599,6 +656,8 @@ Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q) {
     }
     start[axis] = static_cast<double>(pl.box0.inclusive_min()[axis]);
     bin[axis] = static_cast<double>(pl.box0.shape()[axis]);
+    img.spectral_ctype = SpectralCtype(q.spectral.kind);
+    img.restfreq = q.spectral.restfreq.value_or(0);
     FitsHeaderForBlocks(m, {ua, va, axis}, bin, start, &img);
     for (const auto& [ax, fits_axis, n] : {std::tuple<int, int, int64_t>{ua, 1, pl.width}, {va, 2, pl.height}}) {
       const std::string note = EdgeBlockNote(m, ax, fits_axis, start[ax], level, n);
@@ -643,12 +702,15 @@ Result<MomentQuery> ParseMomentRequest(const Manifest& m, const ParamMap& p) {
   TransferFunction check;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(p, 0, 1, &check));  // bad names and numbers fail before any read
   out.colour = ColourParams(p);
+  SKYBRICK_ASSIGN_OR_RETURN(out.spectral, SpectralParams(p, m));
   return out;
 }
 
 Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query) {
   const Manifest& m = s.manifest();
-  const MomentRequest& q = query.read;
+  SKYBRICK_ASSIGN_OR_RETURN(auto converted, SpectralWorld(m, query.spectral));
+  MomentRequest q = query.read;
+  q.world = converted.get();
   const std::string& format = query.format;
   SKYBRICK_ASSIGN_OR_RETURN(MomentMap mm, ReadMoment(s, q));
   double lo = INFINITY, hi = -INFINITY;
@@ -679,6 +741,8 @@ Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query) {
     }
     bin[2] = static_cast<double>(bs.z);
     start[2] = static_cast<double>(b0.z);
+    img.spectral_ctype = SpectralCtype(query.spectral.kind);
+    img.restfreq = query.spectral.restfreq.value_or(0);
     FitsHeaderForBlocks(m, {0, 1, 2}, bin, start, &img);
     img.extra = {{"BUNIT", mm.unit, "moment map unit", true},
                  {"SKYMOM", std::to_string(q.order), "moment order", false},
@@ -751,6 +815,7 @@ Result<PvQuery> ParsePvRequest(const Manifest& m, const ParamMap& p) {
   TransferFunction tf;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
   out.colour = ColourParams(p);
+  SKYBRICK_ASSIGN_OR_RETURN(out.spectral, SpectralParams(p, m));
   return out;
 }
 
@@ -773,6 +838,8 @@ Result<Answer> ExecutePv(const Store& s, const PvQuery& query) {
     img.naxes = {pv.width, pv.height};
     img.values = &pv.values;
     FitsImage spectral;
+    spectral.spectral_ctype = SpectralCtype(query.spectral.kind);
+    spectral.restfreq = query.spectral.restfreq.value_or(0);
     FitsHeaderFor(m, {2}, pv.level, {0, 0, pv.z0}, &spectral);
     img.non_wcs = spectral.non_wcs;
     for (const auto& c : spectral.wcs_cards) img.wcs_cards.push_back(RenumberAxis1To2(c));

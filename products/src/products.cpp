@@ -420,7 +420,9 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
   // stands for the level-0 channels of its block clipped at the cube's edge (LevelChannelBlock):
   // its coordinate is that clipped block's centre and its width the clipped block's true width,
   // so the last block of a channel count that is not a multiple of 2^level weighs what it holds.
-  WorldCoordinates wc(m);
+  std::unique_ptr<WorldCoordinates> own;
+  if (!req.world) own = std::make_unique<WorldCoordinates>(m);
+  const WorldCoordinates& wc = req.world ? *req.world : *own;
   std::vector<double> spec(static_cast<size_t>(sh.z)), width(static_cast<size_t>(sh.z));
   bool have_world = wc.valid();
   std::string sunit;

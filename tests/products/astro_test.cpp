@@ -161,13 +161,21 @@ class AstroTest : public ::testing::Test {
   // astropy's world coordinates of 0-based pixels (one per row of `pix`, as many columns as the
   // file's WCS has axes), as JSON rows, for several files in one python run (astropy takes a
   // second to import).
-  using PixelQuery = std::pair<std::string, std::vector<std::vector<double>>>;  // FITS bytes, pixels
+  // FITS bytes, pixels, and optionally the spectral axis translated first (Wcsprm.sptr, e.g.
+  // "VRAD-???") with a rest frequency (Hz) replacing the header's.
+  struct PixelQuery {
+    std::string fits;
+    std::vector<std::vector<double>> pix;
+    std::string sptr;
+    double restfrq = 0;
+  };
   static std::vector<json> Astropy(const std::vector<PixelQuery>& queries) {
     TempDir t;
     json in = json::array();
     for (size_t i = 0; i < queries.size(); ++i) {
-      testing::WriteBytes(t / ("a" + std::to_string(i) + ".fits"), queries[i].first);
-      in.push_back({{"file", t / ("a" + std::to_string(i) + ".fits")}, {"pix", queries[i].second}});
+      testing::WriteBytes(t / ("a" + std::to_string(i) + ".fits"), queries[i].fits);
+      in.push_back({{"file", t / ("a" + std::to_string(i) + ".fits")}, {"pix", queries[i].pix},
+                    {"sptr", queries[i].sptr}, {"restfrq", queries[i].restfrq}});
     }
     testing::WriteBytes(t / "p.json", in.dump());
     const std::string script =
@@ -178,6 +186,12 @@ class AstroTest : public ::testing::Test {
         "out = []\n"
         "for q in json.load(open(sys.argv[1])):\n"
         "    w = WCS(fits.getheader(q['file']))\n"
+        "    if q['restfrq'] > 0:\n"
+        "        w.wcs.restfrq = q['restfrq']\n"
+        "        w.wcs.restwav = 0\n"
+        "    if q['sptr']:\n"
+        "        w.wcs.sptr(q['sptr'])\n"
+        "    w.wcs.set()\n"
         "    out.append([list(map(float, w.wcs_pix2world([r], 0)[0])) for r in q['pix']])\n"
         "print(json.dumps(out))\n";
     testing::WriteBytes(t / "a.py", script);
@@ -499,6 +513,76 @@ TEST_F(AstroTest, when_a_product_is_asked_by_cli_and_http_then_the_bytes_are_ide
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 400);
   EXPECT_NE(r->body.find("level 7 does not exist (levels 0..2)"), std::string::npos);
+}
+
+// ---- spectral= and restfreq=: every product's spectral coordinates as the user wants them ----------
+TEST_F(AstroTest, when_spectral_and_restfreq_are_given_then_coordinates_are_wcslib_translations_equal_to_astropy) {
+  const std::string src = testing::ReadBytes(*dir_ / "radio.fits");
+  const double other_rest = 1.4202e9;
+  struct Case {
+    std::string spectral, sptr;
+    double restfreq;
+  };
+  const std::vector<Case> cases = {{"freq", "FREQ-???", 0},      {"vrad", "VRAD-???", 0}, {"vopt", "VOPT-???", 0},
+                                   {"wave", "WAVE-???", 0},      {"vrad", "VRAD-???", other_rest},
+                                   {"native", "", other_rest}};
+  std::vector<PixelQuery> queries;
+  std::vector<json> values, spectra;
+  for (const Case& c : cases) {
+    std::string q = "spectral=" + c.spectral + (c.restfreq > 0 ? "&restfreq=" + std::to_string(c.restfreq) : "");
+    values.push_back(json::parse(Body("/api/v1/cubes/radio/value?x=5&y=7&z=13&" + q)));
+    spectra.push_back(json::parse(Body("/api/v1/cubes/radio/spectrum?x=5&y=7&level=2&" + q)));
+    // The voxel (5, 7, 13) and the level-2 channel centres (clipped last block: 21.5) at (5.5, 7.5).
+    std::vector<std::vector<double>> pix = {{5, 7, 13}};
+    for (double z : {1.5, 5.5, 9.5, 13.5, 17.5, 21.0}) pix.push_back({5, 7, z});
+    queries.push_back({src, pix, c.sptr, c.restfreq});
+  }
+  const std::vector<json> want = Astropy(queries);
+  for (size_t i = 0; i < cases.size(); ++i) {
+    SCOPED_TRACE(cases[i].spectral + " " + std::to_string(cases[i].restfreq));
+    const json& sp = values[i]["world"]["spectral"];
+    const double ref = want[i][0][2].get<double>();
+    EXPECT_NEAR(sp["value"].get<double>(), ref, 1e-9 * std::abs(ref)) << values[i].dump();
+    if (cases[i].spectral != "native") EXPECT_EQ(sp["type"].get<std::string>().substr(0, 4), cases[i].sptr.substr(0, 4));
+    for (size_t k = 0; k < 6; ++k) {
+      const double r = want[i][k + 1][2].get<double>();
+      EXPECT_NEAR(spectra[i]["world"]["values"][k].get<double>(), r, 1e-9 * std::abs(r)) << k;
+    }
+  }
+  // Moment 1 in radio velocity: v = c (1 - f / f0) is linear in f, so it is the frequency moment
+  // mapped through that line.
+  const std::vector<float> m1f = NpyValues(Body("/api/v1/cubes/radio/moment?order=1&format=npy"));
+  const std::vector<float> m1v = NpyValues(Body("/api/v1/cubes/radio/moment?order=1&format=npy&spectral=vrad"));
+  auto r = Get("/api/v1/cubes/radio/moment?order=1&format=npy&spectral=vrad");
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Unit"), "m/s");
+  const double c = 299792458.0;
+  int checked = 0;
+  for (size_t i = 0; i < m1f.size(); ++i)
+    if (std::isfinite(m1f[i])) {
+      EXPECT_NEAR(m1v[i], c * (1 - static_cast<double>(m1f[i]) / kRestFreq), 30.0) << i;  // float32 Hz: 128 Hz = 27 m/s
+      ++checked;
+    }
+  EXPECT_GT(checked, 100);
+  // FITS: the PV's spectral axis and a z slice's degenerate one, against astropy's translation.
+  const std::string pv = Body("/api/v1/cubes/radio/pv?path=0.5,6;15.5,6&format=fits&spectral=vopt");
+  const std::string zs = Body("/api/v1/cubes/radio/slice?axis=z&index=9&format=fits&spectral=wave&restfreq=" +
+                              std::to_string(other_rest));
+  const std::vector<json> f = Astropy({{pv, {{0, 0}, {0, 10}, {0, 22}}},
+                                       {src, {{0, 0, 0}, {0, 0, 10}, {0, 0, 22}}, "VOPT-???", 0},
+                                       {zs, {{3, 4, 0}}},
+                                       {src, {{3, 4, 9}}, "WAVE-???", other_rest}});
+  for (size_t k = 0; k < 3; ++k) EXPECT_NEAR(f[0][k][1].get<double>(), f[1][k][2].get<double>(), 1e-6) << k;
+  EXPECT_NEAR(f[2][0][2].get<double>(), f[3][0][2].get<double>(), 1e-15);
+  EXPECT_EQ(CardValue(Cards(pv), "CTYPE2").substr(0, 4), "VOPT");
+  // Bad requests: a velocity of a cube with no rest frequency, names and numbers.
+  auto bad = Get("/api/v1/cubes/l1448/value?x=1&y=1&z=1&spectral=freq");
+  ASSERT_TRUE(bad);
+  EXPECT_EQ(bad->status, 400);
+  EXPECT_NE(bad->body.find("only with a rest frequency: give restfreq="), std::string::npos) << bad->body;
+  EXPECT_EQ(Get("/api/v1/cubes/l1448/value?x=1&y=1&z=1&spectral=freq&restfreq=110.2013543e9")->status, 200);
+  EXPECT_EQ(Get("/api/v1/cubes/radio/spectrum?x=1&y=1&spectral=velo")->status, 400);
+  EXPECT_EQ(Get("/api/v1/cubes/radio/pv?path=1,1;5,5&restfreq=-3")->status, 400);
+  EXPECT_EQ(Get("/api/v1/cubes/radio/stats?spectral=vrad")->status, 400) << "stats reports no spectral coordinate";
 }
 
 }  // namespace

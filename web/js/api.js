@@ -52,11 +52,12 @@ export async function lodModel(id, box, budget, method, qmin, qmax, signal, form
 
 export function renderUrl(id, params) { return `${base(id)}/render?${query(params)}`; }
 
-export async function value(id, x, y, z, signal) {
-  return (await check(await authFetch(`${base(id)}/value?${query({ x, y, z })}`, { signal }))).json();
+// `extra`: e.g. { spectral: 'vrad' } for the spectral axis as radio velocity (docs/http-api.md).
+export async function value(id, x, y, z, signal, extra = {}) {
+  return (await check(await authFetch(`${base(id)}/value?${query({ x, y, z, ...extra })}`, { signal }))).json();
 }
-export async function spectrum(id, x, y, signal) {
-  return (await check(await authFetch(`${base(id)}/spectrum?${query({ x, y })}`, { signal }))).json();
+export async function spectrum(id, x, y, signal, extra = {}) {
+  return (await check(await authFetch(`${base(id)}/spectrum?${query({ x, y, ...extra })}`, { signal }))).json();
 }
 export async function stats(id, box, signal) {
   return (await check(await authFetch(`${base(id)}/stats?${query({ box })}`, { signal }))).json();

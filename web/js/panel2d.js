@@ -29,6 +29,8 @@ export class ChannelPanel {
   async setCube(id, desc) {
     this.id = id;
     this.desc = desc;
+    // Velocity where a rest frequency is known: the server translates the spectral axis (wcslib).
+    this.spectral = desc.wcs && desc.wcs.restfrq ? { spectral: 'vrad' } : {};
     const d = desc.dims;
     this.els.slider.max = d[2] - 1;
     this.els.slider.value = Math.floor(d[2] / 2);
@@ -109,8 +111,8 @@ export class ChannelPanel {
     if (this.readAbort) this.readAbort.abort();
     this.readAbort = new AbortController();
     try {
-      const [v, sp] = await Promise.all([api.value(this.id, x, y, this.z, this.readAbort.signal),
-                                         api.spectrum(this.id, x, y, this.readAbort.signal)]);
+      const [v, sp] = await Promise.all([api.value(this.id, x, y, this.z, this.readAbort.signal, this.spectral),
+                                         api.spectrum(this.id, x, y, this.readAbort.signal, this.spectral)]);
       this.showValue(v);
       this.plotSpectrum(sp);
     } catch (err) {
@@ -122,8 +124,12 @@ export class ChannelPanel {
     const w = v.world;
     let text = `x ${v.x}  y ${v.y}  z ${v.z}   value ${v.value === null ? 'blank' : v.value.toPrecision(6)}${v.unit ? ' ' + v.unit : ''}`;
     if (w && w.ra_deg !== undefined) text += `\nRA ${w.ra_hms} (${w.ra_deg.toFixed(5)}°)  Dec ${w.dec_dms} (${w.dec_deg.toFixed(5)}°)`;
-    if (w && w.spectral) text += `\n${w.spectral.type} ${w.spectral.value.toPrecision(8)} ${w.spectral.unit}`;
-    if (w && w.radio_velocity_m_s !== null && w.radio_velocity_m_s !== undefined) text += `   v_radio ${(w.radio_velocity_m_s / 1000).toFixed(3)} km/s`;
+    if (w && w.spectral) {
+      const kms = w.spectral.unit === 'm/s' ? ` = ${(w.spectral.value / 1000).toFixed(3)} km/s` : '';
+      text += `\n${w.spectral.type} ${w.spectral.value.toPrecision(8)} ${w.spectral.unit}${kms}`;
+    }
+    if (w && w.radio_velocity_m_s !== null && w.radio_velocity_m_s !== undefined && !(w.spectral && w.spectral.type.startsWith('VRAD')))
+      text += `   v_radio ${(w.radio_velocity_m_s / 1000).toFixed(3)} km/s`;
     if (!w && v.wcs_message) text += `\n(${v.wcs_message})`;
     this.els.readout.textContent = text;
     this.els.readout.dataset.value = v.value === null ? 'NaN' : String(v.value);
@@ -147,6 +153,15 @@ export class ChannelPanel {
     const X = (this.z / Math.max(1, n - 1)) * (c.width - 10) + 5;
     ctx.strokeStyle = '#f80';
     ctx.beginPath(); ctx.moveTo(X, 0); ctx.lineTo(X, c.height); ctx.stroke();
+    // The axis's ends in velocity (km/s) when the spectral axis is one.
+    const wv = sp.world;
+    if (wv && wv.unit === 'm/s' && wv.values.length && wv.values[0] !== null && wv.values[n - 1] !== null) {
+      ctx.fillStyle = '#ccc';
+      ctx.font = '10px sans-serif';
+      ctx.fillText(`${(wv.values[0] / 1000).toFixed(1)}`, 4, c.height - 4);
+      const last = `${(wv.values[n - 1] / 1000).toFixed(1)} km/s (${wv.type.slice(0, 4)})`;
+      ctx.fillText(last, c.width - 4 - ctx.measureText(last).width, c.height - 4);
+    }
   }
 
   onDown(e) {

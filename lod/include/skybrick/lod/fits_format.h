@@ -33,6 +33,10 @@ struct FitsImage {
   std::string wcs_note;                   // a HISTORY line when no WCS is given
   std::vector<FitsKey> extra;
   std::vector<std::string> history;
+  // FitsHeaderFor*: the spectral axis translated by wcslib to this type ("FREQ", "VRAD", "VOPT",
+  // "WAVE"; "" = native) with this rest frequency (Hz; 0 = the header's).
+  std::string spectral_ctype;
+  double restfreq = 0;
 };
 Result<std::string> WriteFitsImage(const FitsImage& image);
 

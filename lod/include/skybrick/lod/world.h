@@ -29,6 +29,12 @@ class WorldCoordinates {
  public:
   // Never fails: a header without a usable WCS gives valid() == false and message().
   explicit WorldCoordinates(const Manifest& m);
+  // The same WCS with its spectral axis translated by wcslib (wcssptr) to `spectral_ctype`
+  // ("FREQ", "VRAD", "VOPT", "WAVE"; "" = native) and `restfreq` (Hz, > 0) replacing the
+  // header's. Errors: InvalidArgument without a WCS, a spectral axis, or the rest frequency a
+  // translation between frequency and velocity needs.
+  static Result<std::unique_ptr<WorldCoordinates>> Converted(const Manifest& m, const std::string& spectral_ctype,
+                                                             double restfreq);
   ~WorldCoordinates();
   WorldCoordinates(const WorldCoordinates&) = delete;
   WorldCoordinates& operator=(const WorldCoordinates&) = delete;

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "skybrick/lod/world.h"
 #include "skybrick/store/box.h"
 #include "skybrick/store/store.h"
 
@@ -139,6 +140,8 @@ struct MomentRequest {
   std::optional<double> clip;
   int level = 0;
   Method method = Method::kMean;
+  // The spectral coordinates s_k (e.g. a WorldCoordinates::Converted one); null = the cube's own.
+  const WorldCoordinates* world = nullptr;
 };
 Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req);
 
