@@ -13,7 +13,7 @@ target_compile_definitions(skybrick_test_util PUBLIC
 
 function(skybrick_test name)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE skybrick_test_util skybrick::ingest skybrick::lod
+  target_link_libraries(${name} PRIVATE skybrick_test_util skybrick::ingest skybrick::products skybrick::lod
     skybrick::store PkgConfig::CFITSIO GTest::gtest_main)
   add_dependencies(${name} skybrick)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
@@ -21,7 +21,7 @@ endfunction()
 
 skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp
   store/damage_test.cpp)
-skybrick_test(lod_test lod/roi_test.cpp lod/products_test.cpp)
+skybrick_test(lod_test lod/roi_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp ingest/header_bytes_test.cpp)
 target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json)
@@ -42,6 +42,8 @@ target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgC
 target_include_directories(httpd_test PRIVATE ${PROJECT_SOURCE_DIR}/httpd/src)  # admission.h
 skybrick_test(httpd_damage_test httpd/damage_serve_test.cpp)
 target_link_libraries(httpd_damage_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+skybrick_test(products_test products/products_test.cpp products/astro_test.cpp)
+target_link_libraries(products_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 
 # The viewer in a real browser (tests/browser/viewer.test.mjs): needs node, chromium and
 # `npm ci --prefix tests/browser` (scripts/test.sh does all three). Screenshots go to

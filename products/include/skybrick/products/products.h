@@ -9,10 +9,21 @@
 #include <string>
 #include <vector>
 
+#include "skybrick/lod/world.h"
 #include "skybrick/store/box.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
+
+// ---- The channel a binned level stands for -------------------------------------------------
+// Level channel k stands for level-0 channels [first, last) = [k 2^L, min((k+1) 2^L, nz)): the
+// last block of a channel count that is not a multiple of 2^L is clipped. Its spectral coordinate
+// is that of centre() (continuous level-0 z, voxel k's centre at k + 0.5) and its width last - first.
+struct ChannelBlock {
+  int64_t first = 0, last = 0;
+  double centre() const { return 0.5 * static_cast<double>(first + last); }
+};
+ChannelBlock LevelChannelBlock(const Manifest& m, int level, int64_t k);
 
 // ---- Spectra -------------------------------------------------------------------------------
 enum class SpectrumStat { kMean, kSum, kMax };
@@ -46,11 +57,19 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req);
 struct BoxStats {
   int level = 0;
   Box3 box;  // level-0 box
-  double min = NAN, max = NAN, mean = NAN, std = NAN, sum = 0;
+  double min = NAN, max = NAN, mean = NAN, std = NAN, sum = NAN;  // NaN when no voxel is finite
   int64_t finite = 0, blank = 0;
-  // Flux density in Jy = sum x pixel area / beam area, when BUNIT is Jy/beam and the header has
-  // BMAJ, BMIN and a celestial pixel size (per channel summed over the box: Jy x channels).
-  std::optional<double> flux_jy;
+  // When BUNIT is Jy/beam and the header has BMAJ, BMIN and CDELT1/2, with S_k the flux density of
+  // channel k (sum of its level-0 pixels x pixel area / beam area; at a binned level each mean
+  // stands for the level-0 voxels of its clipped block, so method=mean is needed there):
+  //   flux_jy       = the mean of S_k over the box's level-0 channels (Jy; a 1-channel box: S)
+  //   flux_jy_km_s  = sum_k S_k dv_k, the integrated line flux (Jy km/s), dv_k the channel's
+  //                   width in radio velocity (a frequency axis needs a rest frequency), or in
+  //                   the axis's own velocity (VOPT, VELO) when it has no rest frequency.
+  // Unset with flux_reason saying why.
+  std::optional<double> flux_jy, flux_jy_km_s;
+  std::string flux_velocity;  // "radio", "optical", "relativistic"
+  std::string flux_reason;
   int64_t bricks_read = 0;
 };
 Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method);
@@ -100,8 +119,9 @@ Result<Plane> ReadPlane(const Store& store, int axis, int64_t index, int level, 
 
 // Moment maps over level-0 channels [z0, z1) of the x-y box `box` (z range ignored), at `level`,
 // of the voxels above `clip` (all finite voxels when unset), with s_k the spectral world coordinate
-// of channel k (the channel index when the cube has no spectral WCS) and dv = |s_{k+1} - s_k|:
-//   0: sum_k v_k dv;   1: sum v_k s_k / sum v_k;   2: sqrt(sum v_k (s_k - M1)^2 / sum v_k).
+// of channel k (the channel index when the cube has no spectral WCS) at its clipped block's centre
+// and dv_k the world width of that clipped block (LevelChannelBlock):
+//   0: sum_k v_k dv_k;   1: sum v_k s_k / sum v_k;   2: sqrt(sum v_k (s_k - M1)^2 / sum v_k).
 // Pixels with no voxel kept are NaN; moments 1 and 2 are NaN where sum v_k <= 0, and moment 2
 // where negative values make the weighted variance negative.
 struct MomentMap {
@@ -120,6 +140,8 @@ struct MomentRequest {
   std::optional<double> clip;
   int level = 0;
   Method method = Method::kMean;
+  // The spectral coordinates s_k (e.g. a WorldCoordinates::Converted one); null = the cube's own.
+  const WorldCoordinates* world = nullptr;
 };
 Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req);
 

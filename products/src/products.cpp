@@ -1,4 +1,4 @@
-#include "skybrick/lod/products.h"
+#include "skybrick/products/products.h"
 
 #include <algorithm>
 #include <cctype>
@@ -17,12 +17,7 @@ namespace {
 
 constexpr int64_t kChunkVoxels = int64_t{8} << 20;  // 32 MiB of floats per read
 
-Status CheckLevel(const Manifest& m, int level) {
-  if (level < 0 || level >= m.level_count())
-    return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
-                           std::to_string(m.level_count() - 1) + ")");
-  return Status::Ok();
-}
+Status CheckLevel(const Manifest& m, int level) { return skybrick::CheckLevel(level, m.level_count()); }
 
 // An axis (0..2), a level-0 index on it and a level, all inside the cube.
 Status CheckPlane(const Manifest& m, int axis, int64_t index, int level) {
@@ -61,6 +56,27 @@ Status ForEachChunk(const Store& store, int level, Method method, const Box3& bo
     z = z_end;
   }
   return Status::Ok();
+}
+
+// |v(z1) - v(z0)| in m/s at continuous level-0 z0, z1: radio velocity where the spectral axis
+// converts to it (a rest frequency), else the axis itself when it is a velocity. *definition
+// names the velocity used ("radio", "optical", "relativistic").
+Result<double> VelocityWidth(const WorldCoordinates& wc, double cx, double cy, double z0, double z1,
+                             std::string* definition) {
+  if (!wc.valid()) return InvalidArgument("the cube has no WCS");
+  auto a = wc.At(cx, cy, z0), b = wc.At(cx, cy, z1);
+  if (!a.ok() || !b.ok() || !a->spectral) return InvalidArgument("the cube has no spectral axis");
+  if (a->radio_velocity && b->radio_velocity) {
+    *definition = "radio";
+    return std::abs(*b->radio_velocity - *a->radio_velocity);
+  }
+  const std::string t = a->spectral_type.substr(0, 4);
+  if ((t == "VRAD" || t == "VOPT" || t == "VELO") && (a->spectral_unit == "m/s" || a->spectral_unit == "km/s")) {
+    *definition = t == "VRAD" ? "radio" : t == "VOPT" ? "optical" : "relativistic";
+    return std::abs(*b->spectral - *a->spectral) * (a->spectral_unit == "km/s" ? 1000.0 : 1.0);
+  }
+  return InvalidArgument("the spectral axis (" + a->spectral_type +
+                         ") does not convert to a velocity: it needs a rest frequency (RESTFRQ)");
 }
 
 std::string Upper(std::string s) {
@@ -159,45 +175,95 @@ Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Me
   const Box3 boxL = LevelBoxFromLevel0(box, level);
   // Shifted sums (by the first finite value) keep the variance exact for large offsets.
   double shift = NAN, ssum = 0, ssq = 0, sum = 0, mn = INFINITY, mx = -INFINITY;
+  // Per level channel: sum of v times the level-0 voxels its x-y block stands for (clipped at the
+  // cube's edge), the level-0 sum it estimates.
+  const Index3 lo = boxL.inclusive_min(), shL = boxL.shape();
+  std::vector<double> chan(static_cast<size_t>(shL.z), 0.0);
+  auto block = [&](int a, int64_t i) {
+    if (m.dims[a] == 1) return 1.0;
+    return static_cast<double>(std::min(m.dims[a], (i + 1) << level) - std::min(m.dims[a], i << level));
+  };
   ReadStats rs;
   SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method, boxL, &rs,
                                         [&](const Box3& c, const float* v) {
-                                          const int64_t n = c.Volume();
-                                          for (int64_t i = 0; i < n; ++i) {
-                                            const double x = v[i];
-                                            if (x != x) {
-                                              ++s.blank;
-                                              continue;
+                                          const Index3 cl = c.inclusive_min(), cs = c.shape();
+                                          int64_t i = 0;
+                                          for (int64_t z = 0; z < cs.z; ++z)
+                                            for (int64_t y = 0; y < cs.y; ++y) {
+                                              const double wy = block(1, cl.y + y);
+                                              double row = 0;
+                                              for (int64_t x = 0; x < cs.x; ++x, ++i) {
+                                                const double val = v[i];
+                                                if (val != val) {
+                                                  ++s.blank;
+                                                  continue;
+                                                }
+                                                if (shift != shift) shift = val;
+                                                const double dx = val - shift;
+                                                ssum += dx;
+                                                ssq += dx * dx;
+                                                sum += val;
+                                                mn = std::min(mn, val);
+                                                mx = std::max(mx, val);
+                                                row += val * block(0, cl.x + x);
+                                                ++s.finite;
+                                              }
+                                              chan[static_cast<size_t>(cl.z + z - lo.z)] += row * wy;
                                             }
-                                            if (shift != shift) shift = x;
-                                            const double dx = x - shift;
-                                            ssum += dx;
-                                            ssq += dx * dx;
-                                            sum += x;
-                                            mn = std::min(mn, x);
-                                            mx = std::max(mx, x);
-                                            ++s.finite;
-                                          }
                                         }));
   s.bricks_read = rs.bricks_touched;
-  s.sum = sum;
   if (s.finite > 0) {
     const double n = static_cast<double>(s.finite);
+    s.sum = sum;
     s.min = mn;
     s.max = mx;
     s.mean = shift + ssum / n;
     s.std = std::sqrt(std::max(0.0, (ssq - ssum * ssum / n) / n));
   }
-  // Flux density: Jy/beam summed over pixels, times pixel area over beam area.
+  // Fluxes: Jy/beam summed over level-0 pixels times the pixel area over the beam area (Jy per
+  // channel), then either averaged over the channels (flux density, Jy) or integrated over their
+  // velocity widths (line flux, Jy km/s).
   const auto bunit = HeaderValue(m, "BUNIT");
   const auto bmaj = HeaderNumber(m, "BMAJ"), bmin = HeaderNumber(m, "BMIN");
   const auto c1 = HeaderNumber(m, "CDELT" + std::to_string(m.axes[0])), c2 = HeaderNumber(m, "CDELT" + std::to_string(m.axes[1]));
-  if (bunit && Upper(*bunit).find("JY/BEAM") != std::string::npos && bmaj && bmin && c1 && c2 && *bmaj > 0 &&
-      *bmin > 0 && *c1 != 0 && *c2 != 0) {
-    const double f = std::ldexp(1.0, level);
-    const double pixel_area = std::abs(*c1 * *c2) * f * f;  // deg^2 per level voxel
+  if (s.finite == 0) {
+    s.flux_reason = "the box has no finite voxel";
+  } else if (level > 0 && method != Method::kMean) {
+    s.flux_reason = "fluxes above level 0 need method=mean";
+  } else if (!bunit || Upper(*bunit).find("JY/BEAM") == std::string::npos) {
+    s.flux_reason = "BUNIT is not Jy/beam";
+  } else if (!bmaj || !bmin || !(*bmaj > 0) || !(*bmin > 0)) {
+    s.flux_reason = "the header has no beam (BMAJ, BMIN)";
+  } else if (!c1 || !c2 || *c1 == 0 || *c2 == 0) {
+    s.flux_reason = "the header has no celestial pixel size (CDELT1, CDELT2)";
+  } else {
+    const double pixel_area = std::abs(*c1 * *c2);  // deg^2 per level-0 pixel
     const double beam_area = M_PI / (4 * std::log(2.0)) * *bmaj * *bmin;
-    s.flux_jy = sum * pixel_area / beam_area;
+    const double k = pixel_area / beam_area;
+    double per_channel = 0;  // sum over level channels of Jy x level-0 channels
+    int64_t channels = 0;
+    for (int64_t z = 0; z < shL.z; ++z) {
+      const ChannelBlock b = LevelChannelBlock(m, level, lo.z + z);
+      per_channel += chan[static_cast<size_t>(z)] * k * static_cast<double>(b.last - b.first);
+      channels += b.last - b.first;
+    }
+    s.flux_jy = per_channel / static_cast<double>(channels);
+    // The velocity width of each (clipped) level channel, from its edges.
+    WorldCoordinates wc(m);
+    const double cx = 0.5 * static_cast<double>(box.inclusive_min().x + box.exclusive_max().x);
+    const double cy = 0.5 * static_cast<double>(box.inclusive_min().y + box.exclusive_max().y);
+    double line = 0;
+    for (int64_t z = 0; z < shL.z && s.flux_reason.empty(); ++z) {
+      const ChannelBlock b = LevelChannelBlock(m, level, lo.z + z);
+      auto dv = VelocityWidth(wc, cx, cy, static_cast<double>(b.first), static_cast<double>(b.last),
+                              &s.flux_velocity);
+      if (!dv.ok()) {
+        s.flux_reason = dv.status().message();
+        break;
+      }
+      line += chan[static_cast<size_t>(z)] * k * *dv / 1000.0;
+    }
+    if (s.flux_reason.empty()) s.flux_jy_km_s = line;
   }
   return s;
 }
@@ -243,6 +309,14 @@ Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int l
                                         }));
   h.bricks_read = reads + rs.bricks_touched;
   return h;
+}
+
+ChannelBlock LevelChannelBlock(const Manifest& m, int level, int64_t k) {
+  const int shift = m.dims.z == 1 ? 0 : level;  // an axis of length 1 is never binned
+  ChannelBlock b;
+  b.first = std::min(m.dims.z, k << shift);
+  b.last = std::min(m.dims.z, (k + 1) << shift);
+  return b;
 }
 
 Index3 TileCount(const Manifest& m, int axis, int level) {
@@ -341,46 +415,42 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
   const Box3 box0({xy.inclusive_min().x, xy.inclusive_min().y, z0}, {xy.exclusive_max().x, xy.exclusive_max().y, z1});
   const Box3 boxL = LevelBoxFromLevel0(box0, req.level);
   const Index3 sh = boxL.shape(), lo = boxL.inclusive_min();
-  const double f = std::ldexp(1.0, req.level);
-  // Spectral coordinate of each level channel (at the map's centre), shifted by the middle one so
-  // that the second moment does not cancel catastrophically.
-  WorldCoordinates wc(m);
-  std::vector<double> spec(static_cast<size_t>(sh.z));
-  bool have_world = true;
+  // Spectral coordinate of each level channel (at the map's centre) and its width, shifted by
+  // the middle one so that the second moment does not cancel catastrophically. A level channel
+  // stands for the level-0 channels of its block clipped at the cube's edge (LevelChannelBlock):
+  // its coordinate is that clipped block's centre and its width the clipped block's true width,
+  // so the last block of a channel count that is not a multiple of 2^level weighs what it holds.
+  std::unique_ptr<WorldCoordinates> own;
+  if (!req.world) own = std::make_unique<WorldCoordinates>(m);
+  const WorldCoordinates& wc = req.world ? *req.world : *own;
+  std::vector<double> spec(static_cast<size_t>(sh.z)), width(static_cast<size_t>(sh.z));
+  bool have_world = wc.valid();
   std::string sunit;
   const double cx = 0.5 * static_cast<double>(box0.inclusive_min().x + box0.exclusive_max().x);
   const double cy = 0.5 * static_cast<double>(box0.inclusive_min().y + box0.exclusive_max().y);
   for (int64_t k = 0; k < sh.z && have_world; ++k) {
-    const double z = std::min((static_cast<double>(lo.z + k) + 0.5) * f, static_cast<double>(d.z) - 0.5);
-    auto p = wc.valid() ? wc.At(cx, cy, z) : Result<WorldPoint>(InvalidArgument("no WCS"));
-    if (!p.ok() || !p->spectral) {
+    const ChannelBlock b = LevelChannelBlock(m, req.level, lo.z + k);
+    auto p = wc.At(cx, cy, b.centre());
+    auto e0 = wc.At(cx, cy, static_cast<double>(b.first)), e1 = wc.At(cx, cy, static_cast<double>(b.last));
+    if (!p.ok() || !p->spectral || !e0.ok() || !e1.ok() || !e0->spectral || !e1->spectral) {
       have_world = false;
       break;
     }
     spec[static_cast<size_t>(k)] = *p->spectral;
+    width[static_cast<size_t>(k)] = std::abs(*e1->spectral - *e0->spectral);
     sunit = p->spectral_unit;
   }
   if (!have_world) {
-    for (int64_t k = 0; k < sh.z; ++k) spec[static_cast<size_t>(k)] = (static_cast<double>(lo.z + k) + 0.5) * f - 0.5;
+    for (int64_t k = 0; k < sh.z; ++k) {
+      const ChannelBlock b = LevelChannelBlock(m, req.level, lo.z + k);
+      spec[static_cast<size_t>(k)] = b.centre() - 0.5;  // level-0 channel k is k
+      width[static_cast<size_t>(k)] = static_cast<double>(b.last - b.first);
+    }
     sunit = "channel";
   }
   const double sref = spec[static_cast<size_t>(sh.z / 2)];
-  // Channel width: the spacing of the level's channels (the difference of neighbours; one channel
-  // of a 1-channel cube has width |CDELT| from the next one's position).
-  double dv = 1;
-  if (have_world) {
-    if (sh.z > 1) {
-      dv = std::abs(spec[1] - spec[0]);
-    } else {
-      auto a = wc.At(cx, cy, std::min(static_cast<double>(lo.z) * f + 0.5, static_cast<double>(d.z) - 0.5));
-      auto b = wc.At(cx, cy, std::min(static_cast<double>(lo.z) * f + 0.5 + f, static_cast<double>(d.z) + 0.5));
-      if (a.ok() && b.ok() && a->spectral && b->spectral) dv = std::abs(*b->spectral - *a->spectral);
-    }
-  } else {
-    dv = f;
-  }
   const size_t npix = static_cast<size_t>(sh.x * sh.y);
-  std::vector<double> s0(npix, 0), s1(npix, 0), s2(npix, 0);
+  std::vector<double> s0(npix, 0), s1(npix, 0), s2(npix, 0), w0(npix, 0);  // w0: sum v_k dv_k
   std::vector<int32_t> n(npix, 0);
   ReadStats rs;
   const bool clip = req.clip.has_value();
@@ -393,6 +463,7 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
     tbb::parallel_for(tbb::blocked_range<int64_t>(0, cs.y), [&](const tbb::blocked_range<int64_t>& rows) {
       for (int64_t z = 0; z < cs.z; ++z) {
         const double sk = spec[static_cast<size_t>(cl.z + z - lo.z)] - sref;
+        const double wk = width[static_cast<size_t>(cl.z + z - lo.z)];
         for (int64_t y = rows.begin(); y < rows.end(); ++y) {
           const float* row = v + (z * cs.y + y) * cs.x;
           const size_t i0 = static_cast<size_t>((cl.y + y - lo.y) * sh.x + (cl.x - lo.x));
@@ -402,7 +473,10 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
             const size_t i = i0 + static_cast<size_t>(x);
             s0[i] += val;
             ++n[i];
-            if (first_only) continue;
+            if (first_only) {
+              w0[i] += val * wk;
+              continue;
+            }
             s1[i] += val * sk;
             s2[i] += val * sk * sk;
           }
@@ -423,7 +497,7 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
     double r = NAN;
     if (n[i] > 0) {
       if (req.order == 0) {
-        r = s0[i] * dv;
+        r = w0[i];
       } else if (s0[i] > 0) {
         const double m1 = s1[i] / s0[i];  // shifted
         if (req.order == 1) {
