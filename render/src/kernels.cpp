@@ -58,10 +58,17 @@ inline __attribute__((always_inline)) void Pairs(const float* const p[4], int o,
 }
 
 // Samples q, q + 1, q + 2, q + 3 of the run (fq = their indices as floats).
-inline __attribute__((always_inline)) Four SampleFour(const float* vals, int row, int plane, float bx,
-                                                      float by, float bz, float sx, float sy, float sz, V4 fq) {
+// The four samples' local coordinates.
+struct Pos {
+  V4 ux, uy, uz;
+};
+inline __attribute__((always_inline)) Pos PosFour(float bx, float by, float bz, float sx, float sy, float sz, V4 fq) {
+  return {bx + fq * sx, by + fq * sy, bz + fq * sz};
+}
+
+inline __attribute__((always_inline)) Four SampleFour(const float* vals, int row, int plane, const Pos& at) {
   Four r;
-  r.ux = bx + fq * sx, r.uy = by + fq * sy, r.uz = bz + fq * sz;
+  r.ux = at.ux, r.uy = at.uy, r.uz = at.uz;
   const I4 i0 = __builtin_convertvector(r.ux, I4), j0 = __builtin_convertvector(r.uy, I4),
            k0 = __builtin_convertvector(r.uz, I4);
   const V4 fi = __builtin_convertvector(i0, V4), fj = __builtin_convertvector(j0, V4),
@@ -82,6 +89,21 @@ inline __attribute__((always_inline)) Four SampleFour(const float* vals, int row
   return r;
 }
 
+// Whether all four samples at fq lie in hidden cells of m (whose cell_max is not null).
+// The cells are found from the coordinates the samples are taken at, so the test is exact.
+inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Pos& at) {
+  const V4 ux = at.ux, uy = at.uy, uz = at.uz;
+  // Cell indices as floats: exact (truncation of non-negative values, products below 2^24).
+  const V4 cx = __builtin_convertvector(__builtin_convertvector(ux * m.inv_edge, I4), V4);
+  const V4 cy = __builtin_convertvector(__builtin_convertvector(uy * m.inv_edge, I4), V4);
+  const V4 cz = __builtin_convertvector(__builtin_convertvector(uz * m.inv_edge, I4), V4);
+  const float n = static_cast<float>(m.cells);
+  const I4 idx = __builtin_convertvector((cz * n + cy) * n + cx, I4);
+  const float* c = m.cell_max;
+  return c[idx[0]] <= m.hidden_up_to && c[idx[1]] <= m.hidden_up_to && c[idx[2]] <= m.hidden_up_to &&
+         c[idx[3]] <= m.hidden_up_to;
+}
+
 inline int BlankLanes(V4 v) {
   const __m128 x = reinterpret_cast<__m128>(v);
   return _mm_movemask_ps(_mm_cmpunord_ps(x, x));
@@ -90,21 +112,28 @@ inline int BlankLanes(V4 v) {
 }  // namespace
 #endif
 
-SKYBRICK_KERNEL_CLONES float MipRun(const Run& r) {
+SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* taken) {
   // Locals: the out-of-line blank path could otherwise be assumed to change *r.
   const float* vals = r.vals;
   const int row = r.row, plane = r.plane;
   const float bx = r.bx, by = r.by, bz = r.bz, sx = r.sx, sy = r.sy, sz = r.sz;
   const int64_t q1 = r.q1;
   float best = -INFINITY;
-  int64_t q = r.q0;
+  int64_t q = r.q0, skipped = 0;
+  const Majorant m = mj;
+  const bool test = m.cell_max != nullptr;
 #if SKYBRICK_SSE2
   if (q1 - q >= 4) {
     V4 bestv = {-INFINITY, -INFINITY, -INFINITY, -INFINITY};
     const float f0 = static_cast<float>(q);
     V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
     for (; q + 4 <= q1; q += 4, fq += 4) {
-      Four s = SampleFour(vals, row, plane, bx, by, bz, sx, sy, sz, fq);
+      const Pos at = PosFour(bx, by, bz, sx, sy, sz, fq);
+      if (test && AllHidden(m, at)) {
+        skipped += 4;
+        continue;
+      }
+      Four s = SampleFour(vals, row, plane, at);
       if (__builtin_expect(BlankLanes(s.v) != 0, 0)) {
         for (int l = 0; l < 4; ++l)
           if (s.v[l] != s.v[l]) {
@@ -119,14 +148,20 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r) {
 #endif
   for (; q < q1; ++q) {
     const float f = static_cast<float>(q);
-    const float v = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
+    const float ux = bx + f * sx, uy = by + f * sy, uz = bz + f * sz;
+    if (test && m.Hidden(ux, uy, uz)) {
+      ++skipped;
+      continue;
+    }
+    const float v = SampleInBrick(vals, row, plane, ux, uy, uz);
     if (v > best) best = v;  // false for NaN
   }
+  if (taken) *taken = r.q1 - r.q0 - skipped;
   return best;
 }
 
-SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lut,
-                                                                    float termination, float acc[4]) {
+SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4],
+                                            const Majorant& mj) {
   // Locals, the accumulator included: through pointers the compiler would store and reload them
   // every sample.
   const float* vals = r.vals;
@@ -146,19 +181,38 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
     }
     return CompositeStep(v, l, termination, a);
   };
-  int64_t q = q0;
+  int64_t q = q0, skipped = 0;
   bool finished = false;
+  const Majorant m = mj;
+  const bool test = m.cell_max != nullptr;
   // Software-pipelined: the next four samples' loads are issued before this four's blends, so
   // that they are in flight while the blends (a dependency chain through acc) run.
 #if SKYBRICK_SSE2
   if (q1 - q >= 4) {
     const float f0 = static_cast<float>(q);
     V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
-    V4 cur = SampleFour(vals, row, plane, bx, by, bz, sx, sy, sz, fq).v;
+    // A group of four in hidden cells is neither sampled nor blended.
+    const Pos at0 = PosFour(bx, by, bz, sx, sy, sz, fq);
+    bool cur_hidden = test && AllHidden(m, at0);
+    V4 cur = cur_hidden ? V4{} : SampleFour(vals, row, plane, at0).v;
     for (;;) {
       const bool more = q + 8 <= q1;
       V4 nxt = cur;
-      if (more) nxt = SampleFour(vals, row, plane, bx, by, bz, sx, sy, sz, fq + 4).v;
+      bool nxt_hidden = false;
+      if (more) {
+        const Pos at = PosFour(bx, by, bz, sx, sy, sz, fq + 4);
+        nxt_hidden = test && AllHidden(m, at);
+        if (!nxt_hidden) nxt = SampleFour(vals, row, plane, at).v;
+      }
+      if (cur_hidden) {
+        q += 4;
+        skipped += 4;
+        if (!more) break;
+        cur = nxt;
+        cur_hidden = nxt_hidden;
+        fq += 4;
+        continue;
+      }
       if (__builtin_expect(BlankLanes(cur) != 0, 0)) {
         for (int k = 0; k < 4; ++k)
           if (cur[k] != cur[k]) {
@@ -195,16 +249,22 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
       q += k;  // the samples taken: all four, or up to the one that finished the ray
       if (finished || !more) break;
       cur = nxt;
+      cur_hidden = nxt_hidden;
       fq += 4;
     }
   }
 #endif
   while (!finished && q < q1) {
     const float f = static_cast<float>(q++);
-    finished = step(SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz));
+    const float ux = bx + f * sx, uy = by + f * sy, uz = bz + f * sz;
+    if (test && m.Hidden(ux, uy, uz)) {
+      ++skipped;
+      continue;
+    }
+    finished = step(SampleInBrick(vals, row, plane, ux, uy, uz));
   }
   acc[0] = a[0], acc[1] = a[1], acc[2] = a[2], acc[3] = a[3];
-  return q - q0;
+  return q - q0 - skipped;
 }
 
 }  // namespace skybrick::detail

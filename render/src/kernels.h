@@ -23,6 +23,24 @@ struct Run {
   int64_t q0, q1;
 };
 
+// A majorant grid over a run's array: cell (i, j, k) of `edge`^3 voxels holds the largest value any
+// sample whose lower trilinear neighbour lies in the cell can read (-inf: none finite). Samples in
+// a cell whose majorant is at or below `hidden_up_to` are not taken: the kernels test four
+// samples' cells at a time (from the very coordinates they sample at, so the test is exact) and
+// skip the four when all are hidden. Null cell_max: every sample is taken.
+struct Majorant {
+  const float* cell_max = nullptr;
+  int cells = 0;       // per axis
+  float inv_edge = 0;  // 1 / edge, a power of two
+  float hidden_up_to = -INFINITY;
+  // Whether the cell of local coordinates u (all >= 0) is hidden.
+  bool Hidden(float ux, float uy, float uz) const {
+    const int cx = static_cast<int>(ux * inv_edge), cy = static_cast<int>(uy * inv_edge),
+              cz = static_cast<int>(uz * inv_edge);
+    return cell_max[(static_cast<size_t>(cz) * cells + cy) * cells + cx] <= hidden_up_to;
+  }
+};
+
 // The composite lookup table (see render.cpp): entry i = (alpha, alpha r, alpha g, alpha b) at
 // u = i (u = (v - vmin) * scale, clamped to [0, size]); `size` + 1 entries.
 struct CompositeLut {
@@ -32,12 +50,16 @@ struct CompositeLut {
   bool nearest;  // nearest entry; else linear between entries
 };
 
-// The largest finite sample of the run; -infinity when none is finite.
-float MipRun(const Run& r);
-// Composites the run front to back into acc = (r, g, b, transmittance), skipping blank samples,
-// until the transmittance falls below `termination` (the ray is finished: acc[3] < termination
+// The largest finite sample of the run; -infinity when none is finite or taken. With a majorant
+// (hidden_up_to = the ray's maximum so far) hidden samples are not taken: they cannot beat it.
+// *taken (if not null) gets the samples taken.
+float MipRun(const Run& r, const Majorant& m = {}, int64_t* taken = nullptr);
+// Composites the run front to back into acc = (r, g, b, transmittance), skipping blank samples
+// and, with a majorant (hidden_up_to = the largest transparent value), hidden ones, until the
+// transmittance falls below `termination` (the ray is finished: acc[3] < termination
 // afterwards). Returns the samples taken.
-int64_t CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4]);
+int64_t CompositeRun(const Run& r, const CompositeLut& lut, float termination, float acc[4],
+                     const Majorant& m = {});
 
 // One front-to-back step: opacity alpha and colour premultiplied by it over acc = (r, g, b,
 // transmittance); true when the transmittance fell below `termination`.

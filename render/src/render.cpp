@@ -19,8 +19,56 @@ namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr int kTile = 16;
-// The store-cache variant of the renderer's padded bricks (Store::KeepDerived).
-constexpr int kPaddedVariant = 1;
+// The renderer's kind of derived entry in the store's cache (Store::DerivedKey).
+constexpr uint32_t kPaddedKind = 1;
+// The edge of a majorant cell in voxels: a padded brick keeps, per cell, the largest value its
+// samples can read, so rays skip a cell's samples when that value is transparent (composite) or
+// cannot beat the ray's maximum (MIP). Smaller cells skip more of a noisy cube (a cell's samples
+// read (kCell + 1)^3 voxels: at 3 sigma of white noise 27 voxels hold one above it 4 % of the
+// time, 125 voxels 16 %) but cost more cell steps; bench/RESULTS.md.
+constexpr int kCell = 2;
+
+// A brick with one more layer on each axis's upper side (see BrickTable::GetPadded) and its
+// majorant grid.
+struct PaddedBrick final : CacheEntry {
+  std::vector<float> values;    // (b + 1)^3, rows b + 1 apart
+  std::vector<float> cell_max;  // cells^3, x fastest: per cell of kCell^3 voxels, the largest
+                                // finite value among the cell's voxels and the layer above it on
+                                // each axis (all a sample whose lower trilinear neighbour lies in
+                                // the cell reads); -inf when none is finite
+  int cells = 0;                // per axis: b / kCell
+  uint32_t stored = 0;          // bit m: the neighbour at offset (m & 1, m >> 1 & 1, m >> 2) is stored
+  size_t Bytes() const override {
+    return (values.size() + cell_max.size()) * sizeof(float) + sizeof(PaddedBrick);
+  }
+};
+
+// The largest value whose opacity is 0 under tf, with all values below it transparent too (the
+// opacity is 0 up to TransparentBelow() and Normalize does not decrease): -inf when no value is
+// transparent, +inf when all are. Rounded down, so that a value at or below it is transparent.
+double TransparentUpTo(const TransferFunction& tf) {
+  const double t = tf.TransparentBelow();
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (t < 0) return -kInf;
+  if (t >= 1) return kInf;
+  double lin = t;  // the stretch inverted
+  switch (tf.stretch) {
+    case Stretch::kLinear: break;
+    case Stretch::kSqrt: lin = t * t; break;
+    case Stretch::kLog: lin = (std::pow(1001.0, t) - 1) / 1000; break;
+    case Stretch::kAsinh: lin = std::sinh(t * std::asinh(10.0)) / 10; break;
+  }
+  double v = tf.vmax > tf.vmin ? tf.vmin + lin * (tf.vmax - tf.vmin) : tf.vmin;
+  for (int i = 0; i < 64 && tf.Normalize(v) > t; ++i) v = std::nextafter(v, -kInf);
+  return tf.Normalize(v) <= t ? v : -kInf;
+}
+
+// The same as a float: the largest float at or below the double.
+float FloatAtOrBelow(double v) {
+  float f = static_cast<float>(v);
+  if (static_cast<double>(f) > v) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
+  return f;
+}
 
 // floor(x) as an integer, for |x| < 2^62, without a libm call.
 inline int64_t FloorInt(double x) {
@@ -56,59 +104,48 @@ class BrickTable {
     ptr_ = std::vector<std::atomic<const Brick*>>(count);
     done_ = std::vector<std::atomic<uint8_t>>(count);
     padded_.resize(count);
-    pptr_ = std::vector<std::atomic<const float*>>(count);
+    pptr_ = std::vector<std::atomic<const PaddedBrick*>>(count);
     pdone_ = std::vector<std::atomic<uint8_t>>(count);
     counted_ = std::vector<std::atomic<uint8_t>>(count);
     used_ = std::vector<std::atomic<uint8_t>>(count);
     bound_.assign(count, kNaN);
   }
 
-  // Reads the coarse max level and fills the dilated bounds. Errors from the store.
+  // Reads the max pyramid where it holds 8^3 blocks of this level (or its top level, finer, when
+  // the pyramid ends sooner) and bounds each brick by the largest value its samples can read: the
+  // brick and the first voxel layer above it on each axis (samples belong to the brick of their
+  // lower trilinear neighbour). Those bounds decide which bricks are never decoded. Errors from
+  // the store.
   Status LoadBounds() {
     const Manifest& m = store_.manifest();
     const int top = m.level_count() - 1;
-    const int c = std::min(top, level_ + Log2(m.brick));
+    const int c = std::min(top, level_ + 3);
     const int shift = c - level_;  // a level-c voxel covers 2^shift level voxels
     const Index3 cd = m.levels[static_cast<size_t>(c)].dims;
-    const int b = m.brick;
-    const Box3 cbox = LevelBoxFromLevel0(
-        Level0BoxFromLevel(Box3({lo_.x * b, lo_.y * b, lo_.z * b}, {hi_.x * b, hi_.y * b, hi_.z * b}),
-                           level_, m.dims),
-        c);
+    const int64_t b = m.brick;
+    Index3 hi_vox;
+    for (int a = 0; a < 3; ++a) hi_vox[a] = std::min(hi_[a] * b + 1, grid_.dims[a]);
+    const Box3 cbox =
+        LevelBoxFromLevel0(Level0BoxFromLevel(Box3({lo_.x * b, lo_.y * b, lo_.z * b}, hi_vox), level_, m.dims), c);
     const Box3 cclip = cbox.Intersect(Box3::FromDims(cd));
     std::vector<float> coarse(static_cast<size_t>(cclip.Volume()));
     SKYBRICK_RETURN_IF_ERROR(store_.ReadBox(c, c == 0 ? Method::kData : Method::kMax, cclip, coarse.data()));
     const Index3 cs = cclip.shape(), co = cclip.inclusive_min();
-    std::vector<float> own(bound_.size(), kNaN);
     for (int64_t z = 0; z < n_.z; ++z)
       for (int64_t y = 0; y < n_.y; ++y)
         for (int64_t x = 0; x < n_.x; ++x) {
-          // Level-c voxels covering brick (lo + x, ...).
+          // The level-c voxels covering level voxels [bi b, (bi + 1) b] (inclusive) per axis.
           float mx = kNaN;
           const Index3 bi{lo_.x + x, lo_.y + y, lo_.z + z};
           Index3 v0, v1;
           for (int a = 0; a < 3; ++a) {
             v0[a] = std::max<int64_t>(co[a], (bi[a] * b) >> shift);
-            v1[a] = std::min<int64_t>(co[a] + cs[a], (((bi[a] + 1) * b - 1) >> shift) + 1);
+            v1[a] = std::min<int64_t>(co[a] + cs[a], (((bi[a] + 1) * b) >> shift) + 1);
           }
           for (int64_t k = v0.z; k < v1.z; ++k)
             for (int64_t j = v0.y; j < v1.y; ++j)
               for (int64_t i = v0.x; i < v1.x; ++i) {
                 const float v = coarse[static_cast<size_t>(((k - co.z) * cs.y + (j - co.y)) * cs.x + (i - co.x))];
-                if (v == v && !(v <= mx)) mx = v;
-              }
-          own[Index(x, y, z)] = mx;
-        }
-    for (int64_t z = 0; z < n_.z; ++z)
-      for (int64_t y = 0; y < n_.y; ++y)
-        for (int64_t x = 0; x < n_.x; ++x) {
-          float mx = kNaN;
-          for (int dz = -1; dz <= 1; ++dz)
-            for (int dy = -1; dy <= 1; ++dy)
-              for (int dx = -1; dx <= 1; ++dx) {
-                const int64_t X = x + dx, Y = y + dy, Z = z + dz;
-                if (X < 0 || Y < 0 || Z < 0 || X >= n_.x || Y >= n_.y || Z >= n_.z) continue;
-                const float v = own[Index(X, Y, Z)];
                 if (v == v && !(v <= mx)) mx = v;
               }
           bound_[Index(x, y, z)] = mx;
@@ -173,7 +210,8 @@ class BrickTable {
   float SampleAny(double px, double py, double pz) {
     int64_t c[3];
     if (BrickCoords(px, py, pz, c) && PaddedInteriorAt(c)) {
-      const float* pv = GetPadded(static_cast<size_t>(Linear(c)));
+      const PaddedBrick* pbk = GetPadded(static_cast<size_t>(Linear(c)));
+      const float* pv = pbk ? pbk->values.data() : nullptr;
       const double p[3] = {px, py, pz};
       float u[3];
       bool ok = pv != nullptr;
@@ -197,11 +235,11 @@ class BrickTable {
   float Bound(int64_t e) const { return bound_[static_cast<size_t>(e)]; }
   // Composite: whether entry e's bound maps to zero opacity (SetClear).
   bool Clear(int64_t e) const { return clear_[static_cast<size_t>(e)] != 0; }
-  void SetClear(const TransferFunction& tf) {
-    const double clear_t = tf.TransparentBelow();
+  // Bounds that hide nothing: every brick is read (the reference for the skipping's tests).
+  void ReadEverything() { bound_.assign(bound_.size(), std::numeric_limits<float>::infinity()); }
+  void SetClear(float clear_up_to) {
     clear_.resize(bound_.size());
-    for (size_t e = 0; e < bound_.size(); ++e)
-      clear_[e] = bound_[e] == bound_[e] && tf.Normalize(bound_[e]) <= clear_t;
+    for (size_t e = 0; e < bound_.size(); ++e) clear_[e] = bound_[e] == bound_[e] && bound_[e] <= clear_up_to;
   }
   int brick() const { return grid_.brick; }
 
@@ -291,15 +329,18 @@ class BrickTable {
   // The padded brick of entry e: its b^3 values with one more layer on each axis's upper side,
   // copied from the first layers of the bricks above it (NaN where they are blank or beyond the
   // level): (b + 1)^3 values, rows b + 1 apart, so that every sample whose lower trilinear
-  // neighbour lies in the brick reads one array. Made on first use and kept in the store's brick
-  // cache, so warm renders neither copy nor look up neighbours. Null when the brick is blank (or on
-  // an error, kept for error()). Counts the brick and the stored neighbours it holds as read.
-  const float* GetPadded(size_t e) {
+  // neighbour lies in the brick reads one array; and its majorant grid. Made on first use and kept
+  // in the store's brick cache, so warm renders neither copy nor look up neighbours. Null when the
+  // brick is blank (or on an error, kept for error()). Counts the brick and the stored neighbours
+  // it holds as read.
+  const PaddedBrick* GetPadded(size_t e) {
     if (pdone_[e].load(std::memory_order_acquire)) return pptr_[e].load(std::memory_order_relaxed);
     std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
     if (pdone_[e].load(std::memory_order_relaxed)) return pptr_[e].load(std::memory_order_relaxed);
     const Index3 bi = BrickOf(e);
-    std::shared_ptr<const Brick> pb = store_.FindDerived(kPaddedVariant, level_, method_, bi);
+    const BrickKey key = store_.DerivedKey(kPaddedKind, level_, method_, bi);
+    // Only this file keeps entries of kPaddedKind: the entry is a PaddedBrick.
+    auto pb = std::static_pointer_cast<const PaddedBrick>(store_.FindDerived(key));
     if (!pb) {
       auto r = MakePadded(bi);
       if (!r.ok()) {
@@ -307,7 +348,7 @@ class BrickTable {
         if (err_.ok()) err_ = r.status();
       } else if (*r) {
         pb = *r;
-        store_.KeepDerived(kPaddedVariant, level_, method_, bi, pb);
+        store_.KeepDerived(key, pb);
       } else if (!done_[e].load(std::memory_order_relaxed)) {
         // The brick is blank: so is its decoded entry, which Get() need not read again.
         ptr_[e].store(nullptr, std::memory_order_relaxed);
@@ -317,18 +358,20 @@ class BrickTable {
     if (pb) {
       Count(e);
       for (int m = 1; m < 8; ++m)
-        if (pb->aux & (1u << m)) {
+        if (pb->stored & (1u << m)) {
           const int64_t x = bi.x - lo_.x + (m & 1), y = bi.y - lo_.y + ((m >> 1) & 1), z = bi.z - lo_.z + (m >> 2);
           if (x < n_.x && y < n_.y && z < n_.z) Count(Index(x, y, z));
         }
     }
     padded_[e] = pb;
-    pptr_[e].store(pb ? pb->values.data() : nullptr, std::memory_order_relaxed);
+    pptr_[e].store(pb.get(), std::memory_order_relaxed);
     pdone_[e].store(1, std::memory_order_release);
-    return pb ? pb->values.data() : nullptr;
+    return pb.get();
   }
 
   int64_t loaded() const { return loaded_.load(); }
+  // Whether entry e's stored brick was read (decoded or taken from the cache) by this render.
+  bool Read(size_t e) const { return counted_[e].load(std::memory_order_relaxed) != 0; }
   // Whether this render decoded bricks from disk or made padded ones: it was not warm.
   bool cold() const { return decoded_.load() > 0 || padded_made_.load() > 0; }
 
@@ -383,45 +426,73 @@ class BrickTable {
   void Count(size_t e) {
     if (!counted_[e].exchange(1, std::memory_order_relaxed)) ++loaded_;
   }
-  // Builds the padded brick of level brick bi (see GetPadded); aux bit m says the neighbour at
-  // offset (m & 1, m >> 1 & 1, m >> 2) is stored. Null when bi is blank.
-  Result<std::shared_ptr<const Brick>> MakePadded(const Index3& bi) {
+  // Builds the padded brick of level brick bi (see GetPadded). Null when bi is blank.
+  Result<std::shared_ptr<const PaddedBrick>> MakePadded(const Index3& bi) {
     ReadStats rs;
     SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi, &rs));
     decoded_ += rs.bricks_loaded;
-    if (!own) return own;
+    if (!own) return std::shared_ptr<const PaddedBrick>();
     ++padded_made_;
     Copied(bi);
     const int b = grid_.brick, p = b + 1;
     const Index3 count = grid_.BrickCount();
-    auto out = std::make_shared<Brick>();
-    out->values.assign(static_cast<size_t>(p) * p * p, kNaN);
-    out->min = own->min, out->max = own->max, out->finite_count = own->finite_count;
-    float* dst = out->values.data();
-    for (int m = 0; m < 8; ++m) {
-      const int d[3] = {m & 1, (m >> 1) & 1, m >> 2};
-      const Index3 nb{bi.x + d[0], bi.y + d[1], bi.z + d[2]};
-      std::shared_ptr<const Brick> src = own;
-      if (m) {
-        if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
-        rs = ReadStats();
-        SKYBRICK_ASSIGN_OR_RETURN(src, store_.ReadBrick(level_, method_, nb, &rs));
-        decoded_ += rs.bricks_loaded;
-        if (!src) continue;
-        out->aux |= 1u << m;
-        Copied(nb);
-      }
-      // The neighbour's part: its layer 0 on the axes it is offset along, all of it on the others.
-      const int nx = d[0] ? 1 : b, ny = d[1] ? 1 : b, nz = d[2] ? 1 : b;
-      const float* v = src->values.data();
-      for (int z = 0; z < nz; ++z)
-        for (int y = 0; y < ny; ++y) {
-          const float* from = v + (static_cast<size_t>(z) * b + y) * b;
-          float* to = dst + (static_cast<size_t>(z + d[2] * b) * p + (y + d[1] * b)) * p + d[0] * b;
-          std::copy(from, from + nx, to);
-        }
+    auto out = std::make_shared<PaddedBrick>();
+    // The brick and its seven upper neighbours (null: blank or beyond the level).
+    std::shared_ptr<const Brick> src[8] = {own};
+    for (int m = 1; m < 8; ++m) {
+      const Index3 nb{bi.x + (m & 1), bi.y + ((m >> 1) & 1), bi.z + (m >> 2)};
+      if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
+      rs = ReadStats();
+      SKYBRICK_ASSIGN_OR_RETURN(src[m], store_.ReadBrick(level_, method_, nb, &rs));
+      decoded_ += rs.bricks_loaded;
+      if (!src[m]) continue;
+      out->stored |= 1u << m;
+      Copied(nb);
     }
-    return std::shared_ptr<const Brick>(std::move(out));
+    // Written once, row by row in order: no fill beforehand (a fill of every padded brick before
+    // copying over it cost a sixth of a first render).
+    std::vector<float>& v = out->values;
+    v.reserve(static_cast<size_t>(p) * p * p);
+    for (int z = 0; z <= b; ++z)
+      for (int y = 0; y <= b; ++y) {
+        // Row (y, z) of the padded brick: b values of the brick at offset (0, dy, dz), then the
+        // first value of the same row of the brick at (1, dy, dz).
+        const int dy = y == b, dz = z == b;
+        const size_t off = (static_cast<size_t>(dz ? 0 : z) * b + (dy ? 0 : y)) * b;
+        const Brick* main = src[(dz << 2) | (dy << 1)].get();
+        const Brick* next = src[(dz << 2) | (dy << 1) | 1].get();
+        if (main) v.insert(v.end(), main->values.data() + off, main->values.data() + off + b);
+        else v.insert(v.end(), static_cast<size_t>(b), kNaN);
+        v.push_back(next ? next->values[off] : kNaN);
+      }
+    // The majorant grid, separably: maxima over [c i, c i + c] along x, then y, then z.
+    const int c = std::min(kCell, b), nc = b / c;
+    out->cells = nc;
+    constexpr float kNegInf = -std::numeric_limits<float>::infinity();
+    auto window_max = [c](const float* first, size_t stride) {
+      float mx = kNegInf;
+      for (int i = 0; i <= c; ++i) {
+        const float x = first[i * stride];
+        if (x > mx) mx = x;  // false for NaN
+      }
+      return mx;
+    };
+    std::vector<float> mx(static_cast<size_t>(p) * p * nc), my(static_cast<size_t>(p) * nc * nc);
+    for (int z = 0; z < p; ++z)
+      for (int y = 0; y < p; ++y)
+        for (int i = 0; i < nc; ++i)
+          mx[(static_cast<size_t>(z) * p + y) * nc + i] = window_max(&v[(static_cast<size_t>(z) * p + y) * p + i * c], 1);
+    for (int z = 0; z < p; ++z)
+      for (int j = 0; j < nc; ++j)
+        for (int i = 0; i < nc; ++i)
+          my[(static_cast<size_t>(z) * nc + j) * nc + i] = window_max(&mx[(static_cast<size_t>(z) * p + j * c) * nc + i], nc);
+    out->cell_max.resize(static_cast<size_t>(nc) * nc * nc);
+    for (int k = 0; k < nc; ++k)
+      for (int j = 0; j < nc; ++j)
+        for (int i = 0; i < nc; ++i)
+          out->cell_max[(static_cast<size_t>(k) * nc + j) * nc + i] =
+              window_max(&my[(static_cast<size_t>(k * c) * nc + j) * nc + i], static_cast<size_t>(nc) * nc);
+    return std::shared_ptr<const PaddedBrick>(std::move(out));
   }
   const Store& store_;
   int level_;
@@ -435,8 +506,8 @@ class BrickTable {
   std::vector<std::shared_ptr<const Brick>> bricks_;
   std::vector<std::atomic<const Brick*>> ptr_;
   std::vector<std::atomic<uint8_t>> done_;
-  std::vector<std::shared_ptr<const Brick>> padded_;
-  std::vector<std::atomic<const float*>> pptr_;
+  std::vector<std::shared_ptr<const PaddedBrick>> padded_;
+  std::vector<std::atomic<const PaddedBrick*>> pptr_;
   std::vector<std::atomic<uint8_t>> pdone_;
   std::vector<std::atomic<uint8_t>> counted_;
   std::vector<std::atomic<uint8_t>> used_;    // the decoded brick was sampled directly
@@ -448,6 +519,13 @@ class BrickTable {
   std::mutex err_mu_;
   Status err_;
 };
+
+// The smallest value whose normalised value is 1 (every larger one maps to the same colour).
+float MipSaturation(const TransferFunction& tf) {
+  float v = static_cast<float>(tf.vmax > tf.vmin ? tf.vmax : tf.vmin);
+  if (tf.Normalize(v) < 1) v = std::nextafter(v, std::numeric_limits<float>::infinity());
+  return tf.Normalize(v) >= 1 ? v : std::numeric_limits<float>::infinity();
+}
 
 // Ray-box slab test: the parameter interval of o + t d inside [lo, hi]; false when it misses.
 bool Clip(const double o[3], const double d[3], const double lo[3], const double hi[3], double* t0,
@@ -614,9 +692,15 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const Box3 crop_level = LevelBoxFromLevel0(crop, level);
   BrickTable table(store, level, method, crop_level);
   SKYBRICK_RETURN_IF_ERROR(table.LoadBounds());
-  table.SetClear(req.tf);
   const TransferFunction& tf = req.tf;
   const bool mip = req.mode == RenderMode::kMip;
+  // Composite: values at or below clear_f are transparent. MIP: a ray whose maximum reaches
+  // mip_saturated has its pixel's colour (the top of the colour map): it is finished.
+  const bool skip = req.skip_invisible;
+  const float clear_f = skip ? FloatAtOrBelow(TransparentUpTo(tf)) : -INFINITY;
+  const float mip_saturated = skip ? MipSaturation(tf) : INFINITY;
+  if (!skip) table.ReadEverything();
+  table.SetClear(clear_f);
   // The crop in level coordinates, exact (not rounded to level voxels).
   double blo[3], bhi[3];
   for (int a = 0; a < 3; ++a) {
@@ -730,21 +814,27 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     const bool invisible = bound != bound || (mip ? (best == best && bound <= best) : table.Clear(e));
     if (invisible) {
       if (e >= 0) skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
-      st.k = kend;
-      st.active = kend < n;
-      return 0;
+      // The ray's last, shorter segment samples at its own midpoint, which may lie in another
+      // brick: it alone is taken (below, through its own brick's bound).
+      if (kend < n || k >= n) {
+        st.k = kend;
+        st.active = kend < n;
+        return 0;
+      }
+      k = n - 1;
     }
     // A brick whose padding lies inside the crop samples from its padded brick: every sample with
     // its lower neighbour in the brick reads that one array. Otherwise the plain brick and, at its
     // upper faces, its neighbours.
-    const bool padded = table.PaddedInteriorAt(c);
-    const float* pvals = padded ? table.GetPadded(static_cast<size_t>(e)) : nullptr;
-    const Brick* brick = pvals ? nullptr : table.Get(static_cast<size_t>(e));
+    const bool padded = !invisible && table.PaddedInteriorAt(c);
+    const PaddedBrick* pb = padded ? table.GetPadded(static_cast<size_t>(e)) : nullptr;
+    const float* pvals = pb ? pb->values.data() : nullptr;
+    const Brick* brick = pvals || invisible ? nullptr : table.Get(static_cast<size_t>(e));
     const float* vals = brick ? brick->values.data() : nullptr;
     const Brick* nb[8] = {brick};
     unsigned nb_known = 1;
     // Fast samples need all eight neighbours inside the array they read and inside the crop.
-    const bool inside_crop = padded || table.InteriorAt(c);
+    const bool inside_crop = !invisible && (padded || table.InteriorAt(c));
     const float* kv = pvals ? pvals : vals;                  // what the fast samples read
     const int row = pvals ? b + 1 : b, plane = row * row;
     const float fast_hi = pvals ? fb : fmask;               // their local coordinates' bound
@@ -781,6 +871,14 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         core_b = kfirst + static_cast<int64_t>(hi_q);
       }
     }
+    // Whether a cell of the padded brick with majorant cm holds nothing this ray can see.
+    auto cell_hidden = [&](float cm) {
+      return skip && (mip ? (cm == -INFINITY || cm <= best) : cm <= clear_f);
+    };
+    // The padded brick's majorant grid for the kernels, hiding cells at or below `up_to`.
+    auto majorant = [&](float up_to) {
+      return pb && skip ? detail::Majorant{pb->cell_max.data(), pb->cells, 1.f / kCell, up_to} : detail::Majorant{};
+    };
     for (; k < kend; ++k) {
       if (k == core_a) {
         const detail::Run run{kv, row, plane, bx, by, bz, sx, sy, sz, core_a - kfirst, core_b - kfirst};
@@ -788,11 +886,18 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
           // A blank brick: its samples away from its faces are all blank.
           taken += core_b - core_a;
         } else if (mip) {
-          taken += core_b - core_a;
-          const float m = detail::MipRun(run);
+          // Cells whose majorant cannot beat the ray's maximum are not sampled.
+          int64_t got = 0;
+          const float m = detail::MipRun(run, majorant(best == best ? best : -INFINITY), &got);
+          taken += got;
           if (m != -INFINITY && !(m <= best)) best = m;
+          if (best >= mip_saturated) {
+            done = true;
+            break;
+          }
         } else {
-          taken += detail::CompositeRun(run, clut, termination, acc);
+          // Cells whose majorant is transparent are not sampled.
+          taken += detail::CompositeRun(run, clut, termination, acc, majorant(clear_f));
           if (acc[3] < termination) {
             done = true;
             break;
@@ -810,6 +915,11 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       const float ux = bx + q * sx, uy = by + q * sy, uz = bz + q * sz;
       if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fast_hi && uy < fast_hi && uz < fast_hi) {
         if (!kv) continue;  // a blank brick away from its faces
+        if (pb && skip) {
+          const int cx = static_cast<int>(ux) / kCell, cy = static_cast<int>(uy) / kCell,
+                    cz = static_cast<int>(uz) / kCell;
+          if (cell_hidden(pb->cell_max[(static_cast<size_t>(cz) * pb->cells + cy) * pb->cells + cx])) continue;
+        }
         v = detail::SampleInBrick(kv, row, plane, ux, uy, uz);
       } else if (!pvals && !last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
                  uz < fb) {
@@ -831,11 +941,23 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         // The last segment, or near a face of a padded brick, or the table's first half voxel:
         // padded bricks serve these too where they can, so warm renders touch no decoded brick.
         const double tm = 0.5 * (ta + tb);
-        v = table.SampleAny(oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]);
+        const double pm[3] = {oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]};
+        if (last_seg) {
+          // Its own brick's bound decides, as for whole runs: an invisible brick is never read.
+          int64_t cl[3];
+          if (!table.BrickCoords(pm[0], pm[1], pm[2], cl)) continue;
+          const float bl = table.Bound(table.Linear(cl));
+          if (bl != bl || (mip ? (best == best && bl <= best) : table.Clear(table.Linear(cl)))) continue;
+        }
+        v = table.SampleAny(pm[0], pm[1], pm[2]);
       }
       if (v != v) continue;
       if (mip) {
         if (!(v <= best)) best = v;
+        if (best >= mip_saturated) {
+          done = true;
+          break;
+        }
         continue;
       }
       bool finished;
@@ -903,7 +1025,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     stats->predicted_ms = cost.ms;
     stats->bricks_read = table.loaded();
     stats->bricks_skipped = 0;
-    for (const auto& s : skipped) stats->bricks_skipped += s.load();
+    for (size_t e = 0; e < skipped.size(); ++e)
+      stats->bricks_skipped += skipped[e].load() && !table.Read(e);
     stats->samples = samples.load();
     stats->ms = ms;
   }

@@ -2,7 +2,7 @@
 
 namespace skybrick {
 
-std::shared_ptr<const Brick> BrickCache::Find(const BrickKey& key) {
+std::shared_ptr<const CacheEntry> BrickCache::Find(const BrickKey& key) {
   std::lock_guard<std::mutex> lock(mu_);
   auto it = index_.find(key);
   if (it == index_.end()) {
@@ -11,24 +11,25 @@ std::shared_ptr<const Brick> BrickCache::Find(const BrickKey& key) {
   }
   ++hits_;
   lru_.splice(lru_.begin(), lru_, it->second);
-  return it->second->brick;
+  return it->second->value;
 }
 
-void BrickCache::Insert(const BrickKey& key, std::shared_ptr<const Brick> brick) {
-  const int64_t bytes = static_cast<int64_t>(brick->Bytes());
+void BrickCache::Insert(const BrickKey& key, std::shared_ptr<const CacheEntry> entry) {
+  if (!entry) return;
+  const size_t bytes = entry->Bytes();  // outside the lock: entries may count their parts
   std::lock_guard<std::mutex> lock(mu_);
   if (auto it = index_.find(key); it != index_.end()) {
-    bytes_ -= static_cast<int64_t>(it->second->brick->Bytes());
+    bytes_ -= static_cast<int64_t>(it->second->bytes);
     lru_.erase(it->second);
     index_.erase(it);
   }
-  if (bytes > capacity_) return;
-  lru_.push_front({key, std::move(brick)});
+  if (static_cast<int64_t>(bytes) > capacity_) return;
+  lru_.push_front({key, std::move(entry), bytes});
   index_[key] = lru_.begin();
-  bytes_ += bytes;
+  bytes_ += static_cast<int64_t>(bytes);
   while (bytes_ > capacity_ && !lru_.empty()) {
     const Entry& victim = lru_.back();
-    bytes_ -= static_cast<int64_t>(victim.brick->Bytes());
+    bytes_ -= static_cast<int64_t>(victim.bytes);
     index_.erase(victim.key);
     lru_.pop_back();
     ++evictions_;

@@ -236,12 +236,12 @@ class StoreImpl final : public Store {
   const std::string& id() const override { return id_; }
   CacheStats cache_stats() const override { return opt_.cache->Stats(); }
 
-  std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const override {
-    return opt_.cache->Find(CacheKey(variant, level, method, brick));
+  BrickKey DerivedKey(uint32_t kind, int level, Method method, Index3 brick) const override {
+    return CacheKey(uint64_t{kind} + 1, level, method, brick);
   }
-  void KeepDerived(int variant, int level, Method method, Index3 brick,
-                   std::shared_ptr<const Brick> derived) const override {
-    opt_.cache->Insert(CacheKey(variant, level, method, brick), std::move(derived));
+  std::shared_ptr<const CacheEntry> FindDerived(const BrickKey& key) const override { return opt_.cache->Find(key); }
+  void KeepDerived(const BrickKey& key, std::shared_ptr<const CacheEntry> derived) const override {
+    opt_.cache->Insert(key, std::move(derived));
   }
 
   OpenShardStats open_shard_stats() const override {
@@ -375,12 +375,16 @@ class StoreImpl final : public Store {
     opt_.cache->Demote(CacheKey(0, level, method, brick));
   }
 
-  // The cache key of a brick: variant 0 is the decoded brick, derived ones share the cache under
-  // method codes 16 * variant + the grid.
-  BrickKey CacheKey(int variant, int level, Method method, Index3 brick) const {
+  // The cache key of a brick: this store's number; the kind of entry (0: the decoded brick, k + 1:
+  // a user's derived kind k), the level and the grid; the brick's linear index in its level.
+  BrickKey CacheKey(uint64_t kind, int level, Method method, Index3 brick) const {
     const Index3 nb = grids_[static_cast<size_t>(level)].BrickCount();
-    return BrickKey{number_, level, 16 * variant + GridIndex(EffectiveMethod(level, method)),
-                    (brick.z * nb.y + brick.y) * nb.x + brick.x};
+    BrickKey k;
+    k.words[0] = number_;
+    k.words[1] = (kind << 16) | (static_cast<uint64_t>(level) << 8) |
+                 static_cast<uint64_t>(GridIndex(EffectiveMethod(level, method)));
+    k.words[2] = static_cast<uint64_t>((brick.z * nb.y + brick.y) * nb.x + brick.x);
+    return k;
   }
 
   Result<std::shared_ptr<const Brick>> GetBrick(int level, Method method, Index3 brick,
@@ -392,7 +396,7 @@ class StoreImpl final : public Store {
     const BrickKey key = CacheKey(0, level, method, brick);
     if (auto hit = opt_.cache->Find(key)) {
       ++stats->bricks_touched;
-      return hit;
+      return std::static_pointer_cast<const Brick>(hit);  // only decoded bricks live under kind 0
     }
     SKYBRICK_ASSIGN_OR_RETURN(auto shard, GetShard(level, s, stats));
     auto out = std::make_shared<Brick>();

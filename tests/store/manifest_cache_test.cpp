@@ -76,6 +76,13 @@ TEST(Manifest, when_a_cube_has_no_finite_voxel_then_stats_are_null_not_nan) {
   EXPECT_TRUE(std::isnan(p->stats.min));
 }
 
+BrickKey Key(int64_t i) {
+  BrickKey k;
+  k.words[0] = 1;
+  k.words[2] = static_cast<uint64_t>(i);
+  return k;
+}
+
 std::shared_ptr<const Brick> MakeBrick(size_t floats) {
   auto b = std::make_shared<Brick>();
   b->values.assign(floats, 1.f);
@@ -85,35 +92,61 @@ std::shared_ptr<const Brick> MakeBrick(size_t floats) {
 TEST(BrickCache, when_over_budget_then_least_recently_used_bricks_go_first) {
   const size_t one = MakeBrick(1000)->Bytes();
   BrickCache cache(static_cast<int64_t>(one * 3));
-  for (int64_t i = 0; i < 3; ++i) cache.Insert({1, 0, 0, i}, MakeBrick(1000));
-  ASSERT_TRUE(cache.Find({1, 0, 0, 0}));  // 0 is now the most recent
-  cache.Insert({1, 0, 0, 3}, MakeBrick(1000));
-  EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
-  EXPECT_FALSE(cache.Find({1, 0, 0, 1}));
-  EXPECT_TRUE(cache.Find({1, 0, 0, 2}));
+  for (int64_t i = 0; i < 3; ++i) cache.Insert(Key(i), MakeBrick(1000));
+  ASSERT_TRUE(cache.Find(Key(0)));  // 0 is now the most recent
+  cache.Insert(Key(3), MakeBrick(1000));
+  EXPECT_TRUE(cache.Find(Key(0)));
+  EXPECT_FALSE(cache.Find(Key(1)));
+  EXPECT_TRUE(cache.Find(Key(2)));
   const CacheStats s = cache.Stats();
   EXPECT_EQ(s.entries, 3);
   EXPECT_EQ(s.evictions, 1);
   EXPECT_LE(s.bytes, s.capacity);
   EXPECT_EQ(s.hits, 3);
   EXPECT_EQ(s.misses, 1);
-  cache.Insert({1, 0, 0, 9}, MakeBrick(100000));  // larger than the budget: not kept
-  EXPECT_FALSE(cache.Find({1, 0, 0, 9}));
-  EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
+  cache.Insert(Key(9), MakeBrick(100000));  // larger than the budget: not kept
+  EXPECT_FALSE(cache.Find(Key(9)));
+  EXPECT_TRUE(cache.Find(Key(0)));
 }
 
 TEST(BrickCache, when_a_brick_is_demoted_then_it_is_the_first_to_go) {
   const size_t one = MakeBrick(1000)->Bytes();
   BrickCache cache(static_cast<int64_t>(one * 3));
-  for (int64_t i = 0; i < 3; ++i) cache.Insert({1, 0, 0, i}, MakeBrick(1000));
-  cache.Demote({1, 0, 0, 2});  // the most recent becomes the least
-  cache.Demote({1, 0, 0, 7});  // not cached: nothing happens
-  cache.Insert({1, 0, 0, 3}, MakeBrick(1000));
-  EXPECT_FALSE(cache.Find({1, 0, 0, 2}));
-  EXPECT_TRUE(cache.Find({1, 0, 0, 0}));
-  EXPECT_TRUE(cache.Find({1, 0, 0, 1}));
-  EXPECT_TRUE(cache.Find({1, 0, 0, 3}));
+  for (int64_t i = 0; i < 3; ++i) cache.Insert(Key(i), MakeBrick(1000));
+  cache.Demote(Key(2));  // the most recent becomes the least
+  cache.Demote(Key(7));  // not cached: nothing happens
+  cache.Insert(Key(3), MakeBrick(1000));
+  EXPECT_FALSE(cache.Find(Key(2)));
+  EXPECT_TRUE(cache.Find(Key(0)));
+  EXPECT_TRUE(cache.Find(Key(1)));
+  EXPECT_TRUE(cache.Find(Key(3)));
   EXPECT_EQ(cache.Stats().evictions, 1);
+}
+
+// An entry the cache knows only by its size, as a store's derived entries are.
+struct Opaque final : CacheEntry {
+  size_t bytes;
+  explicit Opaque(size_t b) : bytes(b) {}
+  size_t Bytes() const override { return bytes; }
+};
+
+TEST(BrickCache, when_entries_of_any_kind_share_it_then_their_own_sizes_fill_the_budget) {
+  BrickCache cache(1000);
+  cache.Insert(Key(1), std::make_shared<Opaque>(600));
+  BrickKey other = Key(1);
+  other.words[1] = 7;  // another word differs: another entry
+  cache.Insert(other, std::make_shared<Opaque>(300));
+  EXPECT_EQ(cache.Stats().bytes, 900);
+  EXPECT_EQ(cache.Stats().entries, 2);
+  auto hit = cache.Find(Key(1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->Bytes(), 600u);
+  cache.Insert(Key(2), std::make_shared<Opaque>(200));  // 1100 > 1000: the least recent goes
+  EXPECT_FALSE(cache.Find(other));
+  EXPECT_TRUE(cache.Find(Key(1)));
+  EXPECT_EQ(cache.Stats().bytes, 800);
+  cache.Insert(Key(3), nullptr);  // nothing to keep
+  EXPECT_EQ(cache.Stats().entries, 2);
 }
 
 }  // namespace

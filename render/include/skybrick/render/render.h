@@ -33,6 +33,11 @@ struct RenderRequest {
   // is), whose predicted time fits (at most kBudgetFill of the budget); else the coarsest level at
   // its longest step. See PredictRenderMs.
   double budget_ms = 0;
+  // Skip what the transfer function hides: bricks (never decoded) and majorant cells whose largest
+  // value is transparent (composite) or cannot beat the ray's maximum (MIP), and MIP rays once
+  // their maximum reaches the top of the colour map. The image is the same within float rounding
+  // and the lookup table's step; false (for tests and benchmarks) samples everything.
+  bool skip_invisible = true;
 };
 
 struct RenderStats {

@@ -1,4 +1,6 @@
-// A byte-bounded, thread-safe LRU cache of decoded bricks, shared by every store a process opens.
+// A byte-bounded, thread-safe LRU cache of decoded bricks and of entries derived from them, shared
+// by every store a process opens. The cache knows nothing of its users: it holds entries that say
+// their size under opaque keys that their owners form (the stores; Store::DerivedKey for others).
 #pragma once
 
 #include <cstdint>
@@ -11,32 +13,35 @@
 
 namespace skybrick {
 
+// Anything the cache can hold: it only asks the size, for its byte budget.
+struct CacheEntry {
+  virtual ~CacheEntry() = default;
+  virtual size_t Bytes() const = 0;
+};
+
 // A decoded brick: brick^3 floats, x fastest, NaN for blank (and for voxels outside the cube).
-// Bricks derived from stored ones (Store::KeepDerived) may be laid out otherwise: their maker says.
-struct Brick {
+struct Brick final : CacheEntry {
   std::vector<float> values;
   float min = 0, max = 0;  // over finite voxels; meaningless when finite_count == 0
   int64_t finite_count = 0;
-  uint32_t aux = 0;  // for a derived brick's maker (the renderer's padded bricks: which neighbours)
-  size_t Bytes() const { return values.size() * sizeof(float) + sizeof(Brick); }
+  size_t Bytes() const override { return values.size() * sizeof(float) + sizeof(Brick); }
 };
 
+// An opaque key: the cache compares and hashes its words, nothing more. Its owner decides what
+// they mean (a store: its number, then the grid and brick; see Store::DerivedKey).
 struct BrickKey {
-  uint64_t store = 0;  // a process-unique store number
-  int level = 0;
-  int method = 0;
-  int64_t linear = 0;  // the brick's linear index in its level
+  uint64_t words[3] = {0, 0, 0};
   bool operator==(const BrickKey& o) const {
-    return store == o.store && level == o.level && method == o.method && linear == o.linear;
+    return words[0] == o.words[0] && words[1] == o.words[1] && words[2] == o.words[2];
   }
 };
 
 struct BrickKeyHash {
   size_t operator()(const BrickKey& k) const {
-    uint64_t h = k.store * 0x9E3779B97F4A7C15ull;
-    h ^= (static_cast<uint64_t>(k.level) << 56) ^ (static_cast<uint64_t>(k.method) << 48);
-    h ^= static_cast<uint64_t>(k.linear) * 0xC2B2AE3D27D4EB4Full;
-    return static_cast<size_t>(h ^ (h >> 29));
+    uint64_t h = k.words[0] * 0x9E3779B97F4A7C15ull;
+    h ^= (k.words[1] + (h >> 31)) * 0xC2B2AE3D27D4EB4Full;
+    h ^= (k.words[2] + (h >> 29)) * 0x165667B19E3779F9ull;
+    return static_cast<size_t>(h ^ (h >> 32));
   }
 };
 
@@ -49,13 +54,13 @@ class BrickCache {
  public:
   explicit BrickCache(int64_t capacity_bytes) : capacity_(capacity_bytes) {}
 
-  // The cached brick or null. Counts a hit or a miss. O(1), thread-safe.
-  std::shared_ptr<const Brick> Find(const BrickKey& key);
-  // Inserts (or replaces) and evicts least-recently-used bricks beyond the byte budget. A brick
+  // The cached entry or null. Counts a hit or a miss. O(1), thread-safe.
+  std::shared_ptr<const CacheEntry> Find(const BrickKey& key);
+  // Inserts (or replaces) and evicts least-recently-used entries beyond the byte budget. An entry
   // larger than the whole budget is not kept. O(1) amortised, thread-safe.
-  void Insert(const BrickKey& key, std::shared_ptr<const Brick> brick);
-  // Moves the brick, if cached, to the least-recently-used end: it is evicted first. For bricks a
-  // caller has copied into a derived brick and will not read again soon. Thread-safe.
+  void Insert(const BrickKey& key, std::shared_ptr<const CacheEntry> entry);
+  // Moves the entry, if cached, to the least-recently-used end: it is evicted first. For entries a
+  // caller has copied into a derived one and will not read again soon. Thread-safe.
   void Demote(const BrickKey& key);
   CacheStats Stats() const;
   void Clear();
@@ -63,7 +68,8 @@ class BrickCache {
  private:
   struct Entry {
     BrickKey key;
-    std::shared_ptr<const Brick> brick;
+    std::shared_ptr<const CacheEntry> value;
+    size_t bytes;  // value->Bytes() when inserted
   };
   mutable std::mutex mu_;
   int64_t capacity_;

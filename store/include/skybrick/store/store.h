@@ -64,13 +64,17 @@ class Store {
   virtual Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
                                                          ReadStats* stats = nullptr) const = 0;
 
-  // Bricks derived from this store's bricks (the renderer's padded bricks), kept in the store's
-  // brick cache beside the decoded ones under their own `variant` (1..15), so that both share one
-  // byte budget and one LRU order. FindDerived: the cached one or null (a miss is not an error: the
-  // caller makes it and keeps it). Thread-safe.
-  virtual std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const = 0;
-  virtual void KeepDerived(int variant, int level, Method method, Index3 brick,
-                           std::shared_ptr<const Brick> derived) const = 0;
+  // Entries derived from this store's bricks (the renderer's padded bricks, say), kept in the
+  // store's cache beside the decoded bricks so that both share one byte budget and one LRU order.
+  // The caller names its kind of entry with `kind` (any number it picks for itself; kinds never
+  // meet the decoded bricks' keys); the store and the cache know nothing of what an entry holds.
+  // DerivedKey: the key of that kind's entry for (level, method, brick); O(1). FindDerived: the
+  // cached entry or null (a miss is not an error: the caller makes it and keeps it). The entry
+  // found is the one kept under the key, so the caller may cast it back to its own type.
+  // Thread-safe.
+  virtual BrickKey DerivedKey(uint32_t kind, int level, Method method, Index3 brick) const = 0;
+  virtual std::shared_ptr<const CacheEntry> FindDerived(const BrickKey& key) const = 0;
+  virtual void KeepDerived(const BrickKey& key, std::shared_ptr<const CacheEntry> derived) const = 0;
   // Marks a decoded brick, if cached, as the first to evict (BrickCache::Demote): the renderer does
   // so for bricks it only read to make padded ones, so that a cache too small for both keeps the
   // padded ones.
