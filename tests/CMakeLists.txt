@@ -24,7 +24,7 @@ skybrick_test(lod_test lod/roi_test.cpp lod/products_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp)
 skybrick_test(cmd_test cmd/cli_test.cpp)
-skybrick_test(render_test render/render_test.cpp)
+skybrick_test(render_test render/render_test.cpp render/skip_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)
 target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB

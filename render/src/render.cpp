@@ -111,15 +111,15 @@ class BrickTable {
     bound_.assign(count, kNaN);
   }
 
-  // Reads the max pyramid where it holds 8^3 blocks of this level (or its top level, finer, when
-  // the pyramid ends sooner) and bounds each brick by the largest value its samples can read: the
+  // Reads the max pyramid where its voxels are a quarter of a brick on a side (8^3 blocks of this
+  // level for 32^3 bricks; the top level, finer, when the pyramid ends sooner) and bounds each brick by the largest value its samples can read: the
   // brick and the first voxel layer above it on each axis (samples belong to the brick of their
   // lower trilinear neighbour). Those bounds decide which bricks are never decoded. Errors from
   // the store.
   Status LoadBounds() {
     const Manifest& m = store_.manifest();
     const int top = m.level_count() - 1;
-    const int c = std::min(top, level_ + 3);
+    const int c = std::min(top, level_ + std::max(0, Log2(m.brick) - 2));
     const int shift = c - level_;  // a level-c voxel covers 2^shift level voxels
     const Index3 cd = m.levels[static_cast<size_t>(c)].dims;
     const int64_t b = m.brick;
@@ -918,7 +918,10 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         if (pb && skip) {
           const int cx = static_cast<int>(ux) / kCell, cy = static_cast<int>(uy) / kCell,
                     cz = static_cast<int>(uz) / kCell;
-          if (cell_hidden(pb->cell_max[(static_cast<size_t>(cz) * pb->cells + cy) * pb->cells + cx])) continue;
+          if (cell_hidden(pb->cell_max[(static_cast<size_t>(cz) * pb->cells + cy) * pb->cells + cx])) {
+            --taken;  // not taken after all
+            continue;
+          }
         }
         v = detail::SampleInBrick(kv, row, plane, ux, uy, uz);
       } else if (!pvals && !last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
@@ -945,9 +948,11 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         if (last_seg) {
           // Its own brick's bound decides, as for whole runs: an invisible brick is never read.
           int64_t cl[3];
-          if (!table.BrickCoords(pm[0], pm[1], pm[2], cl)) continue;
-          const float bl = table.Bound(table.Linear(cl));
-          if (bl != bl || (mip ? (best == best && bl <= best) : table.Clear(table.Linear(cl)))) continue;
+          const float bl = table.BrickCoords(pm[0], pm[1], pm[2], cl) ? table.Bound(table.Linear(cl)) : kNaN;
+          if (bl != bl || (mip ? (best == best && bl <= best) : table.Clear(table.Linear(cl)))) {
+            --taken;
+            continue;
+          }
         }
         v = table.SampleAny(pm[0], pm[1], pm[2]);
       }

@@ -1,0 +1,160 @@
+// Skipping what the transfer function hides: the images equal those that sample everything, and
+// what is skipped is never decoded.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include "common/test_util.h"
+#include "skybrick/render/render.h"
+
+namespace skybrick {
+namespace {
+
+using testing::Cube;
+using testing::TempDir;
+
+// The largest difference between two images in 8-bit steps (round(v * 255) per channel).
+int MaxStep8(const Image& a, const Image& b) {
+  int worst = 0;
+  for (size_t i = 0; i < a.rgba.size(); ++i) {
+    const auto q = [](float v) { return static_cast<int>(std::lround(std::min(1.f, std::max(0.f, v)) * 255)); };
+    worst = std::max(worst, std::abs(q(a.rgba[i]) - q(b.rgba[i])));
+  }
+  return worst;
+}
+
+struct Window {
+  const char* name;
+  double vmin, vmax;
+  Stretch stretch;
+  std::vector<std::pair<double, double>> opacity;
+};
+
+TEST(RenderSkip, when_skipping_then_images_equal_those_that_sample_everything_within_one_step_in_8_bits) {
+  TempDir t;
+  // Uniform noise in [-1, 1] with a bright blob: most of a high window is transparent.
+  Cube c = testing::MakeCube({48, 40, 36}, 7);
+  for (int z = 20; z < 30; ++z)
+    for (int y = 6; y < 18; ++y)
+      for (int x = 25; x < 40; ++x) c.at(x, y, z) += 4.f;
+  for (int x = 0; x < 48; ++x) c.at(x, 39, 0) = std::nanf("");  // a few blanks
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  const Window windows[] = {
+      {"robust", -1, 1, Stretch::kLinear, {{0, 0}, {1, 0.05}}},
+      {"sparse", 0.98, 5, Stretch::kLinear, {{0, 0}, {1, 0.1}}},
+      {"sparse sqrt, zero ramp to 0.2", 0.5, 5, Stretch::kSqrt, {{0, 0}, {0.2, 0}, {1, 0.3}}},
+      {"hides everything", 100, 200, Stretch::kLinear, {{0, 0}, {1, 0.1}}},
+      {"hides nothing", -10, 5, Stretch::kAsinh, {{0, 0.01}, {1, 0.2}}},
+  };
+  struct View {
+    std::optional<Vec3> eye;
+    std::optional<double> ortho;
+    int level;
+    std::optional<Box3> crop;
+  };
+  const View views[] = {
+      {std::nullopt, std::nullopt, 0, std::nullopt},                 // the default camera
+      {Vec3{-30, 20.5, 18.5}, 40.0, 0, std::nullopt},               // along +x, orthographic
+      {Vec3{70, 90, -40}, std::nullopt, 0, std::nullopt},           // oblique, from below
+      {Vec3{70, 90, -40}, std::nullopt, 1, std::nullopt},           // a coarser level
+      {std::nullopt, std::nullopt, 0, Box3({3, 5, 2}, {41, 33, 30})},  // a crop: unpadded bricks too
+  };
+  int64_t sparse_samples[2][2] = {{0, 0}, {0, 0}};  // [mode][skip]
+  for (const RenderMode mode : {RenderMode::kComposite, RenderMode::kMip})
+    for (const Window& w : windows)
+      for (const View& v : views) {
+        RenderRequest r;
+        r.mode = mode;
+        r.camera.width = 72;
+        r.camera.height = 48;
+        r.camera.eye = v.eye;
+        r.camera.ortho = v.ortho;
+        r.crop = v.crop;
+        r.level = v.level;
+        r.step = 0.5;
+        r.tf.vmin = w.vmin;
+        r.tf.vmax = w.vmax;
+        r.tf.stretch = w.stretch;
+        r.tf.opacity = w.opacity;
+        r.tf.colormap = Colormap::kViridis;
+        RenderStats with, without;
+        auto a = Render(*s, r, &with);
+        r.skip_invisible = false;
+        auto b = Render(*s, r, &without);
+        ASSERT_TRUE(a.ok() && b.ok());
+        const std::string what = std::string(mode == RenderMode::kMip ? "mip " : "composite ") + w.name +
+                                 " level " + std::to_string(v.level) + (v.crop ? " crop" : "");
+        EXPECT_LE(MaxStep8(*a, *b), 1) << what;
+        EXPECT_LE(with.samples, without.samples) << what << " " << with.samples << " " << without.samples;
+        EXPECT_EQ(without.bricks_skipped, 0) << what;
+        if (std::string(w.name) == "sparse" && v.level == 0 && !v.crop && !v.eye) {
+          sparse_samples[mode == RenderMode::kMip][1] = with.samples;
+          sparse_samples[mode == RenderMode::kMip][0] = without.samples;
+        }
+        if (mode == RenderMode::kComposite && std::string(w.name) == "hides everything") {
+          EXPECT_EQ(with.bricks_read, 0) << what;
+          EXPECT_GT(with.bricks_skipped, 0) << what;
+          EXPECT_EQ(with.samples, 0) << what;
+          for (size_t i = 3; i < a->rgba.size(); i += 4) ASSERT_EQ(a->rgba[i], 0.f) << what;
+        }
+        if (mode == RenderMode::kComposite && std::string(w.name) == "hides nothing")
+          EXPECT_EQ(with.bricks_skipped, 0) << what;
+      }
+  // The sparse window skips most composite samples (most cells hold no value above 0.98) and
+  // some MIP ones (cells that cannot beat the ray's maximum).
+  EXPECT_LT(sparse_samples[0][1] * 2, sparse_samples[0][0]);
+  EXPECT_LT(sparse_samples[1][1], sparse_samples[1][0]);
+}
+
+TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
+  TempDir t;
+  // 24^3 in 8^3 bricks (3 x 3 x 3): bright voxels only inside brick (1, 1, 1), away from its
+  // faces, so its first layers are 0 like everything else.
+  Cube c{{24, 24, 24}, std::vector<float>(24 * 24 * 24, 0.f)};
+  for (int z = 10; z < 15; ++z)
+    for (int y = 10; y < 15; ++y)
+      for (int x = 10; x < 15; ++x) c.at(x, y, z) = 10.f;
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  RenderRequest r;
+  r.camera.width = 64;
+  r.camera.height = 64;
+  r.level = 0;
+  r.tf.vmin = 1;
+  r.tf.vmax = 10;
+  RenderStats st;
+  auto img = Render(*s, r, &st);
+  ASSERT_TRUE(img.ok());
+  // Read: brick (1, 1, 1) and the seven above it, whose first layers its padded brick holds.
+  EXPECT_EQ(st.bricks_read, 8);
+  EXPECT_EQ(st.bricks_read + st.bricks_skipped, 27);
+  // The store's own counter: a brick the render decoded is cached (no decode now); one it skipped
+  // is decoded now for the first time. Bricks (0, 0, 0) and (0, 1, 1) sit beside the bright one
+  // (a bound dilated over neighbours would have decoded them), yet their samples see only zeros.
+  for (const Index3 b : {Index3{0, 0, 0}, Index3{0, 1, 1}, Index3{1, 0, 1}, Index3{0, 0, 2}}) {
+    ReadStats rs;
+    ASSERT_TRUE(s->ReadBrick(0, Method::kData, b, &rs).ok());
+    EXPECT_EQ(rs.bricks_loaded, 1) << b.ToString() << " was decoded by the render";
+  }
+  for (const Index3 b : {Index3{1, 1, 1}, Index3{2, 2, 2}}) {
+    ReadStats rs;
+    ASSERT_TRUE(s->ReadBrick(0, Method::kData, b, &rs).ok());
+    EXPECT_EQ(rs.bricks_loaded, 0) << b.ToString() << " was not decoded by the render";
+  }
+  // The bright block shows; with everything hidden nothing is decoded at all.
+  float peak = 0;
+  for (size_t i = 3; i < img->rgba.size(); i += 4) peak = std::max(peak, img->rgba[i]);
+  EXPECT_GT(peak, 0.1f);
+  r.tf.vmin = 20, r.tf.vmax = 30;
+  ASSERT_TRUE(s->ReadBrick(0, Method::kData, {0, 0, 0}, nullptr).ok());
+  const CacheStats before = s->cache_stats();
+  ASSERT_TRUE(Render(*s, r, &st).ok());
+  EXPECT_EQ(st.bricks_read, 0);
+  EXPECT_EQ(st.bricks_skipped, 27);
+  EXPECT_EQ(s->cache_stats().entries, before.entries) << "nothing new decoded or derived";
+}
+
+}  // namespace
+}  // namespace skybrick
