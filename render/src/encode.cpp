@@ -23,18 +23,23 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format, int
     return InvalidArgument("format '" + format + "' is not one of png jpeg exr");
   }
   // 8-bit formats are quantised here (round to nearest), so OpenImageIO only compresses.
+  // PNG's alpha is straight, EXR's premultiplied; JPEG shows the colour over the background.
+  Image converted;
+  if (format == "png" && img.premultiplied) converted = ToStraightAlpha(img);
+  else if (format == "exr") converted = ToPremultipliedAlpha(img);
+  const Image& src = converted.rgba.empty() ? img : converted;
   const size_t n = static_cast<size_t>(img.width) * img.height;
   std::vector<float> pixels;
   std::vector<unsigned char> pixels8;
   if (type == OIIO::TypeDesc::FLOAT) {
     pixels.resize(n * channels);
     for (size_t i = 0; i < n; ++i)
-      for (int c = 0; c < channels; ++c) pixels[i * channels + c] = img.rgba[i * 4 + c];
+      for (int c = 0; c < channels; ++c) pixels[i * channels + c] = src.rgba[i * 4 + c];
   } else {
     pixels8.resize(n * channels);
     for (size_t i = 0; i < n; ++i)
       for (int c = 0; c < channels; ++c) {
-        const float v = std::min(1.f, std::max(0.f, img.rgba[i * 4 + c]));
+        const float v = std::min(1.f, std::max(0.f, src.rgba[i * 4 + c]));
         pixels8[i * channels + c] = static_cast<unsigned char>(v * 255.f + 0.5f);
       }
   }

@@ -577,6 +577,34 @@ double ModelMs(const RenderCost& c, RenderMode mode, double pixels, int threads)
 
 }  // namespace
 
+Image ToStraightAlpha(const Image& image) {
+  Image out = image;
+  out.premultiplied = false;
+  if (!image.premultiplied) return out;
+  for (size_t i = 0; i + 3 < out.rgba.size(); i += 4) {
+    float* px = &out.rgba[i];
+    const float a = px[3];
+    for (int q = 0; q < 3; ++q) {
+      const float c = px[q] - (1 - a) * image.background[q];  // the premultiplied colour
+      px[q] = a > 0 ? std::min(1.f, std::max(0.f, c / a)) : image.background[q];
+    }
+  }
+  return out;
+}
+
+Image ToPremultipliedAlpha(const Image& image) {
+  Image out = image;
+  out.premultiplied = true;
+  for (int q = 0; q < 3; ++q) out.background[q] = 0;
+  for (size_t i = 0; i + 3 < out.rgba.size(); i += 4) {
+    float* px = &out.rgba[i];
+    const float a = px[3];
+    for (int q = 0; q < 3; ++q)
+      px[q] = image.premultiplied ? px[q] - (1 - a) * image.background[q] : px[q] * a;
+  }
+  return out;
+}
+
 Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req, int level, double step,
                                    int threads) {
   const Manifest& m = store.manifest();
@@ -711,6 +739,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   img.width = cam.width();
   img.height = cam.height();
   img.rgba.assign(static_cast<size_t>(img.width) * img.height * 4, 0.f);
+  img.premultiplied = !mip;
+  for (int q = 0; q < 3; ++q) img.background[q] = tf.background[q];
   std::atomic<int64_t> samples{0};
   // Composite lookup table over the linear normalised value u = (v - vmin) / (vmax - vmin) in 4096
   // steps: the opacity of a whole segment of `step` voxels and the colour premultiplied by it,

@@ -158,3 +158,56 @@ TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+TEST(RenderAlpha, when_a_composite_is_made_straight_then_colour_is_divided_by_alpha_and_shows_the_same) {
+  Image img;
+  img.width = 3;
+  img.height = 1;
+  img.premultiplied = true;
+  img.background[0] = 0.2f, img.background[1] = 0.f, img.background[2] = 1.f;
+  // Premultiplied C = (0.3, 0.15, 0) at alpha 0.6 over the background; an opaque pixel; an empty one.
+  img.rgba = {0.3f + 0.4f * 0.2f, 0.15f, 0.4f, 0.6f, 0.5f, 0.25f, 1.f, 1.f, 0.2f, 0.f, 1.f, 0.f};
+  const Image s = ToStraightAlpha(img);
+  EXPECT_FALSE(s.premultiplied);
+  const float expect[12] = {0.5f, 0.25f, 0.f, 0.6f, 0.5f, 0.25f, 1.f, 1.f, 0.2f, 0.f, 1.f, 0.f};
+  for (int i = 0; i < 12; ++i) EXPECT_NEAR(s.rgba[static_cast<size_t>(i)], expect[i], 1e-6f) << i;
+  // Straight over the background gives back what the render showed.
+  for (int q = 0; q < 3; ++q)
+    EXPECT_NEAR(s.rgba[static_cast<size_t>(q)] * 0.6f + 0.4f * img.background[q], img.rgba[static_cast<size_t>(q)], 1e-6f);
+  const Image p = ToPremultipliedAlpha(img);
+  EXPECT_NEAR(p.rgba[0], 0.3f, 1e-6f);
+  EXPECT_NEAR(p.rgba[2], 0.f, 1e-6f);
+  EXPECT_NEAR(p.rgba[8], 0.f, 1e-6f);  // nothing where alpha is 0
+}
+
+TEST(RenderAlpha, when_a_translucent_white_box_is_composited_then_straight_rgb_is_white_not_alpha) {
+  TempDir t;
+  Cube c{{16, 16, 16}, std::vector<float>(4096, 1.f)};
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  RenderRequest r;
+  r.camera.width = 8;
+  r.camera.height = 8;
+  r.camera.eye = Vec3{-10, 8, 8};
+  r.camera.center = Vec3{8, 8, 8};
+  r.camera.up = Vec3{0, 0, 1};
+  r.camera.ortho = 4.0;
+  r.tf.vmin = 0, r.tf.vmax = 1;
+  r.tf.opacity = {{0, 0}, {1, 0.05}};
+  r.level = 0;
+  auto img = Render(*s, r, nullptr);
+  ASSERT_TRUE(img.ok());
+  EXPECT_TRUE(img->premultiplied);
+  const float a = img->rgba[3];
+  EXPECT_NEAR(a, 1 - std::pow(0.95, 16.0), 2e-3);
+  EXPECT_NEAR(img->rgba[0], a, 1e-5f) << "premultiplied white: rgb = alpha";
+  const Image st = ToStraightAlpha(*img);
+  EXPECT_NEAR(st.rgba[0], 1.f, 1e-5f) << "straight white";
+  EXPECT_NEAR(st.rgba[3], a, 1e-6f);
+}
+
+}  // namespace
+}  // namespace skybrick

@@ -53,7 +53,18 @@ struct RenderStats {
 struct Image {
   int width = 0, height = 0;
   std::vector<float> rgba;  // row-major from the top, 4 floats a pixel, linear [0, 1]
+  // Composite renders: rgb is the colour premultiplied by alpha, composited over `background`
+  // (rgb = C + (1 - alpha) background, C the premultiplied colour), so that it shows as intended
+  // where alpha is ignored (JPEG). Otherwise rgb is the colour itself (straight alpha).
+  bool premultiplied = false;
+  float background[3] = {0, 0, 0};
 };
+
+// The image with straight (unassociated) alpha, as PNG holds it: rgb = C / alpha (the background
+// where alpha is 0), so that a viewer compositing it over `background` shows the render. O(pixels).
+Image ToStraightAlpha(const Image& image);
+// The image with premultiplied (associated) alpha and no background, as OpenEXR holds it: rgb = C.
+Image ToPremultipliedAlpha(const Image& image);
 
 // Errors: InvalidArgument for bad parameters (image size, step, crop, level); DataLoss from the
 // store. Thread-safe; uses the TBB arena for tiles. The image does not depend on the thread count.
@@ -77,7 +88,9 @@ Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& requ
 // The level `auto` picks for this request (exposed for tests and the viewer).
 Result<int> AutoLevel(const Store& store, const RenderRequest& request, const Camera& camera);
 
-// PNG and JPEG are 8-bit sRGB-less (values * 255); EXR keeps the floats. Errors: InvalidArgument
+// PNG and JPEG are 8-bit sRGB-less (values * 255); EXR keeps the floats. PNG holds straight alpha
+// (ToStraightAlpha), EXR premultiplied alpha (ToPremultipliedAlpha), JPEG the colour over the
+// background. Errors: InvalidArgument
 // for an unknown format, Internal when OpenImageIO fails.
 Result<std::string> EncodeImage(const Image& image, const std::string& format, int png_level = 6);
 
