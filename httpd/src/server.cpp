@@ -389,6 +389,7 @@ class ServerImpl final : public Server {
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
     detail::Reservation render_slot(&renders_, 1);
     RenderStats stats;
+    parsed->request.cost_model = cost_models_.For(store.path());  // one per cube: no cross-talk
     auto image = Render(store, parsed->request, &stats);
     if (!image.ok()) return Reply(res, image.status());
     auto bytes = EncodeImage(*image, parsed->format);
@@ -592,6 +593,7 @@ class ServerImpl final : public Server {
   ServerOptions opt_;
   std::shared_ptr<BrickCache> cache_;
   std::map<std::string, Cube> cubes_;
+  RenderCostModels cost_models_;  // budget renders' models, one per cube (by store path)
   httplib::Server svr_;
   int listen_fd_ = -1;
   int max_connections_ = 0;

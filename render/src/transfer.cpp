@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "skybrick/store/units.h"
 
@@ -81,6 +82,29 @@ double TransferFunction::TransparentBelow() const {
     t = opacity[k].first;
   }
   return 1;
+}
+
+double TransferFunction::TransparentUpTo() const {
+  const double t = TransparentBelow();
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (t < 0) return -kInf;
+  if (t >= 1) return kInf;
+  double lin = t;  // the stretch inverted
+  switch (stretch) {
+    case Stretch::kLinear: break;
+    case Stretch::kSqrt: lin = t * t; break;
+    case Stretch::kLog: lin = (std::pow(1001.0, t) - 1) / 1000; break;
+    case Stretch::kAsinh: lin = std::sinh(t * std::asinh(10.0)) / 10; break;
+  }
+  double v = vmax > vmin ? vmin + lin * (vmax - vmin) : vmin;
+  for (int i = 0; i < 64 && Normalize(v) > t; ++i) v = std::nextafter(v, -kInf);
+  return Normalize(v) <= t ? v : -kInf;
+}
+
+double TransferFunction::SaturatedFrom() const {
+  double v = vmax > vmin ? vmax : vmin;
+  if (Normalize(v) < 1) v = std::nextafter(v, std::numeric_limits<double>::infinity());
+  return Normalize(v) >= 1 ? v : std::numeric_limits<double>::infinity();
 }
 
 Result<std::vector<std::pair<double, double>>> ParseOpacity(const std::string& text) {

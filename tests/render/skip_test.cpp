@@ -211,3 +211,43 @@ TEST(RenderAlpha, when_a_translucent_white_box_is_composited_then_straight_rgb_i
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+TEST(RenderCostModel, when_one_model_observes_then_only_it_moves_and_inside_the_dead_band_nothing_does) {
+  RenderCostModels models;
+  auto a = models.For("/data/a.skyb"), b = models.For("/data/b.skyb");
+  EXPECT_EQ(models.For("/data/a.skyb"), a);  // one per key
+  a->Observe(RenderMode::kComposite, 100, 110);  // within 15 %: kept
+  EXPECT_EQ(a->ratio(RenderMode::kComposite), 1.0);
+  a->Observe(RenderMode::kComposite, 100, 200);  // twice the prediction: 1 * (0.75 + 0.25 * 2)
+  EXPECT_DOUBLE_EQ(a->ratio(RenderMode::kComposite), 1.25);
+  EXPECT_EQ(a->ratio(RenderMode::kMip), 1.0);
+  EXPECT_EQ(b->ratio(RenderMode::kComposite), 1.0);
+  const RenderCost c{100, 1e6, 1e4, 0};
+  EXPECT_DOUBLE_EQ(a->Ms(c, RenderMode::kComposite, 1e4, 2), 1.25 * b->Ms(c, RenderMode::kComposite, 1e4, 2));
+}
+
+TEST(RenderCostModel, when_renders_run_without_a_model_then_later_predictions_do_not_change) {
+  TempDir t;
+  Cube c = testing::MakeCube({32, 32, 32}, 3);
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  RenderRequest r;
+  r.camera.width = 40;
+  r.camera.height = 30;
+  const double before = PredictRenderMs(*s, r, 0, 0.5, 2)->ms;
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(Render(*s, r, nullptr).ok());  // warm ones among them
+  EXPECT_EQ(PredictRenderMs(*s, r, 0, 0.5, 2)->ms, before) << "no process-wide correction";
+  // With a model, the model (and only it) learns.
+  auto mine = std::make_shared<RenderCostModel>();
+  r.cost_model = mine;
+  r.budget_ms = 1e-3;  // predicts; the warm render's time is far from the prediction or not
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(Render(*s, r, nullptr).ok());
+  r.cost_model = nullptr;
+  EXPECT_EQ(PredictRenderMs(*s, r, 0, 0.5, 2)->ms, before);
+}
+
+}  // namespace
+}  // namespace skybrick

@@ -8,12 +8,12 @@
 #include <vector>
 
 #include "skybrick/render/camera.h"
+#include "skybrick/render/cost_model.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
 
-enum class RenderMode { kComposite, kMip };
 
 constexpr int kMaxImageSide = 8192;
 constexpr int64_t kMaxImagePixels = int64_t{4096} * 4096;
@@ -38,6 +38,10 @@ struct RenderRequest {
   // their maximum reaches the top of the colour map. The image is the same within float rounding
   // and the lookup table's step; false (for tests and benchmarks) samples everything.
   bool skip_invisible = true;
+  // The cost model budget renders ask and warm renders correct (see RenderCostModel): a server
+  // keeps one per cube, so that no render's choice depends on renders of other cubes. Null: the
+  // fitted coefficients alone, and nothing is learnt.
+  std::shared_ptr<RenderCostModel> cost_model;
 };
 
 struct RenderStats {
@@ -72,17 +76,10 @@ Result<Image> Render(const Store& store, const RenderRequest& request, RenderSta
 
 // The cost model behind `budget`: the time a render of this request at `level` and `step` should
 // take on this machine with `threads` threads, from the rays, samples and brick runs its view
-// implies (measured on a 48 x 48 grid of its rays, so blank and invisible bricks and early
-// termination are not foreseen: the prediction errs high), with coefficients fitted on the
-// project's machine (bench/RESULTS.md) and scaled by how the previous renders of the same mode in
-// this process compared with their predictions.
-// A budget's rung fits when its predicted time is at most this share of the budget: the model's
-// median error is 6-8 %, so most renders then land within the budget.
-constexpr double kBudgetFill = 0.9;
-struct RenderCost {
-  double rays = 0, samples = 0, runs = 0;  // rays that meet the volume; samples; brick runs
-  double ms = 0;
-};
+// implies (measured on a 48 x 48 grid of its rays, so blank and invisible bricks, skipped cells
+// and early termination are not foreseen: the prediction errs high), with coefficients fitted on
+// the project's machine (bench/RESULTS.md) and scaled by request.cost_model's correction (none
+// without one). Errors: InvalidArgument for a level or view that does not exist. O(48^2).
 Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& request, int level, double step,
                                    int threads);
 // The level `auto` picks for this request (exposed for tests and the viewer).

@@ -32,6 +32,12 @@ struct TransferFunction {
   double Opacity(double t) const;            // in [0, 1]
   // The largest t whose opacity is 0 (so values at or below vmin + that never contribute).
   double TransparentBelow() const;
+  // The largest value whose opacity is 0 with every value below it transparent too (values at or
+  // below it never contribute): -inf when no value is transparent, +inf when all are. O(1).
+  double TransparentUpTo() const;
+  // The smallest value whose normalised value is 1: every value from it up has the same colour
+  // (+inf if none). O(1).
+  double SaturatedFrom() const;
 };
 
 // Parses "a" (a scalar) or "t0:a0,t1:a1,..." (points). Errors quote the text.

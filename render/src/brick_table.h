@@ -1,0 +1,464 @@
+// The renderer's view of one level's bricks: which ones a crop touches, a conservative bound of
+// what each one's samples can read (so invisible bricks are never decoded), their decoded and
+// padded forms, and samplers for the places the tight kernels do not reach.
+#pragma once
+
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+#include "kernels.h"
+#include "skybrick/store/pyramid.h"
+#include "skybrick/store/store.h"
+
+namespace skybrick::detail {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+// The renderer's kind of derived entry in the store's cache (Store::DerivedKey).
+constexpr uint32_t kPaddedKind = 1;
+// The edge of a majorant cell in voxels: a padded brick keeps, per cell, the largest value its
+// samples can read, so rays skip a cell's samples when that value is transparent (composite) or
+// cannot beat the ray's maximum (MIP). Smaller cells skip more of a noisy cube (a cell's samples
+// read (kCell + 1)^3 voxels: at 3 sigma of white noise 27 voxels hold one above it 4 % of the
+// time, 125 voxels 16 %) but cost more cell steps; bench/RESULTS.md.
+constexpr int kCell = 2;
+
+// A brick with one more layer on each axis's upper side (see BrickTable::GetPadded) and its
+// majorant grid.
+struct PaddedBrick final : CacheEntry {
+  std::vector<float> values;    // (b + 1)^3, rows b + 1 apart
+  std::vector<float> cell_max;  // cells^3, x fastest: per cell of kCell^3 voxels, the largest
+                                // finite value among the cell's voxels and the layer above it on
+                                // each axis (all a sample whose lower trilinear neighbour lies in
+                                // the cell reads); -inf when none is finite
+  int cells = 0;                // per axis: b / kCell
+  uint32_t stored = 0;          // bit m: the neighbour at offset (m & 1, m >> 1 & 1, m >> 2) is stored
+  size_t Bytes() const override {
+    return (values.size() + cell_max.size()) * sizeof(float) + sizeof(PaddedBrick);
+  }
+};
+
+// The padded brick of a brick from it and its seven upper neighbours src[m] (at offset (m & 1,
+// m >> 1 & 1, m >> 2); null where blank or beyond the level), `brick` voxels on a side: the
+// values written once, row by row (no fill before the copy: filling every padded brick with NaN
+// first cost a sixth of a first render), and the majorant grid computed separably. `stored` is
+// left 0 for the caller. Errors: InvalidArgument without src[0], Internal for a brick of another
+// size. O(brick^3).
+Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick);
+
+// floor(x) as an integer, for |x| < 2^62, without a libm call.
+inline int64_t FloorInt(double x) {
+  const int64_t i = static_cast<int64_t>(x);
+  return i - (static_cast<double>(i) > x);
+}
+
+inline int Log2(int v) {
+  int l = 0;
+  while ((1 << (l + 1)) <= v) ++l;
+  return l;
+}
+
+// The bricks of one level that the crop box touches, decoded on first use by whichever tile needs
+// them, with a conservative value bound per brick (the largest value its samples can read, from
+// the max pyramid) so that whole bricks can be skipped without being decoded, and their padded
+// bricks (MakePaddedBrick), made on first use and kept in the store's cache. Thread-safe: tiles
+// share one table.
+class BrickTable {
+ public:
+  BrickTable(const Store& store, int level, Method method, const Box3& crop_level)
+      : store_(store), level_(level), method_(method) {
+    const Manifest& m = store.manifest();
+    grid_ = LevelGrid{m.levels[static_cast<size_t>(level)].dims, m.brick, m.shard_xy};
+    crop_ = crop_level;
+    const int b = m.brick;
+    shift_ = Log2(b);  // bricks are powers of two (checked at ingest and in the manifest)
+    mask_ = b - 1;
+    lo_ = {crop_level.inclusive_min().x / b, crop_level.inclusive_min().y / b, crop_level.inclusive_min().z / b};
+    hi_ = {(crop_level.exclusive_max().x - 1) / b + 1, (crop_level.exclusive_max().y - 1) / b + 1,
+           (crop_level.exclusive_max().z - 1) / b + 1};
+    n_ = {hi_.x - lo_.x, hi_.y - lo_.y, hi_.z - lo_.z};
+    const size_t count = static_cast<size_t>(n_.Volume());
+    bricks_.resize(count);
+    ptr_ = std::vector<std::atomic<const Brick*>>(count);
+    done_ = std::vector<std::atomic<uint8_t>>(count);
+    padded_.resize(count);
+    pptr_ = std::vector<std::atomic<const PaddedBrick*>>(count);
+    pdone_ = std::vector<std::atomic<uint8_t>>(count);
+    counted_ = std::vector<std::atomic<uint8_t>>(count);
+    used_ = std::vector<std::atomic<uint8_t>>(count);
+    bound_.assign(count, kNaN);
+  }
+
+  // Reads the max pyramid where its voxels are a quarter of a brick on a side (8^3 blocks of this
+  // level for 32^3 bricks; the top level, finer, when the pyramid ends sooner) and bounds each brick by the largest value its samples can read: the
+  // brick and the first voxel layer above it on each axis (samples belong to the brick of their
+  // lower trilinear neighbour). Those bounds decide which bricks are never decoded. Errors from
+  // the store.
+  Status LoadBounds() {
+    const Manifest& m = store_.manifest();
+    const int top = m.level_count() - 1;
+    const int c = std::min(top, level_ + std::max(0, Log2(m.brick) - 2));
+    const int shift = c - level_;  // a level-c voxel covers 2^shift level voxels
+    const Index3 cd = m.levels[static_cast<size_t>(c)].dims;
+    const int64_t b = m.brick;
+    Index3 hi_vox;
+    for (int a = 0; a < 3; ++a) hi_vox[a] = std::min(hi_[a] * b + 1, grid_.dims[a]);
+    const Box3 cbox =
+        LevelBoxFromLevel0(Level0BoxFromLevel(Box3({lo_.x * b, lo_.y * b, lo_.z * b}, hi_vox), level_, m.dims), c);
+    const Box3 cclip = cbox.Intersect(Box3::FromDims(cd));
+    std::vector<float> coarse(static_cast<size_t>(cclip.Volume()));
+    SKYBRICK_RETURN_IF_ERROR(store_.ReadBox(c, c == 0 ? Method::kData : Method::kMax, cclip, coarse.data()));
+    const Index3 cs = cclip.shape(), co = cclip.inclusive_min();
+    for (int64_t z = 0; z < n_.z; ++z)
+      for (int64_t y = 0; y < n_.y; ++y)
+        for (int64_t x = 0; x < n_.x; ++x) {
+          // The level-c voxels covering level voxels [bi b, (bi + 1) b] (inclusive) per axis.
+          float mx = kNaN;
+          const Index3 bi{lo_.x + x, lo_.y + y, lo_.z + z};
+          Index3 v0, v1;
+          for (int a = 0; a < 3; ++a) {
+            v0[a] = std::max<int64_t>(co[a], (bi[a] * b) >> shift);
+            v1[a] = std::min<int64_t>(co[a] + cs[a], (((bi[a] + 1) * b) >> shift) + 1);
+          }
+          for (int64_t k = v0.z; k < v1.z; ++k)
+            for (int64_t j = v0.y; j < v1.y; ++j)
+              for (int64_t i = v0.x; i < v1.x; ++i) {
+                const float v = coarse[static_cast<size_t>(((k - co.z) * cs.y + (j - co.y)) * cs.x + (i - co.x))];
+                if (v == v && !(v <= mx)) mx = v;
+              }
+          bound_[Index(x, y, z)] = mx;
+        }
+    return Status::Ok();
+  }
+
+  // The value of voxel (i, j, k) of the level; NaN outside the crop or blank.
+  float Voxel(int64_t i, int64_t j, int64_t k) {
+    if (i < crop_.inclusive_min().x || j < crop_.inclusive_min().y || k < crop_.inclusive_min().z ||
+        i >= crop_.exclusive_max().x || j >= crop_.exclusive_max().y || k >= crop_.exclusive_max().z)
+      return kNaN;
+    const size_t e = Index((i >> shift_) - lo_.x, (j >> shift_) - lo_.y, (k >> shift_) - lo_.z);
+    const Brick* brick = Get(e);
+    if (!brick) return kNaN;
+    return brick->values[static_cast<size_t>((((k & mask_) << shift_) + (j & mask_)) << shift_) +
+                         static_cast<size_t>(i & mask_)];
+  }
+
+  // Trilinear at continuous level coordinates p (voxel centres at i + 0.5), renormalised over the
+  // finite neighbours so blanks never spread NaN; NaN when all eight are blank.
+  float Sample(double px, double py, double pz) {
+    const double ux = px - 0.5, uy = py - 0.5, uz = pz - 0.5;
+    const int64_t i0 = FloorInt(ux), j0 = FloorInt(uy), k0 = FloorInt(uz);
+    const double fx = ux - static_cast<double>(i0), fy = uy - static_cast<double>(j0),
+                 fz = uz - static_cast<double>(k0);
+    const int64_t b = int64_t{1} << shift_;
+    // Fast path: all eight neighbours inside one brick and inside the crop.
+    if (i0 >= crop_.inclusive_min().x && j0 >= crop_.inclusive_min().y && k0 >= crop_.inclusive_min().z &&
+        i0 + 1 < crop_.exclusive_max().x && j0 + 1 < crop_.exclusive_max().y &&
+        k0 + 1 < crop_.exclusive_max().z && (i0 & mask_) != mask_ && (j0 & mask_) != mask_ &&
+        (k0 & mask_) != mask_) {
+      const Brick* brick = Get(Index((i0 >> shift_) - lo_.x, (j0 >> shift_) - lo_.y, (k0 >> shift_) - lo_.z));
+      if (!brick) return kNaN;
+      const float* v = brick->values.data() + ((((k0 & mask_) << shift_) + (j0 & mask_)) << shift_) + (i0 & mask_);
+      const float c[8] = {v[0], v[1], v[b], v[b + 1], v[b * b], v[b * b + 1], v[b * b + b], v[b * b + b + 1]};
+      if (c[0] == c[0] && c[1] == c[1] && c[2] == c[2] && c[3] == c[3] && c[4] == c[4] &&
+          c[5] == c[5] && c[6] == c[6] && c[7] == c[7]) {
+        const double x00 = c[0] + (c[1] - c[0]) * fx, x10 = c[2] + (c[3] - c[2]) * fx;
+        const double x01 = c[4] + (c[5] - c[4]) * fx, x11 = c[6] + (c[7] - c[6]) * fx;
+        const double y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
+        return static_cast<float>(y0 + (y1 - y0) * fz);
+      }
+    }
+    double sum = 0, wsum = 0;
+    for (int c = 0; c < 8; ++c) {
+      const int dx = c & 1, dy = (c >> 1) & 1, dz = c >> 2;
+      const double w = (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy) * (dz ? fz : 1 - fz);
+      if (w == 0) continue;
+      const float v = Voxel(i0 + dx, j0 + dy, k0 + dz);
+      if (v != v) continue;
+      sum += w * v;
+      wsum += w;
+    }
+    return wsum > 0 ? static_cast<float>(sum / wsum) : kNaN;
+  }
+
+  // Sample() through the padded brick of p's brick when its padding lies inside the crop (the
+  // decoded bricks are then not needed at all). A local coordinate below 0 (only in the table's
+  // first half voxel, where the layer below the brick is outside the crop and so blank) is clamped
+  // to 0: with that layer blank the renormalised trilinear is the same.
+  float SampleAny(double px, double py, double pz) {
+    int64_t c[3];
+    if (BrickCoords(px, py, pz, c) && PaddedInteriorAt(c)) {
+      const PaddedBrick* pbk = GetPadded(static_cast<size_t>(Linear(c)));
+      const float* pv = pbk ? pbk->values.data() : nullptr;
+      const double p[3] = {px, py, pz};
+      float u[3];
+      bool ok = pv != nullptr;
+      for (int a = 0; a < 3 && ok; ++a) {
+        const double o = Origin(c, a);
+        u[a] = static_cast<float>(p[a] - o - 0.5);
+        if (u[a] < 0) {
+          ok = u[a] >= -0.5f && o == static_cast<double>(crop_.inclusive_min()[a]);
+          u[a] = 0;
+        }
+        ok = ok && u[a] < static_cast<float>(grid_.brick);
+      }
+      if (ok) {
+        const int row = grid_.brick + 1;
+        return detail::SampleInBrick(pv, row, row * row, u[0], u[1], u[2]);
+      }
+    }
+    return Sample(px, py, pz);
+  }
+
+  float Bound(int64_t e) const { return bound_[static_cast<size_t>(e)]; }
+  // Composite: whether entry e's bound maps to zero opacity (SetClear).
+  bool Clear(int64_t e) const { return clear_[static_cast<size_t>(e)] != 0; }
+  // Bounds that hide nothing: every brick is read (the reference for the skipping's tests).
+  void ReadEverything() { bound_.assign(bound_.size(), std::numeric_limits<float>::infinity()); }
+  void SetClear(float clear_up_to) {
+    clear_.resize(bound_.size());
+    for (size_t e = 0; e < bound_.size(); ++e) clear_[e] = bound_[e] == bound_[e] && bound_[e] <= clear_up_to;
+  }
+  int brick() const { return grid_.brick; }
+
+  // The brick whose samples include continuous level point p, as table coordinates c (false
+  // outside the table). Samples belong to the brick holding their lower trilinear neighbour
+  // floor(p - 0.5), so only samples in a brick's last half voxel on an axis reach into the next
+  // brick; a point in the table's first half voxel belongs to the first brick.
+  bool BrickCoords(double px, double py, double pz, int64_t c[3]) const {
+    c[0] = std::max<int64_t>(0, (FloorInt(px - 0.5) >> shift_) - lo_.x);
+    c[1] = std::max<int64_t>(0, (FloorInt(py - 0.5) >> shift_) - lo_.y);
+    c[2] = std::max<int64_t>(0, (FloorInt(pz - 0.5) >> shift_) - lo_.z);
+    return c[0] < n_.x && c[1] < n_.y && c[2] < n_.z;
+  }
+  // Trilinear for a sample of the brick at table coordinates c (which the crop leaves whole) whose
+  // upper neighbours may lie in the bricks above it: local coordinates u in [-0.5, b) per axis,
+  // voxel centres at integers. Renormalised over the finite neighbours inside the crop, as
+  // Sample. nb caches the brick and its seven upper neighbours for one run: nb[m] is the brick at
+  // offset (m & 1, m >> 1 & 1, m >> 2), loaded on first use (bit m of *known).
+  float SampleEdge(const int64_t c[3], const float u[3], const Brick* nb[8], unsigned* known) {
+    const int b = grid_.brick;
+    // Per axis: the lower corner's local index (-1 .. b-1), its fraction, and whether the lower
+    // and upper corners exist (inside the table and the crop); an upper corner at index b lies in
+    // the next brick on that axis.
+    int l0[3];
+    float fr[3];
+    bool ok[3][2];
+    for (int a = 0; a < 3; ++a) {
+      l0[a] = static_cast<int>(u[a] + 1) - 1;  // floor for u >= -1
+      fr[a] = u[a] - static_cast<float>(l0[a]);
+      const int64_t g = ((lo_[a] + c[a]) << shift_) + l0[a];  // the lower corner, in level voxels
+      ok[a][0] = l0[a] >= 0 && g >= crop_.inclusive_min()[a];
+      ok[a][1] = g + 1 < crop_.exclusive_max()[a] && (l0[a] + 1 < b || c[a] + 1 < n_[a]);
+    }
+    float v[8];
+    for (int m = 0; m < 8; ++m) {
+      const int d[3] = {m & 1, (m >> 1) & 1, m >> 2};
+      float x = kNaN;
+      if (ok[0][d[0]] && ok[1][d[1]] && ok[2][d[2]]) {
+        int which = 0;
+        int li[3];
+        for (int a = 0; a < 3; ++a) {
+          li[a] = l0[a] + d[a];
+          if (li[a] == b) li[a] = 0, which |= 1 << a;
+        }
+        if (!(*known & (1u << which))) {
+          nb[which] = Get(Index(c[0] + (which & 1), c[1] + ((which >> 1) & 1), c[2] + (which >> 2)));
+          *known |= 1u << which;
+        }
+        if (nb[which]) x = nb[which]->values[static_cast<size_t>((((li[2] << shift_) + li[1]) << shift_) + li[0])];
+      }
+      v[m] = x;
+    }
+    return detail::TrilinearCorners(v, fr[0], fr[1], fr[2]);
+  }
+
+  // The values of the next brick along `axis` from the brick at table coordinates c, when its
+  // first layer on that axis is inside the table and the crop and the brick is not blank; else
+  // null. nb and known are SampleEdge's cache.
+  const float* UpperNeighbour(const int64_t c[3], int axis, const Brick* nb[8], unsigned* known) {
+    if (c[axis] + 1 >= n_[axis] || ((lo_[axis] + c[axis] + 1) << shift_) >= crop_.exclusive_max()[axis]) return nullptr;
+    const unsigned which = 1u << axis;
+    if (!(*known & (1u << which))) {
+      nb[which] = Get(Index(c[0] + (axis == 0), c[1] + (axis == 1), c[2] + (axis == 2)));
+      *known |= 1u << which;
+    }
+    return nb[which] ? nb[which]->values.data() : nullptr;
+  }
+
+  int64_t Linear(const int64_t c[3]) const { return static_cast<int64_t>(Index(c[0], c[1], c[2])); }
+  // The first voxel corner of the brick at table coordinates c, in level coordinates.
+  double Origin(const int64_t c[3], int a) const { return static_cast<double>((lo_[a] + c[a]) << shift_); }
+  // Whether the crop leaves the brick at table coordinates c whole, and with pad = 1 also the
+  // first voxel layer above it on each axis (the padding of its padded brick): every such voxel
+  // that exists in the level is inside the crop (voxels beyond the level's edge are blank anyway,
+  // as the crop test would make them), so samples from that array need no crop test.
+  bool InteriorAt(const int64_t c[3], int pad = 0) const {
+    const int64_t b = grid_.brick;
+    for (int a = 0; a < 3; ++a) {
+      const int64_t s = (lo_[a] + c[a]) * b, e = std::min(s + b + pad, grid_.dims[a]);
+      if (s < crop_.inclusive_min()[a] || e > crop_.exclusive_max()[a]) return false;
+    }
+    return true;
+  }
+  bool PaddedInteriorAt(const int64_t c[3]) const { return InteriorAt(c, 1); }
+  int shift() const { return shift_; }
+
+  // The padded brick of entry e: its b^3 values with one more layer on each axis's upper side,
+  // copied from the first layers of the bricks above it (NaN where they are blank or beyond the
+  // level): (b + 1)^3 values, rows b + 1 apart, so that every sample whose lower trilinear
+  // neighbour lies in the brick reads one array; and its majorant grid. Made on first use and kept
+  // in the store's brick cache, so warm renders neither copy nor look up neighbours. Null when the
+  // brick is blank (or on an error, kept for error()). Counts the brick and the stored neighbours
+  // it holds as read.
+  const PaddedBrick* GetPadded(size_t e) {
+    if (pdone_[e].load(std::memory_order_acquire)) return pptr_[e].load(std::memory_order_relaxed);
+    std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
+    if (pdone_[e].load(std::memory_order_relaxed)) return pptr_[e].load(std::memory_order_relaxed);
+    const Index3 bi = BrickOf(e);
+    const BrickKey key = store_.DerivedKey(kPaddedKind, level_, method_, bi);
+    // Only this file keeps entries of kPaddedKind: the entry is a PaddedBrick.
+    auto pb = std::static_pointer_cast<const PaddedBrick>(store_.FindDerived(key));
+    if (!pb) {
+      auto r = MakePadded(bi);
+      if (!r.ok()) {
+        std::lock_guard<std::mutex> elock(err_mu_);
+        if (err_.ok()) err_ = r.status();
+      } else if (*r) {
+        pb = *r;
+        store_.KeepDerived(key, pb);
+      } else if (!done_[e].load(std::memory_order_relaxed)) {
+        // The brick is blank: so is its decoded entry, which Get() need not read again.
+        ptr_[e].store(nullptr, std::memory_order_relaxed);
+        done_[e].store(1, std::memory_order_release);
+      }
+    }
+    if (pb) {
+      Count(e);
+      for (int m = 1; m < 8; ++m)
+        if (pb->stored & (1u << m)) {
+          const int64_t x = bi.x - lo_.x + (m & 1), y = bi.y - lo_.y + ((m >> 1) & 1), z = bi.z - lo_.z + (m >> 2);
+          if (x < n_.x && y < n_.y && z < n_.z) Count(Index(x, y, z));
+        }
+    }
+    padded_[e] = pb;
+    pptr_[e].store(pb.get(), std::memory_order_relaxed);
+    pdone_[e].store(1, std::memory_order_release);
+    return pb.get();
+  }
+
+  int64_t loaded() const { return loaded_.load(); }
+  // Whether entry e's stored brick was read (decoded or taken from the cache) by this render.
+  bool Read(size_t e) const { return counted_[e].load(std::memory_order_relaxed) != 0; }
+  // Whether this render decoded bricks from disk or made padded ones: it was not warm.
+  bool cold() const { return decoded_.load() > 0 || padded_made_.load() > 0; }
+
+  int64_t size() const { return static_cast<int64_t>(bricks_.size()); }
+  Status error() {
+    std::lock_guard<std::mutex> lock(err_mu_);
+    return err_;
+  }
+
+  // The decoded brick of entry e (null when blank), decoded by the first caller. The fast path is
+  // one acquire load: this runs for every sample.
+  const Brick* Get(size_t e) {
+    if (done_[e].load(std::memory_order_acquire)) return ptr_[e].load(std::memory_order_relaxed);
+    std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
+    if (done_[e].load(std::memory_order_relaxed)) return ptr_[e].load(std::memory_order_relaxed);
+    ReadStats rs;
+    auto r = store_.ReadBrick(level_, method_, BrickOf(e), &rs);
+    decoded_ += rs.bricks_loaded;
+    if (!r.ok()) {
+      std::lock_guard<std::mutex> elock(err_mu_);
+      if (err_.ok()) err_ = r.status();
+    } else {
+      bricks_[e] = *r;
+      if (bricks_[e]) Count(e), used_[e].store(1, std::memory_order_relaxed);
+    }
+    ptr_[e].store(bricks_[e].get(), std::memory_order_relaxed);
+    done_[e].store(1, std::memory_order_release);
+    return bricks_[e].get();
+  }
+
+ private:
+  size_t Index(int64_t x, int64_t y, int64_t z) const {
+    return static_cast<size_t>((z * n_.y + y) * n_.x + x);
+  }
+  // Entry e's brick, in level brick coordinates.
+  Index3 BrickOf(size_t e) const {
+    const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
+                  z = static_cast<int64_t>(e) / (n_.x * n_.y);
+    return {lo_.x + x, lo_.y + y, lo_.z + z};
+  }
+  // A decoded brick just copied into a padded one goes to the cache's evict-first end (unless
+  // this render samples it directly), so that a cache too small for both keeps the padded bricks
+  // that warm renders use, rather than each render's copies evicting the next one's padded bricks.
+  void Copied(const Index3& bi) {
+    const int64_t x = bi.x - lo_.x, y = bi.y - lo_.y, z = bi.z - lo_.z;
+    if (x >= 0 && y >= 0 && z >= 0 && x < n_.x && y < n_.y && z < n_.z &&
+        used_[Index(x, y, z)].load(std::memory_order_relaxed))
+      return;
+    store_.Demote(level_, method_, bi);
+  }
+  // Counts entry e's (stored) brick as read, once.
+  void Count(size_t e) {
+    if (!counted_[e].exchange(1, std::memory_order_relaxed)) ++loaded_;
+  }
+  // Builds the padded brick of level brick bi (see GetPadded). Null when bi is blank.
+  Result<std::shared_ptr<const PaddedBrick>> MakePadded(const Index3& bi) {
+    ReadStats rs;
+    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi, &rs));
+    decoded_ += rs.bricks_loaded;
+    if (!own) return std::shared_ptr<const PaddedBrick>();
+    ++padded_made_;
+    Copied(bi);
+    const Index3 count = grid_.BrickCount();
+    uint32_t stored = 0;
+    // The brick and its seven upper neighbours (null: blank or beyond the level).
+    std::shared_ptr<const Brick> src[8] = {own};
+    for (int m = 1; m < 8; ++m) {
+      const Index3 nb{bi.x + (m & 1), bi.y + ((m >> 1) & 1), bi.z + (m >> 2)};
+      if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
+      rs = ReadStats();
+      SKYBRICK_ASSIGN_OR_RETURN(src[m], store_.ReadBrick(level_, method_, nb, &rs));
+      decoded_ += rs.bricks_loaded;
+      if (!src[m]) continue;
+      stored |= 1u << m;
+      Copied(nb);
+    }
+    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<PaddedBrick> out, MakePaddedBrick(src, grid_.brick));
+    out->stored = stored;
+    return std::shared_ptr<const PaddedBrick>(std::move(out));
+  }
+  const Store& store_;
+  int level_;
+  Method method_;
+  LevelGrid grid_;
+  Box3 crop_;
+  int shift_ = 5;
+  int64_t mask_ = 31;
+  Index3 lo_, hi_, n_;
+  static constexpr size_t kStripes = 64;
+  std::vector<std::shared_ptr<const Brick>> bricks_;
+  std::vector<std::atomic<const Brick*>> ptr_;
+  std::vector<std::atomic<uint8_t>> done_;
+  std::vector<std::shared_ptr<const PaddedBrick>> padded_;
+  std::vector<std::atomic<const PaddedBrick*>> pptr_;
+  std::vector<std::atomic<uint8_t>> pdone_;
+  std::vector<std::atomic<uint8_t>> counted_;
+  std::vector<std::atomic<uint8_t>> used_;    // the decoded brick was sampled directly
+  std::mutex load_mu_[kStripes];
+  std::vector<float> bound_;
+  std::vector<uint8_t> clear_;
+  std::atomic<int64_t> loaded_{0};
+  std::atomic<int64_t> decoded_{0}, padded_made_{0};
+  std::mutex err_mu_;
+  Status err_;
+};
+
+}  // namespace skybrick::detail

@@ -1,0 +1,96 @@
+#include "skybrick/render/cost_model.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "clip.h"
+#include "skybrick/render/render.h"
+
+namespace skybrick {
+
+namespace {
+
+// The cost model's coefficients, in nanoseconds of one core, fitted on the project's machine
+// (bench/render_cost.sh, 2026-12-13: a first-generation 2.0 GHz EPYC; median error 6-8 % over 90
+// renders): per image pixel (ray set-up, misses included), per brick run and per sample
+// (composite, MIP). The rays that meet the volume are counted too, but the fit gives them no cost
+// beyond their runs.
+constexpr double kNsPerPixel = 62, kNsPerRun = 166;
+constexpr double kNsPerSample[2] = {5.5, 5.65};  // composite, MIP
+
+int ModeIndex(RenderMode m) { return m == RenderMode::kMip ? 1 : 0; }
+
+}  // namespace
+
+double RenderCostModel::Ms(const RenderCost& c, RenderMode mode, double pixels, int threads) const {
+  const int mi = ModeIndex(mode);
+  double ratio;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ratio = ratio_[mi];
+  }
+  return ratio * 1e-6 * (kNsPerPixel * pixels + kNsPerRun * c.runs + kNsPerSample[mi] * c.samples) /
+         std::max(1, threads);
+}
+
+void RenderCostModel::Observe(RenderMode mode, double predicted_ms, double measured_ms) {
+  if (!(predicted_ms > 0) || !(measured_ms >= 0)) return;
+  std::lock_guard<std::mutex> lock(mu_);
+  double& ratio = ratio_[ModeIndex(mode)];
+  // predicted_ms had the ratio in it. Inside a dead band of +-15 % (the model's own error from one
+  // rung to another) the ratio stays, so that a budget near the boundary of two rungs does not
+  // alternate between them; a machine or a load that differs by more moves it.
+  const double seen = std::min(2.0, std::max(0.5, measured_ms / predicted_ms));
+  if (seen < 0.85 || seen > 1.15) ratio = std::min(8.0, std::max(0.125, ratio * (0.75 + 0.25 * seen)));
+}
+
+double RenderCostModel::ratio(RenderMode mode) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return ratio_[ModeIndex(mode)];
+}
+
+std::shared_ptr<RenderCostModel> RenderCostModels::For(const std::string& key) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto& m = models_[key];
+  if (!m) m = std::make_shared<RenderCostModel>();
+  return m;
+}
+
+Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req, int level, double step,
+                                   int threads) {
+  const RenderCostModel fresh;
+  const RenderCostModel& model = req.cost_model ? *req.cost_model : fresh;
+  const Manifest& m = store.manifest();
+  if (level < 0 || level >= m.level_count()) return InvalidArgument("level " + std::to_string(level) + " does not exist");
+  const Box3 crop = req.crop.value_or(Box3::FromDims(m.dims));
+  SKYBRICK_ASSIGN_OR_RETURN(Camera cam, Camera::Make(req.camera, crop));
+  const double f = std::ldexp(1.0, level), b = m.brick;
+  double lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = static_cast<double>(crop.inclusive_min()[a]) / f;
+    hi[a] = static_cast<double>(crop.exclusive_max()[a]) / f;
+  }
+  const int gx = std::min(cam.width(), 48), gy = std::min(cam.height(), 48);
+  RenderCost c;
+  const Vec3 sc = cam.scale();
+  for (int v = 0; v < gy; ++v)
+    for (int u = 0; u < gx; ++u) {
+      const int i = static_cast<int>((u + 0.5) * cam.width() / gx), j = static_cast<int>((v + 0.5) * cam.height() / gy);
+      Vec3 o, d;
+      cam.Ray(i, j, &o, &d);
+      const double oL[3] = {o.x / sc.x / f, o.y / sc.y / f, o.z / sc.z / f};
+      const double dL[3] = {d.x / sc.x / f, d.y / sc.y / f, d.z / sc.z / f};
+      double t0, t1;
+      const double len = std::sqrt(dL[0] * dL[0] + dL[1] * dL[1] + dL[2] * dL[2]);
+      if (len <= 0 || !detail::Clip(oL, dL, lo, hi, &t0, &t1)) continue;
+      c.rays += 1;
+      c.samples += std::ceil((t1 - t0) * len / step);
+      c.runs += 1 + (t1 - t0) * (std::fabs(dL[0]) + std::fabs(dL[1]) + std::fabs(dL[2])) / b;
+    }
+  const double pixels = static_cast<double>(cam.width()) * cam.height(), per = pixels / (gx * gy);
+  c.rays *= per, c.samples *= per, c.runs *= per;
+  c.ms = model.Ms(c, req.mode, pixels, threads);
+  return c;
+}
+
+}  // namespace skybrick

@@ -1,0 +1,60 @@
+#include "brick_table.h"
+
+namespace skybrick::detail {
+
+Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick) {
+  const int b = brick, p = b + 1;
+  const size_t want = static_cast<size_t>(b) * b * b;
+  for (int m = 0; m < 8; ++m)
+    if (src[m] && src[m]->values.size() != want)
+      return Internal("a decoded brick holds " + std::to_string(src[m]->values.size()) + " values, not " +
+                      std::to_string(want));
+  if (!src[0]) return InvalidArgument("a padded brick needs its own brick");
+  // Written once, row by row in order: no fill beforehand (a fill of every padded brick before
+  // copying over it cost a sixth of a first render).
+  auto out = std::make_shared<PaddedBrick>();
+  std::vector<float>& v = out->values;
+  v.reserve(static_cast<size_t>(p) * p * p);
+  for (int z = 0; z <= b; ++z)
+    for (int y = 0; y <= b; ++y) {
+      // Row (y, z) of the padded brick: b values of the brick at offset (0, dy, dz), then the
+      // first value of the same row of the brick at (1, dy, dz).
+      const int dy = y == b, dz = z == b;
+      const size_t off = (static_cast<size_t>(dz ? 0 : z) * b + (dy ? 0 : y)) * b;
+      const Brick* main = src[(dz << 2) | (dy << 1)].get();
+      const Brick* next = src[(dz << 2) | (dy << 1) | 1].get();
+      if (main) v.insert(v.end(), main->values.data() + off, main->values.data() + off + b);
+      else v.insert(v.end(), static_cast<size_t>(b), kNaN);
+      v.push_back(next ? next->values[off] : kNaN);
+    }
+  // The majorant grid, separably: maxima over [c i, c i + c] along x, then y, then z.
+  const int c = std::min(kCell, b), nc = b / c;
+  out->cells = nc;
+  constexpr float kNegInf = -std::numeric_limits<float>::infinity();
+  auto window_max = [c](const float* first, size_t stride) {
+    float mx = kNegInf;
+    for (int i = 0; i <= c; ++i) {
+      const float x = first[i * stride];
+      if (x > mx) mx = x;  // false for NaN
+    }
+    return mx;
+  };
+  std::vector<float> mx(static_cast<size_t>(p) * p * nc), my(static_cast<size_t>(p) * nc * nc);
+  for (int z = 0; z < p; ++z)
+    for (int y = 0; y < p; ++y)
+      for (int i = 0; i < nc; ++i)
+        mx[(static_cast<size_t>(z) * p + y) * nc + i] = window_max(&v[(static_cast<size_t>(z) * p + y) * p + i * c], 1);
+  for (int z = 0; z < p; ++z)
+    for (int j = 0; j < nc; ++j)
+      for (int i = 0; i < nc; ++i)
+        my[(static_cast<size_t>(z) * nc + j) * nc + i] = window_max(&mx[(static_cast<size_t>(z) * p + j * c) * nc + i], nc);
+  out->cell_max.resize(static_cast<size_t>(nc) * nc * nc);
+  for (int k = 0; k < nc; ++k)
+    for (int j = 0; j < nc; ++j)
+      for (int i = 0; i < nc; ++i)
+        out->cell_max[(static_cast<size_t>(k) * nc + j) * nc + i] =
+            window_max(&my[(static_cast<size_t>(k * c) * nc + j) * nc + i], static_cast<size_t>(nc) * nc);
+  return out;
+}
+
+}  // namespace skybrick::detail
