@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -42,6 +43,13 @@ struct PaddedBrick final : CacheEntry {
     return (values.size() + cell_max.size()) * sizeof(float) + sizeof(PaddedBrick);
   }
 };
+
+// The bound of every brick of one level (x fastest): the largest value its samples can read.
+struct LevelBounds final : CacheEntry {
+  std::vector<float> bound;
+  size_t Bytes() const override { return bound.size() * sizeof(float) + sizeof(LevelBounds); }
+};
+constexpr uint32_t kBoundsKind = 2;
 
 // The padded brick of a brick from it and its seven upper neighbours src[m] (at offset (m & 1,
 // m >> 1 & 1, m >> 2); null where blank or beyond the level), `brick` voxels on a side: the
@@ -100,39 +108,19 @@ class BrickTable {
   // lower trilinear neighbour). Those bounds decide which bricks are never decoded. Errors from
   // the store.
   Status LoadBounds() {
-    const Manifest& m = store_.manifest();
-    const int top = m.level_count() - 1;
-    const int c = std::min(top, level_ + std::max(0, Log2(m.brick) - 2));
-    const int shift = c - level_;  // a level-c voxel covers 2^shift level voxels
-    const Index3 cd = m.levels[static_cast<size_t>(c)].dims;
-    const int64_t b = m.brick;
-    Index3 hi_vox;
-    for (int a = 0; a < 3; ++a) hi_vox[a] = std::min(hi_[a] * b + 1, grid_.dims[a]);
-    const Box3 cbox =
-        LevelBoxFromLevel0(Level0BoxFromLevel(Box3({lo_.x * b, lo_.y * b, lo_.z * b}, hi_vox), level_, m.dims), c);
-    const Box3 cclip = cbox.Intersect(Box3::FromDims(cd));
-    std::vector<float> coarse(static_cast<size_t>(cclip.Volume()));
-    SKYBRICK_RETURN_IF_ERROR(store_.ReadBox(c, c == 0 ? Method::kData : Method::kMax, cclip, coarse.data()));
-    const Index3 cs = cclip.shape(), co = cclip.inclusive_min();
+    // The bounds of every brick of the level, kept in the store's cache: warm renders read nothing.
+    const BrickKey key = store_.DerivedKey(kBoundsKind, level_, method_, {0, 0, 0});
+    auto all = std::static_pointer_cast<const LevelBounds>(store_.FindDerived(key));  // only ours
+    if (!all) {
+      SKYBRICK_ASSIGN_OR_RETURN(all, ComputeLevelBounds());
+      store_.KeepDerived(key, all);
+    }
+    const Index3 count = grid_.BrickCount();
     for (int64_t z = 0; z < n_.z; ++z)
       for (int64_t y = 0; y < n_.y; ++y)
-        for (int64_t x = 0; x < n_.x; ++x) {
-          // The level-c voxels covering level voxels [bi b, (bi + 1) b] (inclusive) per axis.
-          float mx = kNaN;
-          const Index3 bi{lo_.x + x, lo_.y + y, lo_.z + z};
-          Index3 v0, v1;
-          for (int a = 0; a < 3; ++a) {
-            v0[a] = std::max<int64_t>(co[a], (bi[a] * b) >> shift);
-            v1[a] = std::min<int64_t>(co[a] + cs[a], (((bi[a] + 1) * b) >> shift) + 1);
-          }
-          for (int64_t k = v0.z; k < v1.z; ++k)
-            for (int64_t j = v0.y; j < v1.y; ++j)
-              for (int64_t i = v0.x; i < v1.x; ++i) {
-                const float v = coarse[static_cast<size_t>(((k - co.z) * cs.y + (j - co.y)) * cs.x + (i - co.x))];
-                if (v == v && !(v <= mx)) mx = v;
-              }
-          bound_[Index(x, y, z)] = mx;
-        }
+        for (int64_t x = 0; x < n_.x; ++x)
+          bound_[Index(x, y, z)] =
+              all->bound[static_cast<size_t>(((lo_.z + z) * count.y + lo_.y + y) * count.x + lo_.x + x)];
     return Status::Ok();
   }
 
@@ -220,9 +208,17 @@ class BrickTable {
   bool Clear(int64_t e) const { return clear_[static_cast<size_t>(e)] != 0; }
   // Bounds that hide nothing: every brick is read (the reference for the skipping's tests).
   void ReadEverything() { bound_.assign(bound_.size(), std::numeric_limits<float>::infinity()); }
+  // Composite: bricks whose bound is at or below clear_up_to are invisible (MIP: -inf, none).
+  // Also what the store decodes beside a brick it decodes: only the visible bricks.
   void SetClear(float clear_up_to) {
     clear_.resize(bound_.size());
     for (size_t e = 0; e < bound_.size(); ++e) clear_[e] = bound_[e] == bound_[e] && bound_[e] <= clear_up_to;
+    wanted_ = [this](Index3 bi) {
+      const int64_t x = bi.x - lo_.x, y = bi.y - lo_.y, z = bi.z - lo_.z;
+      if (x < 0 || y < 0 || z < 0 || x >= n_.x || y >= n_.y || z >= n_.z) return false;
+      const size_t e = Index(x, y, z);
+      return bound_[e] == bound_[e] && !clear_[e];
+    };
   }
   int brick() const { return grid_.brick; }
 
@@ -371,7 +367,7 @@ class BrickTable {
     std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
     if (done_[e].load(std::memory_order_relaxed)) return ptr_[e].load(std::memory_order_relaxed);
     ReadStats rs;
-    auto r = store_.ReadBrick(level_, method_, BrickOf(e), &rs);
+    auto r = store_.ReadBrickWith(level_, method_, BrickOf(e), wanted_, &rs);
     decoded_ += rs.bricks_loaded;
     if (!r.ok()) {
       std::lock_guard<std::mutex> elock(err_mu_);
@@ -388,6 +384,40 @@ class BrickTable {
  private:
   size_t Index(int64_t x, int64_t y, int64_t z) const {
     return static_cast<size_t>((z * n_.y + y) * n_.x + x);
+  }
+  // LoadBounds for every brick of the level, from the level c a quarter brick coarser.
+  Result<std::shared_ptr<const LevelBounds>> ComputeLevelBounds() const {
+    const Manifest& m = store_.manifest();
+    const int top = m.level_count() - 1;
+    const int c = std::min(top, level_ + std::max(0, Log2(m.brick) - 2));
+    const int shift = c - level_;  // a level-c voxel covers 2^shift level voxels
+    const Index3 cs = m.levels[static_cast<size_t>(c)].dims;
+    const int64_t b = m.brick;
+    std::vector<float> coarse(static_cast<size_t>(cs.Volume()));
+    SKYBRICK_RETURN_IF_ERROR(store_.ReadBox(c, c == 0 ? Method::kData : Method::kMax, Box3::FromDims(cs), coarse.data()));
+    const Index3 count = grid_.BrickCount();
+    auto out = std::make_shared<LevelBounds>();
+    out->bound.reserve(static_cast<size_t>(count.Volume()));
+    for (int64_t z = 0; z < count.z; ++z)
+      for (int64_t y = 0; y < count.y; ++y)
+        for (int64_t x = 0; x < count.x; ++x) {
+          // The level-c voxels covering level voxels [bi b, (bi + 1) b] (inclusive) per axis.
+          float mx = kNaN;
+          const Index3 bi{x, y, z};
+          Index3 v0, v1;
+          for (int a = 0; a < 3; ++a) {
+            v0[a] = (bi[a] * b) >> shift;
+            v1[a] = std::min<int64_t>(cs[a], (((bi[a] + 1) * b) >> shift) + 1);
+          }
+          for (int64_t k = v0.z; k < v1.z; ++k)
+            for (int64_t j = v0.y; j < v1.y; ++j)
+              for (int64_t i = v0.x; i < v1.x; ++i) {
+                const float v = coarse[static_cast<size_t>((k * cs.y + j) * cs.x + i)];
+                if (v == v && !(v <= mx)) mx = v;
+              }
+          out->bound.push_back(mx);
+        }
+    return std::shared_ptr<const LevelBounds>(std::move(out));
   }
   // Entry e's brick, in level brick coordinates.
   Index3 BrickOf(size_t e) const {
@@ -412,7 +442,7 @@ class BrickTable {
   // Builds the padded brick of level brick bi (see GetPadded). Null when bi is blank.
   Result<std::shared_ptr<const PaddedBrick>> MakePadded(const Index3& bi) {
     ReadStats rs;
-    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrick(level_, method_, bi, &rs));
+    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrickWith(level_, method_, bi, wanted_, &rs));
     decoded_ += rs.bricks_loaded;
     if (!own) return std::shared_ptr<const PaddedBrick>();
     ++padded_made_;
@@ -425,7 +455,7 @@ class BrickTable {
       const Index3 nb{bi.x + (m & 1), bi.y + ((m >> 1) & 1), bi.z + (m >> 2)};
       if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
       rs = ReadStats();
-      SKYBRICK_ASSIGN_OR_RETURN(src[m], store_.ReadBrick(level_, method_, nb, &rs));
+      SKYBRICK_ASSIGN_OR_RETURN(src[m], store_.ReadBrickWith(level_, method_, nb, wanted_, &rs));
       decoded_ += rs.bricks_loaded;
       if (!src[m]) continue;
       stored |= 1u << m;
@@ -455,6 +485,7 @@ class BrickTable {
   std::mutex load_mu_[kStripes];
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;
+  std::function<bool(Index3)> wanted_;  // see SetClear
   std::atomic<int64_t> loaded_{0};
   std::atomic<int64_t> decoded_{0}, padded_made_{0};
   std::mutex err_mu_;

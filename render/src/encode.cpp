@@ -3,11 +3,15 @@
 
 #include <algorithm>
 
+#include "image_codecs.h"
 #include "skybrick/render/render.h"
 
+// This file is the image codecs module (libskybrick_image_codecs.so): only it links OpenImageIO,
+// and EncodeImage (image_codecs.cpp) loads it on the first encode.
 namespace skybrick {
 
-Result<std::string> EncodeImage(const Image& img, const std::string& format, int png_level) {
+namespace {
+Result<std::string> EncodeImageWithOiio(const Image& img, const std::string& format, int png_level) {
   std::string name;
   int channels = 4;
   OIIO::TypeDesc type = OIIO::TypeDesc::UINT8;
@@ -23,23 +27,18 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format, int
     return InvalidArgument("format '" + format + "' is not one of png jpeg exr");
   }
   // 8-bit formats are quantised here (round to nearest), so OpenImageIO only compresses.
-  // PNG's alpha is straight, EXR's premultiplied; JPEG shows the colour over the background.
-  Image converted;
-  if (format == "png" && img.premultiplied) converted = ToStraightAlpha(img);
-  else if (format == "exr") converted = ToPremultipliedAlpha(img);
-  const Image& src = converted.rgba.empty() ? img : converted;
   const size_t n = static_cast<size_t>(img.width) * img.height;
   std::vector<float> pixels;
   std::vector<unsigned char> pixels8;
   if (type == OIIO::TypeDesc::FLOAT) {
     pixels.resize(n * channels);
     for (size_t i = 0; i < n; ++i)
-      for (int c = 0; c < channels; ++c) pixels[i * channels + c] = src.rgba[i * 4 + c];
+      for (int c = 0; c < channels; ++c) pixels[i * channels + c] = img.rgba[i * 4 + c];
   } else {
     pixels8.resize(n * channels);
     for (size_t i = 0; i < n; ++i)
       for (int c = 0; c < channels; ++c) {
-        const float v = std::min(1.f, std::max(0.f, src.rgba[i * 4 + c]));
+        const float v = std::min(1.f, std::max(0.f, img.rgba[i * 4 + c]));
         pixels8[i * channels + c] = static_cast<unsigned char>(v * 255.f + 0.5f);
       }
   }
@@ -63,5 +62,22 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format, int
     return Internal("OpenImageIO could not encode " + format + ": " + out->geterror());
   return std::string(bytes.begin(), bytes.end());
 }
+}  // namespace
 
 }  // namespace skybrick
+
+extern "C" __attribute__((visibility("default"))) int SKYBRICK_IMAGE_CODECS_ENTRY(
+    const skybrick::Image* image, const char* format, int png_level, std::string* out, std::string* error) {
+  try {
+    auto r = skybrick::EncodeImageWithOiio(*image, format, png_level);
+    if (!r.ok()) {
+      *error = r.status().message();
+      return static_cast<int>(r.status().code());
+    }
+    *out = std::move(r).value();
+    return 0;
+  } catch (const std::exception& e) {  // nothing crosses the module boundary
+    *error = std::string("OpenImageIO failed: ") + e.what();
+    return static_cast<int>(skybrick::StatusCode::kInternal);
+  }
+}

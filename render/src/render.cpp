@@ -155,7 +155,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   // Rounded up: from it on a float value is at or above the double.
   const float mip_saturated = skip ? -FloatAtOrBelow(-tf.SaturatedFrom()) : INFINITY;
   if (!skip) table.ReadEverything();
-  table.SetClear(clear_f);
+  table.SetClear(mip ? -INFINITY : clear_f);
   // The crop in level coordinates, exact (not rounded to level voxels).
   double blo[3], bhi[3];
   for (int a = 0; a < 3; ++a) {

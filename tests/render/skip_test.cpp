@@ -133,14 +133,15 @@ TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
   // The store's own counter: a brick the render decoded is cached (no decode now); one it skipped
   // is decoded now for the first time. Bricks (0, 0, 0) and (0, 1, 1) sit beside the bright one
   // (a bound dilated over neighbours would have decoded them), yet their samples see only zeros.
+  const auto only_it = [](Index3) { return false; };  // decode nothing beside the brick asked for
   for (const Index3 b : {Index3{0, 0, 0}, Index3{0, 1, 1}, Index3{1, 0, 1}, Index3{0, 0, 2}}) {
     ReadStats rs;
-    ASSERT_TRUE(s->ReadBrick(0, Method::kData, b, &rs).ok());
+    ASSERT_TRUE(s->ReadBrickWith(0, Method::kData, b, only_it, &rs).ok());
     EXPECT_EQ(rs.bricks_loaded, 1) << b.ToString() << " was decoded by the render";
   }
   for (const Index3 b : {Index3{1, 1, 1}, Index3{2, 2, 2}}) {
     ReadStats rs;
-    ASSERT_TRUE(s->ReadBrick(0, Method::kData, b, &rs).ok());
+    ASSERT_TRUE(s->ReadBrickWith(0, Method::kData, b, only_it, &rs).ok());
     EXPECT_EQ(rs.bricks_loaded, 0) << b.ToString() << " was not decoded by the render";
   }
   // The bright block shows; with everything hidden nothing is decoded at all.
@@ -148,7 +149,6 @@ TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
   for (size_t i = 3; i < img->rgba.size(); i += 4) peak = std::max(peak, img->rgba[i]);
   EXPECT_GT(peak, 0.1f);
   r.tf.vmin = 20, r.tf.vmax = 30;
-  ASSERT_TRUE(s->ReadBrick(0, Method::kData, {0, 0, 0}, nullptr).ok());
   const CacheStats before = s->cache_stats();
   ASSERT_TRUE(Render(*s, r, &st).ok());
   EXPECT_EQ(st.bricks_read, 0);
