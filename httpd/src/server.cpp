@@ -418,6 +418,7 @@ class ServerImpl final : public Server {
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
     detail::Reservation render_slot(&renders_, 1);
     RenderStats stats;
+    parsed->request.cost_model = cost_models_.For(store.path());  // one per cube: no cross-talk
     auto image = Render(store, parsed->request, &stats);
     if (!image.ok()) return ReplyRead(res, cube, image.status());
     auto bytes = EncodeImage(*image, parsed->format);
@@ -667,6 +668,7 @@ class ServerImpl final : public Server {
 
   ServerOptions opt_;
   std::shared_ptr<BrickCache> cache_;
+  RenderCostModels cost_models_;  // budget renders' models, one per cube (by store path)
   std::unique_ptr<detail::CubeRegistry> registry_;
   std::mutex stop_mu_;
   std::condition_variable stop_cv_;

@@ -77,8 +77,13 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format, int
     return InvalidArgument("format '" + format + "' is not one of png jpeg exr");
   const Codecs& codecs = LoadCodecs();
   if (!codecs.encode) return Internal(codecs.error);
+  // PNG's alpha is straight, EXR's premultiplied; JPEG shows the colour over the background.
+  Image converted;
+  if (format == "png" && img.premultiplied) converted = ToStraightAlpha(img);
+  else if (format == "exr") converted = ToPremultipliedAlpha(img);
+  const Image& src = converted.rgba.empty() ? img : converted;
   std::string out, error;
-  const int code = codecs.encode(&img, format.c_str(), png_level, &out, &error);
+  const int code = codecs.encode(&src, format.c_str(), png_level, &out, &error);
   if (code != 0) return Status(static_cast<StatusCode>(code), error);
   return out;
 }
