@@ -2,12 +2,12 @@
 """VTK's CPU ray caster (vtkFixedPointVolumeRayCastMapper) on a raw float32 cube, with skybrick's
 default view and transfer function, for bench/render_compare.sh.
 
-    xvfb-run -a python3 bench/vtk_bench.py CUBE.raw NX NY NZ VMIN VMAX MODE [WIDTH HEIGHT] [OUT.png]
+    xvfb-run -a python3 bench/vtk_bench.py [--opacity A] CUBE.raw NX NY NZ VMIN VMAX MODE [WIDTH HEIGHT] [OUT.png]
 
 MODE is composite or mip. The camera is skybrick's default (docs/rendering.md): centre = the cube's
 centre, eye along (1, -2, 1.5) at the distance where the bounding sphere fits the smaller field of
 view (30 degrees vertical), up = +z. Voxel (i, j, k) is centred at (i + 0.5, j + 0.5, k + 0.5).
-Colour: grey from VMIN to VMAX; opacity: 0 at VMIN rising linearly to 0.05 per voxel at VMAX
+Colour: grey from VMIN to VMAX; opacity: 0 at VMIN rising linearly to A (0.05) per voxel at VMAX
 (skybrick's default; opaque for MIP, which VTK weights by opacity), sample distance 0.5 voxel. Prints one JSON line: setup_ms (loading into
 VTK), first_ms and warm_ms (median of 3).
 """
@@ -22,6 +22,10 @@ from vtk.util import numpy_support
 
 
 def main():
+    opacity_max = 0.05
+    if len(sys.argv) > 2 and sys.argv[1] == "--opacity":
+        opacity_max = float(sys.argv[2])
+        del sys.argv[1:3]
     if len(sys.argv) < 8:
         print(__doc__, file=sys.stderr)
         return 2
@@ -52,7 +56,7 @@ def main():
         opacity.AddPoint(vmax, 1.0)
     else:
         opacity.AddPoint(vmin, 0.0)
-        opacity.AddPoint(vmax, 0.05)
+        opacity.AddPoint(vmax, opacity_max)
     prop = vtk.vtkVolumeProperty()
     prop.SetColor(color)
     prop.SetScalarOpacity(opacity)

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <cstdio>
 #include <cstring>
 #include <functional>
 #include <set>
@@ -73,6 +74,73 @@ uint32_t OnesComplementSum(const unsigned char* p, size_t n) {
   return static_cast<uint32_t>((hi << 16) + lo);
 }
 
+// The FITS standard's own COMMENT lines (cfitsio writes the current pair into every new primary
+// HDU; older writers wrote a four-line variant): never copied from the source, so they appear once.
+bool IsStandardComment(const std::string& card) {
+  if (Keyword(card) != "COMMENT") return false;
+  static const char* const kLines[] = {"FITS (Flexible Image Transport System) format",
+                                       "and Astrophysics', volume 376, page 359",
+                                       "Astrophysics Supplement Series v44/p363",
+                                       "Contact the NASA Science Office of Standards and Technology",
+                                       "FITS Definition document #100"};
+  for (const char* l : kLines)
+    if (card.find(l) != std::string::npos) return true;
+  return false;
+}
+
+// An 80-character card "KEY     = value / comment" with a number value.
+std::string NumberCard(const std::string& key, double v, const std::string& comment) {
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%-8s= %20.12G / %s", key.c_str(), v, comment.c_str());
+  return Pad80(buf);
+}
+
+// Drops or corrects the non-WCS cards bound to pixels or channels of the source (which an offset,
+// binned or re-axed product would otherwise copy wrong): the standard COMMENT lines; ALTRPIX (the
+// AIPS alternate reference pixel: moved with CRPIX of the spectral axis, dropped without one);
+// Miriad's LSTART, LSTEP, LWIDTH (channel numbers: kept only for an unbinned z axis from channel
+// 0); RMS (the noise of one source voxel: dropped where any axis is binned); DTYPEn, DRVALn, DUNITn
+// (kept only where the output's axes are the source's, so not in 2-D maps); IRAF's LTVn, LTMi_j
+// (kept only where the output's axes are the source's, unbinned from 0).
+std::string CleanNonWcs(const std::string& cards, const Manifest& m, const std::vector<int>& keep, size_t image_axes,
+                        const double bin[3], const double start[3]) {
+  const size_t n_image = image_axes == 0 ? keep.size() : std::min(image_axes, keep.size());
+  int z_out = -1;  // output image axis (0-based) of the cube's z, or -1
+  bool any_binned = false, all_plain = n_image == 3, same_axes = n_image == 3;
+  for (size_t j = 0; j < keep.size(); ++j) {
+    const int a = keep[j];
+    any_binned = any_binned || bin[a] != 1.0;
+    if (j < n_image) {
+      if (a == 2) z_out = static_cast<int>(j);
+      same_axes = same_axes && m.axes[a] == static_cast<int>(j) + 1;
+      all_plain = all_plain && same_axes && bin[a] == 1.0 && start[a] == 0.0;
+    }
+  }
+  const bool z_plain = z_out >= 0 && bin[2] == 1.0 && start[2] == 0.0;
+  std::string out;
+  for (size_t i = 0; i + 80 <= cards.size(); i += 80) {
+    const std::string card = cards.substr(i, 80);
+    const std::string key = Keyword(card);
+    if (IsStandardComment(card)) continue;
+    if (key == "LSTART" || key == "LSTEP" || key == "LWIDTH") {
+      if (!z_plain) continue;
+    } else if (key == "RMS") {
+      if (any_binned) continue;
+    } else if (key == "ALTRPIX") {
+      if (z_out < 0) continue;
+      const double p = std::strtod(card.c_str() + 10, nullptr);
+      out += NumberCard(key, (p - start[2] - 0.5) / bin[2] + 0.5, "alternate freq/vel reference pixel");
+      continue;
+    } else if (key.rfind("DTYPE", 0) == 0 || key.rfind("DRVAL", 0) == 0 || key.rfind("DUNIT", 0) == 0) {
+      if (!same_axes) continue;
+    } else if (key.rfind("LTV", 0) == 0 || key.rfind("LTM", 0) == 0) {
+      if (!all_plain) continue;
+    }
+    out += card;
+  }
+  return out;
+}
+
 struct MemFile {
   void* ptr = nullptr;
   size_t size = 0;
@@ -82,8 +150,11 @@ struct MemFile {
 // The source header's non-structural, non-WCS cards, and WCS cards for the cube axes `keep`
 // (0 = x, 1 = y, 2 = z; in output order) rewritten for binning bin[] and level-0 start start[]
 // (indexed by cube axis). *note says why no WCS is given, when none is.
+// `image_axes` is the image's NAXIS: WCS axes beyond it (degenerate axes of length 1, e.g. the
+// fixed axis of a slice) need WCSAXES, which must come before every other WCS card.
 void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
-                 std::string* non_wcs_out, std::vector<std::string>* wcs_cards, std::string* wcs_note) {
+                 size_t image_axes, const std::string& spectral_ctype, double restfreq, std::string* non_wcs_out,
+                 std::vector<std::string>* wcs_cards, std::string* wcs_note) {
   std::string header;
   int nkeys = 0;
   std::vector<std::pair<std::string, std::string>> raw;  // placeholder -> the card's own bytes
@@ -118,7 +189,9 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
         axes[j] = m.axes[keep[static_cast<size_t>(j)]];
         ok = ok && axes[j] <= wcs[0].naxis;
       }
-      if (ok && wcssub(1, &wcs[0], &nsub, axes, &sub) == 0 && wcsset(&sub) == 0) {
+      std::string why;
+      if (ok && wcssub(1, &wcs[0], &nsub, axes, &sub) == 0 && wcsset(&sub) == 0 &&
+          ((spectral_ctype.empty() && !(restfreq > 0)) || detail::ConvertSpectral(&sub, spectral_ctype, restfreq, &why))) {
         for (int j = 0; j < n; ++j) {
           const int a = keep[static_cast<size_t>(j)];
           sub.crpix[j] = (sub.crpix[j] - start[a] - 0.5) / bin[a] + 0.5;
@@ -132,6 +205,11 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
         int nout = 0;
         char* out = nullptr;
         if (wcsset(&sub) == 0 && wcshdo(WCSHDO_P17, &sub, &nout, &out) == 0) {
+          if (image_axes > 0 && keep.size() > image_axes) {
+            std::string c = "WCSAXES = " + std::string(20 - std::to_string(n).size(), ' ') + std::to_string(n) +
+                            " / Number of coordinate axes";
+            wcs_cards->push_back(Pad80(c));
+          }
           for (int i = 0; i < nout; ++i) {
             std::string c(out + 80 * i, 80);
             const std::string k = Keyword(c);
@@ -152,6 +230,7 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
     }
     if (wcs) wcsvfree(&nwcs, &wcs);
   }
+  non_wcs = CleanNonWcs(non_wcs, m, keep, image_axes, bin, start);
   // The cards kept carry their own bytes again (WriteFitsImage takes care of them).
   for (const auto& [placeholder, bytes] : raw) {
     for (size_t i = 0; i + 80 <= non_wcs.size(); i += 80)
@@ -171,7 +250,28 @@ void FitsHeaderFor(const Manifest& m, const std::vector<int>& keep, int level, I
     bin[a] = m.dims[a] == 1 ? 1.0 : std::ldexp(1.0, level);
     start[a] = static_cast<double>(start0[a]);
   }
-  HeaderCards(m, keep, bin, start, &out->non_wcs, &out->wcs_cards, &out->wcs_note);
+  FitsHeaderForBlocks(m, keep, bin, start, out);
+}
+
+void FitsHeaderForBlocks(const Manifest& m, const std::vector<int>& keep, const double bin[3], const double start[3],
+                         FitsImage* out) {
+  HeaderCards(m, keep, bin, start, out->naxes.size(), out->spectral_ctype, out->restfreq, &out->non_wcs,
+              &out->wcs_cards, &out->wcs_note);
+}
+
+std::string EdgeBlockNote(const Manifest& m, int cube_axis, int fits_axis, double start, int level, int64_t pixels) {
+  const int64_t n = m.dims[cube_axis];
+  if (n == 1 || level == 0 || pixels <= 0) return "";
+  const int64_t f = int64_t{1} << level;
+  const double s0 = start;
+  const double last_first = s0 + static_cast<double>((pixels - 1) * f);
+  const double end = std::min(static_cast<double>(n), last_first + static_cast<double>(f));
+  if (end >= last_first + static_cast<double>(f)) return "";  // the last block is whole
+  const double centre = 0.5 * (last_first + end);
+  char buf[128];  // under 72 characters: one HISTORY card
+  std::snprintf(buf, sizeof buf, "skybrick: axis %d last pixel is a clipped block of %lld, centre %.6g",
+                fits_axis, static_cast<long long>(end - last_first), (centre - s0) / static_cast<double>(f) + 0.5);
+  return buf;
 }
 
 Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
@@ -185,7 +285,11 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
   FitsImage img;
   img.naxes = {static_cast<long>(shape.x), static_cast<long>(shape.y), static_cast<long>(shape.z)};
   img.values = &roi.values;
-  HeaderCards(m, {0, 1, 2}, bin, start, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
+  HeaderCards(m, {0, 1, 2}, bin, start, 3, "", 0, &img.non_wcs, &img.wcs_cards, &img.wcs_note);
+  for (int a = 0; a < 3; ++a) {
+    const std::string note = EdgeBlockNote(m, a, a + 1, start[a], roi.level, shape[a]);
+    if (!note.empty()) img.history.push_back(note);
+  }
   img.extra = {{"SKYLEVEL", std::to_string(roi.level), "skybrick pyramid level (0 = data)", false},
                {"SKYMETH", MethodName(roi.method), "skybrick pyramid: data, max or mean", true},
                {"SKYBOX", roi.box0.ToString(), "level-0 voxels covered, 0-based half-open", true}};

@@ -300,9 +300,9 @@ TEST(Render, when_the_cache_fits_the_padded_bricks_only_then_warm_renders_miss_n
   Cube c = testing::MakeCube({64, 64, 64}, 21, 0.f, 1.f);
   const std::string path = testing::IngestCube(t.path(), c, "c");
   ASSERT_FALSE(path.empty());
-  // 512 bricks of 8^3: decoded 2 KiB each, padded 9^3 floats (2.9 KiB) each.
+  // 512 bricks of 8^3: decoded 2 KiB each, padded 9^3 floats and a 4^3 majorant grid (3.2 KiB) each.
   StoreOptions so;
-  so.cache = std::make_shared<BrickCache>(int64_t{1800} << 10);
+  so.cache = std::make_shared<BrickCache>(int64_t{2150} << 10);
   auto s = Store::Open(path, so);
   ASSERT_TRUE(s.ok());
   RenderRequest r = Basic(96, 96);
@@ -318,7 +318,7 @@ TEST(Render, when_the_cache_fits_the_padded_bricks_only_then_warm_renders_miss_n
     else EXPECT_EQ(img->rgba, first) << "render " << k;
   }
   EXPECT_EQ((*s)->cache_stats().misses - misses_before, 0) << "the fourth render still missed the cache";
-  EXPECT_LE((*s)->cache_stats().bytes, int64_t{1800} << 10);
+  EXPECT_LE((*s)->cache_stats().bytes, int64_t{2150} << 10);
 }
 
 TEST(Render, when_the_thread_count_changes_then_the_image_is_identical) {
