@@ -1,7 +1,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-add_library(skybrick_test_util STATIC common/test_util.cpp)
+add_library(skybrick_test_util STATIC common/test_util.cpp common/damage.cpp)
 target_include_directories(skybrick_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(skybrick_test_util PUBLIC skybrick::ingest skybrick::store GTest::gtest
   PkgConfig::CFITSIO ZLIB::ZLIB)
@@ -19,10 +19,12 @@ function(skybrick_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endfunction()
 
-skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp)
+skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp
+  store/damage_test.cpp)
 skybrick_test(lod_test lod/roi_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
-  ingest/plan_test.cpp)
+  ingest/plan_test.cpp ingest/header_bytes_test.cpp)
+target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json)
 skybrick_test(cmd_test cmd/cli_test.cpp)
 skybrick_test(render_test render/render_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
@@ -30,6 +32,8 @@ skybrick_test(httpd_test httpd/server_test.cpp)
 target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
   nlohmann_json::nlohmann_json)
 target_include_directories(httpd_test PRIVATE ${PROJECT_SOURCE_DIR}/httpd/src)  # admission.h
+skybrick_test(httpd_damage_test httpd/damage_serve_test.cpp)
+target_link_libraries(httpd_damage_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 skybrick_test(products_test products/products_test.cpp products/astro_test.cpp)
 target_link_libraries(products_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 

@@ -15,6 +15,7 @@
 #include "common/test_util.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
+#include "skybrick/products/product.h"
 #include "skybrick/products/products.h"
 #include "skybrick/lod/world.h"
 #include "skybrick/store/pyramid.h"
@@ -503,6 +504,13 @@ TEST_F(AstroTest, when_a_product_is_asked_by_cli_and_http_then_the_bytes_are_ide
     const std::string cli = testing::ReadBytes(t / "out");
     EXPECT_EQ(cli.size(), http.size());
     EXPECT_TRUE(cli == http);
+  }
+  // The OpenAPI document lists each product's parameters from the table that parses them.
+  const json api = json::parse(Body("/api/v1/openapi.json"));
+  for (const ProductSpec& spec : ProductSpecs()) {
+    const json& params = api["paths"]["/api/v1/cubes/{id}/" + std::string(spec.name)]["get"]["parameters"];
+    ASSERT_EQ(params.size(), spec.params.size() + 1) << spec.name;  // + the path's id
+    for (size_t i = 0; i < spec.params.size(); ++i) EXPECT_EQ(params[i + 1]["name"], spec.params[i].name);
   }
   // Bad input: one line on stderr, exit 1 (a bad value) or 2 (a bad option).
   std::string err;
