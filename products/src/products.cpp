@@ -546,7 +546,11 @@ Result<PvSlice> ReadPv(const Store& store, const PvRequest& req) {
     if (len == 0) continue;
     const double ux = dx / len, uy = dy / len;
     double s = carried;
-    for (; s <= len + 1e-9; s += f) pos.push_back({ax + s * ux, ay + s * uy, -uy, ux});
+    for (; s <= len + 1e-9; s += f) {
+      // Refused while sampling: a path of 1e9 voxels would exhaust memory before any later check.
+      if (pos.size() >= 65536) return InvalidArgument("path is longer than 65536 positions at this level");
+      pos.push_back({ax + s * ux, ay + s * uy, -uy, ux});
+    }
     carried = s - len;
   }
   if (pos.empty()) return InvalidArgument("path has zero length");

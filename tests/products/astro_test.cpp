@@ -517,6 +517,9 @@ TEST_F(AstroTest, when_a_product_is_asked_by_cli_and_http_then_the_bytes_are_ide
   EXPECT_EQ(testing::RunSkybrick("moment " + *dir_ / "stores/radio.skyb --level 7", &err), 1);
   EXPECT_EQ(err, "skybrick moment: error: level 7 does not exist (levels 0..2)\n");
   EXPECT_EQ(testing::RunSkybrick("pv " + *dir_ / "stores/radio.skyb --nope 1", &err), 2);
+  auto huge = Get("/api/v1/cubes/radio/pv?path=0,0;1e9,1e9");  // was std::bad_alloc, 500
+  ASSERT_TRUE(huge);
+  EXPECT_EQ(huge->status, 400) << huge->body;
   auto r = Get("/api/v1/cubes/radio/moment?level=7");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 400);
