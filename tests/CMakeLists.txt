@@ -26,7 +26,15 @@ skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp inges
   ingest/plan_test.cpp ingest/header_bytes_test.cpp)
 target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json)
 skybrick_test(cmd_test cmd/cli_test.cpp)
-skybrick_test(render_test render/render_test.cpp)
+# CASA images and IDIA HDF5: inputs made at test time by ingest/radio_inputs.py.
+skybrick_test(radio_test ingest/radio_test.cpp)
+target_compile_definitions(radio_test PRIVATE SKYBRICK_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+# The MIRIAD test writes its image with casacore's copy of MIRIAD's I/O library,
+# and the per-channel beam test sets beams through casacore.
+target_link_libraries(radio_test PRIVATE ${CASACORE_LIB_casa_mirlib} ${CASACORE_LIB_casa_images}
+  ${CASACORE_LIB_casa_coordinates} ${CASACORE_LIB_casa_lattices} ${CASACORE_LIB_casa_tables}
+  ${CASACORE_LIB_casa_casa} ${CASACORE_LIB_casa_scimath})
+skybrick_test(render_test render/render_test.cpp render/skip_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)
 target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB

@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -201,7 +202,99 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
 
 }  // namespace
 
-Result<IngestReport> Ingest(const IngestOptions& o) {
+namespace {
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// Opens the input as Ingest would, with Stokes plane `stokes`, for its SourceInfo.
+Result<std::unique_ptr<VolumeSource>> OpenForInfo(const IngestOptions& o, int stokes,
+                                                  const std::string& scratch_dir) {
+  ImageOptions io;
+  io.stokes = stokes;
+  io.memory_limit = o.memory_limit;
+  if (IsCasaImage(o.input)) return OpenCasaSource(o.input, io);
+  if (IsHdf5Name(o.input)) return OpenHdf5Source(o.input, io);
+  if (!IsFitsName(o.input)) return InvalidArgument("--stokes is for FITS, CASA and HDF5 input");
+  FitsOptions fo;
+  fo.hdu = o.hdu;
+  fo.stokes = stokes;
+  fo.scratch_dir = scratch_dir;
+  return OpenFitsSource(o.input, fo);
+}
+
+}  // namespace
+
+Result<std::vector<std::string>> ListStokes(const IngestOptions& o) {
+  std::error_code ec;
+  if (!fs::exists(o.input, ec)) return NotFound("input " + o.input + " does not exist");
+  fs::path parent = fs::absolute(o.output, ec).parent_path();
+  if (!fs::is_directory(parent, ec)) return NotFound("the folder of " + o.output + " does not exist");
+  SKYBRICK_ASSIGN_OR_RETURN(auto source, OpenForInfo(o, 0, parent.string()));
+  if (source->info().stokes_names.empty())
+    return InvalidArgument(o.input + " has no Stokes axis (CTYPE STOKES); drop --stokes");
+  return source->info().stokes_names;
+}
+
+std::string StokesOutputPath(const std::string& output, const std::string& name) {
+  std::string base = output;
+  while (base.size() > 1 && base.back() == '/') base.pop_back();
+  const std::string suffix = ".skyb";
+  if (base.size() > suffix.size() && Lower(base.substr(base.size() - suffix.size())) == suffix)
+    return base.substr(0, base.size() - suffix.size()) + "-" + name + base.substr(base.size() - suffix.size());
+  return base + "-" + name;
+}
+
+Result<std::vector<IngestReport>> IngestEachStokes(const IngestOptions& o) {
+  SKYBRICK_ASSIGN_OR_RETURN(std::vector<std::string> names, ListStokes(o));
+  std::vector<std::string> outputs;
+  for (size_t i = 0; i < names.size(); ++i) {
+    for (size_t j = 0; j < i; ++j)
+      if (Lower(names[j]) == Lower(names[i]))
+        return InvalidArgument(o.input + ": Stokes planes " + std::to_string(j) + " and " + std::to_string(i) +
+                               " are both " + names[i] + "; ingest them one by one with --stokes N");
+    outputs.push_back(StokesOutputPath(o.output, names[i]));
+    std::error_code ec;
+    if (fs::exists(fs::symlink_status(outputs.back(), ec))) {
+      if (!o.force) return AlreadyExists("store " + outputs.back() + " exists; use --force to replace it");
+      // As Ingest would refuse, but before any plane is written.
+      if (!fs::is_regular_file(fs::path(outputs.back()) / kManifestName, ec))
+        return AlreadyExists(outputs.back() + " exists and is not a skybrick store; refusing to replace it");
+    }
+  }
+  std::vector<IngestReport> reports;
+  for (size_t i = 0; i < names.size(); ++i) {
+    IngestOptions one = o;
+    one.stokes = static_cast<int>(i);
+    one.stokes_name.clear();
+    one.output = outputs[i];
+    one.command_line = o.command_line;
+    auto r = Ingest(one);
+    if (!r.ok())
+      return Status(r.status().code(), "Stokes " + names[i] + " (plane " + std::to_string(i) + "): " +
+                                           r.status().message());
+    reports.push_back(std::move(*r));
+  }
+  return reports;
+}
+
+Result<IngestReport> Ingest(const IngestOptions& o_in) {
+  if (o_in.stokes == kAllStokes) return InvalidArgument("--stokes all makes several stores: use IngestEachStokes");
+  IngestOptions o = o_in;
+  if (!o.stokes_name.empty()) {
+    SKYBRICK_ASSIGN_OR_RETURN(std::vector<std::string> names, ListStokes(o));
+    o.stokes = -1;
+    for (size_t i = 0; i < names.size() && o.stokes < 0; ++i)
+      if (Lower(names[i]) == Lower(o.stokes_name)) o.stokes = static_cast<int>(i);
+    if (o.stokes < 0) {
+      std::string all;
+      for (const auto& n : names) all += (all.empty() ? "" : " ") + n;
+      return InvalidArgument("--stokes " + o.stokes_name + ": " + o.input + " has Stokes " + all);
+    }
+    o.stokes_name.clear();
+  }
   const auto t0 = std::chrono::steady_clock::now();
   std::optional<tbb::global_control> threads;
   if (o.threads > 0)
@@ -209,20 +302,31 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   const int nthreads =
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
   std::error_code ec;
-  if (!fs::is_regular_file(o.input, ec))
-    return fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
-                                   : NotFound("input " + o.input + " does not exist");
-  const bool fits = IsFitsName(o.input);
-  if (fits && o.dims) return InvalidArgument("--dims is for raw input; FITS files carry their own");
-  if (!fits && !o.dims)
-    return InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz) and needs --dims NX,NY,NZ");
-  if (!fits && (o.hdu >= 0 || o.stokes >= 0))
-    return InvalidArgument("--hdu and --stokes are for FITS input");
+  const bool casa = IsCasaImage(o.input);
+  if (!casa && !fs::is_regular_file(o.input, ec))
+    return fs::is_directory(o.input, ec)
+               ? InvalidArgument(o.input + " is a folder but not a CASA image (no table.dat) or MIRIAD image")
+           : fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
+                                     : NotFound("input " + o.input + " does not exist");
+  const bool hdf5 = !casa && IsHdf5Name(o.input);
+  const bool fits = !casa && !hdf5 && IsFitsName(o.input);
+  const bool raw = !casa && !hdf5 && !fits;
+  if (!raw && o.dims) return InvalidArgument("--dims is for raw input; FITS, CASA and HDF5 images carry their own");
+  if (raw && !o.dims)
+    return InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz/.h5/.hdf5) and needs --dims NX,NY,NZ");
+  if (raw && (o.hdu >= 0 || o.stokes >= 0))
+    return InvalidArgument("--hdu and --stokes are for FITS, CASA and HDF5 input");
+  if ((casa || hdf5) && o.hdu >= 0) return InvalidArgument("--hdu is for FITS input");
 
   SKYBRICK_ASSIGN_OR_RETURN(auto builder, StoreBuilder::Create(o.output, o.force));
   std::unique_ptr<VolumeSource> source;
   int input_bpv = 4;
-  if (fits) {
+  if (casa || hdf5) {
+    ImageOptions io;
+    io.stokes = o.stokes;
+    io.memory_limit = o.memory_limit;
+    SKYBRICK_ASSIGN_OR_RETURN(source, casa ? OpenCasaSource(o.input, io) : OpenHdf5Source(o.input, io));
+  } else if (fits) {
     FitsOptions fo;
     fo.hdu = o.hdu;
     fo.stokes = o.stokes;
@@ -238,7 +342,8 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   po.brick = o.brick;
   po.shard_xy = o.shard_xy;
   po.input_bytes_per_voxel = input_bpv;
-  po.memory_limit = o.memory_limit;
+  // What the reader holds itself (a CASA image's tile cache) is not the plan's to spend.
+  po.memory_limit = std::max<int64_t>(1, o.memory_limit - info.reader_bytes);
   po.threads = nthreads;
   po.force_column = o.force_column;
   SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, po));
@@ -365,6 +470,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   SKYBRICK_RETURN_IF_ERROR(builder->Commit(m));
 
   IngestReport report;
+  report.output = o.output;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   report.store_bytes = writer.bytes();
   report.clamped = clamped;

@@ -40,6 +40,40 @@ std::string Pad80(const std::string& c) {
   return s;
 }
 
+// cfitsio writes only printable ASCII into a card (it blanks other bytes, and refuses them in a
+// keyword). A source card holding other bytes (Latin-1, control bytes) travels through cfitsio as
+// a placeholder COMMENT that names it, and its own bytes are put back in the finished file.
+bool IsPlainCard(const std::string& card) {
+  for (char ch : card)
+    if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7e) return false;
+  return true;
+}
+
+std::string Placeholder(size_t n, const std::string& raw) {
+  char b[81];
+  std::snprintf(b, sizeof b, "COMMENT skybrick:raw-card:%06zu:%08x", n,
+                static_cast<unsigned>(std::hash<std::string>{}(raw) & 0xffffffffu));
+  return Pad80(b);
+}
+
+// The FITS checksum of bytes [0, n) (n a multiple of 4): the 32-bit ones' complement sum of
+// big-endian words, as cfitsio's ffcsum.
+uint32_t OnesComplementSum(const unsigned char* p, size_t n) {
+  uint64_t hi = 0, lo = 0;
+  for (size_t i = 0; i + 4 <= n; i += 4) {
+    hi += uint32_t{p[i]} << 8 | p[i + 1];
+    lo += uint32_t{p[i + 2]} << 8 | p[i + 3];
+  }
+  uint64_t hicarry = hi >> 16, locarry = lo >> 16;
+  while (hicarry || locarry) {
+    hi = (hi & 0xffff) + locarry;
+    lo = (lo & 0xffff) + hicarry;
+    hicarry = hi >> 16;
+    locarry = lo >> 16;
+  }
+  return static_cast<uint32_t>((hi << 16) + lo);
+}
+
 // The FITS standard's own COMMENT lines (cfitsio writes the current pair into every new primary
 // HDU; older writers wrote a four-line variant): never copied from the source, so they appear once.
 bool IsStandardComment(const std::string& card) {
@@ -105,40 +139,6 @@ std::string CleanNonWcs(const std::string& cards, const Manifest& m, const std::
     out += card;
   }
   return out;
-}
-
-// cfitsio writes only printable ASCII into a card (it blanks other bytes, and refuses them in a
-// keyword). A source card holding other bytes (Latin-1, control bytes) travels through cfitsio as
-// a placeholder COMMENT that names it, and its own bytes are put back in the finished file.
-bool IsPlainCard(const std::string& card) {
-  for (char ch : card)
-    if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7e) return false;
-  return true;
-}
-
-std::string Placeholder(size_t n, const std::string& raw) {
-  char b[81];
-  std::snprintf(b, sizeof b, "COMMENT skybrick:raw-card:%06zu:%08x", n,
-                static_cast<unsigned>(std::hash<std::string>{}(raw) & 0xffffffffu));
-  return Pad80(b);
-}
-
-// The FITS checksum of bytes [0, n) (n a multiple of 4): the 32-bit ones' complement sum of
-// big-endian words, as cfitsio's ffcsum.
-uint32_t OnesComplementSum(const unsigned char* p, size_t n) {
-  uint64_t hi = 0, lo = 0;
-  for (size_t i = 0; i + 4 <= n; i += 4) {
-    hi += uint32_t{p[i]} << 8 | p[i + 1];
-    lo += uint32_t{p[i + 2]} << 8 | p[i + 3];
-  }
-  uint64_t hicarry = hi >> 16, locarry = lo >> 16;
-  while (hicarry || locarry) {
-    hi = (hi & 0xffff) + locarry;
-    lo = (lo & 0xffff) + hicarry;
-    hicarry = hi >> 16;
-    locarry = lo >> 16;
-  }
-  return static_cast<uint32_t>((hi << 16) + lo);
 }
 
 struct MemFile {

@@ -153,12 +153,12 @@ class StoreImpl final : public Store {
     return health_;
   }
 
-  std::shared_ptr<const Brick> FindDerived(int variant, int level, Method method, Index3 brick) const override {
-    return opt_.cache->Find(CacheKey(variant, level, method, brick));
+  BrickKey DerivedKey(uint32_t kind, int level, Method method, Index3 brick) const override {
+    return CacheKey(uint64_t{kind} + 1, level, method, brick);
   }
-  void KeepDerived(int variant, int level, Method method, Index3 brick,
-                   std::shared_ptr<const Brick> derived) const override {
-    opt_.cache->Insert(CacheKey(variant, level, method, brick), std::move(derived));
+  std::shared_ptr<const CacheEntry> FindDerived(const BrickKey& key) const override { return opt_.cache->Find(key); }
+  void KeepDerived(const BrickKey& key, std::shared_ptr<const CacheEntry> derived) const override {
+    opt_.cache->Insert(key, std::move(derived));
   }
 
   OpenShardStats open_shard_stats() const override {
@@ -267,6 +267,12 @@ class StoreImpl final : public Store {
 
   Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
                                                  ReadStats* stats) const override {
+    return ReadBrickWith(level, method, brick, nullptr, stats);
+  }
+
+  Result<std::shared_ptr<const Brick>> ReadBrickWith(int level, Method method, Index3 brick,
+                                                     const std::function<bool(Index3)>& wanted,
+                                                     ReadStats* stats) const override {
     SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
     method = EffectiveMethod(level, method);
     const LevelGrid& grid = grids_[static_cast<size_t>(level)];
@@ -276,7 +282,7 @@ class StoreImpl final : public Store {
     ReadStats local;
     std::shared_ptr<const Brick> result;
     const BrickKey key = CacheKey(0, level, method, brick);
-    if (auto hit = opt_.cache->Find(key)) {
+    if (auto hit = FindBrick(key)) {
       ++local.bricks_touched;
       result = hit;
     } else {
@@ -287,10 +293,10 @@ class StoreImpl final : public Store {
       const Box3 sb = grid.ShardBox(s);
       for (int64_t y = sb.inclusive_min().y / grid.brick; y <= (sb.exclusive_max().y - 1) / grid.brick; ++y)
         for (int64_t x = sb.inclusive_min().x / grid.brick; x <= (sb.exclusive_max().x - 1) / grid.brick; ++x)
-          all.push_back({x, y, brick.z});
+          if (!wanted || wanted({x, y, brick.z}) || Index3{x, y, brick.z} == brick) all.push_back({x, y, brick.z});
       ReadStats bulk;
       Status st = GetBricks(level, method, all, &bulk, [&](size_t i, const Brick* b) {
-        if (all[i] == brick && b && !result) result = opt_.cache->Find(key);
+        if (all[i] == brick && b && !result) result = FindBrick(key);
       }, /*keep=*/&result, brick);
       local.bricks_loaded = bulk.bricks_loaded;
       local.shards_opened = bulk.shards_opened;
@@ -357,12 +363,21 @@ class StoreImpl final : public Store {
     opt_.cache->Demote(CacheKey(0, level, method, brick));
   }
 
-  // The cache key of a brick: variant 0 is the decoded brick, derived ones share the cache under
-  // method codes 16 * variant + the grid.
-  BrickKey CacheKey(int variant, int level, Method method, Index3 brick) const {
+  // The cache key of a brick: this store's number; the kind of entry (0: the decoded brick, k + 1:
+  // a user's derived kind k), the level and the grid; the brick's linear index in its level.
+  // A decoded brick from the cache: only decoded bricks live under kind 0.
+  std::shared_ptr<const Brick> FindBrick(const BrickKey& key) const {
+    return std::static_pointer_cast<const Brick>(opt_.cache->Find(key));
+  }
+
+  BrickKey CacheKey(uint64_t kind, int level, Method method, Index3 brick) const {
     const Index3 nb = grids_[static_cast<size_t>(level)].BrickCount();
-    return BrickKey{number_, level, 16 * variant + GridIndex(EffectiveMethod(level, method)),
-                    (brick.z * nb.y + brick.y) * nb.x + brick.x};
+    BrickKey k;
+    k.words[0] = number_;
+    k.words[1] = (kind << 16) | (static_cast<uint64_t>(level) << 8) |
+                 static_cast<uint64_t>(GridIndex(EffectiveMethod(level, method)));
+    k.words[2] = static_cast<uint64_t>((brick.z * nb.y + brick.y) * nb.x + brick.x);
+    return k;
   }
 
   // Remembers the first damage found, for Health(); returns it.
@@ -397,6 +412,13 @@ class StoreImpl final : public Store {
 
   // Reads, verifies and parses one shard, and checks it is the shard it should be.
   Result<std::shared_ptr<ParsedShard>> LoadShard(int level, Index3 s, const FileEntry& entry) const {
+    // Isolated: should the parse run parallel work, this thread must not take an outer task that
+    // would load another shard into the same per-thread buffer.
+    Result<std::shared_ptr<ParsedShard>> r = Internal("not loaded");
+    tbb::this_task_arena::isolate([&] { r = LoadShardIsolated(level, s, entry); });
+    return r;
+  }
+  Result<std::shared_ptr<ParsedShard>> LoadShardIsolated(int level, Index3 s, const FileEntry& entry) const {
     const std::string rel = ShardPath(level, s);
     // One buffer per thread, kept: its pages are faulted in once, not for every shard.
     thread_local ByteBuffer buf;
@@ -647,7 +669,7 @@ class StoreImpl final : public Store {
           continue;
         }
       }
-      if (auto hit = opt_.cache->Find(CacheKey(0, level, method, bricks[i]))) {
+      if (auto hit = FindBrick(CacheKey(0, level, method, bricks[i]))) {
         ++stats->bricks_touched;
         fn(i, hit.get());
         continue;
@@ -750,6 +772,10 @@ Result<std::shared_ptr<Store>> Store::Open(const std::string& path_text, StoreOp
   std::error_code ec;
   if (!fs::is_directory(path, ec)) return NotFound("no store at " + path);
   if (!options.source) options.source = LocalShardSource(path);
+  // A manifest lists one entry per file: even a 2^40-voxel cube's is well under this.
+  constexpr int64_t kMaxManifestBytes = int64_t{1} << 30;
+  if (auto size = options.source->Size(kManifestName); size.ok() && *size > kMaxManifestBytes)
+    return DataLoss(path + ": manifest.json is " + std::to_string(*size) + " bytes, more than any store needs");
   ByteBuffer text;
   Status read = options.source->ReadWhole(kManifestName, -1, &text);
   if (read.code() == StatusCode::kNotFound)
