@@ -181,7 +181,12 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
       detail::FixLegacyWcs(&wcs[0]);
       struct wcsprm sub;
       sub.flag = -1;
-      const int n = static_cast<int>(keep.size());
+      // Degenerate axes (beyond the image's) that the source WCS does not have (a 2-D image
+      // ingested as one channel) are left out rather than costing the image its WCS.
+      int n = static_cast<int>(keep.size());
+      while (image_axes > 0 && static_cast<size_t>(n) > image_axes &&
+             m.axes[keep[static_cast<size_t>(n - 1)]] > wcs[0].naxis)
+        --n;
       int nsub = n;
       int axes[3] = {0, 0, 0};
       bool ok = true;
@@ -205,7 +210,7 @@ void HeaderCards(const Manifest& m, const std::vector<int>& keep, const double b
         int nout = 0;
         char* out = nullptr;
         if (wcsset(&sub) == 0 && wcshdo(WCSHDO_P17, &sub, &nout, &out) == 0) {
-          if (image_axes > 0 && keep.size() > image_axes) {
+          if (image_axes > 0 && static_cast<size_t>(n) > image_axes) {
             std::string c = "WCSAXES = " + std::string(20 - std::to_string(n).size(), ' ') + std::to_string(n) +
                             " / Number of coordinate axes";
             wcs_cards->push_back(Pad80(c));
