@@ -385,7 +385,8 @@ class BrickTable {
   size_t Index(int64_t x, int64_t y, int64_t z) const {
     return static_cast<size_t>((z * n_.y + y) * n_.x + x);
   }
-  // LoadBounds for every brick of the level, from the level c a quarter brick coarser.
+  // LoadBounds for every brick of the level, from the level c a quarter brick coarser, read one
+  // brick row (in z) at a time so that its memory stays a slab's.
   Result<std::shared_ptr<const LevelBounds>> ComputeLevelBounds() const {
     const Manifest& m = store_.manifest();
     const int top = m.level_count() - 1;
@@ -393,30 +394,30 @@ class BrickTable {
     const int shift = c - level_;  // a level-c voxel covers 2^shift level voxels
     const Index3 cs = m.levels[static_cast<size_t>(c)].dims;
     const int64_t b = m.brick;
-    std::vector<float> coarse(static_cast<size_t>(cs.Volume()));
-    SKYBRICK_RETURN_IF_ERROR(store_.ReadBox(c, c == 0 ? Method::kData : Method::kMax, Box3::FromDims(cs), coarse.data()));
     const Index3 count = grid_.BrickCount();
     auto out = std::make_shared<LevelBounds>();
     out->bound.reserve(static_cast<size_t>(count.Volume()));
-    for (int64_t z = 0; z < count.z; ++z)
+    std::vector<float> coarse;
+    for (int64_t z = 0; z < count.z; ++z) {
+      // The level-c voxels covering level voxels [bi b, (bi + 1) b] (inclusive) per axis.
+      const int64_t z0 = (z * b) >> shift, z1 = std::min<int64_t>(cs.z, (((z + 1) * b) >> shift) + 1);
+      const Box3 slab({0, 0, z0}, {cs.x, cs.y, z1});
+      coarse.resize(static_cast<size_t>(slab.Volume()));
+      SKYBRICK_RETURN_IF_ERROR(store_.ReadBox(c, c == 0 ? Method::kData : Method::kMax, slab, coarse.data()));
       for (int64_t y = 0; y < count.y; ++y)
         for (int64_t x = 0; x < count.x; ++x) {
-          // The level-c voxels covering level voxels [bi b, (bi + 1) b] (inclusive) per axis.
           float mx = kNaN;
-          const Index3 bi{x, y, z};
-          Index3 v0, v1;
-          for (int a = 0; a < 3; ++a) {
-            v0[a] = (bi[a] * b) >> shift;
-            v1[a] = std::min<int64_t>(cs[a], (((bi[a] + 1) * b) >> shift) + 1);
-          }
-          for (int64_t k = v0.z; k < v1.z; ++k)
-            for (int64_t j = v0.y; j < v1.y; ++j)
-              for (int64_t i = v0.x; i < v1.x; ++i) {
-                const float v = coarse[static_cast<size_t>((k * cs.y + j) * cs.x + i)];
+          const int64_t x0 = (x * b) >> shift, x1 = std::min<int64_t>(cs.x, (((x + 1) * b) >> shift) + 1);
+          const int64_t y0 = (y * b) >> shift, y1 = std::min<int64_t>(cs.y, (((y + 1) * b) >> shift) + 1);
+          for (int64_t k = z0; k < z1; ++k)
+            for (int64_t j = y0; j < y1; ++j)
+              for (int64_t i = x0; i < x1; ++i) {
+                const float v = coarse[static_cast<size_t>(((k - z0) * cs.y + j) * cs.x + i)];
                 if (v == v && !(v <= mx)) mx = v;
               }
           out->bound.push_back(mx);
         }
+    }
     return std::shared_ptr<const LevelBounds>(std::move(out));
   }
   // Entry e's brick, in level brick coordinates.

@@ -49,7 +49,8 @@ struct RenderStats {
   double step = 0;             // the step taken, in voxels of `level`
   double predicted_ms = 0;     // the cost model's prediction for that level and step
   int64_t bricks_read = 0;     // distinct stored bricks decoded or taken from the cache
-  int64_t bricks_skipped = 0;  // stored bricks in view that the transfer function made invisible
+  int64_t bricks_skipped = 0;  // bricks some ray reached that none read (invisible or blank):
+                               // disjoint from bricks_read
   int64_t samples = 0;
   double ms = 0;
 };
