@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "clip.h"
+#include "skybrick/store/pyramid.h"
 #include "skybrick/render/render.h"
 
 namespace skybrick {
@@ -61,7 +62,7 @@ Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req,
   const RenderCostModel fresh;
   const RenderCostModel& model = req.cost_model ? *req.cost_model : fresh;
   const Manifest& m = store.manifest();
-  if (level < 0 || level >= m.level_count()) return InvalidArgument("level " + std::to_string(level) + " does not exist");
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, m.level_count()));
   const Box3 crop = req.crop.value_or(Box3::FromDims(m.dims));
   SKYBRICK_ASSIGN_OR_RETURN(Camera cam, Camera::Make(req.camera, crop));
   const double f = std::ldexp(1.0, level), b = m.brick;

@@ -134,9 +134,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
         }
       }
     }
-  } else if (level >= m.level_count()) {
-    return InvalidArgument("level " + std::to_string(level) + " does not exist (levels 0.." +
-                           std::to_string(m.level_count() - 1) + ")");
+  } else {
+    SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, m.level_count()));
   }
   if (!costed) {
     SKYBRICK_ASSIGN_OR_RETURN(cost, PredictRenderMs(store, req, level, step, threads));

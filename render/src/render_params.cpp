@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "skybrick/store/pyramid.h"
 #include "skybrick/store/units.h"
 
 namespace skybrick {
@@ -74,8 +75,8 @@ Result<ParsedRender> ParseRenderParams(const Manifest& m, const std::map<std::st
   if (const std::string* v = get("level")) {
     if (*v != "auto") {
       SKYBRICK_ASSIGN_OR_RETURN(int64_t l, ParseInt(*v, "level"));
-      if (l < 0 || l >= m.level_count())
-        return InvalidArgument("level " + *v + " does not exist (levels 0.." + std::to_string(m.level_count() - 1) + ", or auto)");
+      if (Status st = CheckLevel(l, m.level_count()); !st.ok())
+        return InvalidArgument(st.message() + "; or level=auto");
       r.level = static_cast<int>(l);
     }
   }
