@@ -3,6 +3,10 @@
 #include <fitsio.h>
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
+#include "skybrick/store/checksum.h"
+
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -159,6 +163,12 @@ TEST(HeaderBytes, when_a_manifest_header_raw_entry_is_bad_then_open_says_which_f
                                    {"x", "QUJD"}, {"", "QUJD"}, {"20", "not base64!"}, {"20", 5}}) {
     nlohmann::json bad = j;
     bad["header_raw"][key] = value;
+    // Re-checksummed, so that the entry itself (not the manifest checksum) is what is refused.
+    bad.erase("manifest_crc32c");
+    char crc[16];
+    const std::string canonical = bad.dump();
+    std::snprintf(crc, sizeof crc, "%08x", Crc32c(0, canonical.data(), canonical.size()));
+    bad["manifest_crc32c"] = crc;
     auto m = ManifestFromJson(bad.dump());
     ASSERT_FALSE(m.ok()) << key;
     EXPECT_EQ(m.status().code(), StatusCode::kDataLoss);
