@@ -534,7 +534,10 @@ class StoreImpl final : public Store {
     auto loaded = LoadShard(level, s, *entry);
     if (!loaded.ok()) return Damaged(loaded.status());
     std::shared_ptr<const ParsedShard> p = std::move(loaded).value();
-    MarkOccupancy(grids_[static_cast<size_t>(level)], s, *p, slot);
+    // Once known, occupancy is read without the lock: never rewritten (a re-read shard has the
+    // same bytes, verified).
+    if (!slot->occupancy_known.load(std::memory_order_acquire))
+      MarkOccupancy(grids_[static_cast<size_t>(level)], s, *p, slot);
     slot->parsed = p;
     ++stats->shards_opened;
     std::lock_guard<std::mutex> lock(shards_mu_);
