@@ -32,6 +32,13 @@ bool PixToWorld(const struct wcsprm* w, const double pix[3], double world[3]) {
 
 }  // namespace
 
+std::string SpectralUnitName(const std::string& unit) {
+  // One spelling for velocities in every answer: FITS allows both "m s-1" and "m/s".
+  if (unit == "m s-1" || unit == "m.s-1" || unit == "m s^-1") return "m/s";
+  if (unit == "km s-1" || unit == "km.s-1" || unit == "km s^-1") return "km/s";
+  return unit;
+}
+
 struct WorldCoordinates::Impl {
   struct wcsprm* wcs = nullptr;     // native axes
   struct wcsprm* vrad = nullptr;    // the spectral axis as radio velocity, when convertible
@@ -62,6 +69,27 @@ WorldCoordinates::WorldCoordinates(const Manifest& m) : impl_(std::make_unique<I
 
 WorldCoordinates::~WorldCoordinates() = default;
 
+Result<std::unique_ptr<WorldCoordinates>> WorldCoordinates::Converted(const Manifest& m, const std::string& ctype,
+                                                                      double restfreq) {
+  std::unique_ptr<WorldCoordinates> w(new WorldCoordinates(m));
+  if (!w->valid_) return InvalidArgument(w->message_);
+  if (ctype.empty() && !(restfreq > 0)) return w;
+  std::string why;
+  if (!detail::ConvertSpectral(w->impl_->wcs, ctype, restfreq, &why)) return InvalidArgument(why);
+  w->impl_->spec = w->impl_->wcs->spec;
+  // The radio velocity beside it follows the rest frequency asked for.
+  detail::FreeWcs(w->impl_->vrad);
+  w->impl_->vrad = nullptr;
+  std::string ignore;
+  struct wcsprm* v = detail::ParseCubeWcs(m, &ignore);
+  if (v && detail::ConvertSpectral(v, "VRAD", restfreq, &ignore)) {
+    w->impl_->vrad = v;
+  } else {
+    detail::FreeWcs(v);
+  }
+  return w;
+}
+
 Result<WorldPoint> WorldCoordinates::At(double x, double y, double z) const {
   if (!valid_) return InvalidArgument(message_);
   // FITS pixel coordinates are 1-based at voxel centres: voxel i's centre i + 0.5 is pixel i + 1.
@@ -83,7 +111,7 @@ Result<WorldPoint> WorldCoordinates::At(double x, double y, double z) const {
   if (impl_->spec >= 0) {
     p.spectral = world[impl_->spec];
     p.spectral_type = Trim(w->ctype[impl_->spec]);
-    p.spectral_unit = Trim(w->cunit[impl_->spec]);
+    p.spectral_unit = SpectralUnitName(Trim(w->cunit[impl_->spec]));
     if (impl_->vrad) {
       double vw[3];
       if (PixToWorld(impl_->vrad, pix, vw)) p.radio_velocity = vw[impl_->spec];

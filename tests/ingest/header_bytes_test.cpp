@@ -14,6 +14,7 @@
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/roi.h"
+#include "skybrick/store/checksum.h"
 
 namespace skybrick {
 namespace {
@@ -163,11 +164,11 @@ TEST(HeaderBytes, when_a_manifest_header_raw_entry_is_bad_then_open_says_which_f
                                    {"x", "QUJD"}, {"", "QUJD"}, {"20", "not base64!"}, {"20", 5}}) {
     nlohmann::json bad = j;
     bad["header_raw"][key] = value;
-    // Re-checksummed, so that the entry itself (not the manifest checksum) is what is refused.
+    // Sealed again (the manifest's own checksum over its compact text), so that the field itself is judged.
     bad.erase("manifest_crc32c");
+    const std::string text = bad.dump();
     char crc[16];
-    const std::string canonical = bad.dump();
-    std::snprintf(crc, sizeof crc, "%08x", Crc32c(0, canonical.data(), canonical.size()));
+    std::snprintf(crc, sizeof crc, "%08x", Crc32c(0, text.data(), text.size()));
     bad["manifest_crc32c"] = crc;
     auto m = ManifestFromJson(bad.dump());
     ASSERT_FALSE(m.ok()) << key;

@@ -8,12 +8,12 @@
 #include <vector>
 
 #include "skybrick/render/camera.h"
+#include "skybrick/render/cost_model.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
 
-enum class RenderMode { kComposite, kMip };
 
 constexpr int kMaxImageSide = 8192;
 constexpr int64_t kMaxImagePixels = int64_t{4096} * 4096;
@@ -33,6 +33,15 @@ struct RenderRequest {
   // is), whose predicted time fits (at most kBudgetFill of the budget); else the coarsest level at
   // its longest step. See PredictRenderMs.
   double budget_ms = 0;
+  // Skip what the transfer function hides: bricks (never decoded) and majorant cells whose largest
+  // value is transparent (composite) or cannot beat the ray's maximum (MIP), and MIP rays once
+  // their maximum reaches the top of the colour map. The image is the same within float rounding
+  // and the lookup table's step; false (for tests and benchmarks) samples everything.
+  bool skip_invisible = true;
+  // The cost model budget renders ask and warm renders correct (see RenderCostModel): a server
+  // keeps one per cube, so that no render's choice depends on renders of other cubes. Null: the
+  // fitted coefficients alone, and nothing is learnt.
+  std::shared_ptr<RenderCostModel> cost_model;
 };
 
 struct RenderStats {
@@ -48,7 +57,18 @@ struct RenderStats {
 struct Image {
   int width = 0, height = 0;
   std::vector<float> rgba;  // row-major from the top, 4 floats a pixel, linear [0, 1]
+  // Composite renders: rgb is the colour premultiplied by alpha, composited over `background`
+  // (rgb = C + (1 - alpha) background, C the premultiplied colour), so that it shows as intended
+  // where alpha is ignored (JPEG). Otherwise rgb is the colour itself (straight alpha).
+  bool premultiplied = false;
+  float background[3] = {0, 0, 0};
 };
+
+// The image with straight (unassociated) alpha, as PNG holds it: rgb = C / alpha (the background
+// where alpha is 0), so that a viewer compositing it over `background` shows the render. O(pixels).
+Image ToStraightAlpha(const Image& image);
+// The image with premultiplied (associated) alpha and no background, as OpenEXR holds it: rgb = C.
+Image ToPremultipliedAlpha(const Image& image);
 
 // Errors: InvalidArgument for bad parameters (image size, step, crop, level); DataLoss from the
 // store. Thread-safe; uses the TBB arena for tiles. The image does not depend on the thread count.
@@ -56,23 +76,18 @@ Result<Image> Render(const Store& store, const RenderRequest& request, RenderSta
 
 // The cost model behind `budget`: the time a render of this request at `level` and `step` should
 // take on this machine with `threads` threads, from the rays, samples and brick runs its view
-// implies (measured on a 48 x 48 grid of its rays, so blank and invisible bricks and early
-// termination are not foreseen: the prediction errs high), with coefficients fitted on the
-// project's machine (bench/RESULTS.md) and scaled by how the previous renders of the same mode in
-// this process compared with their predictions.
-// A budget's rung fits when its predicted time is at most this share of the budget: the model's
-// median error is 6-8 %, so most renders then land within the budget.
-constexpr double kBudgetFill = 0.9;
-struct RenderCost {
-  double rays = 0, samples = 0, runs = 0;  // rays that meet the volume; samples; brick runs
-  double ms = 0;
-};
+// implies (measured on a 48 x 48 grid of its rays, so blank and invisible bricks, skipped cells
+// and early termination are not foreseen: the prediction errs high), with coefficients fitted on
+// the project's machine (bench/RESULTS.md) and scaled by request.cost_model's correction (none
+// without one). Errors: InvalidArgument for a level or view that does not exist. O(48^2).
 Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& request, int level, double step,
                                    int threads);
 // The level `auto` picks for this request (exposed for tests and the viewer).
 Result<int> AutoLevel(const Store& store, const RenderRequest& request, const Camera& camera);
 
-// PNG and JPEG are 8-bit sRGB-less (values * 255); EXR keeps the floats. Errors: InvalidArgument
+// PNG and JPEG are 8-bit sRGB-less (values * 255); EXR keeps the floats. PNG holds straight alpha
+// (ToStraightAlpha), EXR premultiplied alpha (ToPremultipliedAlpha), JPEG the colour over the
+// background. Errors: InvalidArgument
 // for an unknown format, Internal when OpenImageIO fails.
 Result<std::string> EncodeImage(const Image& image, const std::string& format, int png_level = 6);
 
