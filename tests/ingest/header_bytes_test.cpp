@@ -14,7 +14,6 @@
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/roi.h"
-#include "skybrick/store/checksum.h"
 
 namespace skybrick {
 namespace {
