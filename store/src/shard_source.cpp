@@ -22,11 +22,11 @@ class LocalSource final : public ShardSource {
   Status ReadWhole(const std::string& rel, int64_t expected_size,
                    ByteBuffer* out) const override {
     const std::string full = dir_ + "/" + rel;
-    int fd = ::open(full.c_str(), O_RDONLY | O_CLOEXEC);
+    int fd = ::open(full.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
     if (fd < 0) {
       const int e = errno;
       if (e == ENOENT) return NotFound("store file " + rel + " is missing");
-      if (e == ELOOP) return DataLoss("store file " + rel + " is a loop of symbolic links");
+      if (e == ELOOP) return DataLoss("store file " + rel + " is a symbolic link");
       return IoError("cannot read store file " + rel + ": " + std::strerror(e));
     }
     struct stat st;
@@ -63,7 +63,7 @@ class LocalSource final : public ShardSource {
 
   Result<int64_t> Size(const std::string& rel) const override {
     struct stat st;
-    if (::stat((dir_ + "/" + rel).c_str(), &st) != 0) {
+    if (::lstat((dir_ + "/" + rel).c_str(), &st) != 0) {
       if (errno == ENOENT) return NotFound("store file " + rel + " is missing");
       return IoError("cannot stat store file " + rel + ": " + std::strerror(errno));
     }
@@ -72,35 +72,22 @@ class LocalSource final : public ShardSource {
   }
 
   Result<std::vector<std::string>> List() const override {
-    // The store layout is L<level>/z<row>/<shard>: three deep. Links are followed (whether they
-    // may lead outside the served folders is the server's rule), but never beyond that depth, so a
-    // link loop ends as an unexpected folder instead of a walk without end.
     std::vector<std::string> out;
-    Status st = Walk("", 0, &out);
-    if (!st.ok()) return st;
+    std::error_code ec;
+    fs::recursive_directory_iterator it(dir_, fs::directory_options::none, ec), end;
+    if (ec) return IoError("cannot list " + dir_ + ": " + ec.message());
+    for (; it != end; it.increment(ec)) {
+      if (ec) return IoError("cannot list " + dir_ + ": " + ec.message());
+      const auto st = it->symlink_status(ec);
+      if (fs::is_directory(st)) continue;  // symlinks to folders are not followed: listed below
+      out.push_back(it->path().lexically_relative(dir_).generic_string());  // no link resolved
+    }
     return out;
   }
 
   const std::string& where() const override { return dir_; }
 
  private:
-  Status Walk(const std::string& rel, int depth, std::vector<std::string>* out) const {
-    std::error_code ec;
-    const fs::path here = rel.empty() ? fs::path(dir_) : fs::path(dir_) / rel;
-    for (fs::directory_iterator it(here, ec), end; it != end; it.increment(ec)) {
-      if (ec) break;
-      const std::string name = it->path().filename().string();
-      const std::string sub = rel.empty() ? name : rel + "/" + name;
-      if (fs::is_directory(it->status(ec)) && depth < 2) {  // follows a link to a folder
-        SKYBRICK_RETURN_IF_ERROR(Walk(sub, depth + 1, out));
-        continue;
-      }
-      out->push_back(sub);  // a file, or anything else: it must be listed to be fine
-    }
-    if (ec) return IoError("cannot list " + here.string() + ": " + ec.message());
-    return Status::Ok();
-  }
-
   std::string dir_;
 };
 

@@ -257,27 +257,26 @@ TEST_F(DamageTest, when_a_shard_is_cut_under_an_open_store_then_the_next_read_er
   EXPECT_NE(st.message().find("CRC-32C"), std::string::npos) << st.message();
 }
 
-// Links in a store are followed (the server decides which may lead where), but a link loop ends:
-// the walk stops at the store's depth and the folder it found there is damage, named.
-TEST_F(DamageTest, when_a_store_holds_a_link_loop_then_open_ends_and_names_it) {
-  const std::string a = dir_ / "loop.skyb";
+// Links inside a store never lead outside it: a linked manifest.json or level folder is damage.
+TEST_F(DamageTest, when_a_store_holds_symbolic_links_then_open_refuses_naming_them) {
+  const std::string outside = dir_ / "outside.skyb";
+  testing::CopyStore(healthy_, outside);
+  const std::string a = dir_ / "a.skyb";
   testing::CopyStore(healthy_, a);
-  fs::create_directory_symlink(a, a + "/L9");
+  fs::remove_all(a + "/L0");
+  fs::create_directory_symlink(outside + "/L0", a + "/L0");
   auto s = Store::Open(a);
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.status().code(), StatusCode::kDataLoss);
-  EXPECT_NE(s.status().message().find("does not list: L9/"), std::string::npos) << s.status().message();
-  // A level folder linked to an identical copy elsewhere reads as the original.
-  const std::string copy = dir_ / "copy.skyb", b = dir_ / "b.skyb";
-  testing::CopyStore(healthy_, copy);
+  EXPECT_NE(s.status().message().find("does not list: L0"), std::string::npos) << s.status().message();
+  const std::string b = dir_ / "b.skyb";
   testing::CopyStore(healthy_, b);
-  fs::remove_all(b + "/L0");
-  fs::create_directory_symlink(copy + "/L0", b + "/L0");
-  auto sb = Store::Open(b);
-  ASSERT_TRUE(sb.ok()) << sb.status().message();
-  auto h = Store::Open(healthy_);
-  const auto x = testing::ReadLevel(**sb, 0, Method::kData), y = testing::ReadLevel(**h, 0, Method::kData);
-  EXPECT_TRUE(SameBits(x.data(), y.data(), x.size()));
+  fs::remove(b + "/manifest.json");
+  fs::create_symlink(outside + "/manifest.json", b + "/manifest.json");
+  s = Store::Open(b);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(s.status().message().find("manifest.json is a symbolic link"), std::string::npos) << s.status().message();
 }
 
 TEST_F(DamageTest, when_info_verify_runs_on_a_damaged_store_then_it_lists_every_problem) {

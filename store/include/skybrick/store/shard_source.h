@@ -50,9 +50,8 @@ class ShardSource {
   // Size of `rel`, NotFound when absent.
   virtual Result<int64_t> Size(const std::string& rel) const = 0;
 
-  // Every entry under the store (store-relative, '/'-separated), folders excluded, at most three
-  // folders deep (the store layout); a folder deeper than that is listed as an entry, so that it
-  // shows as damage.
+  // Every entry under the store (store-relative, '/'-separated), folders excluded; anything that
+  // is not a plain file (a symlink, a device, ...) is listed too, so that it shows as damage.
   virtual Result<std::vector<std::string>> List() const = 0;
 
   // How messages name the store ("/data/cube.skyb", "s3://bucket/cube.skyb").
@@ -60,8 +59,7 @@ class ShardSource {
 };
 
 // Files of a local folder, read with pread (never memory-mapped: a file cut under a reader gives a
-// short read, not SIGBUS). Symbolic links are followed: whether a link may lead outside the served
-// folders is the server's rule (docs/operations.md); bytes read through one are verified as any.
+// short read, not SIGBUS). Symlinks are not followed (O_NOFOLLOW on the file itself).
 std::shared_ptr<ShardSource> LocalShardSource(const std::string& dir);
 
 }  // namespace skybrick
