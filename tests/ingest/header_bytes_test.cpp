@@ -3,6 +3,10 @@
 #include <fitsio.h>
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
+#include "skybrick/store/checksum.h"
+
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -10,7 +14,6 @@
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/roi.h"
-#include "skybrick/store/checksum.h"
 
 namespace skybrick {
 namespace {
