@@ -17,7 +17,8 @@ struct ServeArgs {
   std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", max_inflight = "2GiB",
               shard_memory = "64MiB", cors, token_file;
   int port = 8080, threads = 0, max_renders = 1, max_connections = 0;
-  double request_deadline = 20;
+  double request_deadline = 20, max_request_time = 60, write_deadline = 60, shutdown_grace = 5;
+  int backlog = 1024;
   bool quiet = false;
 };
 }  // namespace
@@ -49,6 +50,19 @@ Runner AddServe(CLI::App& app) {
   app.add_option("--request-deadline", a->request_deadline,
                  "Seconds a connection has to send a whole request before it is closed (slow clients)")
       ->capture_default_str()->check(CLI::Range(0.1, 3600.0));
+  app.add_option("--max-request-time", a->max_request_time,
+                 "Seconds a request may run: renders and products past it (or whose client has gone)\n"
+                 "are stopped and answered 503")
+      ->capture_default_str()->check(CLI::Range(0.1, 86400.0));
+  app.add_option("--write-deadline", a->write_deadline,
+                 "Seconds an answer may take to write, plus its size at 1 MiB/s; slower readers are closed")
+      ->capture_default_str()->check(CLI::Range(0.1, 86400.0));
+  app.add_option("--shutdown-grace", a->shutdown_grace,
+                 "On SIGTERM/SIGINT, seconds requests in flight may finish before they are cancelled")
+      ->capture_default_str()->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--backlog", a->backlog, "Listen backlog: connections the kernel queues before accept (capped by\n"
+                 "net.core.somaxconn)")
+      ->capture_default_str()->check(CLI::Range(1, 65535));
   app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
   app.add_option("--token-file", a->token_file,
                  "Require 'Authorization: Bearer <token>' with a token from this file (one per line,\n"
@@ -62,6 +76,10 @@ Runner AddServe(CLI::App& app) {
     o.max_renders = a->max_renders;
     o.max_connections = a->max_connections;
     o.request_deadline_ms = static_cast<int>(a->request_deadline * 1000);
+    o.max_request_time_ms = static_cast<int>(a->max_request_time * 1000);
+    o.write_deadline_ms = static_cast<int>(a->write_deadline * 1000);
+    o.shutdown_grace_ms = static_cast<int>(a->shutdown_grace * 1000);
+    o.backlog = a->backlog;
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
     if (!a->token_file.empty()) {

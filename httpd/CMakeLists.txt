@@ -8,7 +8,7 @@ add_custom_command(OUTPUT "${SKYBRICK_WEB_CPP}"
   DEPENDS ${SKYBRICK_WEB_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_web.cmake
   COMMENT "Embedding the viewer (web/)")
 add_library(skybrick_httpd src/server.cpp src/metrics.cpp src/http_status.cpp src/openapi.cpp
-  src/products_http.cpp src/connection_guard.cpp "${SKYBRICK_WEB_CPP}")
+  src/products_http.cpp src/connection_guard.cpp src/transport.cpp "${SKYBRICK_WEB_CPP}")
 add_library(skybrick::httpd ALIAS skybrick_httpd)
 target_include_directories(skybrick_httpd PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -10,6 +10,7 @@
 #include "skybrick/lod/products.h"
 #include "skybrick/lod/zfp_format.h"
 #include "skybrick/render/render.h"
+#include "transport.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/units.h"
@@ -570,6 +571,32 @@ std::string RenumberAxis1To2(const std::string& card) {
   return out + card.substr(8);
 }
 
+// The work of a PV slice grows with its path's length, its width and its channels: each is
+// bounded, and so is their product, before any of it is done (width=2147483647 ran for minutes).
+Status CheckPvWork(const Manifest& m, const PvRequest& q) {
+  if (q.path.size() > static_cast<size_t>(kMaxPvPathPoints))
+    return InvalidArgument("path has " + std::to_string(q.path.size()) + " points; this server's limit is " +
+                           std::to_string(kMaxPvPathPoints));
+  if (!(q.width > 0) || !(q.width <= kMaxPvWidth))
+    return InvalidArgument("width must be in (0, " + std::to_string(static_cast<int>(kMaxPvWidth)) +
+                           "] level-0 voxels (this server's limit)");
+  if (q.level < 0 || q.level >= m.level_count()) return Status::Ok();  // ReadPv says what is wrong
+  const double f = std::ldexp(1.0, q.level);
+  double length = 0;
+  for (size_t i = 0; i + 1 < q.path.size(); ++i) {
+    const double dx = q.path[i + 1].first - q.path[i].first, dy = q.path[i + 1].second - q.path[i].second;
+    if (std::isfinite(dx) && std::isfinite(dy)) length += std::hypot(dx, dy);
+  }
+  const double z1 = q.z1 < 0 ? static_cast<double>(m.dims.z) : static_cast<double>(q.z1);
+  const double channels = std::max(1.0, std::ceil((z1 - static_cast<double>(q.z0)) / f));
+  const double samples = (length / f + 1) * std::max(1.0, std::round(q.width / f)) * channels;
+  if (samples > kMaxPvSamples)
+    return OutOfRange("this PV slice needs about " + std::to_string(static_cast<int64_t>(samples)) +
+                      " samples (positions x width x channels), above this server's limit of " +
+                      std::to_string(static_cast<int64_t>(kMaxPvSamples)) + "; ask for a coarser level, fewer channels or a narrower width");
+  return Status::Ok();
+}
+
 }  // namespace
 
 Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
@@ -601,6 +628,8 @@ Result<Answer> PvAnswer(const Store& s, const ParamMap& p) {
   SKYBRICK_ASSIGN_OR_RETURN(std::string format, FormatParam(p, "fits"));
   TransferFunction tf;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
+  SKYBRICK_RETURN_IF_ERROR(CheckPvWork(m, q));
+  q.cancel = CurrentCancel();
   SKYBRICK_ASSIGN_OR_RETURN(PvSlice pv, ReadPv(s, q));
   Answer a;
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(pv.bricks_read)});

@@ -14,6 +14,11 @@ namespace skybrick::detail {
 
 using ParamMap = std::map<std::string, std::string>;
 
+// Bounds on the parameters that scale a PV slice's work (docs/operations.md, "Limits").
+constexpr int kMaxPvPathPoints = 256;
+constexpr double kMaxPvWidth = 4096;            // level-0 voxels across the path
+constexpr double kMaxPvSamples = double(int64_t{1} << 28);  // positions x width x channels
+
 struct Answer {
   std::string body;
   std::string type = "application/json";

@@ -9,9 +9,14 @@
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <thread>
+
+#include <malloc.h>
+#include <strings.h>
+#include <sys/socket.h>
 
 #include "admission.h"
 #include "connection_guard.h"
@@ -19,11 +24,13 @@
 #include "metrics.h"
 #include "openapi.h"
 #include "products_http.h"
+#include "transport.h"
 #include "web_assets.h"
 #include "skybrick/lod/roi_request.h"
 #include "skybrick/render/render_params.h"
 #include "skybrick/lod/wcs_summary.h"
 #include "skybrick/lod/world.h"
+#include "skybrick/store/cancel.h"
 #include "skybrick/store/checksum.h"
 #include "skybrick/store/store.h"
 #include "skybrick/store/units.h"
@@ -88,8 +95,35 @@ std::string Fingerprint(const Store& s) {
   return Hex64((uint64_t{a} << 32) | b);
 }
 
+// JSON bodies (POST /roi, /render): their size and nesting, checked before parsing.
+constexpr int64_t kMaxJsonBodyBytes = 64 << 10;
+constexpr int kMaxJsonNesting = 2;
+// A render's work, width x height / step (samples per unit of depth): 4096x4096 at step 0.125.
+constexpr double kMaxRenderWork = double(int64_t{1} << 27);
+
 bool IsLoopback(const std::string& host) {
   return host == "127.0.0.1" || host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+// The deepest nesting of arrays and objects in a JSON text, found without recursion (strings
+// skipped, escapes honoured), so that no parser or printer ever recurses over a client's nesting.
+int JsonNesting(const std::string& s) {
+  int depth = 0, deepest = 0;
+  bool in_string = false;
+  for (size_t i = 0; i < s.size(); ++i) {
+    const char c = s[i];
+    if (in_string) {
+      if (c == '\\') ++i;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      deepest = std::max(deepest, ++depth);
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  return deepest;
 }
 
 // The parameters a route accepts, taken from the query or a JSON body; anything else is an error.
@@ -105,6 +139,14 @@ Result<std::map<std::string, std::string>> Params(const httplib::Request& req,
   };
   for (const auto& [k, v] : req.params) SKYBRICK_RETURN_IF_ERROR(accept(k, v));
   if (req.method == "POST" && !req.body.empty()) {
+    // Checked before anything parses or prints it (a value nested 100 000 deep overflowed the
+    // stack in json::dump): an object of scalars and arrays of scalars is all a route takes.
+    if (JsonNesting(req.body) > kMaxJsonNesting)
+      return InvalidArgument("the JSON body nests arrays or objects deeper than " + std::to_string(kMaxJsonNesting) +
+                             " levels (this server's limit)");
+    if (req.body.size() > static_cast<size_t>(kMaxJsonBodyBytes))
+      return OutOfRange("the JSON body is " + std::to_string(req.body.size()) + " bytes, above this server's limit of " +
+                        std::to_string(kMaxJsonBodyBytes));
     json j = json::parse(req.body, nullptr, false);
     if (j.is_discarded() || !j.is_object()) return InvalidArgument("the request body is not a JSON object");
     for (auto it = j.begin(); it != j.end(); ++it) {
@@ -112,7 +154,11 @@ Result<std::map<std::string, std::string>> Params(const httplib::Request& req,
       if (it->is_string()) v = it->get<std::string>();
       else if (it->is_number() || it->is_boolean()) v = it->dump();
       else if (it->is_array()) {  // [x0,x1,y0,y1,...] is allowed for boxes: join with commas
-        for (const auto& e : *it) v += (v.empty() ? "" : ",") + (e.is_string() ? e.get<std::string>() : e.dump());
+        for (const auto& e : *it) {
+          if (e.is_structured())
+            return InvalidArgument("parameter '" + it.key() + "' must be an array of strings or numbers");
+          v += (v.empty() ? "" : ",") + (e.is_string() ? e.get<std::string>() : e.dump());
+        }
       } else {
         return InvalidArgument("parameter '" + it.key() + "' must be a string, number or array");
       }
@@ -153,11 +199,46 @@ const std::vector<ProductRoute>& ProductRoutes() {
   return routes;
 }
 
+// httplib's server with its per-connection loop replaced (see transport.h): pipelining, the
+// write deadline, closing after refused requests. process_and_close_socket is virtual in 0.11.4.
+class HttpServer final : public httplib::Server {
+ public:
+  detail::TransportOptions transport;
+  const std::atomic<bool>* stopping = nullptr;
+  int listening_socket() const { return svr_sock_; }
+
+ private:
+  bool process_and_close_socket(socket_t sock) override {
+    detail::ServeConnection(
+        sock, transport, [this] { return svr_sock_ == INVALID_SOCKET || (stopping && stopping->load()); },
+        [this](httplib::Stream& strm, bool close, bool& closed) {
+          return process_request(strm, close, closed, nullptr);
+        });
+    return true;
+  }
+};
+
+// The cancel token of the request a worker thread is serving.
+thread_local std::unique_ptr<CancelToken> tls_cancel;
+
+}  // namespace
+
+namespace detail {
+const CancelToken* CurrentCancel() { return tls_cancel.get(); }
+}  // namespace detail
+
+namespace {
+
 class ServerImpl final : public Server {
  public:
   explicit ServerImpl(ServerOptions o)
       : opt_(std::move(o)), inflight_bytes_(opt_.max_inflight_bytes), renders_(std::max(1, opt_.max_renders), /*fifo=*/true) {
     cache_ = std::make_shared<BrickCache>(opt_.cache_bytes);
+    // Payloads are large and short-lived, built on many threads: with glibc's sliding mmap
+    // threshold a freed 18 MiB answer raises it and the next ones come from per-thread arenas that
+    // keep their pages (12 stalled 18 MiB answers left 435 MB resident for 48 MiB in use). A fixed
+    // threshold gives every large buffer back to the system when it is freed.
+    mallopt(M_MMAP_THRESHOLD, 1 << 20);
     if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
   }
 
@@ -193,7 +274,11 @@ class ServerImpl final : public Server {
     if (port_ <= 0)
       return IoError("cannot listen on " + opt_.bind + ":" + std::to_string(opt_.port) +
                      " (in use, or not an address of this machine)");
-    listen_fd_ = detail::ConnectionGuard::FindListeningSocket(port_);
+    listen_fd_ = svr_.listening_socket();
+    // httplib 0.11.4 listened with a backlog of 5 (compiled in): listening again on the bound
+    // socket sets the real one.
+    if (listen_fd_ >= 0 && ::listen(listen_fd_, std::max(1, opt_.backlog)) != 0)
+      return IoError("cannot set the listen backlog to " + std::to_string(opt_.backlog) + ": " + std::strerror(errno));
     if (listen_fd_ >= 0)
       detail::ConnectionGuard::Instance().Watch(listen_fd_, max_connections_,
                                                 std::chrono::milliseconds(opt_.request_deadline_ms));
@@ -207,7 +292,18 @@ class ServerImpl final : public Server {
     if (listen_fd_ >= 0) detail::ConnectionGuard::Instance().Unwatch(listen_fd_);
     listen_fd_ = -1;
   }
-  void Stop() override { svr_.stop(); }
+  void Stop() override {
+    // No new connections or requests; work in flight has the grace period, then every request's
+    // cancel token says stop, so the process ends within the grace whatever is running.
+    const int64_t at = (std::chrono::steady_clock::now() + std::chrono::milliseconds(std::max(0, opt_.shutdown_grace_ms)))
+                           .time_since_epoch()
+                           .count();
+    int64_t cur = stop_at_.load();
+    while (at < cur && !stop_at_.compare_exchange_weak(cur, at)) {
+    }
+    stopping_ = true;
+    svr_.stop();
+  }
 
  private:
   using Req = httplib::Request;
@@ -220,6 +316,16 @@ class ServerImpl final : public Server {
     res.set_content(detail::ErrorJson(code, st.message()), "application/json");
   }
   void Json(Res& res, const std::string& body) { res.set_content(body, "application/json"); }
+
+  // An answer whose memory stays reserved (in the in-flight budget) until its last byte is
+  // written: the transport releases `hold` when httplib has written the answer. A body, not a
+  // content provider: httplib stops providers mid-answer once the server stops.
+  static void SendHeld(Res& res, std::string bytes, const std::string& type,
+                       std::shared_ptr<detail::Reservation> hold) {
+    res.body = std::move(bytes);
+    res.set_header("Content-Type", type);
+    detail::CurrentConnection().hold = std::move(hold);
+  }
 
   // Stable answers carry an ETag; If-None-Match that matches gets 304 without a body.
   bool NotModified(const Req& req, Res& res, const std::string& etag) {
@@ -259,8 +365,9 @@ class ServerImpl final : public Server {
   // Constant time in the token's content: every byte of every configured token is compared.
   bool Authorized(const Req& req) const {
     const std::string h = req.get_header_value("Authorization");
-    if (h.size() < 7 || h.compare(0, 7, "Bearer ") != 0) return false;
-    const std::string given = h.substr(7);
+    // The scheme is case-insensitive (RFC 9110 11.1), followed by one or more spaces.
+    if (h.size() < 7 || strncasecmp(h.c_str(), "bearer ", 7) != 0) return false;
+    const std::string given = h.substr(std::min(h.size(), h.find_first_not_of(' ', 7)));
     unsigned ok = 0;
     for (const std::string& t : opt_.tokens) {
       unsigned diff = static_cast<unsigned>(t.size() ^ given.size());
@@ -328,7 +435,9 @@ class ServerImpl final : public Server {
                                    std::to_string(inflight_bytes_.capacity())));
     if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
       return Reply(res, ResourceExhausted("the server is busy with other large answers; retry shortly"));
-    detail::Reservation hold(&inflight_bytes_, need);
+    // Held until the answer's last byte is written (the provider owns it), so that clients that
+    // read slowly cannot hold payloads beyond --max-inflight.
+    auto hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
     auto payload = ExecuteRoi(store, *plan);
     if (!payload.ok()) return Reply(res, payload.status());
     metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
@@ -337,12 +446,7 @@ class ServerImpl final : public Server {
     res.set_header("Content-Disposition", "attachment; filename=\"" + store.id() + "_L" +
                                               std::to_string(plan->level) + "." +
                                               RoiFormatName(plan->format) + "\"");
-    auto body = std::make_shared<std::string>(std::move(payload->bytes));
-    res.set_content_provider(body->size(), RoiContentType(plan->format),
-                             [body](size_t offset, size_t length, httplib::DataSink& sink) {
-                               sink.write(body->data() + offset, length);
-                               return true;
-                             });
+    SendHeld(res, std::move(payload->bytes), RoiContentType(plan->format), std::move(hold));
   }
 
   // The product routes: small answers (bounded by their regions), each with an ETag.
@@ -378,17 +482,26 @@ class ServerImpl final : public Server {
     if (parsed->request.budget_ms > 0) res.set_header("Cache-Control", "no-store");
     else if (NotModified(req, res, etag)) return;
     const int64_t pixels = int64_t{parsed->request.camera.width} * parsed->request.camera.height;
+    // The work grows as pixels over step; the renderer's own checks bound each alone.
+    if (parsed->request.step > 0 && static_cast<double>(pixels) / parsed->request.step > kMaxRenderWork) {
+      char limit[96];
+      std::snprintf(limit, sizeof limit, "%.0f", kMaxRenderWork);
+      return Reply(res, OutOfRange("width x height / step is " + std::to_string(static_cast<int64_t>(static_cast<double>(pixels) / parsed->request.step)) +
+                                   ", above this server's render work limit of " + limit +
+                                   " (use a smaller image or a longer step)"));
+    }
     const int64_t need = pixels * 16 * 2 + (1 << 20);
     if (need > inflight_bytes_.capacity())
       return Reply(res, OutOfRange("this image needs " + std::to_string(need) +
                                    " bytes while it is built, above this server's in-flight limit"));
     if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
-    detail::Reservation hold(&inflight_bytes_, need);
+    auto hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
     if (!renders_.Acquire(1, std::chrono::seconds(10)))
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
     detail::Reservation render_slot(&renders_, 1);
     RenderStats stats;
+    parsed->request.cancel = tls_cancel.get();
     auto image = Render(store, parsed->request, &stats);
     if (!image.ok()) return Reply(res, image.status());
     auto bytes = EncodeImage(*image, parsed->format);
@@ -405,7 +518,7 @@ class ServerImpl final : public Server {
     std::snprintf(ms, sizeof ms, "%g", stats.step);
     res.set_header("X-Skybrick-Step", ms);
     const char* type = parsed->format == "png" ? "image/png" : parsed->format == "jpeg" ? "image/jpeg" : "image/x-exr";
-    res.set_content(*bytes, type);
+    SendHeld(res, std::move(*bytes), type, std::move(hold));
   }
 
   std::string MetricsText() {
@@ -449,9 +562,10 @@ class ServerImpl final : public Server {
     // Connections beyond the threads wait for one; the cap bounds that queue.
     max_connections_ = opt_.max_connections > 0 ? opt_.max_connections : 4 * threads;
     svr_.new_task_queue = [threads] { return new detail::GuardedPool(static_cast<size_t>(threads)); };
-    svr_.set_read_timeout(10);
-    svr_.set_write_timeout(30);
-    svr_.set_keep_alive_timeout(5);
+    svr_.stopping = &stopping_;
+    svr_.transport.read_timeout_ms = 10000;
+    svr_.transport.keep_alive_ms = 5000;
+    svr_.transport.write_deadline_ms = std::max(1, opt_.write_deadline_ms);
     svr_.set_payload_max_length(1 << 20);
     svr_.set_tcp_nodelay(true);
     svr_.set_pre_routing_handler([this](const Req& req, Res& res) {
@@ -459,6 +573,39 @@ class ServerImpl final : public Server {
       // The request is read (a POST's body is read later; its handlers say so).
       if (req.method != "POST") detail::ConnectionGuard::Busy(true);
       ++inflight_;
+      // Ranges are applied by ApplyRange after the route answers, never by httplib (which does
+      // not clip a provider's window). The request object is httplib's own, not const.
+      const_cast<Req&>(req).ranges.clear();
+      detail::ConnectionState& conn = detail::CurrentConnection();
+      tls_cancel = std::make_unique<CancelToken>();
+      tls_cancel->SetStopTime(&stop_at_);
+      tls_cancel->SetDeadline(start_ + std::chrono::milliseconds(std::max(1, opt_.max_request_time_ms)));
+      if (conn.fd >= 0) {
+        const int fd = conn.fd;
+        // The client is gone when its side is closed (recv sees the end) or reset.
+        tls_cancel->SetProbe([fd] {
+          char c;
+          const ssize_t n = recv(fd, &c, 1, MSG_PEEK | MSG_DONTWAIT);
+          return n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR);
+        }, std::chrono::milliseconds(50));
+      }
+      const bool has_body = req.has_header("Content-Length") || req.has_header("Transfer-Encoding");
+      // Request smuggling's ingredients (RFC 9112 6.1, 6.3): both framings, a coding other than
+      // chunked, or two lengths. Refused, and the connection closed: its framing is unknown.
+      std::string refuse;
+      if (req.has_header("Transfer-Encoding") && req.has_header("Content-Length"))
+        refuse = "a request with both Content-Length and Transfer-Encoding is refused";
+      else if (req.has_header("Transfer-Encoding") &&
+               (req.get_header_value_count("Transfer-Encoding") != 1 ||
+                strcasecmp(req.get_header_value("Transfer-Encoding").c_str(), "chunked") != 0))
+        refuse = "Transfer-Encoding other than a single 'chunked' is refused";
+      else if (req.get_header_value_count("Content-Length") > 1)
+        refuse = "a request with more than one Content-Length is refused";
+      if (!refuse.empty()) {
+        conn.close_after = true;
+        Reply(res, InvalidArgument(refuse));
+        return httplib::Server::HandlerResponse::Handled;
+      }
       if (!opt_.cors_origin.empty()) {
         res.set_header("Access-Control-Allow-Origin", opt_.cors_origin);
         res.set_header("Access-Control-Expose-Headers",
@@ -472,9 +619,23 @@ class ServerImpl final : public Server {
       if (!opt_.tokens.empty() && req.method != "OPTIONS" && !IsOpenPath(req.path) && !Authorized(req)) {
         res.set_header("WWW-Authenticate", "Bearer realm=\"skybrick\"");
         Reply(res, Status(StatusCode::kUnauthenticated, "this server needs Authorization: Bearer <token>"));
+        if (has_body) conn.close_after = true;  // its body is not read
         return httplib::Server::HandlerResponse::Handled;
       }
       return httplib::Server::HandlerResponse::Unhandled;
+    });
+    // After every answer, before its headers are written: the one place ranges are applied, and
+    // where an answer that leaves the connection's framing unknown closes it.
+    svr_.set_post_routing_handler([](const Req& req, Res& res) {
+      detail::ApplyRange(req, res);
+      detail::ConnectionState& conn = detail::CurrentConnection();
+      const int st = res.status;
+      if (st == 400 || st == 408 || st == 413 || st == 414 || st == 431 || st == 501) conn.close_after = true;
+      if (conn.close_after) {
+        res.headers.erase("Connection");
+        res.headers.erase("Keep-Alive");
+        res.set_header("Connection", "close");
+      }
     });
     svr_.set_logger([this](const Req& req, const Res& res) {
       detail::ConnectionGuard::Busy(false);  // answered: the next request's deadline starts
@@ -510,7 +671,13 @@ class ServerImpl final : public Server {
       Reply(res, Internal("internal error: " + what));
     });
     svr_.set_error_handler([this](const Req& req, Res& res) {
+      // httplib refuses some Range headers itself (416) before any route: never let it apply them.
+      const_cast<Req&>(req).ranges.clear();
       if (!res.body.empty() || res.status == 304) return;
+      if (res.status == 416) {
+        res.set_content(detail::ErrorJson(416, "the Range header cannot be satisfied"), "application/json");
+        return;
+      }
       if (res.status == 404) Reply(res, NotFound("no route " + req.method + " " + req.path));
       else if (res.status == 413) Reply(res, OutOfRange("the request is larger than this server accepts"));
       else if (res.status == 414) {
@@ -592,7 +759,9 @@ class ServerImpl final : public Server {
   ServerOptions opt_;
   std::shared_ptr<BrickCache> cache_;
   std::map<std::string, Cube> cubes_;
-  httplib::Server svr_;
+  HttpServer svr_;
+  std::atomic<bool> stopping_{false};
+  std::atomic<int64_t> stop_at_{std::numeric_limits<int64_t>::max()};
   int listen_fd_ = -1;
   int max_connections_ = 0;
   int port_ = -1;

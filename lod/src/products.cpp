@@ -515,6 +515,7 @@ Result<PvSlice> ReadPv(const Store& store, const PvRequest& req) {
     SKYBRICK_RETURN_IF_ERROR(store.ReadBox(req.level, method, box, buf.data(), &rs));
     const int64_t w = ix1 - ix0, h = iy1 - iy0;
     for (int64_t z = cz; z < ez; ++z) {
+      if (IsCancelled(req.cancel)) return ResourceExhausted(req.cancel->Reason());
       const float* plane = buf.data() + (z - cz) * w * h;
       auto at = [&](int64_t i, int64_t j) -> float {
         if (i < ix0 || j < iy0 || i >= ix1 || j >= iy1) return NAN;

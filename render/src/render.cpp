@@ -877,15 +877,18 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
         int64_t local_samples = 0;
-        for (int j = r.rows().begin(); j != r.rows().end(); ++j)
+        for (int j = r.rows().begin(); j != r.rows().end(); ++j) {
+          if (IsCancelled(req.cancel)) return;
           for (int i = r.cols().begin(); i != r.cols().end(); ++i) {
             RayState st;
             start_ray(i, j, st);
             while (st.active) local_samples += advance(st);
             finish_ray(st, &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4]);
           }
+        }
         samples += local_samples;
       });
+  if (IsCancelled(req.cancel)) return ResourceExhausted(req.cancel->Reason());
   SKYBRICK_RETURN_IF_ERROR(table.error());
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   if (cost.ms > 0 && !table.cold()) {  // the model predicts warm renders: only they correct it

@@ -31,6 +31,22 @@ struct ServerOptions {
   // from when a thread takes it up or from its previous answer, or it is closed: slow clients
   // cannot hold threads. Waiting for a thread does not count.
   int request_deadline_ms = 20000;
+  // The kernel's queue of connections not yet accepted (listen(2) backlog; the kernel caps it at
+  // net.core.somaxconn). cpp-httplib listens with 5; the server listens again with this.
+  int backlog = 1024;
+  // A request's time limit, from when its headers are read: renders and products stop (cancel)
+  // when it passes, or when the client closes its connection; the answer is 503.
+  int max_request_time_ms = 60000;
+  // After Stop() (SIGTERM), requests in flight may finish within this; then they are cancelled
+  // (503), so the server stops within it whatever is running.
+  int shutdown_grace_ms = 5000;
+  // An answer must be written within this plus its size at 1 MiB/s, or the connection is closed
+  // (slow readers cannot hold an answer's memory for long).
+  int write_deadline_ms = 60000;
+  // Open connections from one client address (0 = a quarter of max_connections, at least 8);
+  // beyond it, and beyond max_connections, a connection is only served /healthz and /metrics (a
+  // reserved lane) and refused otherwise.
+  int max_connections_per_client = 0;
   std::string cors_origin;       // Access-Control-Allow-Origin; empty = "*" on loopback, none else
   bool access_log = true;        // one line per request on stderr
   // Bearer tokens: when non-empty, every route but /healthz and the viewer's static files needs

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "skybrick/store/box.h"
+#include "skybrick/store/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
@@ -135,6 +136,7 @@ struct PvRequest {
   int64_t z0 = 0, z1 = -1;
   int level = 0;
   Method method = Method::kMean;
+  const CancelToken* cancel = nullptr;  // checked once per channel
 };
 struct PvSlice {
   int level = 0;

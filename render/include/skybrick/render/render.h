@@ -9,6 +9,7 @@
 
 #include "skybrick/render/camera.h"
 #include "skybrick/render/transfer.h"
+#include "skybrick/store/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
@@ -33,6 +34,9 @@ struct RenderRequest {
   // is), whose predicted time fits (at most kBudgetFill of the budget); else the coarsest level at
   // its longest step. See PredictRenderMs.
   double budget_ms = 0;
+  // Checked once per tile row: when it says cancelled, the render stops and returns
+  // ResourceExhausted with its reason (the server's deadline, a client gone, shutdown).
+  const CancelToken* cancel = nullptr;
 };
 
 struct RenderStats {
