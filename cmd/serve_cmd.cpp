@@ -18,7 +18,7 @@ struct ServeArgs {
               shard_memory = "64MiB", cors, token_file;
   int port = 8080, threads = 0, max_renders = 1, max_connections = 0;
   double request_deadline = 20, max_request_time = 60, write_deadline = 60, shutdown_grace = 5;
-  int backlog = 1024;
+  int backlog = 1024, max_per_client = 0;
   bool quiet = false;
 };
 }  // namespace
@@ -46,6 +46,11 @@ Runner AddServe(CLI::App& app) {
       ->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--max-connections", a->max_connections,
                  "Open connections at once, waiting ones included (default 4 x threads); more get 503")
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--max-connections-per-client", a->max_per_client,
+                 "Open connections from one address (default half of --max-connections); beyond it, and beyond\n"
+                 "--max-connections, only /healthz and /metrics are answered (a reserved lane), else 503.\n"
+                 "Behind a reverse proxy every client has the proxy's address: raise it")
       ->check(CLI::Range(1, 100000));
   app.add_option("--request-deadline", a->request_deadline,
                  "Seconds a connection has to send a whole request before it is closed (slow clients)")
@@ -80,6 +85,7 @@ Runner AddServe(CLI::App& app) {
     o.write_deadline_ms = static_cast<int>(a->write_deadline * 1000);
     o.shutdown_grace_ms = static_cast<int>(a->shutdown_grace * 1000);
     o.backlog = a->backlog;
+    o.max_connections_per_client = a->max_per_client;
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
     if (!a->token_file.empty()) {

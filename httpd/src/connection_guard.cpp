@@ -38,6 +38,16 @@ const std::string& Refusal() {
   return r;
 }
 
+std::string PeerAddress(int fd) {
+  sockaddr_storage ss{};
+  socklen_t len = sizeof ss;
+  if (getpeername(fd, reinterpret_cast<sockaddr*>(&ss), &len) != 0) return "";
+  char buf[INET6_ADDRSTRLEN] = {0};
+  if (ss.ss_family == AF_INET) inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in*>(&ss)->sin_addr, buf, sizeof buf);
+  if (ss.ss_family == AF_INET6) inet_ntop(AF_INET6, &reinterpret_cast<sockaddr_in6*>(&ss)->sin6_addr, buf, sizeof buf);
+  return buf;
+}
+
 uint16_t PeerPort(int fd) {
   sockaddr_storage ss{};
   socklen_t len = sizeof ss;
@@ -66,15 +76,35 @@ ConnectionGuard::Policy* ConnectionGuard::PolicyFor(int listen_fd) {
   return nullptr;
 }
 
-void ConnectionGuard::Watch(int listen_fd, int max_connections, std::chrono::milliseconds deadline) {
+void ConnectionGuard::Watch(int listen_fd, int max_connections, std::chrono::milliseconds deadline, int per_client,
+                            LaneAnswer lane) {
   std::lock_guard<std::mutex> lock(mu_);
-  if (Policy* p = PolicyFor(listen_fd)) {
-    p->max_connections = max_connections;
-    p->deadline = deadline;
-    p->counts = ConnectionCounts();
-    return;
+  Policy* p = PolicyFor(listen_fd);
+  if (!p) {
+    policies_.emplace_back();
+    p = &policies_.back();
   }
-  policies_.push_back({listen_fd, max_connections, deadline, ConnectionCounts()});
+  p->listen_fd = listen_fd;
+  p->max_connections = max_connections;
+  p->deadline = deadline;
+  p->counts = ConnectionCounts();
+  p->per_client = per_client;
+  p->lane = std::move(lane);
+  p->by_client.clear();
+}
+
+void ConnectionGuard::Refuse(int fd) {
+  // Answer without reading: the request may not have arrived. Then read and drop whatever the
+  // client sends until it closes (or for 1 s), so that closing does not reset the connection
+  // before the client has read the answer.
+  (void)send(fd, Refusal().data(), Refusal().size(), MSG_DONTWAIT | MSG_NOSIGNAL);
+  ::shutdown(fd, SHUT_WR);
+  fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
+  draining_.push_back({fd, Clock::now() + std::chrono::seconds(1)});
+  if (draining_.size() > 4096) {  // a flood: no politeness beyond this
+    ::close(draining_.front().fd);
+    draining_.erase(draining_.begin());
+  }
 }
 
 void ConnectionGuard::Unwatch(int listen_fd) {
@@ -98,18 +128,24 @@ bool ConnectionGuard::OnAccept(int listen_fd, int fd) {
   std::lock_guard<std::mutex> lock(mu_);
   Policy* p = PolicyFor(listen_fd);
   if (!p || fd < 0) return true;
-  if (p->counts.open >= p->max_connections) {
-    ++p->counts.refused;
-    // Answer without reading: the request may not have arrived. Then read and drop whatever the
-    // client sends until it closes (or for 1 s), so that closing does not reset the connection
-    // before the client has read the answer.
-    (void)send(fd, Refusal().data(), Refusal().size(), MSG_DONTWAIT | MSG_NOSIGNAL);
-    ::shutdown(fd, SHUT_WR);
-    fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
-    draining_.push_back({fd, Clock::now() + std::chrono::seconds(1)});
-    if (draining_.size() > 4096) {  // a flood: no politeness beyond this
-      ::close(draining_.front().fd);
-      draining_.erase(draining_.begin());
+  const std::string client = PeerAddress(fd);
+  const bool over_share = p->per_client > 0 && p->by_client[client] >= p->per_client;
+  if (p->counts.open >= p->max_connections || over_share) {
+    // The reserved lane answers /healthz and /metrics. When it is full its oldest entry (one that
+    // has not sent a whole request since: a flood's) is refused, never the newcomer, so a flood
+    // cannot keep an operator's probe out: a probe sends its request at once and is served on the
+    // next 10 ms tick.
+    if (p->lane) {
+      if (lane_.size() >= 64) {
+        Refuse(lane_.front().fd);
+        lane_.erase(lane_.begin());
+      }
+      ++p->counts.reserved;
+      fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
+      lane_.push_back({fd, listen_fd, Clock::now() + std::chrono::seconds(2), std::string()});
+    } else {
+      ++p->counts.refused;
+      Refuse(fd);
     }
     return false;
   }
@@ -121,6 +157,8 @@ bool ConnectionGuard::OnAccept(int listen_fd, int fd) {
   c.busy = true;  // waiting for a thread: SetCurrent starts its deadline
   c.since = Clock::now();
   c.peer_port = PeerPort(fd);
+  c.client = client;
+  ++p->by_client[client];
   ++p->counts.open;
   ++p->counts.accepted;
   tls_accepted_fd = fd;
@@ -158,13 +196,71 @@ void ConnectionGuard::Closed(int fd, uint64_t id) {
   if (static_cast<size_t>(fd) >= conns_.size()) return;
   Conn& c = conns_[static_cast<size_t>(fd)];
   if (c.id != id) return;  // forgotten (Unwatch) or the number already serves another
-  if (Policy* p = PolicyFor(c.listen_fd)) --p->counts.open;
+  if (Policy* p = PolicyFor(c.listen_fd)) {
+    --p->counts.open;
+    auto it = p->by_client.find(c.client);
+    if (it != p->by_client.end() && --it->second <= 0) p->by_client.erase(it);
+  }
   c = Conn();
+}
+
+void ConnectionGuard::ServeLane() {
+  struct Ready {
+    int fd;
+    std::string head;
+    LaneAnswer answer;
+  };
+  std::vector<Ready> ready;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    const auto now = Clock::now();
+    char buf[4096];
+    for (size_t i = 0; i < lane_.size();) {
+      Lane& l = lane_[i];
+      ssize_t n;
+      while (l.head.size() < (8 << 10) && (n = recv(l.fd, buf, sizeof buf, MSG_DONTWAIT)) > 0)
+        l.head.append(buf, static_cast<size_t>(n));
+      const bool whole = l.head.find("\r\n\r\n") != std::string::npos;
+      const Policy* p = PolicyFor(l.listen_fd);
+      if (whole && p && p->lane) {
+        ready.push_back({l.fd, l.head, p->lane});
+      } else if (whole || !p || now >= l.until || l.head.size() >= (8 << 10)) {
+        ready.push_back({l.fd, std::string(), nullptr});  // refused
+      } else {
+        ++i;
+        continue;
+      }
+      lane_.erase(lane_.begin() + static_cast<std::ptrdiff_t>(i));
+    }
+  }
+  // Outside the lock: the answer may ask the guard for its counts (/metrics).
+  for (Ready& r : ready) {
+    const std::string out = r.answer ? r.answer(r.head) : Refusal();
+    if (out.rfind("HTTP/1.1 503", 0) == 0) {
+      std::lock_guard<std::mutex> lock(mu_);
+      for (Policy& p : policies_) ++p.counts.refused;  // one policy per server in practice
+    }
+    size_t done = 0;
+    const auto until = Clock::now() + std::chrono::seconds(1);
+    while (done < out.size() && Clock::now() < until) {
+      const ssize_t n = send(r.fd, out.data() + done, out.size() - done, MSG_DONTWAIT | MSG_NOSIGNAL);
+      if (n > 0) done += static_cast<size_t>(n);
+      else if (n < 0 && errno != EAGAIN && errno != EINTR) break;
+      else std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    std::lock_guard<std::mutex> lock(mu_);
+    ::shutdown(r.fd, SHUT_WR);
+    draining_.push_back({r.fd, Clock::now() + std::chrono::seconds(1)});
+  }
 }
 
 void ConnectionGuard::WatchdogLoop() {
   for (;;) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    // The reserved lane every 10 ms, the deadlines every 100 ms.
+    for (int i = 0; i < 10; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      ServeLane();
+    }
     std::lock_guard<std::mutex> lock(mu_);
     const auto now = Clock::now();
     for (Conn& c : conns_) {

@@ -23,6 +23,8 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
+#include <string>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -34,14 +36,23 @@ struct ConnectionCounts {
   int64_t accepted = 0;   // recorded since start
   int64_t refused = 0;    // answered 503 at accept: over the cap
   int64_t timed_out = 0;  // shut down by the watchdog: no whole request within the deadline
+  int64_t reserved = 0;   // over the cap or a client's share: served by the reserved lane
 };
+
+// The reserved lane: a connection over the cap (or over its address's share) is not served by
+// the server's threads; the guard reads its request itself (up to 8 KiB, within 2 s) and answers
+// it with this, which sees the request's head and returns a whole HTTP/1.1 answer (the server:
+// /healthz and /metrics, 503 for anything else), so that an operator can always see the server.
+using LaneAnswer = std::function<std::string(const std::string& head)>;
 
 class ConnectionGuard {
  public:
   static ConnectionGuard& Instance();
 
   // Applies the policy to connections accepted on listening socket `listen_fd` from now on.
-  void Watch(int listen_fd, int max_connections, std::chrono::milliseconds deadline);
+  // `per_client`: open connections from one address (0: no share).
+  void Watch(int listen_fd, int max_connections, std::chrono::milliseconds deadline, int per_client = 0,
+             LaneAnswer lane = nullptr);
   // Stops applying it (the server stopped); its connections are forgotten as they close.
   void Unwatch(int listen_fd);
   ConnectionCounts Counts(int listen_fd);
@@ -71,7 +82,12 @@ class ConnectionGuard {
     int max_connections;
     std::chrono::milliseconds deadline;
     ConnectionCounts counts;
+    int per_client = 0;
+    LaneAnswer lane;
+    std::map<std::string, int> by_client;  // open connections per peer address
   };
+  void Refuse(int fd);  // under mu_: the canned 503, then drained
+  void ServeLane();     // the watchdog, outside mu_
   struct Conn {
     int fd = -1;
     uint64_t id = 0;
@@ -79,7 +95,15 @@ class ConnectionGuard {
     bool busy = true;  // until a thread takes it up
     std::chrono::steady_clock::time_point since;
     uint16_t peer_port = 0;  // checked again before a shutdown, in case the number was reused
+    std::string client;      // peer address
   };
+  struct Lane {
+    int fd;
+    int listen_fd;
+    std::chrono::steady_clock::time_point until;
+    std::string head;
+  };
+  std::vector<Lane> lane_;
   Policy* PolicyFor(int listen_fd);  // under mu_
   std::mutex mu_;
   std::vector<Policy> policies_;

@@ -280,8 +280,9 @@ class ServerImpl final : public Server {
     if (listen_fd_ >= 0 && ::listen(listen_fd_, std::max(1, opt_.backlog)) != 0)
       return IoError("cannot set the listen backlog to " + std::to_string(opt_.backlog) + ": " + std::strerror(errno));
     if (listen_fd_ >= 0)
-      detail::ConnectionGuard::Instance().Watch(listen_fd_, max_connections_,
-                                                std::chrono::milliseconds(opt_.request_deadline_ms));
+      detail::ConnectionGuard::Instance().Watch(
+          listen_fd_, max_connections_, std::chrono::milliseconds(opt_.request_deadline_ms), per_client_,
+          [this](const std::string& head) { return LaneAnswer(head); });
     else
       std::fprintf(stderr, "warning: cannot find the listening socket; connections are not capped\n");
     return Status::Ok();
@@ -521,6 +522,37 @@ class ServerImpl final : public Server {
     SendHeld(res, std::move(*bytes), type, std::move(hold));
   }
 
+  // The reserved lane's answers (see connection_guard.h): /healthz, and /metrics to a bearer of a
+  // token when tokens are configured; 503 for anything else.
+  std::string LaneAnswer(const std::string& head) {
+    auto answer = [](int code, const char* reason, const std::string& type, const std::string& body) {
+      return "HTTP/1.1 " + std::to_string(code) + " " + reason + "\r\nContent-Type: " + type +
+             "\r\nConnection: close\r\nContent-Length: " + std::to_string(body.size()) + "\r\n" +
+             (code == 503 ? "Retry-After: 1\r\n" : "") + "\r\n" + body;
+    };
+    const std::string line = head.substr(0, head.find("\r\n"));
+    auto is = [&](const char* path) {
+      const std::string p = std::string("GET ") + path;
+      return line.rfind(p + " ", 0) == 0 || line.rfind(p + "?", 0) == 0;
+    };
+    if (is("/healthz")) return answer(200, "OK", "application/json", "{\"status\":\"ok\"}\n");
+    if (is("/metrics")) {
+      bool ok = opt_.tokens.empty();
+      for (size_t at = head.find("\r\n"); !ok && at != std::string::npos; at = head.find("\r\n", at + 2)) {
+        const std::string h = head.substr(at + 2, head.find("\r\n", at + 2) - at - 2);
+        if (h.size() > 14 && strncasecmp(h.c_str(), "authorization:", 14) == 0) {
+          httplib::Request r;
+          r.set_header("Authorization", h.substr(std::min(h.size(), h.find_first_not_of(" \t", 14))));
+          ok = Authorized(r);
+        }
+      }
+      if (!ok) return answer(401, "Unauthorized", "application/json", detail::ErrorJson(401, "this server needs Authorization: Bearer <token>"));
+      return answer(200, "OK", "text/plain; version=0.0.4", MetricsText());
+    }
+    return answer(503, "Service Unavailable", "application/json",
+                  detail::ErrorJson(503, "too many connections to this server, or from this client; retry shortly"));
+  }
+
   std::string MetricsText() {
     const CacheStats c = cache_->Stats();
     std::string s;
@@ -540,6 +572,10 @@ class ServerImpl final : public Server {
     gauge("skybrick_connections_max", "The cap on open connections.", "gauge", max_connections_);
     gauge("skybrick_connections_accepted_total", "Connections accepted.", "counter", cc.accepted);
     gauge("skybrick_connections_refused_total", "Connections answered 503 at once: over the cap.", "counter", cc.refused);
+    gauge("skybrick_connections_reserved_total",
+          "Connections over the cap or a client's share, served by the reserved lane (/healthz, /metrics).",
+          "counter", cc.reserved);
+    gauge("skybrick_connections_per_client_max", "The cap on open connections from one address.", "gauge", per_client_);
     gauge("skybrick_connections_timed_out_total",
           "Connections closed for not sending a whole request within the deadline.", "counter", cc.timed_out);
     gauge("skybrick_cubes", "Cubes served.", "gauge", static_cast<int64_t>(cubes_.size()));
@@ -561,6 +597,11 @@ class ServerImpl final : public Server {
                             : std::max(32, 4 * static_cast<int>(std::thread::hardware_concurrency()));
     // Connections beyond the threads wait for one; the cap bounds that queue.
     max_connections_ = opt_.max_connections > 0 ? opt_.max_connections : 4 * threads;
+    // One address may hold at most half the cap by default, so a flood from one client leaves the
+    // other half to everyone else. (Behind a proxy every client has the proxy's address.)
+    per_client_ = opt_.max_connections_per_client > 0 ? opt_.max_connections_per_client
+                                                      : std::max(1, max_connections_ / 2);
+    svr_.set_keep_alive_max_count(static_cast<size_t>(svr_.transport.keep_alive_max));
     svr_.new_task_queue = [threads] { return new detail::GuardedPool(static_cast<size_t>(threads)); };
     svr_.stopping = &stopping_;
     svr_.transport.read_timeout_ms = 10000;
@@ -764,6 +805,7 @@ class ServerImpl final : public Server {
   std::atomic<int64_t> stop_at_{std::numeric_limits<int64_t>::max()};
   int listen_fd_ = -1;
   int max_connections_ = 0;
+  int per_client_ = 0;
   int port_ = -1;
   detail::Metrics metrics_;
   std::atomic<int64_t> inflight_{0};

@@ -429,6 +429,47 @@ TEST_F(HardeningTest, when_the_bearer_scheme_is_in_any_case_then_the_token_is_ac
   }
 }
 
+// 40 trickling connections from one address: it keeps its share of the threads, another address
+// is served, and /healthz and /metrics answer that same address through the reserved lane.
+TEST_F(HardeningTest, when_one_address_floods_the_connection_cap_then_healthz_and_other_clients_answer) {
+  ServerOptions o = Options();
+  o.threads = 8;
+  o.max_connections = 24;
+  o.max_connections_per_client = 4;
+  Running srv(Stores(), o);
+  std::vector<int> flood;
+  for (int i = 0; i < 40; ++i) {
+    const int fd = Connect(srv.port(), "127.0.0.1");
+    ASSERT_GE(fd, 0);
+    SendAll(fd, "GET /api/v1/cubes HTTP/1.1\r\nHost: x\r\nX-Slow: ");  // never finished
+    flood.push_back(fd);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  auto ask = [&](const char* from, const char* path) {
+    const int fd = Connect(srv.port(), from);
+    EXPECT_GE(fd, 0);
+    SendAll(fd, std::string("GET ") + path + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    const std::string out = ReadAll(fd, 2);
+    close(fd);
+    return out;
+  };
+  const auto t = Clock::now();
+  const std::string health = ask("127.0.0.1", "/healthz");
+  EXPECT_EQ(health.rfind("HTTP/1.1 200", 0), 0u) << health;
+  EXPECT_NE(health.find("{\"status\":\"ok\"}"), std::string::npos) << health;
+  const std::string metrics = ask("127.0.0.1", "/metrics");
+  EXPECT_EQ(metrics.rfind("HTTP/1.1 200", 0), 0u) << metrics.substr(0, 200);
+  EXPECT_GE(Metric(metrics, "skybrick_connections_reserved_total"), 30);
+  EXPECT_EQ(Metric(metrics, "skybrick_connections_open"), 4);
+  const std::string other = ask("127.0.0.2", "/api/v1/cubes");
+  EXPECT_EQ(other.rfind("HTTP/1.1 200", 0), 0u) << other;
+  EXPECT_NE(other.find("\"l1448\""), std::string::npos);
+  const std::string more = ask("127.0.0.1", "/api/v1/cubes");
+  EXPECT_EQ(more.rfind("HTTP/1.1 503", 0), 0u) << more;
+  EXPECT_LT(Since(t), 2.0);
+  for (int fd : flood) close(fd);
+}
+
 // The listen backlog as the kernel holds it: `ss -ltn` shows it as Send-Q of the listener.
 int Backlog(int port) {
   const std::string cmd = "ss -ltnH 'sport = :" + std::to_string(port) + "' 2>/dev/null";

@@ -937,7 +937,8 @@ TEST(ServerDoor, when_connections_exceed_the_cap_then_the_extra_ones_get_503_at_
   for (int i = 0; i < 4; ++i) idle.push_back(Connect(port));  // 2 hold threads, 2 wait
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   const int extra = Connect(port);
-  const std::string req = "GET /healthz HTTP/1.1\r\nHost: a\r\n\r\n";
+  // (/healthz and /metrics would be answered 200 by the reserved lane: hardening_test.cpp.)
+  const std::string req = "GET /api/v1/cubes HTTP/1.1\r\nHost: a\r\n\r\n";
   ASSERT_EQ(send(extra, req.data(), req.size(), MSG_NOSIGNAL), static_cast<ssize_t>(req.size()));
   const std::string answer = ReadUntilClosed(extra, 5000);
   close(extra);

@@ -43,9 +43,9 @@ struct ServerOptions {
   // An answer must be written within this plus its size at 1 MiB/s, or the connection is closed
   // (slow readers cannot hold an answer's memory for long).
   int write_deadline_ms = 60000;
-  // Open connections from one client address (0 = a quarter of max_connections, at least 8);
-  // beyond it, and beyond max_connections, a connection is only served /healthz and /metrics (a
-  // reserved lane) and refused otherwise.
+  // Open connections from one client address (0 = half of max_connections); beyond it, and
+  // beyond max_connections, a connection is only served /healthz and /metrics (a reserved lane)
+  // and answered 503 otherwise. Behind a reverse proxy every client has its address: raise it.
   int max_connections_per_client = 0;
   std::string cors_origin;       // Access-Control-Allow-Origin; empty = "*" on loopback, none else
   bool access_log = true;        // one line per request on stderr
