@@ -6,6 +6,7 @@
 #include <tuple>
 
 #include "commands.h"
+#include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/store/units.h"
 
@@ -74,6 +75,7 @@ Runner AddServe(CLI::App& app) {
                  "at least 16 characters; /healthz and the viewer's page stay open)");
   app.add_flag("-q,--quiet", a->quiet, "No access log");
   return [a]() -> int {
+    (void)AcceptGuardLinked();  // serve's connections are capped and timed (connection_guard.h)
     ServerOptions o;
     o.bind = a->bind;
     o.port = a->port;

@@ -19,3 +19,9 @@ target_link_libraries(skybrick_httpd
 # (TcpExtListenOverflows) and those clients wait a full 1 s retransmit (the soak's 1.02 s maxima).
 # Every target that includes httplib.h with the server sees the same value (PUBLIC).
 target_compile_definitions(skybrick_httpd PUBLIC CPPHTTPLIB_LISTEN_BACKLOG=1024)
+# The accept(2) interposer (src/accept_guard.cpp), a library of its own: only the skybrick
+# executable and the guard's tests link it, so no other program's accept() is taken over.
+add_library(skybrick_accept_guard SHARED src/accept_guard.cpp)
+add_library(skybrick::accept_guard ALIAS skybrick_accept_guard)
+target_include_directories(skybrick_accept_guard PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(skybrick_accept_guard PUBLIC skybrick::httpd PRIVATE PkgConfig::HTTPLIB ${CMAKE_DL_LIBS})

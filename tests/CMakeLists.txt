@@ -27,11 +27,12 @@ skybrick_test(cmd_test cmd/cli_test.cpp)
 skybrick_test(render_test render/render_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)
-target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
+target_link_libraries(httpd_test PRIVATE skybrick::accept_guard skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
   nlohmann_json::nlohmann_json)
 target_include_directories(httpd_test PRIVATE ${PROJECT_SOURCE_DIR}/httpd/src)  # admission.h
 skybrick_test(httpd_hardening_test httpd/hardening_test.cpp)
-target_link_libraries(httpd_hardening_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+target_link_libraries(httpd_hardening_test PRIVATE skybrick::accept_guard skybrick::httpd PkgConfig::HTTPLIB
+  nlohmann_json::nlohmann_json)
 
 # The viewer in a real browser (tests/browser/viewer.test.mjs): needs node, chromium and
 # `npm ci --prefix tests/browser` (scripts/test.sh does all three). Screenshots go to

@@ -1,8 +1,6 @@
 #include "connection_guard.h"
 
 #include <arpa/inet.h>
-#include <dirent.h>
-#include <dlfcn.h>
 #include <fcntl.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
@@ -292,29 +290,6 @@ void ConnectionGuard::WatchdogLoop() {
   }
 }
 
-int ConnectionGuard::FindListeningSocket(int port) {
-  DIR* dir = opendir("/proc/self/fd");
-  if (!dir) return -1;
-  int found = -1;
-  while (dirent* e = readdir(dir)) {
-    char* end = nullptr;
-    const long fd = std::strtol(e->d_name, &end, 10);
-    if (end == e->d_name || *end) continue;
-    int listening = 0;
-    socklen_t len = sizeof listening;
-    if (getsockopt(static_cast<int>(fd), SOL_SOCKET, SO_ACCEPTCONN, &listening, &len) != 0 || !listening) continue;
-    sockaddr_storage ss{};
-    socklen_t sl = sizeof ss;
-    if (getsockname(static_cast<int>(fd), reinterpret_cast<sockaddr*>(&ss), &sl) != 0) continue;
-    int p = -1;
-    if (ss.ss_family == AF_INET) p = ntohs(reinterpret_cast<sockaddr_in*>(&ss)->sin_port);
-    if (ss.ss_family == AF_INET6) p = ntohs(reinterpret_cast<sockaddr_in6*>(&ss)->sin6_port);
-    if (p == port) found = static_cast<int>(fd);
-  }
-  closedir(dir);
-  return found;
-}
-
 GuardedPool::GuardedPool(size_t threads) {
   for (size_t i = 0; i < threads; ++i) threads_.emplace_back([this] { Work(); });
 }
@@ -361,18 +336,3 @@ void GuardedPool::Work() {
 
 }  // namespace skybrick::detail
 
-// The interposed accept(2) (see connection_guard.h). httplib 0.11.4 accepts with accept(); the
-// guard sees nothing if a later version changes that, and Server warns when it sees no accept.
-extern "C" int accept(int listen_fd, sockaddr* addr, socklen_t* len) {
-  using Fn = int (*)(int, sockaddr*, socklen_t*);
-  static Fn real = reinterpret_cast<Fn>(dlsym(RTLD_NEXT, "accept"));
-  if (!real) {
-    errno = ENOSYS;
-    return -1;
-  }
-  for (;;) {
-    const int fd = real(listen_fd, addr, len);
-    if (fd < 0) return fd;
-    if (skybrick::detail::ConnectionGuard::Instance().OnAccept(listen_fd, fd)) return fd;
-  }
-}

@@ -2,8 +2,10 @@
 // sees an accepted socket, its thread pool queues without a bound, and its read timeout applies to
 // each recv, so a client sending one byte every few seconds (slowloris) holds a thread for hours.
 //
-// skybrick therefore interposes accept(2): this library defines `accept`, which the dynamic linker
-// binds ahead of the C library's, and forwards to the C library's. For a listening socket that a
+// skybrick therefore interposes accept(2): skybrick::accept_guard (src/accept_guard.cpp, linked
+// only by the skybrick executable) defines `accept`, which the dynamic linker binds ahead of the
+// C library's, and forwards to the C library's. The server hands the guard its listening socket
+// (httplib's own, a protected member) when it binds. For a listening socket that a
 // Server registered (others pass through untouched):
 //   - a connection over the server's cap is answered at once with a canned 503 (Retry-After: 1)
 //     and closed, so the queue of connections waiting for a thread has a bound;
@@ -70,9 +72,6 @@ class ConnectionGuard {
   void Closed(int fd, uint64_t id);
   // The connection accept() last returned on this thread (the acceptor's), for GuardedPool.
   static void LastAccepted(int* fd, uint64_t* id);
-
-  // The listening socket bound to `port` in this process, or -1.
-  static int FindListeningSocket(int port);
 
  private:
   ConnectionGuard();

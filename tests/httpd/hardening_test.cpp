@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "common/test_util.h"
+#include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
 
@@ -468,6 +469,34 @@ TEST_F(HardeningTest, when_one_address_floods_the_connection_cap_then_healthz_an
   EXPECT_EQ(more.rfind("HTTP/1.1 503", 0), 0u) << more;
   EXPECT_LT(Since(t), 2.0);
   for (int fd : flood) close(fd);
+}
+
+// The interposed accept(2) takes effect: every connection is seen by the guard (if httplib
+// stopped calling accept(), or the library were not linked ahead of libc, the count would be 0
+// and connections would be neither capped nor timed).
+TEST_F(HardeningTest, when_clients_connect_then_the_accept_guard_sees_every_connection) {
+  ASSERT_TRUE(AcceptGuardLinked());
+  ServerOptions o = Options();
+  o.max_connections = 3;
+  o.max_connections_per_client = 3;
+  Running srv(Stores(), o);
+  std::vector<int> fds;
+  for (int i = 0; i < 3; ++i) {
+    fds.push_back(Connect(srv.port()));
+    SendAll(fds.back(), "GET /api/v1/cubes HTTP/1.1\r\nHost: x\r\n\r\n");
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const int extra = Connect(srv.port());
+  SendAll(extra, "GET /api/v1/cubes HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  const std::string refused = ReadAll(extra, 2);
+  close(extra);
+  EXPECT_EQ(refused.rfind("HTTP/1.1 503", 0), 0u) << refused;
+  for (int fd : fds) close(fd);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  auto m = srv.Client().Get("/metrics");
+  ASSERT_TRUE(m);
+  EXPECT_GE(Metric(m->body, "skybrick_connections_accepted_total"), 3) << "accept() is not interposed";
+  EXPECT_GE(Metric(m->body, "skybrick_connections_refused_total"), 1);
 }
 
 // The listen backlog as the kernel holds it: `ss -ltn` shows it as Send-Q of the listener.
