@@ -22,6 +22,7 @@
 
 #include "admission.h"
 #include "common/test_util.h"
+#include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/roi.h"
@@ -868,6 +869,7 @@ class SmallServer {
 };
 
 TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the_deadline_and_others_are_served) {
+  ASSERT_TRUE(AcceptGuardLinked());  // the guard's accept(2) is linked into this test (--as-needed)
   ServerOptions so;
   so.threads = 4;
   so.request_deadline_ms = 1000;
