@@ -10,7 +10,7 @@ cd "$(dirname "$0")/../.."
 secs=${1:-60}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(text_parsers request_params zfp_container manifest ingest_plan fits_source)
+[ ${#targets[@]} -gt 0 ] || targets=(text_parsers request_params zfp_container manifest ingest_plan fits_source server)
 command -v clang++ >/dev/null || { echo "fuzz: needs clang (apt-get install clang)"; exit 2; }
 cmake --preset fuzz >/dev/null
 cmake --build --preset fuzz --target $(printf 'fuzz_%s ' "${targets[@]}") >/dev/null
