@@ -6,6 +6,7 @@
 #include <tuple>
 
 #include "commands.h"
+#include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/store/units.h"
 
@@ -17,8 +18,9 @@ struct ServeArgs {
   std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", max_inflight = "2GiB",
               shard_memory = "64MiB", cors, token_file;
   int port = 8080, threads = 0, max_renders = 1, max_connections = 0;
-  double request_deadline = 20;
   double rescan = 2;
+  double request_deadline = 20, max_request_time = 60, write_deadline = 60, shutdown_grace = 5;
+  int backlog = 1024, max_per_client = 0;
   bool quiet = false;
 };
 }  // namespace
@@ -49,6 +51,11 @@ Runner AddServe(CLI::App& app) {
   app.add_option("--max-connections", a->max_connections,
                  "Open connections at once, waiting ones included (default 4 x threads); more get 503")
       ->check(CLI::Range(1, 100000));
+  app.add_option("--max-connections-per-client", a->max_per_client,
+                 "Open connections from one address (default half of --max-connections); beyond it, and beyond\n"
+                 "--max-connections, only /healthz and /metrics are answered (a reserved lane), else 503.\n"
+                 "Behind a reverse proxy every client has the proxy's address: raise it")
+      ->check(CLI::Range(1, 100000));
   app.add_option("--request-deadline", a->request_deadline,
                  "Seconds a connection has to send a whole request before it is closed (slow clients)")
       ->capture_default_str()->check(CLI::Range(0.1, 3600.0));
@@ -56,12 +63,26 @@ Runner AddServe(CLI::App& app) {
                  "Seconds between looks at the served folders for new, removed and replaced stores\n"
                  "(0 = only on SIGHUP)")
       ->capture_default_str()->check(CLI::Range(0.0, 86400.0));
+  app.add_option("--max-request-time", a->max_request_time,
+                 "Seconds a request may run: renders and products past it (or whose client has gone)\n"
+                 "are stopped and answered 503")
+      ->capture_default_str()->check(CLI::Range(0.1, 86400.0));
+  app.add_option("--write-deadline", a->write_deadline,
+                 "Seconds an answer may take to write, plus its size at 1 MiB/s; slower readers are closed")
+      ->capture_default_str()->check(CLI::Range(0.1, 86400.0));
+  app.add_option("--shutdown-grace", a->shutdown_grace,
+                 "On SIGTERM/SIGINT, seconds requests in flight may finish before they are cancelled")
+      ->capture_default_str()->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--backlog", a->backlog, "Listen backlog: connections the kernel queues before accept (capped by\n"
+                 "net.core.somaxconn)")
+      ->capture_default_str()->check(CLI::Range(1, 65535));
   app.add_option("--cors-origin", a->cors, "Access-Control-Allow-Origin (default * on loopback)");
   app.add_option("--token-file", a->token_file,
                  "Require 'Authorization: Bearer <token>' with a token from this file (one per line,\n"
                  "at least 16 characters; /healthz and the viewer's page stay open)");
   app.add_flag("-q,--quiet", a->quiet, "No access log");
   return [a]() -> int {
+    (void)AcceptGuardLinked();  // serve's connections are capped and timed (connection_guard.h)
     ServerOptions o;
     o.bind = a->bind;
     o.port = a->port;
@@ -70,6 +91,11 @@ Runner AddServe(CLI::App& app) {
     o.max_connections = a->max_connections;
     o.request_deadline_ms = static_cast<int>(a->request_deadline * 1000);
     o.rescan_seconds = a->rescan;
+    o.max_request_time_ms = static_cast<int>(a->max_request_time * 1000);
+    o.write_deadline_ms = static_cast<int>(a->write_deadline * 1000);
+    o.shutdown_grace_ms = static_cast<int>(a->shutdown_grace * 1000);
+    o.backlog = a->backlog;
+    o.max_connections_per_client = a->max_per_client;
     o.cors_origin = a->cors;
     o.access_log = !a->quiet;
     if (!a->token_file.empty()) {

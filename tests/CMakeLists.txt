@@ -37,13 +37,16 @@ target_link_libraries(radio_test PRIVATE ${CASACORE_LIB_casa_mirlib} ${CASACORE_
 skybrick_test(render_test render/render_test.cpp render/skip_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)
-target_link_libraries(httpd_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
+target_link_libraries(httpd_test PRIVATE skybrick::accept_guard skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB
   nlohmann_json::nlohmann_json)
 target_include_directories(httpd_test PRIVATE ${PROJECT_SOURCE_DIR}/httpd/src)  # admission.h
 skybrick_test(httpd_damage_test httpd/damage_serve_test.cpp)
 target_link_libraries(httpd_damage_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 skybrick_test(products_test products/products_test.cpp products/astro_test.cpp)
 target_link_libraries(products_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+skybrick_test(httpd_hardening_test httpd/hardening_test.cpp)
+target_link_libraries(httpd_hardening_test PRIVATE skybrick::accept_guard skybrick::httpd PkgConfig::HTTPLIB
+  nlohmann_json::nlohmann_json)
 
 # The viewer in a real browser (tests/browser/viewer.test.mjs): needs node, chromium and
 # `npm ci --prefix tests/browser` (scripts/test.sh does all three). Screenshots go to

@@ -11,9 +11,14 @@
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <thread>
+
+#include <malloc.h>
+#include <strings.h>
+#include <sys/socket.h>
 
 #include "admission.h"
 #include "connection_guard.h"
@@ -22,11 +27,13 @@
 #include "metrics.h"
 #include "openapi.h"
 #include "skybrick/products/product.h"
+#include "transport.h"
 #include "web_assets.h"
 #include "skybrick/lod/roi_request.h"
 #include "skybrick/render/render_params.h"
 #include "skybrick/lod/wcs_summary.h"
 #include "skybrick/lod/world.h"
+#include "skybrick/store/cancel.h"
 #include "skybrick/store/checksum.h"
 #include "skybrick/store/store.h"
 #include "skybrick/store/units.h"
@@ -86,8 +93,35 @@ std::string Fingerprint(const Store& s) {
   return Hex64((uint64_t{a} << 32) | b);
 }
 
+// JSON bodies (POST /roi, /render): their size and nesting, checked before parsing.
+constexpr int64_t kMaxJsonBodyBytes = 64 << 10;
+constexpr int kMaxJsonNesting = 2;
+// A render's work, width x height / step (samples per unit of depth): 4096x4096 at step 0.125.
+constexpr double kMaxRenderWork = double(int64_t{1} << 27);
+
 bool IsLoopback(const std::string& host) {
   return host == "127.0.0.1" || host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+// The deepest nesting of arrays and objects in a JSON text, found without recursion (strings
+// skipped, escapes honoured), so that no parser or printer ever recurses over a client's nesting.
+int JsonNesting(const std::string& s) {
+  int depth = 0, deepest = 0;
+  bool in_string = false;
+  for (size_t i = 0; i < s.size(); ++i) {
+    const char c = s[i];
+    if (in_string) {
+      if (c == '\\') ++i;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      deepest = std::max(deepest, ++depth);
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  return deepest;
 }
 
 // The parameters a route accepts, taken from the query or a JSON body; anything else is an error.
@@ -103,6 +137,14 @@ Result<std::map<std::string, std::string>> Params(const httplib::Request& req,
   };
   for (const auto& [k, v] : req.params) SKYBRICK_RETURN_IF_ERROR(accept(k, v));
   if (req.method == "POST" && !req.body.empty()) {
+    // Checked before anything parses or prints it (a value nested 100 000 deep overflowed the
+    // stack in json::dump): an object of scalars and arrays of scalars is all a route takes.
+    if (JsonNesting(req.body) > kMaxJsonNesting)
+      return InvalidArgument("the JSON body nests arrays or objects deeper than " + std::to_string(kMaxJsonNesting) +
+                             " levels (this server's limit)");
+    if (req.body.size() > static_cast<size_t>(kMaxJsonBodyBytes))
+      return OutOfRange("the JSON body is " + std::to_string(req.body.size()) + " bytes, above this server's limit of " +
+                        std::to_string(kMaxJsonBodyBytes));
     json j = json::parse(req.body, nullptr, false);
     if (j.is_discarded() || !j.is_object()) return InvalidArgument("the request body is not a JSON object");
     for (auto it = j.begin(); it != j.end(); ++it) {
@@ -110,7 +152,11 @@ Result<std::map<std::string, std::string>> Params(const httplib::Request& req,
       if (it->is_string()) v = it->get<std::string>();
       else if (it->is_number() || it->is_boolean()) v = it->dump();
       else if (it->is_array()) {  // [x0,x1,y0,y1,...] is allowed for boxes: join with commas
-        for (const auto& e : *it) v += (v.empty() ? "" : ",") + (e.is_string() ? e.get<std::string>() : e.dump());
+        for (const auto& e : *it) {
+          if (e.is_structured())
+            return InvalidArgument("parameter '" + it.key() + "' must be an array of strings or numbers");
+          v += (v.empty() ? "" : ",") + (e.is_string() ? e.get<std::string>() : e.dump());
+        }
       } else {
         return InvalidArgument("parameter '" + it.key() + "' must be a string, number or array");
       }
@@ -126,11 +172,46 @@ std::optional<std::string> Opt(const std::map<std::string, std::string>& p, cons
   return it->second;
 }
 
+// httplib's server with its per-connection loop replaced (see transport.h): pipelining, the
+// write deadline, closing after refused requests. process_and_close_socket is virtual in 0.11.4.
+class HttpServer final : public httplib::Server {
+ public:
+  detail::TransportOptions transport;
+  const std::atomic<bool>* stopping = nullptr;
+  int listening_socket() const { return svr_sock_; }
+
+ private:
+  bool process_and_close_socket(socket_t sock) override {
+    detail::ServeConnection(
+        sock, transport, [this] { return svr_sock_ == INVALID_SOCKET || (stopping && stopping->load()); },
+        [this](httplib::Stream& strm, bool close, bool& closed) {
+          return process_request(strm, close, closed, nullptr);
+        });
+    return true;
+  }
+};
+
+// The cancel token of the request a worker thread is serving.
+thread_local std::unique_ptr<CancelToken> tls_cancel;
+
+}  // namespace
+
+namespace detail {
+const CancelToken* CurrentCancel() { return tls_cancel.get(); }
+}  // namespace detail
+
+namespace {
+
 class ServerImpl final : public Server {
  public:
   explicit ServerImpl(ServerOptions o)
       : opt_(std::move(o)), inflight_bytes_(opt_.max_inflight_bytes), renders_(std::max(1, opt_.max_renders), /*fifo=*/true) {
     cache_ = std::make_shared<BrickCache>(opt_.cache_bytes);
+    // Payloads are large and short-lived, built on many threads: with glibc's sliding mmap
+    // threshold a freed 18 MiB answer raises it and the next ones come from per-thread arenas that
+    // keep their pages (12 stalled 18 MiB answers left 435 MB resident for 48 MiB in use). A fixed
+    // threshold gives every large buffer back to the system when it is freed.
+    mallopt(M_MMAP_THRESHOLD, 1 << 20);
     if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
   }
 
@@ -171,10 +252,15 @@ class ServerImpl final : public Server {
     if (port_ <= 0)
       return IoError("cannot listen on " + opt_.bind + ":" + std::to_string(opt_.port) +
                      " (in use, or not an address of this machine)");
-    listen_fd_ = detail::ConnectionGuard::FindListeningSocket(port_);
+    listen_fd_ = svr_.listening_socket();
+    // httplib 0.11.4 listened with a backlog of 5 (compiled in): listening again on the bound
+    // socket sets the real one.
+    if (listen_fd_ >= 0 && ::listen(listen_fd_, std::max(1, opt_.backlog)) != 0)
+      return IoError("cannot set the listen backlog to " + std::to_string(opt_.backlog) + ": " + std::strerror(errno));
     if (listen_fd_ >= 0)
-      detail::ConnectionGuard::Instance().Watch(listen_fd_, max_connections_,
-                                                std::chrono::milliseconds(opt_.request_deadline_ms));
+      detail::ConnectionGuard::Instance().Watch(
+          listen_fd_, max_connections_, std::chrono::milliseconds(opt_.request_deadline_ms), per_client_,
+          [this](const std::string& head) { return LaneAnswer(head); });
     else
       std::fprintf(stderr, "warning: cannot find the listening socket; connections are not capped\n");
     return Status::Ok();
@@ -194,12 +280,20 @@ class ServerImpl final : public Server {
     listen_fd_ = -1;
   }
   void Stop() override {
-    svr_.stop();
+    // No new connections or requests; work in flight has the grace period, then every request's
+    // cancel token says stop, so the process ends within the grace whatever is running.
+    const int64_t at = (std::chrono::steady_clock::now() + std::chrono::milliseconds(std::max(0, opt_.shutdown_grace_ms)))
+                           .time_since_epoch()
+                           .count();
+    int64_t cur = stop_at_.load();
+    while (at < cur && !stop_at_.compare_exchange_weak(cur, at)) {
+    }
     {
       std::lock_guard<std::mutex> lock(stop_mu_);
       stopping_ = true;
     }
     stop_cv_.notify_all();
+    svr_.stop();
   }
 
  private:
@@ -213,6 +307,16 @@ class ServerImpl final : public Server {
     res.set_content(detail::ErrorJson(code, st.message()), "application/json");
   }
   void Json(Res& res, const std::string& body) { res.set_content(body, "application/json"); }
+
+  // An answer whose memory stays reserved (in the in-flight budget) until its last byte is
+  // written: the transport releases `hold` when httplib has written the answer. A body, not a
+  // content provider: httplib stops providers mid-answer once the server stops.
+  static void SendHeld(Res& res, std::string bytes, const std::string& type,
+                       std::shared_ptr<detail::Reservation> hold) {
+    res.body = std::move(bytes);
+    res.set_header("Content-Type", type);
+    detail::CurrentConnection().hold = std::move(hold);
+  }
 
   // Stable answers carry an ETag; If-None-Match that matches gets 304 without a body.
   bool NotModified(const Req& req, Res& res, const std::string& etag) {
@@ -288,8 +392,9 @@ class ServerImpl final : public Server {
   // Constant time in the token's content: every byte of every configured token is compared.
   bool Authorized(const Req& req) const {
     const std::string h = req.get_header_value("Authorization");
-    if (h.size() < 7 || h.compare(0, 7, "Bearer ") != 0) return false;
-    const std::string given = h.substr(7);
+    // The scheme is case-insensitive (RFC 9110 11.1), followed by one or more spaces.
+    if (h.size() < 7 || strncasecmp(h.c_str(), "bearer ", 7) != 0) return false;
+    const std::string given = h.substr(std::min(h.size(), h.find_first_not_of(' ', 7)));
     unsigned ok = 0;
     for (const std::string& t : opt_.tokens) {
       unsigned diff = static_cast<unsigned>(t.size() ^ given.size());
@@ -357,7 +462,9 @@ class ServerImpl final : public Server {
                                    std::to_string(inflight_bytes_.capacity())));
     if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
       return Reply(res, ResourceExhausted("the server is busy with other large answers; retry shortly"));
-    detail::Reservation hold(&inflight_bytes_, need);
+    // Held until the answer's last byte is written (the provider owns it), so that clients that
+    // read slowly cannot hold payloads beyond --max-inflight.
+    auto hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
     auto payload = ExecuteRoi(store, *plan);
     if (!payload.ok()) return ReplyRead(res, cube, payload.status());
     metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
@@ -366,12 +473,7 @@ class ServerImpl final : public Server {
     res.set_header("Content-Disposition", "attachment; filename=\"" + cube->id + "_L" +
                                               std::to_string(plan->level) + "." +
                                               RoiFormatName(plan->format) + "\"");
-    auto body = std::make_shared<std::string>(std::move(payload->bytes));
-    res.set_content_provider(body->size(), RoiContentType(plan->format),
-                             [body](size_t offset, size_t length, httplib::DataSink& sink) {
-                               sink.write(body->data() + offset, length);
-                               return true;
-                             });
+    SendHeld(res, std::move(payload->bytes), RoiContentType(plan->format), std::move(hold));
   }
 
   // The product routes: small answers (bounded by their regions), each with an ETag.
@@ -407,18 +509,27 @@ class ServerImpl final : public Server {
     if (parsed->request.budget_ms > 0) res.set_header("Cache-Control", "no-store");
     else if (NotModified(req, res, etag)) return;
     const int64_t pixels = int64_t{parsed->request.camera.width} * parsed->request.camera.height;
+    // The work grows as pixels over step; the renderer's own checks bound each alone.
+    if (parsed->request.step > 0 && static_cast<double>(pixels) / parsed->request.step > kMaxRenderWork) {
+      char limit[96];
+      std::snprintf(limit, sizeof limit, "%.0f", kMaxRenderWork);
+      return Reply(res, OutOfRange("width x height / step is " + std::to_string(static_cast<int64_t>(static_cast<double>(pixels) / parsed->request.step)) +
+                                   ", above this server's render work limit of " + limit +
+                                   " (use a smaller image or a longer step)"));
+    }
     const int64_t need = pixels * 16 * 2 + (1 << 20);
     if (need > inflight_bytes_.capacity())
       return Reply(res, OutOfRange("this image needs " + std::to_string(need) +
                                    " bytes while it is built, above this server's in-flight limit"));
     if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
-    detail::Reservation hold(&inflight_bytes_, need);
+    auto hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
     if (!renders_.Acquire(1, std::chrono::seconds(10)))
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
     detail::Reservation render_slot(&renders_, 1);
     RenderStats stats;
     parsed->request.cost_model = cost_models_.For(store.path());  // one per cube: no cross-talk
+    parsed->request.cancel = tls_cancel.get();
     auto image = Render(store, parsed->request, &stats);
     if (!image.ok()) return ReplyRead(res, cube, image.status());
     auto bytes = EncodeImage(*image, parsed->format);
@@ -435,14 +546,45 @@ class ServerImpl final : public Server {
     std::snprintf(ms, sizeof ms, "%g", stats.step);
     res.set_header("X-Skybrick-Step", ms);
     const char* type = parsed->format == "png" ? "image/png" : parsed->format == "jpeg" ? "image/jpeg" : "image/x-exr";
-    res.set_content(*bytes, type);
+    SendHeld(res, std::move(*bytes), type, std::move(hold));
+  }
+
+  // The reserved lane's answers (see connection_guard.h): /healthz, and /metrics to a bearer of a
+  // token when tokens are configured; 503 for anything else.
+  std::string LaneAnswer(const std::string& head) {
+    auto answer = [](int code, const char* reason, const std::string& type, const std::string& body) {
+      return "HTTP/1.1 " + std::to_string(code) + " " + reason + "\r\nContent-Type: " + type +
+             "\r\nConnection: close\r\nContent-Length: " + std::to_string(body.size()) + "\r\n" +
+             (code == 503 ? "Retry-After: 1\r\n" : "") + "\r\n" + body;
+    };
+    const std::string line = head.substr(0, head.find("\r\n"));
+    auto is = [&](const char* path) {
+      const std::string p = std::string("GET ") + path;
+      return line.rfind(p + " ", 0) == 0 || line.rfind(p + "?", 0) == 0;
+    };
+    if (is("/healthz")) return answer(200, "OK", "application/json", "{\"status\":\"ok\"}\n");
+    if (is("/metrics")) {
+      bool ok = opt_.tokens.empty();
+      for (size_t at = head.find("\r\n"); !ok && at != std::string::npos; at = head.find("\r\n", at + 2)) {
+        const std::string h = head.substr(at + 2, head.find("\r\n", at + 2) - at - 2);
+        if (h.size() > 14 && strncasecmp(h.c_str(), "authorization:", 14) == 0) {
+          httplib::Request r;
+          r.set_header("Authorization", h.substr(std::min(h.size(), h.find_first_not_of(" \t", 14))));
+          ok = Authorized(r);
+        }
+      }
+      if (!ok) return answer(401, "Unauthorized", "application/json", detail::ErrorJson(401, "this server needs Authorization: Bearer <token>"));
+      return answer(200, "OK", "text/plain; version=0.0.4", MetricsText());
+    }
+    return answer(503, "Service Unavailable", "application/json",
+                  detail::ErrorJson(503, "too many connections to this server, or from this client; retry shortly"));
   }
 
   // The periodic re-scan (--rescan), until Stop.
   void RescanLoop() {
     const auto period = std::chrono::milliseconds(static_cast<int64_t>(opt_.rescan_seconds * 1000));
     std::unique_lock<std::mutex> lock(stop_mu_);
-    while (!stop_cv_.wait_for(lock, period, [this] { return stopping_; })) {
+    while (!stop_cv_.wait_for(lock, period, [this] { return stopping_.load(); })) {
       lock.unlock();
       registry_->Rescan(/*retry_damaged=*/false);
       lock.lock();
@@ -482,6 +624,10 @@ class ServerImpl final : public Server {
     gauge("skybrick_connections_max", "The cap on open connections.", "gauge", max_connections_);
     gauge("skybrick_connections_accepted_total", "Connections accepted.", "counter", cc.accepted);
     gauge("skybrick_connections_refused_total", "Connections answered 503 at once: over the cap.", "counter", cc.refused);
+    gauge("skybrick_connections_reserved_total",
+          "Connections over the cap or a client's share, served by the reserved lane (/healthz, /metrics).",
+          "counter", cc.reserved);
+    gauge("skybrick_connections_per_client_max", "The cap on open connections from one address.", "gauge", per_client_);
     gauge("skybrick_connections_timed_out_total",
           "Connections closed for not sending a whole request within the deadline.", "counter", cc.timed_out);
     const auto cubes = CurrentCubes();
@@ -511,10 +657,16 @@ class ServerImpl final : public Server {
                             : std::max(32, 4 * static_cast<int>(std::thread::hardware_concurrency()));
     // Connections beyond the threads wait for one; the cap bounds that queue.
     max_connections_ = opt_.max_connections > 0 ? opt_.max_connections : 4 * threads;
+    // One address may hold at most half the cap by default, so a flood from one client leaves the
+    // other half to everyone else. (Behind a proxy every client has the proxy's address.)
+    per_client_ = opt_.max_connections_per_client > 0 ? opt_.max_connections_per_client
+                                                      : std::max(1, max_connections_ / 2);
+    svr_.set_keep_alive_max_count(static_cast<size_t>(svr_.transport.keep_alive_max));
     svr_.new_task_queue = [threads] { return new detail::GuardedPool(static_cast<size_t>(threads)); };
-    svr_.set_read_timeout(10);
-    svr_.set_write_timeout(30);
-    svr_.set_keep_alive_timeout(5);
+    svr_.stopping = &stopping_;
+    svr_.transport.read_timeout_ms = 10000;
+    svr_.transport.keep_alive_ms = 5000;
+    svr_.transport.write_deadline_ms = std::max(1, opt_.write_deadline_ms);
     svr_.set_payload_max_length(1 << 20);
     svr_.set_tcp_nodelay(true);
     svr_.set_pre_routing_handler([this](const Req& req, Res& res) {
@@ -522,6 +674,39 @@ class ServerImpl final : public Server {
       // The request is read (a POST's body is read later; its handlers say so).
       if (req.method != "POST") detail::ConnectionGuard::Busy(true);
       ++inflight_;
+      // Ranges are applied by ApplyRange after the route answers, never by httplib (which does
+      // not clip a provider's window). The request object is httplib's own, not const.
+      const_cast<Req&>(req).ranges.clear();
+      detail::ConnectionState& conn = detail::CurrentConnection();
+      tls_cancel = std::make_unique<CancelToken>();
+      tls_cancel->SetStopTime(&stop_at_);
+      tls_cancel->SetDeadline(start_ + std::chrono::milliseconds(std::max(1, opt_.max_request_time_ms)));
+      if (conn.fd >= 0) {
+        const int fd = conn.fd;
+        // The client is gone when its side is closed (recv sees the end) or reset.
+        tls_cancel->SetProbe([fd] {
+          char c;
+          const ssize_t n = recv(fd, &c, 1, MSG_PEEK | MSG_DONTWAIT);
+          return n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR);
+        }, std::chrono::milliseconds(50));
+      }
+      const bool has_body = req.has_header("Content-Length") || req.has_header("Transfer-Encoding");
+      // Request smuggling's ingredients (RFC 9112 6.1, 6.3): both framings, a coding other than
+      // chunked, or two lengths. Refused, and the connection closed: its framing is unknown.
+      std::string refuse;
+      if (req.has_header("Transfer-Encoding") && req.has_header("Content-Length"))
+        refuse = "a request with both Content-Length and Transfer-Encoding is refused";
+      else if (req.has_header("Transfer-Encoding") &&
+               (req.get_header_value_count("Transfer-Encoding") != 1 ||
+                strcasecmp(req.get_header_value("Transfer-Encoding").c_str(), "chunked") != 0))
+        refuse = "Transfer-Encoding other than a single 'chunked' is refused";
+      else if (req.get_header_value_count("Content-Length") > 1)
+        refuse = "a request with more than one Content-Length is refused";
+      if (!refuse.empty()) {
+        conn.close_after = true;
+        Reply(res, InvalidArgument(refuse));
+        return httplib::Server::HandlerResponse::Handled;
+      }
       if (!opt_.cors_origin.empty()) {
         res.set_header("Access-Control-Allow-Origin", opt_.cors_origin);
         res.set_header("Access-Control-Expose-Headers",
@@ -535,9 +720,23 @@ class ServerImpl final : public Server {
       if (!opt_.tokens.empty() && req.method != "OPTIONS" && !IsOpenPath(req.path) && !Authorized(req)) {
         res.set_header("WWW-Authenticate", "Bearer realm=\"skybrick\"");
         Reply(res, Status(StatusCode::kUnauthenticated, "this server needs Authorization: Bearer <token>"));
+        if (has_body) conn.close_after = true;  // its body is not read
         return httplib::Server::HandlerResponse::Handled;
       }
       return httplib::Server::HandlerResponse::Unhandled;
+    });
+    // After every answer, before its headers are written: the one place ranges are applied, and
+    // where an answer that leaves the connection's framing unknown closes it.
+    svr_.set_post_routing_handler([](const Req& req, Res& res) {
+      detail::ApplyRange(req, res);
+      detail::ConnectionState& conn = detail::CurrentConnection();
+      const int st = res.status;
+      if (st == 400 || st == 408 || st == 413 || st == 414 || st == 431 || st == 501) conn.close_after = true;
+      if (conn.close_after) {
+        res.headers.erase("Connection");
+        res.headers.erase("Keep-Alive");
+        res.set_header("Connection", "close");
+      }
     });
     svr_.set_logger([this](const Req& req, const Res& res) {
       detail::ConnectionGuard::Busy(false);  // answered: the next request's deadline starts
@@ -573,7 +772,13 @@ class ServerImpl final : public Server {
       Reply(res, Internal("internal error: " + what));
     });
     svr_.set_error_handler([this](const Req& req, Res& res) {
+      // httplib refuses some Range headers itself (416) before any route: never let it apply them.
+      const_cast<Req&>(req).ranges.clear();
       if (!res.body.empty() || res.status == 304) return;
+      if (res.status == 416) {
+        res.set_content(detail::ErrorJson(416, "the Range header cannot be satisfied"), "application/json");
+        return;
+      }
       if (res.status == 404) Reply(res, NotFound("no route " + req.method + " " + req.path));
       else if (res.status == 413) Reply(res, OutOfRange("the request is larger than this server accepts"));
       else if (res.status == 414) {
@@ -651,7 +856,7 @@ class ServerImpl final : public Server {
       const std::string kind = r.name;
       svr_.Get("/api/v1/cubes/([^/]+)/" + kind, [this, kind, names = ParamNames(r.params)](const Req& req, Res& res) {
         HandleProduct(req, res, names,
-                      [&kind](const Cube& c, const ParamMap& p) { return RunProduct(kind, *c.store, *c.world, p); });
+                      [&kind](const Cube& c, const ParamMap& p) { return RunProduct(kind, *c.store, *c.world, p, tls_cancel.get()); });
       });
     }
     svr_.Get(R"(/api/v1/cubes/([^/]+)/tiles/([^/]+)/([^/]+)/([^/]+)/([^/]+)/([^/]+))", [this](const Req& req, Res& res) {
@@ -672,10 +877,12 @@ class ServerImpl final : public Server {
   std::unique_ptr<detail::CubeRegistry> registry_;
   std::mutex stop_mu_;
   std::condition_variable stop_cv_;
-  bool stopping_ = false;
-  httplib::Server svr_;
+  std::atomic<bool> stopping_{false};  // set under stop_mu_ (the re-scan thread waits on stop_cv_)
+  std::atomic<int64_t> stop_at_{std::numeric_limits<int64_t>::max()};
+  HttpServer svr_;
   int listen_fd_ = -1;
   int max_connections_ = 0;
+  int per_client_ = 0;
   int port_ = -1;
   detail::Metrics metrics_;
   std::atomic<int64_t> inflight_{0};
