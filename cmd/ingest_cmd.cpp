@@ -13,6 +13,7 @@ namespace {
 struct IngestArgs {
   std::string input, output, dims, dtype = "f32", endian = "little", memory = "1GiB";
   int hdu = -1, stokes = -1, threads = 0, brick = 32, shard = 256;
+  int64_t column = 0;
   bool force = false, quiet = false;
 };
 
@@ -38,7 +39,10 @@ Runner AddIngest(CLI::App& app) {
       "max/mean pyramid). INPUT is FITS when it ends in .fits .fit .fts .fz or .gz, else raw.\n"
       "The input is streamed: peak memory stays under --memory-limit whatever the cube size.\n"
       "Example: skybrick ingest cube.fits cube.skyb\n"
-      "         skybrick ingest cube.raw cube.skyb --dims 853,384,431 --dtype f32");
+      "         skybrick ingest cube.raw cube.skyb --dims 853,384,431 --dtype f32\n"
+      "In parallel over MPI (each rank reads and writes its own z-slab; the same options on every\n"
+      "rank, --memory-limit and --threads per rank; .gz input is ingested by rank 0 alone):\n"
+      "         mpirun -np 4 skybrick ingest cube.fits cube.skyb   (see docs/scale-out.md)");
   app.add_option("INPUT", a->input, "Raw or FITS cube")->required();
   app.add_option("OUTPUT", a->output, "Store folder to create (by convention NAME.skyb)")->required();
   app.add_option("--dims", a->dims, "Raw only: NX,NY,NZ (x fastest in the file)");
@@ -57,6 +61,9 @@ Runner AddIngest(CLI::App& app) {
       ->capture_default_str();
   app.add_flag("--force", a->force, "Replace an existing store (only once the new one is complete)");
   app.add_flag("-q,--quiet", a->quiet, "No progress on stderr");
+  // Expert/testing: the stage-0 column edge (a multiple of --shard), as if the planes were too wide
+  // for the memory limit. Hidden from --help.
+  app.add_option("--column", a->column, "")->group("")->check(CLI::PositiveNumber);
   return [a]() -> int {
     IngestOptions o;
     o.input = a->input;
@@ -81,10 +88,17 @@ Runner AddIngest(CLI::App& app) {
     o.force = a->force;
     o.brick = a->brick;
     o.shard_xy = a->shard;
+    o.force_column = a->column;
     o.progress = !a->quiet;
     o.command_line = "skybrick ingest " + a->input + " " + a->output;
     auto r = Ingest(o);
-    if (!r.ok()) return Fail("ingest", r.status().message());
+    FinalizeIngestRanks();
+    if (!r.ok()) {
+      if (IngestRanks() > 1)
+        return Fail("ingest", "rank " + std::to_string(IngestRank()) + ": " + r.status().message());
+      return Fail("ingest", r.status().message());
+    }
+    if (IngestRank() != 0) return 0;  // rank 0 reports
     if (r->clamped > 0)
       std::fprintf(stderr, "skybrick ingest: warning: %lld values beyond float range were clamped\n",
                    static_cast<long long>(r->clamped));

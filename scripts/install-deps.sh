@@ -18,6 +18,8 @@ packages=(
   chromium
   # The fuzz smoke run (tests/fuzz/run.sh): clang with libFuzzer and the sanitizers' runtime.
   clang libclang-rt-14-dev
+  # Parallel ingest (mpirun -np N skybrick ingest) and the fleet of replicas behind a balancer.
+  openmpi-bin libopenmpi-dev haproxy
 )
 
 missing=()

@@ -23,6 +23,14 @@ skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp s
 skybrick_test(lod_test lod/roi_test.cpp lod/products_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp)
+# The parallel ingest under Open MPI's mpirun (local ranks): needs MPI found at configure time.
+if(MPI_C_FOUND AND MPIEXEC_EXECUTABLE)
+  skybrick_test(mpi_ingest_test ingest/mpi_ingest_test.cpp)
+  target_link_libraries(mpi_ingest_test PRIVATE nlohmann_json::nlohmann_json)
+  target_compile_definitions(mpi_ingest_test PRIVATE SKYBRICK_MPIRUN="${MPIEXEC_EXECUTABLE}")
+else()
+  message(WARNING "mpirun not found: the parallel ingest tests are not built (scripts/install-deps.sh installs openmpi-bin)")
+endif()
 skybrick_test(cmd_test cmd/cli_test.cpp)
 skybrick_test(render_test render/render_test.cpp)
 target_link_libraries(render_test PRIVATE skybrick::render)

@@ -7,6 +7,9 @@
 #include <tbb/parallel_invoke.h>
 
 #include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
 #include <cmath>
 #include <cstring>
 #include <ctime>
@@ -20,6 +23,7 @@
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/units.h"
 #include "skybrick/store/writer.h"
+#include "comm.h"
 #include "scratch.h"
 #include "stats.h"
 
@@ -91,20 +95,13 @@ class RowWriter {
   int64_t bytes_ = 0;
 };
 
-// The second pass: an exact histogram of the finite level-0 values over [min, max], which are known
-// only after the first pass. It re-reads the input in the same bounded chunks (sequentially, the
-// next chunk read while this one is binned) and checks it sees exactly the finite voxels counted.
-Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::RunningStats& stats,
-                      Progress* progress, int64_t work_before, Manifest* m) {
-  m->histogram.counts.assign(kHistogramBins, 0);
-  if (stats.n == 0) {
-    m->histogram.lo = m->histogram.hi = std::nan("");
-    m->robust_min = m->robust_max = std::nan("");
-    return Status::Ok();
-  }
-  const double lo = stats.min, hi = stats.max, span = hi - lo;
-  m->histogram.lo = lo;
-  m->histogram.hi = hi;
+// The second pass: an exact histogram of the finite level-0 values of planes [z0, z1) over
+// [lo, hi], which are known only after the first pass. It re-reads the input in the same bounded
+// chunks (sequentially, the next chunk read while this one is binned) and adds to `fine`
+// (kFineBins + 1 counts, the last for blanks): integer counts, so ranks' parts sum exactly.
+Status BinHistogram(VolumeSource* source, int64_t chunk_voxels, int64_t z0, int64_t z1, double lo,
+                    double hi, Progress* progress, int64_t work_before, std::vector<int64_t>* fine_out) {
+  const double span = hi - lo;
   const double scale = span > 0 ? kFineBins / span : 0.0;
   const Index3 d = source->info().dims;
   // Chunks of whole rows: as many planes as fit, or bands of rows of one plane.
@@ -112,10 +109,10 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
   std::vector<Box3> chunks;
   if (rows_per_chunk >= d.y) {
     const int64_t planes = std::max<int64_t>(1, rows_per_chunk / d.y);
-    for (int64_t z = 0; z < d.z; z += planes)
-      chunks.push_back(Box3({0, 0, z}, {d.x, d.y, std::min(d.z, z + planes)}));
+    for (int64_t z = z0; z < z1; z += planes)
+      chunks.push_back(Box3({0, 0, z}, {d.x, d.y, std::min(z1, z + planes)}));
   } else {
-    for (int64_t z = 0; z < d.z; ++z)
+    for (int64_t z = z0; z < z1; ++z)
       for (int64_t y = 0; y < d.y; y += rows_per_chunk)
         chunks.push_back(Box3({0, y, z}, {d.x, std::min(d.y, y + rows_per_chunk), z + 1}));
   }
@@ -144,14 +141,16 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
     });
   };
   bool swapped = false;
-  if (const void* mapped = source->MappedFloats(&swapped)) {
+  if (z1 <= z0) {
+    // An idle rank: nothing to read.
+  } else if (const void* mapped = source->MappedFloats(&swapped)) {
     // Contiguous float32: bin straight from the page cache, chunk by chunk, without copying.
-    const int64_t total_voxels = d.Volume();
-    for (int64_t at = 0; at < total_voxels; at += chunk_voxels) {
-      const int64_t n = std::min(chunk_voxels, total_voxels - at);
+    const int64_t first = z0 * d.x * d.y, last = z1 * d.x * d.y;
+    for (int64_t at = first; at < last; at += chunk_voxels) {
+      const int64_t n = std::min(chunk_voxels, last - at);
       bin(static_cast<const unsigned char*>(mapped) + 4 * at, swapped, n);
       source->ReleaseMapped(at, n);
-      progress->Update(work_before + (at + n) * 4);
+      progress->Update(work_before + (at - first + n) * 4);
     }
   } else {
     std::vector<float> bufs[2];
@@ -167,14 +166,29 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
       progress->Update(work_before + done * 4);
     }
   }
-  std::vector<int64_t> total(kFineBins, 0);
+  fine_out->assign(kFineBins + 1, 0);
   fine.combine_each([&](const std::vector<int64_t>& h) {
-    for (size_t k = 0; k < total.size(); ++k) total[k] += h[k];
+    for (size_t k = 0; k < fine_out->size(); ++k) (*fine_out)[k] += h[k];
   });
+  return Status::Ok();
+}
+
+// The manifest's histogram and robust range from the whole cube's fine counts; checks they count
+// exactly the finite voxels of the first pass.
+Status FinishHistogram(const std::vector<int64_t>& fine, const detail::RunningStats& stats, Manifest* m) {
+  m->histogram.counts.assign(kHistogramBins, 0);
+  if (stats.n == 0) {
+    m->histogram.lo = m->histogram.hi = std::nan("");
+    m->robust_min = m->robust_max = std::nan("");
+    return Status::Ok();
+  }
+  const double lo = stats.min, hi = stats.max, span = hi - lo;
+  m->histogram.lo = lo;
+  m->histogram.hi = hi;
   int64_t counted = 0;
-  for (size_t k = 0; k < total.size(); ++k) {
-    m->histogram.counts[k / (kFineBins / kHistogramBins)] += total[k];
-    counted += total[k];
+  for (size_t k = 0; k < kFineBins; ++k) {
+    m->histogram.counts[k / (kFineBins / kHistogramBins)] += fine[k];
+    counted += fine[k];
   }
   if (counted != stats.n)
     return DataLoss("the input changed during ingest: " + std::to_string(stats.n) +
@@ -183,8 +197,8 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
     if (span <= 0) return lo;
     const double target = p / 100.0 * static_cast<double>(counted);
     double cum = 0;
-    for (size_t k = 0; k < total.size(); ++k) {
-      const double c = static_cast<double>(total[k]);
+    for (size_t k = 0; k < kFineBins; ++k) {
+      const double c = static_cast<double>(fine[k]);
       if (c > 0 && cum + c >= target) {
         const double frac = (target - cum) / c;
         return std::min(hi, lo + (static_cast<double>(k) + frac) * span / kFineBins);
@@ -198,41 +212,131 @@ Status BuildHistogram(VolumeSource* source, int64_t chunk_voxels, const detail::
   return Status::Ok();
 }
 
+// Meets the other ranks after a phase: OK when every rank's `st` is; else this rank's error, or a
+// pointer to the rank that has it.
+Status Agree(detail::Comm& comm, Status st) {
+  if (comm.AllOk(st.ok())) return Status::Ok();
+  if (!st.ok()) return st;
+  return Internal("ingest failed on another rank (its message is above)");
+}
+
+// Test-only fault injection for the parallel ingest's tests: SKYBRICK_TEST_RANK_FAULT="R:kill" makes
+// rank R SIGKILL itself after writing its first level-0 row, "R:fail" makes it return an IoError there.
+void MaybeInjectFault(int rank, Status* st) {
+  const char* v = std::getenv("SKYBRICK_TEST_RANK_FAULT");
+  if (v == nullptr) return;
+  const std::string spec = v;
+  const size_t colon = spec.find(':');
+  if (colon == std::string::npos || std::atoi(spec.substr(0, colon).c_str()) != rank) return;
+  if (spec.substr(colon + 1) == "kill") std::raise(SIGKILL);
+  if (spec.substr(colon + 1) == "fail") *st = IoError("injected fault on rank " + std::to_string(rank));
+}
+
+std::string PackFiles(const std::map<std::string, FileEntry>& files) {
+  std::string out;
+  for (const auto& [path, e] : files)
+    out += path + "\t" + std::to_string(e.size) + "\t" + std::to_string(e.crc32c) + "\n";
+  return out;
+}
+
+Status UnpackFiles(const std::string& text, std::map<std::string, FileEntry>* files) {
+  size_t at = 0;
+  while (at < text.size()) {
+    const size_t t1 = text.find('\t', at), t2 = text.find('\t', t1 + 1), nl = text.find('\n', t2 + 1);
+    if (t1 == std::string::npos || t2 == std::string::npos || nl == std::string::npos)
+      return Internal("a rank's file list is cut");
+    FileEntry e;
+    e.size = std::strtoll(text.c_str() + t1 + 1, nullptr, 10);
+    e.crc32c = static_cast<uint32_t>(std::strtoul(text.c_str() + t2 + 1, nullptr, 10));
+    if (!files->emplace(text.substr(at, t1 - at), e).second)
+      return Internal("two ranks wrote " + text.substr(at, t1 - at));
+    at = nl + 1;
+  }
+  return Status::Ok();
+}
+
 }  // namespace
+
+int IngestRank() { return detail::Comm::World().rank(); }
+int IngestRanks() { return detail::Comm::World().size(); }
+void FinalizeIngestRanks() { detail::Comm::Finalize(); }
 
 Result<IngestReport> Ingest(const IngestOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
+  detail::Comm& comm = detail::Comm::World();
+  const int rank = comm.rank();
   std::optional<tbb::global_control> threads;
   if (o.threads > 0)
     threads.emplace(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(o.threads));
   const int nthreads =
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
-  std::error_code ec;
-  if (!fs::is_regular_file(o.input, ec))
-    return fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
-                                   : NotFound("input " + o.input + " does not exist");
   const bool fits = IsFitsName(o.input);
-  if (fits && o.dims) return InvalidArgument("--dims is for raw input; FITS files carry their own");
-  if (!fits && !o.dims)
-    return InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz) and needs --dims NX,NY,NZ");
-  if (!fits && (o.hdu >= 0 || o.stokes >= 0))
-    return InvalidArgument("--hdu and --stokes are for FITS input");
-
-  SKYBRICK_ASSIGN_OR_RETURN(auto builder, StoreBuilder::Create(o.output, o.force));
-  std::unique_ptr<VolumeSource> source;
-  int input_bpv = 4;
-  if (fits) {
-    FitsOptions fo;
-    fo.hdu = o.hdu;
-    fo.stokes = o.stokes;
-    fo.scratch_dir = builder->dir();
-    SKYBRICK_ASSIGN_OR_RETURN(source, OpenFitsSource(o.input, fo));
-  } else {
-    SKYBRICK_ASSIGN_OR_RETURN(source, OpenRawSource(o.input, *o.dims, o.dtype, o.big_endian));
-    input_bpv = RawTypeBytes(o.dtype);
+  // gzip has no random access: such an input is decompressed and ingested by rank 0 alone.
+  const bool serial_only = fits && o.input.size() > 3 &&
+                           (o.input.compare(o.input.size() - 3, 3, ".gz") == 0 ||
+                            o.input.compare(o.input.size() - 3, 3, ".GZ") == 0);
+  // Checks every rank makes alike (they see the same files).
+  {
+    Status st;
+    std::error_code ec;
+    if (!fs::is_regular_file(o.input, ec))
+      st = fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
+                                   : NotFound("input " + o.input + " does not exist");
+    else if (fits && o.dims)
+      st = InvalidArgument("--dims is for raw input; FITS files carry their own");
+    else if (!fits && !o.dims)
+      st = InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz) and needs --dims NX,NY,NZ");
+    else if (!fits && (o.hdu >= 0 || o.stokes >= 0))
+      st = InvalidArgument("--hdu and --stokes are for FITS input");
+    SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
   }
-  const SourceInfo info = source->info();
-  if (fits) input_bpv = std::max<int>(1, static_cast<int>(info.file_bytes / std::max<int64_t>(1, info.dims.Volume())));
+
+  // Rank 0 owns the partial folder (its destructor removes it unless committed); the others write
+  // their shards into it. It opens the input first and tells the others its shape.
+  std::unique_ptr<StoreBuilder> builder;
+  std::unique_ptr<VolumeSource> source;
+  std::string dir;
+  auto open_source = [&](const std::string& scratch_dir) -> Status {
+    if (fits) {
+      FitsOptions fo;
+      fo.hdu = o.hdu;
+      fo.stokes = o.stokes;
+      fo.scratch_dir = scratch_dir;
+      SKYBRICK_ASSIGN_OR_RETURN(source, OpenFitsSource(o.input, fo));
+    } else {
+      SKYBRICK_ASSIGN_OR_RETURN(source, OpenRawSource(o.input, *o.dims, o.dtype, o.big_endian));
+    }
+    return Status::Ok();
+  };
+  std::string shape;  // "nx ny nz bytes_per_voxel" from rank 0
+  {
+    Status st;
+    if (rank == 0) {
+      auto b = StoreBuilder::Create(o.output, o.force);
+      if (!b.ok()) st = b.status();
+      else builder = std::move(*b);
+      if (st.ok()) st = open_source(builder->dir());
+      if (st.ok()) {
+        const SourceInfo& si = source->info();
+        int bpv = fits ? std::max<int>(1, static_cast<int>(si.file_bytes / std::max<int64_t>(1, si.dims.Volume())))
+                       : RawTypeBytes(o.dtype);
+        dir = builder->dir();
+        shape = std::to_string(si.dims.x) + " " + std::to_string(si.dims.y) + " " +
+                std::to_string(si.dims.z) + " " + std::to_string(bpv);
+      }
+    }
+    SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
+  }
+  comm.Broadcast(&dir);
+  comm.Broadcast(&shape);
+  Index3 dims;
+  int input_bpv = 4;
+  {
+    long long v[4] = {0, 0, 0, 0};
+    std::sscanf(shape.c_str(), "%lld %lld %lld %lld", &v[0], &v[1], &v[2], &v[3]);
+    dims = {v[0], v[1], v[2]};
+    input_bpv = static_cast<int>(v[3]);
+  }
   PlanOptions po;
   po.brick = o.brick;
   po.shard_xy = o.shard_xy;
@@ -240,45 +344,175 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   po.memory_limit = o.memory_limit;
   po.threads = nthreads;
   po.force_column = o.force_column;
-  SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(info.dims, po));
-  const Index3 dims = info.dims;
+  po.ranks = serial_only ? 1 : comm.size();
+  SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(dims, po));  // alike on every rank
+  const StagePlan& stage0 = plan.stages[0];
+  const auto [z0, z1] = rank < plan.ranks ? plan.RankPlanes(rank) : std::pair<int64_t, int64_t>{0, 0};
+  const bool busy = z1 > z0;
 
-  RowWriter writer(builder->dir(), dims, plan.brick, plan.shard_xy);
-  detail::RunningStats stats;
-  int64_t total_work = plan.voxels * 4, work_done = 0;  // the histogram pass adds voxels * 4
-  for (const StagePlan& st : plan.stages)
-    if (st.base_level > 0) total_work += st.base_dims.Volume() * kAccRecordBytes;
-  Progress progress("ingest", total_work + plan.voxels * 4, o.progress);
+  // The other ranks open the input (when they have planes to read) and the stage-0 scratch cube that
+  // rank 0 created.
+  const std::string scratch0 =
+      stage0.spill ? dir + "/scratch-L" + std::to_string(stage0.top_level + 1) + ".acc" : "";
+  std::unique_ptr<detail::AccScratch> stage0_scratch;
+  {
+    Status st;
+    if (rank == 0 && stage0.spill) {
+      auto sc = detail::AccScratch::Create(scratch0, LevelDims(dims, stage0.top_level + 1));
+      if (!sc.ok()) st = sc.status();
+      else stage0_scratch = std::move(*sc);
+    }
+    SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
+    if (rank != 0 && busy) {
+      st = open_source(dir);
+      if (st.ok() && source->info().dims != dims)
+        st = Internal("rank " + std::to_string(rank) + " sees " + o.input + " as " +
+                      source->info().dims.ToString() + ", rank 0 as " + dims.ToString());
+      if (st.ok() && stage0.spill) {
+        auto sc = detail::AccScratch::Open(scratch0, LevelDims(dims, stage0.top_level + 1));
+        if (!sc.ok()) st = sc.status();
+        else stage0_scratch = std::move(*sc);
+      }
+    }
+    SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
+  }
+
+  RowWriter writer(dir, dims, plan.brick, plan.shard_xy);
+  // Statistics per plane of this rank's slab (columns merged in order), folded in z order on rank 0:
+  // the same sums in the same order whatever the number of ranks.
+  std::vector<detail::RunningStats> plane_stats(static_cast<size_t>(z1 - z0));
+  const int64_t slab_voxels = plan.plane_voxels * (z1 - z0);
+  // Rank 0 reports its own share: the slab twice (stage 0 and the histogram) and the later stages.
+  int64_t total_work = slab_voxels * 8, work_done = 0;
+  if (rank == 0)
+    for (const StagePlan& st : plan.stages)
+      if (st.base_level > 0) total_work += st.base_dims.Volume() * kAccRecordBytes;
+  Progress progress(comm.parallel() ? "ingest (rank 0 of " + std::to_string(comm.size()) + ")" : "ingest",
+                    total_work, o.progress && rank == 0);
   auto sink = [&](int level, int64_t row, const Box3& region, const float* mx, const float* mean,
                   int64_t) {
     return writer.Write(level, row, region, {{Method::kMax, mx}, {Method::kMean, mean}});
   };
-  std::unique_ptr<detail::AccScratch> in_scratch;
-  for (const StagePlan& stage : plan.stages) {
-    std::unique_ptr<detail::AccScratch> out_scratch;
-    if (stage.spill) {
-      SKYBRICK_ASSIGN_OR_RETURN(
-          out_scratch, detail::AccScratch::Create(
-                           builder->dir() + "/scratch-L" + std::to_string(stage.top_level + 1) + ".acc",
-                           LevelDims(dims, stage.top_level + 1)));
-    }
+
+  // Stage 0 over this rank's slab: level-0 shards, the levels above up to stage0.top_level, and the
+  // spilled accumulators of the next level into the shared scratch cube.
+  auto run_stage0 = [&]() -> Status {
+    if (!busy) return Status::Ok();
     SpillSink spill;
-    if (out_scratch)
+    if (stage0_scratch)
       spill = [&](int, int64_t z, Index3 origin, const AccPlane& plane) {
-        return out_scratch->WritePlane(z, origin, plane);
+        return stage0_scratch->WritePlane(z, origin, plane);
       };
-    std::vector<std::vector<float>> slabs;
-    if (stage.base_level == 0) {
-      slabs.resize(static_cast<size_t>(stage.slab_buffers));
-      for (auto& sl : slabs) sl.resize(static_cast<size_t>(plan.slab_bytes / 4));
-    }
-    for (int64_t cy = 0; cy < stage.columns.y; ++cy) {
-      for (int64_t cx = 0; cx < stage.columns.x; ++cx) {
-        const Box3 col = stage.ColumnBox(cx, cy);
-        PyramidColumn pc{stage.base_level, col.shape(), col.inclusive_min(), stage.top_level,
-                         stage.spill};
+    std::vector<std::vector<float>> slabs(static_cast<size_t>(stage0.slab_buffers));
+    for (auto& sl : slabs) sl.resize(static_cast<size_t>(plan.slab_bytes / 4));
+    const int64_t row0 = z0 / plan.brick, row1 = (z1 + plan.brick - 1) / plan.brick;
+    for (int64_t cy = 0; cy < stage0.columns.y; ++cy) {
+      for (int64_t cx = 0; cx < stage0.columns.x; ++cx) {
+        const Box3 col = stage0.ColumnBox(cx, cy);
+        const Index3 c0 = col.inclusive_min(), c1 = col.exclusive_max();
+        PyramidColumn pc{0, {col.shape().x, col.shape().y, z1 - z0}, {c0.x, c0.y, z0},
+                         stage0.top_level, stage0.spill};
         PyramidBuilder pyramid(pc, plan.brick, sink, spill);
-        if (stage.base_level > 0) {
+        auto read_row = [&](int64_t row, std::vector<float>* slab) {
+          const Box3 b({c0.x, c0.y, plan.RowFirstPlane(row)},
+                       {c1.x, c1.y, plan.RowFirstPlane(row) + plan.RowPlanes(row)});
+          return source->ReadBox(b, slab->data());
+        };
+        const int64_t plane_voxels = col.shape().x * col.shape().y;
+        std::future<Status> next = std::async(std::launch::deferred, read_row, row0,
+                                              &slabs[static_cast<size_t>(row0 % stage0.slab_buffers)]);
+        for (int64_t row = row0; row < row1; ++row) {
+          SKYBRICK_RETURN_IF_ERROR(next.get());
+          std::vector<float>& slab = slabs[static_cast<size_t>(row % stage0.slab_buffers)];
+          if (row + 1 < row1 && stage0.slab_buffers == 2)
+            next = std::async(std::launch::async, read_row, row + 1,
+                              &slabs[static_cast<size_t>((row + 1) % 2)]);
+          const int64_t nplanes = plan.RowPlanes(row);
+          tbb::parallel_for(int64_t{0}, nplanes, [&](int64_t p) {
+            detail::RunningStats s;
+            s.AddBlock(slab.data() + p * plane_voxels, plane_voxels);
+            plane_stats[static_cast<size_t>(plan.RowFirstPlane(row) + p - z0)].Merge(s);
+          });
+          const Box3 region({c0.x, c0.y, plan.RowFirstPlane(row)},
+                            {c1.x, c1.y, plan.RowFirstPlane(row) + nplanes});
+          Status st0, st1;
+          tbb::parallel_invoke([&] { st0 = writer.Write(0, row, region, {{Method::kData, slab.data()}}); },
+                               [&] { st1 = pyramid.AddFloatRow(slab.data(), nplanes); });
+          SKYBRICK_RETURN_IF_ERROR(st0);
+          SKYBRICK_RETURN_IF_ERROR(st1);
+          if (row == row0 && cx == 0 && cy == 0) MaybeInjectFault(rank, &st0);
+          SKYBRICK_RETURN_IF_ERROR(st0);
+          if (row + 1 < row1 && stage0.slab_buffers == 1)
+            next = std::async(std::launch::deferred, read_row, row + 1, &slabs[0]);
+          work_done += plane_voxels * nplanes * 4;
+          progress.Update(work_done);
+        }
+        SKYBRICK_RETURN_IF_ERROR(pyramid.Finish());
+      }
+    }
+    return Status::Ok();
+  };
+  SKYBRICK_RETURN_IF_ERROR(Agree(comm, run_stage0()));
+  if (rank != 0) stage0_scratch.reset();  // closes this rank's handle; rank 0 removes the file later
+
+  // Statistics: rank 0 folds every plane's in z order and hands out the whole cube's.
+  detail::RunningStats stats;
+  {
+    std::string mine(reinterpret_cast<const char*>(plane_stats.data()),
+                     plane_stats.size() * sizeof(detail::RunningStats));
+    std::string folded;
+    for (const std::string& part : comm.Gather(mine)) {
+      for (size_t at = 0; at + sizeof(detail::RunningStats) <= part.size(); at += sizeof(detail::RunningStats)) {
+        detail::RunningStats s;
+        std::memcpy(&s, part.data() + at, sizeof s);
+        stats.Merge(s);
+      }
+    }
+    if (rank == 0) folded.assign(reinterpret_cast<const char*>(&stats), sizeof stats);
+    comm.Broadcast(&folded);
+    std::memcpy(&stats, folded.data(), sizeof stats);
+  }
+  std::vector<int64_t> counts{source && busy ? source->clamped() : 0};  // before the histogram pass
+  comm.SumInt64(&counts);
+  const int64_t clamped = counts[0];
+
+  // The histogram: every rank bins its slab; the counts sum exactly.
+  std::vector<int64_t> fine(kFineBins + 1, 0);
+  if (stats.n > 0) {
+    Status st;
+    if (busy)
+      st = BinHistogram(source.get(), std::max<int64_t>(plan.slab_bytes / 4, 1 << 20), z0, z1, stats.min,
+                        stats.max, &progress, slab_voxels * 4, &fine);
+    SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
+    comm.SumInt64(&fine);
+  }
+  work_done = slab_voxels * 8;
+
+  // The later stages are small (the levels above stage 0's, 1/8 of the voxels per level): rank 0
+  // builds them from the scratch cube, as a serial ingest does.
+  auto run_later_stages = [&]() -> Status {
+    if (rank != 0) return Status::Ok();
+    std::unique_ptr<detail::AccScratch> in_scratch = std::move(stage0_scratch);
+    for (size_t si = 1; si < plan.stages.size(); ++si) {
+      const StagePlan& stage = plan.stages[si];
+      std::unique_ptr<detail::AccScratch> out_scratch;
+      if (stage.spill) {
+        SKYBRICK_ASSIGN_OR_RETURN(
+            out_scratch, detail::AccScratch::Create(
+                             dir + "/scratch-L" + std::to_string(stage.top_level + 1) + ".acc",
+                             LevelDims(dims, stage.top_level + 1)));
+      }
+      SpillSink spill;
+      if (out_scratch)
+        spill = [&](int, int64_t z, Index3 origin, const AccPlane& plane) {
+          return out_scratch->WritePlane(z, origin, plane);
+        };
+      for (int64_t cy = 0; cy < stage.columns.y; ++cy) {
+        for (int64_t cx = 0; cx < stage.columns.x; ++cx) {
+          const Box3 col = stage.ColumnBox(cx, cy);
+          PyramidColumn pc{stage.base_level, col.shape(), col.inclusive_min(), stage.top_level,
+                           stage.spill};
+          PyramidBuilder pyramid(pc, plan.brick, sink, spill);
           AccPlane plane;
           for (int64_t z = 0; z < stage.base_dims.z; ++z) {
             SKYBRICK_RETURN_IF_ERROR(in_scratch->ReadPlane(z, col, &plane));
@@ -287,85 +521,64 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
             progress.Update(work_done);
           }
           SKYBRICK_RETURN_IF_ERROR(pyramid.Finish());
-          continue;
         }
-        const Index3 c0 = col.inclusive_min(), c1 = col.exclusive_max();
-        auto read_row = [&](int64_t row, std::vector<float>* slab) {
-          const Box3 b({c0.x, c0.y, plan.RowFirstPlane(row)},
-                       {c1.x, c1.y, plan.RowFirstPlane(row) + plan.RowPlanes(row)});
-          return source->ReadBox(b, slab->data());
-        };
-        const int64_t plane_voxels = col.shape().x * col.shape().y;
-        std::future<Status> next = std::async(std::launch::deferred, read_row, 0, &slabs[0]);
-        for (int64_t row = 0; row < plan.rows; ++row) {
-          SKYBRICK_RETURN_IF_ERROR(next.get());
-          std::vector<float>& slab = slabs[static_cast<size_t>(row % stage.slab_buffers)];
-          if (row + 1 < plan.rows && stage.slab_buffers == 2)
-            next = std::async(std::launch::async, read_row, row + 1,
-                              &slabs[static_cast<size_t>((row + 1) % 2)]);
-          const int64_t nplanes = plan.RowPlanes(row);
-          tbb::combinable<detail::RunningStats> part;
-          tbb::parallel_for(int64_t{0}, nplanes, [&](int64_t p) {
-            part.local().AddBlock(slab.data() + p * plane_voxels, plane_voxels);
-          });
-          part.combine_each([&](const detail::RunningStats& s) { stats.Merge(s); });
-          const Box3 region({c0.x, c0.y, plan.RowFirstPlane(row)},
-                            {c1.x, c1.y, plan.RowFirstPlane(row) + nplanes});
-          Status st0, st1;
-          tbb::parallel_invoke([&] { st0 = writer.Write(0, row, region, {{Method::kData, slab.data()}}); },
-                               [&] { st1 = pyramid.AddFloatRow(slab.data(), nplanes); });
-          SKYBRICK_RETURN_IF_ERROR(st0);
-          SKYBRICK_RETURN_IF_ERROR(st1);
-          if (row + 1 < plan.rows && stage.slab_buffers == 1)
-            next = std::async(std::launch::deferred, read_row, row + 1, &slabs[0]);
-          work_done += plane_voxels * nplanes * 4;
-          progress.Update(work_done);
-        }
-        SKYBRICK_RETURN_IF_ERROR(pyramid.Finish());
       }
+      in_scratch = std::move(out_scratch);
     }
-    in_scratch = std::move(out_scratch);
-  }
-  in_scratch.reset();
+    return Status::Ok();
+  };
+  SKYBRICK_RETURN_IF_ERROR(Agree(comm, run_later_stages()));
+
+  // What every rank wrote, on rank 0.
+  std::vector<int64_t> shard_counts(static_cast<size_t>(plan.levels), 0);
+  for (int l = 0; l < plan.levels; ++l) shard_counts[static_cast<size_t>(l)] = writer.shards(l);
+  comm.SumInt64(&shard_counts);
+  std::vector<int64_t> store_bytes{writer.bytes()};
+  comm.SumInt64(&store_bytes);
+  const std::vector<std::string> file_lists = comm.Gather(PackFiles(writer.files()));
 
   Manifest m;
-  m.dims = dims;
-  m.brick = plan.brick;
-  m.shard_xy = plan.shard_xy;
-  m.source_type = info.type_name;
-  for (int l = 0; l < plan.levels; ++l)
-    m.levels.push_back({l, LevelDims(dims, l), writer.shards(l)});
-  m.stats.finite = stats.n;
-  m.stats.blank = stats.blank;
-  if (stats.n > 0) {
-    m.stats.min = stats.min;
-    m.stats.max = stats.max;
-    m.stats.mean = stats.mean;
-    m.stats.sum = stats.sum;
-    m.stats.std = std::sqrt(stats.m2 / static_cast<double>(stats.n));
-  } else {
-    m.stats.min = m.stats.max = m.stats.mean = m.stats.sum = m.stats.std = std::nan("");
+  Status commit;
+  if (rank == 0) {
+    const SourceInfo info = source->info();
+    m.dims = dims;
+    m.brick = plan.brick;
+    m.shard_xy = plan.shard_xy;
+    m.source_type = info.type_name;
+    for (int l = 0; l < plan.levels; ++l)
+      m.levels.push_back({l, LevelDims(dims, l), shard_counts[static_cast<size_t>(l)]});
+    m.stats.finite = stats.n;
+    m.stats.blank = stats.blank;
+    if (stats.n > 0) {
+      m.stats.min = stats.min;
+      m.stats.max = stats.max;
+      m.stats.mean = stats.mean;
+      m.stats.sum = stats.sum;
+      m.stats.std = std::sqrt(stats.m2 / static_cast<double>(stats.n));
+    } else {
+      m.stats.min = m.stats.max = m.stats.mean = m.stats.sum = m.stats.std = std::nan("");
+    }
+    commit = FinishHistogram(fine, stats, &m);
+    m.header_cards = info.header_cards;
+    for (int a = 0; a < 3; ++a) m.axes[a] = info.axes[a];
+    for (size_t r = 0; r < file_lists.size() && commit.ok(); ++r) commit = UnpackFiles(file_lists[r], &m.files);
+    m.provenance["source"] = fs::absolute(o.input).lexically_normal().string();
+    m.provenance["source_bytes"] = std::to_string(info.file_bytes);
+    m.provenance["source_type"] = info.type_name;
+    m.provenance["source_layout"] = info.description;
+    m.provenance["command"] = o.command_line;
+    m.provenance["skybrick_version"] = SKYBRICK_VERSION;
+    m.provenance["created"] = UtcNow();
+    m.provenance["clamped_values"] = std::to_string(clamped);
+    if (comm.parallel()) m.provenance["ranks"] = std::to_string(comm.size());
   }
-  const int64_t clamped = source->clamped();  // before the histogram pass reads the input again
-  SKYBRICK_RETURN_IF_ERROR(BuildHistogram(source.get(), std::max<int64_t>(plan.slab_bytes / 4, 1 << 20),
-                                           stats, &progress, total_work, &m));
-  m.header_cards = info.header_cards;
-  for (int a = 0; a < 3; ++a) m.axes[a] = info.axes[a];
-  m.files = writer.files();
-  m.provenance["source"] = fs::absolute(o.input).lexically_normal().string();
-  m.provenance["source_bytes"] = std::to_string(info.file_bytes);
-  m.provenance["source_type"] = info.type_name;
-  m.provenance["source_layout"] = info.description;
-  m.provenance["command"] = o.command_line;
-  m.provenance["skybrick_version"] = SKYBRICK_VERSION;
-  m.provenance["created"] = UtcNow();
-  m.provenance["clamped_values"] = std::to_string(clamped);
   source.reset();  // removes a decompressed .gz scratch copy from the store folder before commit
-  SKYBRICK_RETURN_IF_ERROR(builder->Commit(m));
+  if (rank == 0 && commit.ok()) commit = builder->Commit(m);
+  SKYBRICK_RETURN_IF_ERROR(Agree(comm, commit));
 
   IngestReport report;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  report.store_bytes = writer.bytes();
+  report.store_bytes = store_bytes[0];
   report.clamped = clamped;
   progress.Done(FormatBytes(static_cast<double>(plan.voxels * 4)) + " in " +
                 std::to_string(report.seconds).substr(0, 5) + " s (" +

@@ -10,6 +10,12 @@ int64_t IngestPlan::RowPlanes(int64_t row) const {
   return std::min<int64_t>(brick, dims.z - row * brick);
 }
 
+std::pair<int64_t, int64_t> IngestPlan::RankPlanes(int rank) const {
+  const int64_t units = (dims.z + rank_unit - 1) / rank_unit;
+  const int64_t u0 = units * rank / ranks, u1 = units * (rank + 1) / ranks;
+  return {std::min(dims.z, u0 * rank_unit), std::min(dims.z, u1 * rank_unit)};
+}
+
 Box3 StagePlan::ColumnBox(int64_t cx, int64_t cy) const {
   const Index3 lo{cx * column, cy * column, 0};
   return Box3(lo, {lo.x + column, lo.y + column, base_dims.z}).Intersect(Box3::FromDims(base_dims));
@@ -74,6 +80,19 @@ Result<IngestPlan> PlanIngest(Index3 dims, const PlanOptions& o) {
     p.level_plans.push_back(lp);
   }
   const int top = p.levels - 1;
+  if (o.ranks < 1 || o.ranks > 1 << 20)
+    return InvalidArgument("ranks " + std::to_string(o.ranks) + " must be 1..2^20");
+  // The highest level whose shard rows still give every rank at least one: stage 0 writes no level
+  // above it, so no shard of stage 0 spans two ranks.
+  int rank_top = top;
+  if (o.ranks > 1) {
+    rank_top = 0;
+    while (rank_top + 1 < top &&
+           (dims.z + (int64_t{o.brick} << (rank_top + 1)) - 1) / (int64_t{o.brick} << (rank_top + 1)) >=
+               o.ranks)
+      ++rank_top;
+  }
+  p.ranks = o.ranks;
   int base = 0;
   while (true) {
     StagePlan s;
@@ -121,12 +140,20 @@ Result<IngestPlan> PlanIngest(Index3 dims, const PlanOptions& o) {
                                FormatBytes(static_cast<double>(o.memory_limit)) +
                                ": raise --memory-limit or lower --shard");
     }
+    // A parallel ingest keeps the serial plan's columns (so the statistics are merged in the same
+    // order) and only stops stage 0 lower, spilling the level above to the scratch cube.
+    if (base == 0 && s.top_level > rank_top) {
+      s.top_level = rank_top;
+      s.spill = true;
+      EstimateStage(&s, std::min(s.column, s.base_dims.x), std::min(s.column, s.base_dims.y), o);
+    }
     s.columns = {(s.base_dims.x + s.column - 1) / s.column, (s.base_dims.y + s.column - 1) / s.column, 1};
     if (s.spill) s.spill_file_bytes = LevelDims(dims, s.top_level + 1).Volume() * kAccRecordBytes;
     p.estimated_peak_bytes = std::max(p.estimated_peak_bytes, s.estimated_peak_bytes);
     if (base == 0)
       p.slab_bytes = std::min(s.column, s.base_dims.x) * std::min(s.column, s.base_dims.y) *
                      std::min<int64_t>(o.brick, dims.z) * 4;
+    if (base == 0) p.rank_unit = p.ranks > 1 ? int64_t{o.brick} << s.top_level : dims.z;
     p.stages.push_back(s);
     if (!s.spill) break;
     base = s.top_level + 1;

@@ -1,6 +1,7 @@
 #include "scratch.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -29,12 +30,23 @@ Result<std::unique_ptr<AccScratch>> AccScratch::Create(const std::string& path, 
     ::unlink(path.c_str());
     return IoError("cannot size scratch file " + path + ": " + err);
   }
-  return std::unique_ptr<AccScratch>(new AccScratch(path, fd, dims));
+  return std::unique_ptr<AccScratch>(new AccScratch(path, fd, dims, true));
+}
+
+Result<std::unique_ptr<AccScratch>> AccScratch::Open(const std::string& path, Index3 dims) {
+  int fd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
+  if (fd < 0) return IoError("cannot open scratch file " + path + ": " + std::strerror(errno));
+  struct stat st;
+  if (::fstat(fd, &st) != 0 || st.st_size != dims.Volume() * kAccRecordBytes) {
+    ::close(fd);
+    return IoError("scratch file " + path + " does not have the size of a " + dims.ToString() + " cube");
+  }
+  return std::unique_ptr<AccScratch>(new AccScratch(path, fd, dims, false));
 }
 
 AccScratch::~AccScratch() {
   ::close(fd_);
-  ::unlink(path_.c_str());
+  if (owner_) ::unlink(path_.c_str());
 }
 
 Status AccScratch::WritePlane(int64_t z, Index3 origin, const AccPlane& p) {

@@ -15,7 +15,10 @@ namespace skybrick::detail {
 
 class AccScratch {
  public:
+  // Creates (and on destruction removes) the file, sized for dims.
   static Result<std::unique_ptr<AccScratch>> Create(const std::string& path, Index3 dims);
+  // Opens a file another rank created, for writing its own planes; destruction only closes it.
+  static Result<std::unique_ptr<AccScratch>> Open(const std::string& path, Index3 dims);
   ~AccScratch();
   const Index3& dims() const { return dims_; }
   // Writes a plane of accumulators covering x-y from `origin` at plane z.
@@ -24,10 +27,12 @@ class AccScratch {
   Status ReadPlane(int64_t z, const Box3& box, AccPlane* out);
 
  private:
-  AccScratch(std::string path, int fd, Index3 dims) : path_(std::move(path)), fd_(fd), dims_(dims) {}
+  AccScratch(std::string path, int fd, Index3 dims, bool owner)
+      : path_(std::move(path)), fd_(fd), dims_(dims), owner_(owner) {}
   std::string path_;
   int fd_;
   Index3 dims_;
+  bool owner_;
   std::vector<unsigned char> row_;
 };
 

@@ -59,8 +59,9 @@ Status PyramidBuilder::AddAccPlane(AccPlane& plane) { return PushPlane(col_.base
 Status PyramidBuilder::Reduced(int level, AccPlane& up) {
   if (level + 1 <= col_.top_level) return PushPlane(level + 1, up);
   if (!col_.spill) return Status::Ok();
-  const int64_t z = spill_next_z_++;
-  return spill_(level + 1, z, Shift(col_.offset, level + 1 - col_.base_level), up);
+  const Index3 origin = Shift(col_.offset, level + 1 - col_.base_level);
+  const int64_t z = origin.z + spill_next_z_++;
+  return spill_(level + 1, z, origin, up);
 }
 
 Status PyramidBuilder::PushPlane(int level, AccPlane& plane) {
@@ -70,9 +71,11 @@ Status PyramidBuilder::PushPlane(int level, AccPlane& plane) {
   ++L.planes_in_row;
   const int64_t z = L.next_z++;
   if (L.planes_in_row == brick_ || z + 1 == L.dims.z) {
-    const Box3 region({L.origin.x, L.origin.y, L.row * brick_},
-                      {L.origin.x + L.dims.x, L.origin.y + L.dims.y, L.row * brick_ + L.planes_in_row});
-    Status st = sink_(level, L.row, region, L.row_max.data(), L.row_mean.data(), L.planes_in_row);
+    // Global row and planes: a column may start at a z offset (a rank's slab of the cube).
+    const int64_t z0 = L.origin.z + L.row * brick_;
+    const Box3 region({L.origin.x, L.origin.y, z0},
+                      {L.origin.x + L.dims.x, L.origin.y + L.dims.y, z0 + L.planes_in_row});
+    Status st = sink_(level, z0 / brick_, region, L.row_max.data(), L.row_mean.data(), L.planes_in_row);
     ++L.row;
     L.planes_in_row = 0;
     SKYBRICK_RETURN_IF_ERROR(st);

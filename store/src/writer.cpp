@@ -8,6 +8,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -84,6 +85,7 @@ class MemoryStreamBuf : public std::streambuf {
  public:
   void Reset() { size_ = pos_ = 0; }
   const char* data() const { return buf_.data(); }
+  char* mutable_data() { return buf_.data(); }
   size_t size() const { return size_; }
 
  protected:
@@ -127,6 +129,33 @@ class MemoryArchive : public openvdb::io::Archive {
     write(os, grids, /*seekable=*/true, meta);
   }
 };
+
+// OpenVDB stamps every file with a random UUID (header bytes 21..56: magic 8, file version 4, library
+// version 8, has-offsets 1, then 36 characters). We replace it with one derived from the rest of the
+// file and the shard's place, so an ingest is reproducible: two runs, serial or over MPI ranks, write
+// byte-identical shards. OpenVDB only compares UUIDs to tell files apart, which this keeps.
+void ReplaceUuidWithContentHash(char* data, size_t size, int level, Index3 shard) {
+  constexpr size_t kAt = 21, kLen = 36;
+  if (size < kAt + kLen || data[kAt + 8] != '-' || data[kAt + 13] != '-' || data[kAt + 18] != '-' ||
+      data[kAt + 23] != '-')
+    return;  // not the layout we know: keep OpenVDB's own
+  auto mix = [](uint64_t z) {  // splitmix64's finaliser
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  const uint64_t crc = Crc32c(0, data + kAt + kLen, size - kAt - kLen);
+  const uint64_t place = (static_cast<uint64_t>(level) << 56) ^ (static_cast<uint64_t>(shard.z) << 36) ^
+                         (static_cast<uint64_t>(shard.y) << 18) ^ static_cast<uint64_t>(shard.x);
+  uint64_t hi = mix(crc ^ (static_cast<uint64_t>(size) << 32)), lo = mix(hi ^ mix(place));
+  hi = (hi & ~0xf000ULL) | 0x8000ULL;                   // version 8: custom
+  lo = (lo & ~(3ULL << 62)) | (2ULL << 62);             // RFC 4122 variant
+  char text[40];
+  std::snprintf(text, sizeof text, "%08x-%04x-%04x-%04x-%012llx", static_cast<unsigned>(hi >> 32),
+                static_cast<unsigned>((hi >> 16) & 0xffff), static_cast<unsigned>(hi & 0xffff),
+                static_cast<unsigned>(lo >> 48), static_cast<unsigned long long>(lo & 0xffffffffffffULL));
+  std::memcpy(data + kAt, text, kLen);
+}
 
 Status WriteWhole(const std::string& path, const char* data, size_t size) {
   int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -193,6 +222,7 @@ Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Ind
   } catch (const std::exception& e) {
     return IoError("cannot encode " + path.string() + ": " + e.what());
   }
+  ReplaceUuidWithContentHash(buffer.mutable_data(), buffer.size(), level, shard);
   SKYBRICK_RETURN_IF_ERROR(WriteWhole(path.string(), buffer.data(), buffer.size()));
   result.entry.size = static_cast<int64_t>(buffer.size());
   result.entry.crc32c = Crc32c(0, buffer.data(), buffer.size());

@@ -38,6 +38,19 @@ struct IngestReport {
 
 // Streams the input, writes the store atomically. On any error nothing is left at output and the
 // status says what went wrong in one sentence.
+//
+// Started by an MPI launcher (`mpirun -np N`, `srun`; see docs/scale-out.md) every rank calls it with
+// the same options: each reads and writes its own z-slab of shards, rank 0 builds the small top
+// levels, merges the statistics and commits; the shard files are byte-identical to a serial
+// ingest's. A rank's error is returned on every rank (the others' say it failed elsewhere). One
+// parallel ingest per process; call FinalizeIngestRanks() before exiting.
 Result<IngestReport> Ingest(const IngestOptions& options);
+
+// This process's rank and the number of ranks (0 and 1 unless an MPI launcher started it; the first
+// call then initialises MPI).
+int IngestRank();
+int IngestRanks();
+// Ends MPI when it was initialised (no-op otherwise). Call once, after the last Ingest.
+void FinalizeIngestRanks();
 
 }  // namespace skybrick

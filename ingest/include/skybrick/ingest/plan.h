@@ -65,6 +65,15 @@ struct IngestPlan {
   int64_t RawPlaneOffset(int64_t z, int bytes_per_voxel) const { return RawOffset(0, 0, z, bytes_per_voxel); }
   int64_t RowFirstPlane(int64_t row) const { return row * brick; }
   int64_t RowPlanes(int64_t row) const;
+
+  // A parallel ingest: stage 0 is cut in z into slabs of whole units of `rank_unit` level-0 planes
+  // (brick * 2^stage0.top_level, so every shard row of the levels stage 0 writes lies inside one
+  // slab), handed out to `ranks` ranks in order; stage 0 then spills to the scratch cube, from which
+  // rank 0 builds the remaining levels (1/8^(top+1) of the voxels). With one rank, rank_unit = nz.
+  int ranks = 1;
+  int64_t rank_unit = 0;
+  // Level-0 planes [first, second) of rank `rank`'s slab; empty when there are more ranks than units.
+  std::pair<int64_t, int64_t> RankPlanes(int rank) const;
 };
 
 struct PlanOptions {
@@ -74,6 +83,7 @@ struct PlanOptions {
   int64_t memory_limit = int64_t{1} << 30;
   int threads = 2;
   int64_t force_column = 0;  // > 0: stage 0 uses this column edge (a multiple of shard_xy)
+  int ranks = 1;             // processes of a parallel ingest (see IngestPlan::RankPlanes)
 };
 
 // Errors: InvalidArgument for bad dims or sizes; ResourceExhausted when not even a one-shard-wide

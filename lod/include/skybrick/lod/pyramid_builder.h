@@ -20,8 +20,11 @@ namespace skybrick {
 
 struct PyramidColumn {
   int base_level = 0;  // level of the input voxels: 0 = floats, above 0 = accumulators
-  Index3 dims;         // the column's extent in base-level voxels (z = the whole cube)
-  Index3 offset;       // its origin in global base-level voxels (z = 0); a multiple of 2^(top-base+1)
+  Index3 dims;         // the column's extent in base-level voxels (z: the whole cube, or a slab)
+  // Its origin in global base-level voxels: x and y a multiple of 2^(top-base+1); z = 0, or for a slab
+  // (a rank of a parallel ingest) a multiple of brick * 2^(top-base), so every row and every reduced
+  // block it hands out lies inside it and equals the whole cube's. Sinks get global rows and planes.
+  Index3 offset;
   int top_level = 0;   // the last level written
   bool spill = false;  // hand out level top_level + 1 as accumulators
 };
