@@ -19,7 +19,7 @@ packages=(
   # The fuzz smoke run (tests/fuzz/run.sh): clang with libFuzzer and the sanitizers' runtime.
   clang libclang-rt-14-dev
   # Parallel ingest (mpirun -np N skybrick ingest) and the fleet of replicas behind a balancer.
-  openmpi-bin libopenmpi-dev haproxy
+  openmpi-bin libopenmpi-dev haproxy curl
 )
 
 missing=()
