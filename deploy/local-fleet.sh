@@ -16,14 +16,21 @@
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-die() { echo "local-fleet: $*" >&2; exit 1; }
+started=()  # pids this `start` launched: stopped again if it fails half-way
+die() {
+  echo "local-fleet: $*" >&2
+  for p in "${started[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  exit 1
+}
 usage() { echo "local-fleet: $*" >&2; echo "usage: $0 start STORES... --replicas N --port P --run-dir DIR [--bin PATH] [-- SERVE_OPTS...] | restart I --run-dir DIR | stop --run-dir DIR" >&2; exit 2; }
 
-# Waits up to $2 seconds for http://127.0.0.1:$1/healthz to answer 200.
+# Waits up to $2 seconds for http://127.0.0.1:$1/healthz to answer 200 (and gives up early when
+# process $3, if given, has exited).
 wait_healthy() {
-  local port=$1 limit=$2 i
+  local port=$1 limit=$2 pid=${3:-} i
   for ((i = 0; i < limit * 20; ++i)); do
     if curl -fsS -o /dev/null --max-time 1 "http://127.0.0.1:$port/healthz" 2>/dev/null; then return 0; fi
+    [ -n "$pid" ] && ! kill -0 "$pid" 2>/dev/null && return 1
     sleep 0.05
   done
   return 1
@@ -39,6 +46,7 @@ start_replica() {
   : >"$log"
   setsid "$bin" serve "${args[@]}" --bind 127.0.0.1 --port "$port" </dev/null >>"$log" 2>&1 &
   local pid=$!
+  started+=("$pid")
   echo "$pid" >"$run_dir/replica-$i.pid"
   # serve says "skybrick serve: N cubes on http://127.0.0.1:PORT/" once it listens.
   local k got=""
@@ -112,8 +120,10 @@ case "$cmd" in
     # -db: stay in the foreground (we keep its pid); its log goes to stderr.
     setsid haproxy -db -f "$run_dir/haproxy.cfg" </dev/null >"$run_dir/balancer.log" 2>&1 &
     echo $! >"$run_dir/balancer.pid"
-    wait_healthy "$port" 20 || die "the balancer on port $port does not answer /healthz (see $run_dir/balancer.log)"
+    started+=("$!")
+    wait_healthy "$port" 20 "$(cat "$run_dir/balancer.pid")" || die "the balancer on port $port does not answer /healthz (see $run_dir/balancer.log)"
     echo "$port" >"$run_dir/balancer.port"
+    started=()
     echo "local-fleet: $replicas replicas behind http://127.0.0.1:$port/ (state in $run_dir)" >&2
     ;;
   restart)
@@ -125,6 +135,7 @@ case "$cmd" in
     p="$(cat "$run_dir/replica-$index.port")"
     start_replica "$index" "$p"
     wait_healthy "$p" 20 || die "replica $index does not answer /healthz"
+    started=()
     ;;
   stop)
     [ -d "$run_dir" ] || die "$run_dir does not exist"

@@ -33,6 +33,10 @@ Comm& Comm::World() {
       MPI_Comm_size(MPI_COMM_WORLD, &c->size_);
       c->mpi_ = true;
     }
+#else
+    const char* n = std::getenv("OMPI_COMM_WORLD_SIZE");
+    if (n == nullptr) n = std::getenv("PMI_SIZE");
+    c->launched_without_mpi_ = n != nullptr && std::atoi(n) > 1;
 #endif
     return c;
   }();

@@ -22,6 +22,9 @@ class Comm {
   // Calls MPI_Finalize when MPI was initialised. Safe to call more than once or without MPI.
   static void Finalize();
 
+  // Launched by an MPI launcher with several ranks, but built without MPI: every process would think
+  // it is alone and write the same store. Ingest refuses to start.
+  bool launched_without_mpi() const { return launched_without_mpi_; }
   int rank() const { return rank_; }
   int size() const { return size_; }
   bool parallel() const { return size_ > 1; }
@@ -41,6 +44,7 @@ class Comm {
   Comm() = default;
   int rank_ = 0, size_ = 1;
   bool mpi_ = false;
+  bool launched_without_mpi_ = false;
 };
 
 // Whether the environment says this process was started by an MPI launcher with more than zero ranks

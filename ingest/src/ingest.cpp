@@ -264,6 +264,9 @@ void FinalizeIngestRanks() { detail::Comm::Finalize(); }
 Result<IngestReport> Ingest(const IngestOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   detail::Comm& comm = detail::Comm::World();
+  if (comm.launched_without_mpi())
+    return InvalidArgument("started by an MPI launcher, but this skybrick was built without MPI "
+                           "(install libopenmpi-dev and rebuild), so its ranks cannot work together");
   const int rank = comm.rank();
   std::optional<tbb::global_control> threads;
   if (o.threads > 0)
@@ -364,7 +367,12 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
     }
     SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
     if (rank != 0 && busy) {
-      st = open_source(dir);
+      // Every rank writes into rank 0's partial folder: OUTPUT must be on a filesystem they share.
+      std::error_code ec;
+      if (!fs::is_directory(dir, ec))
+        st = InvalidArgument("rank " + std::to_string(rank) + " does not see " + dir +
+                             ": the output folder must be on a filesystem every rank shares");
+      if (st.ok()) st = open_source(dir);
       if (st.ok() && source->info().dims != dims)
         st = Internal("rank " + std::to_string(rank) + " sees " + o.input + " as " +
                       source->info().dims.ToString() + ", rank 0 as " + dims.ToString());
