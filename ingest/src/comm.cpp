@@ -1,7 +1,9 @@
 #include "comm.h"
 
+#include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <thread>
 
 #ifdef SKYBRICK_HAVE_MPI
 #include <mpi.h>
@@ -57,8 +59,14 @@ void Comm::Finalize() {
 bool Comm::AllOk(bool ok) {
 #ifdef SKYBRICK_HAVE_MPI
   if (mpi_) {
-    int mine = ok ? 1 : 0, all = 0;
-    MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, MPI_COMM_WORLD);
+    // Non-blocking, polled with a 1 ms sleep: a rank waiting here for a slower one (or for rank 0
+    // building the top levels) gives its core away instead of spinning in the MPI progress loop,
+    // which on an oversubscribed node would slow the rank it is waiting for.
+    int mine = ok ? 1 : 0, all = 0, done = 0;
+    MPI_Request request;
+    MPI_Iallreduce(&mine, &all, 1, MPI_INT, MPI_MIN, MPI_COMM_WORLD, &request);
+    while (MPI_Test(&request, &done, MPI_STATUS_IGNORE) == MPI_SUCCESS && !done)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
     return all == 1;
   }
 #endif

@@ -42,15 +42,23 @@ def free_port():
         return s.getsockname()[1]
 
 
+CUT = -1  # status of an answer whose headers came but whose body was cut short
+
+
 def get(port, path, timeout=60):
-    """(status, body) of GET http://127.0.0.1:port/path; status 0 when the connection failed."""
+    """(status, body) of GET http://127.0.0.1:port/path; status 0 when no answer came (refused,
+    reset, timed out), CUT when the headers came and the body was cut short."""
     try:
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=timeout) as r:
-            return r.status, r.read()
+        r = urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=timeout)
     except urllib.error.HTTPError as e:
         return e.code, e.read()
-    except Exception as e:  # refused, reset, timed out: a failed answer
+    except Exception as e:
         return 0, str(e).encode()
+    with r:
+        try:
+            return r.status, r.read()
+        except Exception as e:  # http.client.IncompleteRead, a reset while reading the body
+            return CUT, str(e).encode()
 
 
 def metric(port, name):
@@ -149,25 +157,33 @@ def load_test(tmp):
         # at 10 s.
         victim = max(range(3), key=lambda i: decoded[i]) + 1
         stop_at = time.monotonic() + 20
-        counts = {"ok": 0, "failed": 0}
+        counts = {"ok": 0, "failed": 0, "cut": 0}
         lock = threading.Lock()
+        killed_at = [None]
 
         def client(seed):
             rng = random.Random(seed)
             while time.monotonic() < stop_at:
                 r = rng.choice(reqs)
+                started = time.monotonic()
                 status, body = get(port, r)
                 good = status == 200 and hashlib.sha256(body).hexdigest() == expected[r]
+                # The one loss no balancer can retry: an answer the killed replica had already begun
+                # (its headers forwarded to the client) when SIGKILL came. Counted apart, and only
+                # for requests that were in flight at that instant.
+                cut = (status == CUT and killed_at[0] is not None and started <= killed_at[0])
                 with lock:
-                    counts["ok" if good else "failed"] += 1
-                    if not good and counts["failed"] <= 5:
-                        print(f"failed answer: {r} -> {status} {body[:120]!r}", flush=True)
+                    counts["ok" if good else "cut" if cut else "failed"] += 1
+                    if not good and counts["failed"] + counts["cut"] <= 8:
+                        print(f"{'cut by the kill' if cut else 'failed answer'}: {r} -> {status} {body[:120]!r}",
+                              flush=True)
 
         threads = [threading.Thread(target=client, args=(s,)) for s in range(4)]
         for t in threads:
             t.start()
         time.sleep(5)
         pid = int(open(os.path.join(run, f"replica-{victim}.pid")).read())
+        killed_at[0] = time.monotonic()
         os.kill(pid, signal.SIGKILL)
         print(f"killed replica {victim} (pid {pid}) at 5 s", flush=True)
         time.sleep(5)
@@ -175,8 +191,10 @@ def load_test(tmp):
         print(f"restarted replica {victim} at {20 - (stop_at - time.monotonic()):.1f} s", flush=True)
         for t in threads:
             t.join()
-        print(f"load: {counts['ok']} good answers, {counts['failed']} failed", flush=True)
+        print(f"load: {counts['ok']} good answers, {counts['failed']} failed, {counts['cut']} cut "
+              "mid-body by the SIGKILL itself", flush=True)
         check(counts["failed"] == 0, f"{counts['failed']} failed or different answers under load")
+        check(counts["cut"] <= 4, f"{counts['cut']} answers cut: more than the 4 clients had in flight")
         check(counts["ok"] >= 100, f"only {counts['ok']} answers in 20 s")
         # The restarted replica rejoined: the balancer sent it requests again.
         served = get(replica_ports[victim - 1], "/metrics")[1]
