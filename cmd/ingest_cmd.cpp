@@ -1,5 +1,6 @@
 #include <unistd.h>
 
+#include <cctype>
 #include <csignal>
 #include <cstdio>
 
@@ -14,6 +15,7 @@ struct IngestArgs {
   std::string input, output, dims, dtype = "f32", endian = "little", memory = "1GiB";
   int hdu = -1, stokes = -1, threads = 0, brick = 32, shard = 256;
   int64_t column = 0;
+  std::string store_uuid;
   bool force = false, quiet = false;
 };
 
@@ -61,6 +63,9 @@ Runner AddIngest(CLI::App& app) {
       ->capture_default_str();
   app.add_flag("--force", a->force, "Replace an existing store (only once the new one is complete)");
   app.add_flag("-q,--quiet", a->quiet, "No progress on stderr");
+  app.add_option("--store-uuid", a->store_uuid,
+                 "Store id to record (default: a random one); the same input, options and id give "
+                 "byte-identical shard files");
   // Expert/testing: the stage-0 column edge (a multiple of --shard), as if the planes were too wide
   // for the memory limit. Hidden from --help.
   app.add_option("--column", a->column, "")->group("")->check(CLI::PositiveNumber);
@@ -89,15 +94,29 @@ Runner AddIngest(CLI::App& app) {
     o.brick = a->brick;
     o.shard_xy = a->shard;
     o.force_column = a->column;
+    if (!a->store_uuid.empty()) {
+      bool valid = a->store_uuid.size() <= 64;
+      for (char c : a->store_uuid) valid = valid && (std::isalnum(static_cast<unsigned char>(c)) || c == '-');
+      if (!valid) {
+        Fail("ingest", "--store-uuid '" + a->store_uuid + "' must be up to 64 letters, digits and '-'");
+        return 2;
+      }
+    }
+    o.store_uuid = a->store_uuid;
     o.progress = !a->quiet;
     o.command_line = "skybrick ingest " + a->input + " " + a->output;
     auto r = Ingest(o);
-    FinalizeIngestRanks();
     if (!r.ok()) {
-      if (IngestRanks() > 1)
-        return Fail("ingest", "rank " + std::to_string(IngestRank()) + ": " + r.status().message());
-      return Fail("ingest", r.status().message());
+      // Each rank says what it knows before MPI_Finalize (collective), so that no rank has exited,
+      // and made mpirun end the others, before they have said theirs.
+      const int rc = IngestRanks() > 1
+                         ? Fail("ingest", "rank " + std::to_string(IngestRank()) + ": " + r.status().message())
+                         : Fail("ingest", r.status().message());
+      std::fflush(stderr);
+      FinalizeIngestRanks();
+      return rc;
     }
+    FinalizeIngestRanks();
     if (IngestRank() != 0) return 0;  // rank 0 reports
     if (r->clamped > 0)
       std::fprintf(stderr, "skybrick ingest: warning: %lld values beyond float range were clamped\n",

@@ -50,8 +50,8 @@ std::string UtcNow() {
 // Writes every shard of one brick row of a level, in parallel; records what was written.
 class RowWriter {
  public:
-  RowWriter(std::string dir, Index3 dims0, int brick, int shard_xy)
-      : dir_(std::move(dir)), dims0_(dims0), brick_(brick), shard_xy_(shard_xy) {}
+  RowWriter(std::string dir, Index3 dims0, int brick, int shard_xy, std::string uuid)
+      : dir_(std::move(dir)), dims0_(dims0), brick_(brick), shard_xy_(shard_xy), uuid_(std::move(uuid)) {}
 
   // Writes the shards of brick row `row` of `level` that `region` (global voxels of the level; its z
   // range is the row's planes) covers. The region starts on a shard boundary in x and y.
@@ -67,7 +67,7 @@ class RowWriter {
     Status first;
     tbb::parallel_for(int64_t{0}, nsx * nsy, [&](int64_t i) {
       const Index3 s{sx0 + i % nsx, sy0 + i / nsx, row};
-      auto r = WriteShard(dir_, level, s, grid, views);
+      auto r = WriteShard(dir_, level, s, grid, views, uuid_);
       std::lock_guard<std::mutex> lock(mu);
       if (!r.ok()) {
         if (first.ok()) first = r.status();
@@ -90,6 +90,7 @@ class RowWriter {
   std::string dir_;
   Index3 dims0_;
   int brick_, shard_xy_;
+  std::string uuid_;  // the store's, written into every shard
   std::map<std::string, FileEntry> files_;
   std::map<int, int64_t> shards_per_level_;
   int64_t bytes_ = 0;
@@ -312,6 +313,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
     return Status::Ok();
   };
   std::string shape;  // "nx ny nz bytes_per_voxel" from rank 0
+  std::string store_uuid;  // written into every shard (issue 14's shard identity): rank 0's
   {
     Status st;
     if (rank == 0) {
@@ -324,6 +326,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
         int bpv = fits ? std::max<int>(1, static_cast<int>(si.file_bytes / std::max<int64_t>(1, si.dims.Volume())))
                        : RawTypeBytes(o.dtype);
         dir = builder->dir();
+        store_uuid = o.store_uuid.empty() ? builder->uuid() : o.store_uuid;
         shape = std::to_string(si.dims.x) + " " + std::to_string(si.dims.y) + " " +
                 std::to_string(si.dims.z) + " " + std::to_string(bpv);
       }
@@ -332,6 +335,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   }
   comm.Broadcast(&dir);
   comm.Broadcast(&shape);
+  comm.Broadcast(&store_uuid);
   Index3 dims;
   int input_bpv = 4;
   {
@@ -385,7 +389,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
     SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
   }
 
-  RowWriter writer(dir, dims, plan.brick, plan.shard_xy);
+  RowWriter writer(dir, dims, plan.brick, plan.shard_xy, store_uuid);
   // Statistics per plane of this rank's slab (columns merged in order), folded in z order on rank 0:
   // the same sums in the same order whatever the number of ranks.
   std::vector<detail::RunningStats> plane_stats(static_cast<size_t>(z1 - z0));
@@ -553,6 +557,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
     m.brick = plan.brick;
     m.shard_xy = plan.shard_xy;
     m.source_type = info.type_name;
+    m.store_uuid = store_uuid;
     for (int l = 0; l < plan.levels; ++l)
       m.levels.push_back({l, LevelDims(dims, l), shard_counts[static_cast<size_t>(l)]});
     m.stats.finite = stats.n;

@@ -11,6 +11,8 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
+#include <chrono>
 
 #include "common/test_util.h"
 #include "skybrick/ingest/plan.h"
@@ -22,6 +24,10 @@ namespace {
 namespace fs = std::filesystem;
 using testing::TempDir;
 
+// Every shard records its store's id (a random one per ingest unless given): the serial and the
+// parallel ingests compared get the same one.
+const std::string kSameId = " --store-uuid 0f1e2d3c-4b5a-6978-8796-a5b4c3d2e1f0";
+
 // Runs `mpirun -np N skybrick ARGS` (local ranks, oversubscribed: CI has 2 cores, and as root);
 // returns the launcher's exit code, its stderr (every rank's) into *err.
 int RunMpi(int ranks, const std::string& args, std::string* err, const std::string& env = "") {
@@ -32,6 +38,24 @@ int RunMpi(int ranks, const std::string& args, std::string* err, const std::stri
   const int rc = std::system(cmd.c_str());
   *err = testing::ReadBytes(t / "err");
   return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128 + WTERMSIG(rc);
+}
+
+// Waits (up to 10 s) until no process has `needle` in its command line: mpirun may return while the
+// ranks it is ending are still on their way out.
+bool WaitForNoProcess(const std::string& needle) {
+  for (int i = 0; i < 200; ++i) {
+    bool any = false;
+    for (const auto& e : fs::directory_iterator("/proc")) {
+      const std::string pid = e.path().filename().string();
+      if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+      std::string cmd = testing::ReadBytes(e.path().string() + "/cmdline");
+      for (char& c : cmd) c = c == '\0' ? ' ' : c;
+      if (cmd.find(needle) != std::string::npos && cmd.find("mpi_ingest_test") == std::string::npos) any = true;
+    }
+    if (!any) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
 }
 
 std::map<std::string, std::string> StoreFiles(const std::string& store) {
@@ -56,9 +80,13 @@ void ExpectSameStore(const std::string& serial, const std::string& parallel) {
   }
   EXPECT_EQ(shards, static_cast<int>(a.size()) - 1);
   auto ma = nlohmann::json::parse(a["manifest.json"]), mb = nlohmann::json::parse(b["manifest.json"]);
-  ma.erase("provenance");
-  mb.erase("provenance");
-  EXPECT_EQ(ma.dump(), mb.dump());
+  // The provenance differs (time, command, ranks), and so the manifest's checksum of itself.
+  for (auto* m : {&ma, &mb}) {
+    m->erase("provenance");
+    m->erase("manifest_crc32c");
+  }
+  ASSERT_EQ(ma.size(), mb.size());
+  for (const auto& [key, value] : ma.items()) EXPECT_TRUE(mb.contains(key) && mb[key] == value) << "manifest key " << key;
 }
 
 // A cube with blanks: a slab of planes, a line in z, and scattered voxels.
@@ -76,7 +104,7 @@ TEST(MpiIngest, when_a_raw_cube_of_odd_size_is_ingested_on_1_2_3_ranks_then_shar
   TempDir t;
   const Index3 d{37, 29, 83};  // nz = 83: not a multiple of the brick (8) nor of any rank's slab
   testing::WriteRawF32(t / "c.raw", OddCube(d, 7));
-  const std::string opts = " --dims 37,29,83 --brick 8 --shard 16 -q";
+  const std::string opts = " --dims 37,29,83 --brick 8 --shard 16 -q" + kSameId;
   std::string err;
   ASSERT_EQ(testing::RunSkybrick("ingest " + (t / "c.raw") + " " + (t / "serial.skyb") + opts, &err), 0)
       << err;
@@ -105,7 +133,7 @@ TEST(MpiIngest, when_a_fits_cube_is_ingested_in_columns_on_2_and_3_ranks_then_sh
     stored[i] = i % 97 == 0 ? -32768.0 : static_cast<double>(static_cast<int>((i * 2654435761u) % 60000) - 30000);
   testing::WriteFits(t / "c.fits", spec, stored);
   // Columns 16 voxels wide (as if the planes were too wide for the memory limit).
-  const std::string opts = " --brick 8 --shard 16 --column 16 -q";
+  const std::string opts = " --brick 8 --shard 16 --column 16 -q" + kSameId;
   std::string err;
   ASSERT_EQ(testing::RunSkybrick("ingest " + (t / "c.fits") + " " + (t / "serial.skyb") + opts, &err), 0)
       << err;
@@ -132,7 +160,8 @@ TEST(MpiIngest, when_planes_are_too_wide_for_the_memory_limit_then_ranks_ingest_
     ASSERT_GT(plan->stages[0].columns.x, 1) << "the limit must force column mode for this test";
   }
   testing::WriteRawF32(t / "w.raw", OddCube(d, 11));
-  const std::string opts = " --dims 401,397,21 --brick 8 --shard 16 --memory-limit 84MiB --threads 2 -q";
+  const std::string opts =
+      " --dims 401,397,21 --brick 8 --shard 16 --memory-limit 84MiB --threads 2 -q" + kSameId;
   std::string err;
   ASSERT_EQ(testing::RunSkybrick("ingest " + (t / "w.raw") + " " + (t / "serial.skyb") + opts, &err), 0)
       << err;
@@ -158,7 +187,8 @@ TEST(MpiIngest, when_a_rank_is_killed_mid_ingest_then_the_job_fails_nothing_open
       EXPECT_FALSE(Store::Open(e.path().string()).ok());
     }
   EXPECT_LE(partials, 1);
-  // The next ingest succeeds and removes the leftover.
+  // Once the killed job's ranks are gone, the next ingest succeeds and removes the leftover.
+  EXPECT_TRUE(WaitForNoProcess(t / "c.skyb"));
   ASSERT_EQ(RunMpi(2, args, &err), 0) << err;
   EXPECT_TRUE(Store::Open(t / "c.skyb").ok());
   for (const auto& e : fs::directory_iterator(t.path()))

@@ -25,6 +25,9 @@ struct IngestOptions {
   int shard_xy = 256;
   int64_t force_column = 0;  // expert/testing: stage-0 column edge (multiple of shard_xy), 0 = auto
   bool progress = true;
+  // The store's id, written into the manifest and every shard; empty = a fresh random one. The same
+  // input, options and id give byte-identical shards (serially or over any number of ranks).
+  std::string store_uuid;
   std::string command_line;  // recorded in the provenance
 };
 
