@@ -21,7 +21,7 @@
 #include "http_status.h"
 #include "metrics.h"
 #include "openapi.h"
-#include "products_http.h"
+#include "skybrick/products/product.h"
 #include "web_assets.h"
 #include "skybrick/lod/roi_request.h"
 #include "skybrick/render/render_params.h"
@@ -64,7 +64,7 @@ std::string Describe(const Store& s, const std::string& id) {
     for (const auto& a : w.axes)
       axes.push_back({{"ctype", a.ctype}, {"cunit", a.cunit}, {"crval", a.crval},
                       {"cdelt", a.cdelt}, {"crpix", a.crpix}});
-    j["wcs"] = {{"axes", axes}, {"celestial", w.celestial}, {"specsys", w.specsys},
+    j["wcs"] = {{"axes", axes}, {"celestial", w.celestial}, {"specsys", w.specsys.empty() ? json(nullptr) : json(w.specsys)},
                 {"restfrq", w.restfrq > 0 ? json(w.restfrq) : json(nullptr)}};
   } else {
     j["wcs"] = nullptr;
@@ -124,31 +124,6 @@ std::optional<std::string> Opt(const std::map<std::string, std::string>& p, cons
   auto it = p.find(k);
   if (it == p.end()) return std::nullopt;
   return it->second;
-}
-
-// The 2-D and 1-D product routes, GET /api/v1/cubes/{id}/NAME: their parameters and answers.
-struct ProductRoute {
-  const char* name;
-  const std::vector<std::string>& (*names)();
-  Result<detail::Answer> (*answer)(const Cube&, const detail::ParamMap&);
-};
-const std::vector<ProductRoute>& ProductRoutes() {
-  static const std::vector<ProductRoute> routes = {
-      {"value", detail::ValueParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::ValueAnswer(*c.store, *c.world, p); }},
-      {"spectrum", detail::SpectrumParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::SpectrumAnswer(*c.store, *c.world, p); }},
-      {"stats", detail::StatsParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::StatsAnswer(*c.store, p); }},
-      {"histogram", detail::HistogramParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::HistogramAnswer(*c.store, p); }},
-      {"slice", detail::SliceParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::SliceAnswer(*c.store, p); }},
-      {"moment", detail::MomentParamNames,
-       [](const Cube& c, const detail::ParamMap& p) { return detail::MomentAnswer(*c.store, p); }},
-      {"pv", detail::PvParamNames, [](const Cube& c, const detail::ParamMap& p) { return detail::PvAnswer(*c.store, p); }},
-  };
-  return routes;
 }
 
 class ServerImpl final : public Server {
@@ -263,7 +238,7 @@ class ServerImpl final : public Server {
       Reply(res, InvalidArgument("cube id '" + std::string(id.c_str()) + "' is not valid"));
       return nullptr;
     }
-    auto cube = registry_->Find(id);
+    auto cube = Current(registry_->Find(id));
     if (!cube) {
       Reply(res, NotFound("no cube '" + id + "'; GET /api/v1/cubes lists them"));
       return nullptr;
@@ -273,6 +248,24 @@ class ServerImpl final : public Server {
       return nullptr;
     }
     return cube;
+  }
+
+  // `cube`, or its damaged form when its store has seen damage this server was not told of (a
+  // read whose error an answer did not pass on): the store's Health is the last word.
+  std::shared_ptr<const Cube> Current(std::shared_ptr<const Cube> cube) {
+    if (!cube || cube->damaged || !cube->store) return cube;
+    const StoreHealth h = cube->store->Health();
+    if (!h.damaged) return cube;
+    registry_->ReportDataLoss(cube, cube->path + ": " + detail::ShowPath(*cube, h.reason));
+    auto now = registry_->Find(cube->id);
+    return now ? now : cube;
+  }
+
+  std::vector<std::shared_ptr<const Cube>> CurrentCubes() {
+    std::vector<std::shared_ptr<const Cube>> out;
+    for (auto& c : registry_->List())
+      if (auto now = Current(c)) out.push_back(now);
+    return out;
   }
 
   // An error while reading `cube`. DataLoss marks the cube damaged (its later requests get 500 at
@@ -312,7 +305,7 @@ class ServerImpl final : public Server {
     if (p.rfind("/api/v1/cubes/", 0) == 0) {
       if (p.size() > 4 && p.compare(p.size() - 4, 4, "/roi") == 0) return "/api/v1/cubes/{id}/roi";
       if (p.size() > 7 && p.compare(p.size() - 7, 7, "/render") == 0) return "/api/v1/cubes/{id}/render";
-      for (const ProductRoute& r : ProductRoutes()) {
+      for (const ProductSpec& r : ProductSpecs()) {
         const std::string tail = std::string("/") + r.name;
         if (p.size() > tail.size() && p.compare(p.size() - tail.size(), tail.size(), tail) == 0)
           return "/api/v1/cubes/{id}" + tail;
@@ -383,7 +376,7 @@ class ServerImpl final : public Server {
 
   // The product routes: small answers (bounded by their regions), each with an ETag.
   void HandleProduct(const Req& req, Res& res, const std::vector<std::string>& names,
-                     const std::function<Result<detail::Answer>(const Cube&, const detail::ParamMap&)>& make) {
+                     const std::function<Result<Answer>(const Cube&, const ParamMap&)>& make) {
     const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
     if (!cube) return;
     auto params = Params(req, names);
@@ -425,6 +418,7 @@ class ServerImpl final : public Server {
       return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
     detail::Reservation render_slot(&renders_, 1);
     RenderStats stats;
+    parsed->request.cost_model = cost_models_.For(store.path());  // one per cube: no cross-talk
     auto image = Render(store, parsed->request, &stats);
     if (!image.ok()) return ReplyRead(res, cube, image.status());
     auto bytes = EncodeImage(*image, parsed->format);
@@ -490,7 +484,7 @@ class ServerImpl final : public Server {
     gauge("skybrick_connections_refused_total", "Connections answered 503 at once: over the cap.", "counter", cc.refused);
     gauge("skybrick_connections_timed_out_total",
           "Connections closed for not sending a whole request within the deadline.", "counter", cc.timed_out);
-    const auto cubes = registry_->List();
+    const auto cubes = CurrentCubes();
     int64_t damaged = 0;
     for (const auto& c : cubes) damaged += c->damaged;
     gauge("skybrick_cubes", "Cubes listed (healthy and damaged).", "gauge", static_cast<int64_t>(cubes.size()));
@@ -622,7 +616,7 @@ class ServerImpl final : public Server {
       auto p = Params(req, {});
       if (!p.ok()) return Reply(res, p.status());
       json list = json::array();
-      for (const auto& c : registry_->List()) {
+      for (const auto& c : CurrentCubes()) {
         json e = {{"id", c->id}, {"status", c->damaged ? "damaged" : "ok"}};
         if (c->store) {
           const Manifest& m = c->store->manifest();
@@ -630,6 +624,10 @@ class ServerImpl final : public Server {
           e["levels"] = m.level_count();
         }
         if (c->damaged) e["reason"] = detail::ClientText(*c, c->reason);
+        if (c->store) {
+          const std::string warning = c->store->Health().warning;  // e.g. an old store format
+          if (!warning.empty()) e["warning"] = detail::ClientText(*c, detail::ShowPath(*c, warning));
+        }
         list.push_back(e);
       }
       Json(res, json{{"cubes", list}}.dump(-1, ' ', false, json::error_handler_t::replace));
@@ -648,14 +646,18 @@ class ServerImpl final : public Server {
       HandleRoi(req, res);
     });
     svr_.Get(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
-    for (const ProductRoute& r : ProductRoutes())
-      svr_.Get("/api/v1/cubes/([^/]+)/" + std::string(r.name), [this, &r](const Req& req, Res& res) {
-        HandleProduct(req, res, r.names(), [&r](const Cube& c, const detail::ParamMap& p) { return r.answer(c, p); });
+    // The 2-D and 1-D products: transport only; parsing, reading and encoding are products/.
+    for (const ProductSpec& r : ProductSpecs()) {
+      const std::string kind = r.name;
+      svr_.Get("/api/v1/cubes/([^/]+)/" + kind, [this, kind, names = ParamNames(r.params)](const Req& req, Res& res) {
+        HandleProduct(req, res, names,
+                      [&kind](const Cube& c, const ParamMap& p) { return RunProduct(kind, *c.store, *c.world, p); });
       });
+    }
     svr_.Get(R"(/api/v1/cubes/([^/]+)/tiles/([^/]+)/([^/]+)/([^/]+)/([^/]+)/([^/]+))", [this](const Req& req, Res& res) {
       const std::vector<std::string> m(req.matches.begin() + 2, req.matches.end());
-      HandleProduct(req, res, detail::TileParamNames(), [m](const Cube& c, const detail::ParamMap& p) {
-        return detail::TileAnswer(*c.store, m[0], m[1], m[2], m[3], m[4], p);
+      HandleProduct(req, res, ParamNames(TileParams()), [m](const Cube& c, const ParamMap& p) {
+        return TileAnswer(*c.store, m[0], m[1], m[2], m[3], m[4], p);
       });
     });
     svr_.Post(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) {
@@ -666,6 +668,7 @@ class ServerImpl final : public Server {
 
   ServerOptions opt_;
   std::shared_ptr<BrickCache> cache_;
+  RenderCostModels cost_models_;  // budget renders' models, one per cube (by store path)
   std::unique_ptr<detail::CubeRegistry> registry_;
   std::mutex stop_mu_;
   std::condition_variable stop_cv_;

@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 
+#include <cctype>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -262,7 +263,100 @@ int IngestRank() { return detail::Comm::World().rank(); }
 int IngestRanks() { return detail::Comm::World().size(); }
 void FinalizeIngestRanks() { detail::Comm::Finalize(); }
 
-Result<IngestReport> Ingest(const IngestOptions& o) {
+
+namespace {
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// Opens the input as Ingest would, with Stokes plane `stokes`, for its SourceInfo.
+Result<std::unique_ptr<VolumeSource>> OpenForInfo(const IngestOptions& o, int stokes,
+                                                  const std::string& scratch_dir) {
+  ImageOptions io;
+  io.stokes = stokes;
+  io.memory_limit = o.memory_limit;
+  if (IsCasaImage(o.input)) return OpenCasaSource(o.input, io);
+  if (IsHdf5Name(o.input)) return OpenHdf5Source(o.input, io);
+  if (!IsFitsName(o.input)) return InvalidArgument("--stokes is for FITS, CASA and HDF5 input");
+  FitsOptions fo;
+  fo.hdu = o.hdu;
+  fo.stokes = stokes;
+  fo.scratch_dir = scratch_dir;
+  return OpenFitsSource(o.input, fo);
+}
+
+}  // namespace
+
+Result<std::vector<std::string>> ListStokes(const IngestOptions& o) {
+  std::error_code ec;
+  if (!fs::exists(o.input, ec)) return NotFound("input " + o.input + " does not exist");
+  fs::path parent = fs::absolute(o.output, ec).parent_path();
+  if (!fs::is_directory(parent, ec)) return NotFound("the folder of " + o.output + " does not exist");
+  SKYBRICK_ASSIGN_OR_RETURN(auto source, OpenForInfo(o, 0, parent.string()));
+  if (source->info().stokes_names.empty())
+    return InvalidArgument(o.input + " has no Stokes axis (CTYPE STOKES); drop --stokes");
+  return source->info().stokes_names;
+}
+
+std::string StokesOutputPath(const std::string& output, const std::string& name) {
+  std::string base = output;
+  while (base.size() > 1 && base.back() == '/') base.pop_back();
+  const std::string suffix = ".skyb";
+  if (base.size() > suffix.size() && Lower(base.substr(base.size() - suffix.size())) == suffix)
+    return base.substr(0, base.size() - suffix.size()) + "-" + name + base.substr(base.size() - suffix.size());
+  return base + "-" + name;
+}
+
+Result<std::vector<IngestReport>> IngestEachStokes(const IngestOptions& o) {
+  SKYBRICK_ASSIGN_OR_RETURN(std::vector<std::string> names, ListStokes(o));
+  std::vector<std::string> outputs;
+  for (size_t i = 0; i < names.size(); ++i) {
+    for (size_t j = 0; j < i; ++j)
+      if (Lower(names[j]) == Lower(names[i]))
+        return InvalidArgument(o.input + ": Stokes planes " + std::to_string(j) + " and " + std::to_string(i) +
+                               " are both " + names[i] + "; ingest them one by one with --stokes N");
+    outputs.push_back(StokesOutputPath(o.output, names[i]));
+    std::error_code ec;
+    if (fs::exists(fs::symlink_status(outputs.back(), ec))) {
+      if (!o.force) return AlreadyExists("store " + outputs.back() + " exists; use --force to replace it");
+      // As Ingest would refuse, but before any plane is written.
+      if (!fs::is_regular_file(fs::path(outputs.back()) / kManifestName, ec))
+        return AlreadyExists(outputs.back() + " exists and is not a skybrick store; refusing to replace it");
+    }
+  }
+  std::vector<IngestReport> reports;
+  for (size_t i = 0; i < names.size(); ++i) {
+    IngestOptions one = o;
+    one.stokes = static_cast<int>(i);
+    one.stokes_name.clear();
+    one.output = outputs[i];
+    one.command_line = o.command_line;
+    auto r = Ingest(one);
+    if (!r.ok())
+      return Status(r.status().code(), "Stokes " + names[i] + " (plane " + std::to_string(i) + "): " +
+                                           r.status().message());
+    reports.push_back(std::move(*r));
+  }
+  return reports;
+}
+
+Result<IngestReport> Ingest(const IngestOptions& o_in) {
+  if (o_in.stokes == kAllStokes) return InvalidArgument("--stokes all makes several stores: use IngestEachStokes");
+  IngestOptions o = o_in;
+  if (!o.stokes_name.empty()) {
+    SKYBRICK_ASSIGN_OR_RETURN(std::vector<std::string> names, ListStokes(o));
+    o.stokes = -1;
+    for (size_t i = 0; i < names.size() && o.stokes < 0; ++i)
+      if (Lower(names[i]) == Lower(o.stokes_name)) o.stokes = static_cast<int>(i);
+    if (o.stokes < 0) {
+      std::string all;
+      for (const auto& n : names) all += (all.empty() ? "" : " ") + n;
+      return InvalidArgument("--stokes " + o.stokes_name + ": " + o.input + " has Stokes " + all);
+    }
+    o.stokes_name.clear();
+  }
   const auto t0 = std::chrono::steady_clock::now();
   detail::Comm& comm = detail::Comm::World();
   if (comm.launched_without_mpi())
@@ -274,24 +368,33 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
     threads.emplace(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(o.threads));
   const int nthreads =
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
-  const bool fits = IsFitsName(o.input);
-  // gzip has no random access: such an input is decompressed and ingested by rank 0 alone.
-  const bool serial_only = fits && o.input.size() > 3 &&
-                           (o.input.compare(o.input.size() - 3, 3, ".gz") == 0 ||
-                            o.input.compare(o.input.size() - 3, 3, ".GZ") == 0);
+  const bool casa = IsCasaImage(o.input);
+  const bool hdf5 = !casa && IsHdf5Name(o.input);
+  const bool fits = !casa && !hdf5 && IsFitsName(o.input);
+  const bool raw = !casa && !hdf5 && !fits;
+  // gzip has no random access: such an input is decompressed and ingested by rank 0 alone. CASA,
+  // MIRIAD and HDF5 images are read by rank 0 alone too (their readers are not tested in parallel).
+  const bool serial_only = casa || hdf5 ||
+                           (fits && o.input.size() > 3 &&
+                            (o.input.compare(o.input.size() - 3, 3, ".gz") == 0 ||
+                             o.input.compare(o.input.size() - 3, 3, ".GZ") == 0));
   // Checks every rank makes alike (they see the same files).
   {
     Status st;
     std::error_code ec;
-    if (!fs::is_regular_file(o.input, ec))
-      st = fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
-                                   : NotFound("input " + o.input + " does not exist");
-    else if (fits && o.dims)
-      st = InvalidArgument("--dims is for raw input; FITS files carry their own");
-    else if (!fits && !o.dims)
-      st = InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz) and needs --dims NX,NY,NZ");
-    else if (!fits && (o.hdu >= 0 || o.stokes >= 0))
-      st = InvalidArgument("--hdu and --stokes are for FITS input");
+    if (!casa && !fs::is_regular_file(o.input, ec))
+      st = fs::is_directory(o.input, ec)
+               ? InvalidArgument(o.input + " is a folder but not a CASA image (no table.dat) or MIRIAD image")
+           : fs::exists(o.input, ec) ? InvalidArgument(o.input + " is not a regular file")
+                                     : NotFound("input " + o.input + " does not exist");
+    else if (!raw && o.dims)
+      st = InvalidArgument("--dims is for raw input; FITS, CASA and HDF5 images carry their own");
+    else if (raw && !o.dims)
+      st = InvalidArgument(o.input + " is read as raw (not .fits/.fit/.fts/.fz/.gz/.h5/.hdf5) and needs --dims NX,NY,NZ");
+    else if (raw && (o.hdu >= 0 || o.stokes >= 0))
+      st = InvalidArgument("--hdu and --stokes are for FITS, CASA and HDF5 input");
+    else if ((casa || hdf5) && o.hdu >= 0)
+      st = InvalidArgument("--hdu is for FITS input");
     SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
   }
 
@@ -301,7 +404,12 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   std::unique_ptr<VolumeSource> source;
   std::string dir;
   auto open_source = [&](const std::string& scratch_dir) -> Status {
-    if (fits) {
+    if (casa || hdf5) {
+      ImageOptions io;
+      io.stokes = o.stokes;
+      io.memory_limit = o.memory_limit;
+      SKYBRICK_ASSIGN_OR_RETURN(source, casa ? OpenCasaSource(o.input, io) : OpenHdf5Source(o.input, io));
+    } else if (fits) {
       FitsOptions fo;
       fo.hdu = o.hdu;
       fo.stokes = o.stokes;
@@ -312,7 +420,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
     }
     return Status::Ok();
   };
-  std::string shape;  // "nx ny nz bytes_per_voxel" from rank 0
+  std::string shape;  // "nx ny nz bytes_per_voxel reader_bytes" from rank 0
   std::string store_uuid;  // written into every shard (issue 14's shard identity): rank 0's
   {
     Status st;
@@ -323,12 +431,14 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
       if (st.ok()) st = open_source(builder->dir());
       if (st.ok()) {
         const SourceInfo& si = source->info();
-        int bpv = fits ? std::max<int>(1, static_cast<int>(si.file_bytes / std::max<int64_t>(1, si.dims.Volume())))
-                       : RawTypeBytes(o.dtype);
+        int bpv = fits  ? std::max<int>(1, static_cast<int>(si.file_bytes / std::max<int64_t>(1, si.dims.Volume())))
+                  : raw ? RawTypeBytes(o.dtype)
+                        : 4;
         dir = builder->dir();
         store_uuid = o.store_uuid.empty() ? builder->uuid() : o.store_uuid;
         shape = std::to_string(si.dims.x) + " " + std::to_string(si.dims.y) + " " +
-                std::to_string(si.dims.z) + " " + std::to_string(bpv);
+                std::to_string(si.dims.z) + " " + std::to_string(bpv) + " " +
+                std::to_string(si.reader_bytes);
       }
     }
     SKYBRICK_RETURN_IF_ERROR(Agree(comm, st));
@@ -338,17 +448,20 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   comm.Broadcast(&store_uuid);
   Index3 dims;
   int input_bpv = 4;
+  int64_t reader_bytes = 0;  // what the reader holds itself (a CASA image's tile cache)
   {
-    long long v[4] = {0, 0, 0, 0};
-    std::sscanf(shape.c_str(), "%lld %lld %lld %lld", &v[0], &v[1], &v[2], &v[3]);
+    long long v[5] = {0, 0, 0, 0, 0};
+    std::sscanf(shape.c_str(), "%lld %lld %lld %lld %lld", &v[0], &v[1], &v[2], &v[3], &v[4]);
     dims = {v[0], v[1], v[2]};
     input_bpv = static_cast<int>(v[3]);
+    reader_bytes = v[4];
   }
   PlanOptions po;
   po.brick = o.brick;
   po.shard_xy = o.shard_xy;
   po.input_bytes_per_voxel = input_bpv;
-  po.memory_limit = o.memory_limit;
+  // What the reader holds itself (a CASA image's tile cache) is not the plan's to spend.
+  po.memory_limit = std::max<int64_t>(1, o.memory_limit - reader_bytes);
   po.threads = nthreads;
   po.force_column = o.force_column;
   po.ranks = serial_only ? 1 : comm.size();
@@ -590,6 +703,7 @@ Result<IngestReport> Ingest(const IngestOptions& o) {
   SKYBRICK_RETURN_IF_ERROR(Agree(comm, commit));
 
   IngestReport report;
+  report.output = o.output;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   report.store_bytes = store_bytes[0];
   report.clamped = clamped;
