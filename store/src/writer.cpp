@@ -300,6 +300,17 @@ std::string Hidden(const fs::path& output, const std::string& what, long pid) {
       .string();
 }
 
+// Whether process `pid` runs. An exited one not yet reaped (a zombie: in a container whose PID 1
+// does not reap, a killed MPI rank stays one) answers kill(pid, 0) but holds nothing.
+bool ProcessAlive(long pid) {
+  if (::kill(static_cast<pid_t>(pid), 0) != 0) return false;
+  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  std::getline(f, line);
+  const size_t paren = line.rfind(')');  // "pid (comm) S ...": comm may hold spaces and parens
+  return !(paren != std::string::npos && paren + 2 < line.size() && line[paren + 2] == 'Z');
+}
+
 // Removes ".<name>.partial-<pid>" folders left by killed ingests whose process is gone.
 void RemoveStalePartials(const fs::path& output) {
   std::error_code ec;
@@ -308,7 +319,7 @@ void RemoveStalePartials(const fs::path& output) {
     const std::string name = e.path().filename().string();
     if (name.rfind(prefix, 0) != 0) continue;
     long pid = std::strtol(name.c_str() + prefix.size(), nullptr, 10);
-    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) == 0 && pid != ::getpid()) continue;
+    if (pid > 0 && ProcessAlive(pid) && pid != ::getpid()) continue;
     fs::remove_all(e.path(), ec);
   }
 }
