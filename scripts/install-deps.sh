@@ -26,6 +26,8 @@ packages=(
   python3-vtk9 xvfb
   # The fuzz smoke run (tests/fuzz/run.sh): clang with libFuzzer and the sanitizers' runtime.
   clang libclang-rt-14-dev
+  # Parallel ingest (mpirun -np N skybrick ingest) and the fleet of replicas behind a balancer.
+  openmpi-bin libopenmpi-dev haproxy curl
 )
 
 missing=()

@@ -25,6 +25,27 @@ skybrick_test(lod_test lod/roi_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp ingest/header_bytes_test.cpp)
 target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json)
+# The parallel ingest under Open MPI's mpirun (local ranks): needs MPI found at configure time.
+if(MPI_C_FOUND AND MPIEXEC_EXECUTABLE)
+  skybrick_test(mpi_ingest_test ingest/mpi_ingest_test.cpp)
+  target_link_libraries(mpi_ingest_test PRIVATE nlohmann_json::nlohmann_json)
+  target_compile_definitions(mpi_ingest_test PRIVATE SKYBRICK_MPIRUN="${MPIEXEC_EXECUTABLE}")
+else()
+  message(WARNING "mpirun not found: the parallel ingest tests are not built (scripts/install-deps.sh installs openmpi-bin)")
+endif()
+# The fleet (deploy/local-fleet.sh: replicas behind HAProxy): needs haproxy and curl.
+find_program(SKYBRICK_HAPROXY haproxy)
+find_program(SKYBRICK_CURL curl)
+if(SKYBRICK_HAPROXY AND SKYBRICK_CURL)
+  foreach(mode load reingest)
+    add_test(NAME Fleet.${mode}
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/fleet_test.py $<TARGET_FILE:skybrick>
+              ${PROJECT_SOURCE_DIR}/deploy/local-fleet.sh ${SKYBRICK_SHARED_DATA} ${mode})
+    set_tests_properties(Fleet.${mode} PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE 77)
+  endforeach()
+else()
+  message(WARNING "haproxy or curl not found: the fleet tests are not built (scripts/install-deps.sh installs them)")
+endif()
 skybrick_test(cmd_test cmd/cli_test.cpp)
 # CASA images and IDIA HDF5: inputs made at test time by ingest/radio_inputs.py.
 skybrick_test(radio_test ingest/radio_test.cpp)

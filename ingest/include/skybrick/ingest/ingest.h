@@ -28,6 +28,9 @@ struct IngestOptions {
   int shard_xy = 256;
   int64_t force_column = 0;  // expert/testing: stage-0 column edge (multiple of shard_xy), 0 = auto
   bool progress = true;
+  // The store's id, written into the manifest and every shard; empty = a fresh random one. The same
+  // input, options and id give byte-identical shards (serially or over any number of ranks).
+  std::string store_uuid;
   std::string command_line;  // recorded in the provenance
 };
 
@@ -44,7 +47,20 @@ constexpr int kAllStokes = -2;
 
 // Streams the input, writes the store atomically. On any error nothing is left at output and the
 // status says what went wrong in one sentence. options.stokes must not be kAllStokes.
+//
+// Started by an MPI launcher (`mpirun -np N`, `srun`; see docs/scale-out.md) every rank calls it with
+// the same options: each reads and writes its own z-slab of shards, rank 0 builds the small top
+// levels, merges the statistics and commits; the shard files are byte-identical to a serial
+// ingest's. A rank's error is returned on every rank (the others' say it failed elsewhere). One
+// parallel ingest per process; call FinalizeIngestRanks() before exiting.
 Result<IngestReport> Ingest(const IngestOptions& options);
+
+// This process's rank and the number of ranks (0 and 1 unless an MPI launcher started it; the first
+// call then initialises MPI).
+int IngestRank();
+int IngestRanks();
+// Ends MPI when it was initialised (no-op otherwise). Call once, after the last Ingest.
+void FinalizeIngestRanks();
 
 // The names of the planes on the input's Stokes axis (FITS or CASA image), e.g. {"I","Q","U","V"}.
 // Opens the input's header only (a .gz FITS is decompressed to a scratch file beside `output`).
