@@ -64,12 +64,12 @@ class RowWriter {
     const int64_t nsx = (hi.x - 1) / shard_xy_ - sx0 + 1, nsy = (hi.y - 1) / shard_xy_ - sy0 + 1;
     std::vector<std::pair<Method, DenseView>> views;
     for (const auto& [m, p] : planes) views.push_back({m, DenseView{p, region}});
-    std::mutex mu;
     Status first;
     tbb::parallel_for(int64_t{0}, nsx * nsy, [&](int64_t i) {
       const Index3 s{sx0 + i % nsx, sy0 + i / nsx, row};
       auto r = WriteShard(dir_, level, s, grid, views, uuid_);
-      std::lock_guard<std::mutex> lock(mu);
+      // One lock for the whole writer: rows of different levels are written at the same time.
+      std::lock_guard<std::mutex> lock(mu_);
       if (!r.ok()) {
         if (first.ok()) first = r.status();
         return;
@@ -92,6 +92,7 @@ class RowWriter {
   Index3 dims0_;
   int brick_, shard_xy_;
   std::string uuid_;  // the store's, written into every shard
+  std::mutex mu_;  // guards files_, shards_per_level_, bytes_
   std::map<std::string, FileEntry> files_;
   std::map<int, int64_t> shards_per_level_;
   int64_t bytes_ = 0;

@@ -519,7 +519,8 @@ TEST_F(AstroTest, when_a_product_is_asked_by_cli_and_http_then_the_bytes_are_ide
   EXPECT_EQ(testing::RunSkybrick("pv " + *dir_ / "stores/radio.skyb --nope 1", &err), 2);
   auto huge = Get("/api/v1/cubes/radio/pv?path=0,0;1e9,1e9");  // was std::bad_alloc, 500
   ASSERT_TRUE(huge);
-  EXPECT_EQ(huge->status, 400) << huge->body;
+  EXPECT_EQ(huge->status, 413) << huge->body;  // the PV work bound, naming the limit
+  EXPECT_NE(huge->body.find("above this server's limit"), std::string::npos) << huge->body;
   auto r = Get("/api/v1/cubes/radio/moment?level=7");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 400);
