@@ -468,7 +468,9 @@ Result<IngestReport> Ingest(const IngestOptions& o_in) {
   po.ranks = serial_only ? 1 : comm.size();
   SKYBRICK_ASSIGN_OR_RETURN(IngestPlan plan, PlanIngest(dims, po));  // alike on every rank
   const StagePlan& stage0 = plan.stages[0];
-  const auto [z0, z1] = rank < plan.ranks ? plan.RankPlanes(rank) : std::pair<int64_t, int64_t>{0, 0};
+  // Plain variables, not a structured binding: lambdas below capture them (C++17, clang).
+  const std::pair<int64_t, int64_t> planes = rank < plan.ranks ? plan.RankPlanes(rank) : std::pair<int64_t, int64_t>{0, 0};
+  const int64_t z0 = planes.first, z1 = planes.second;
   const bool busy = z1 > z0;
 
   // The other ranks open the input (when they have planes to read) and the stage-0 scratch cube that
