@@ -15,7 +15,6 @@
 #include <map>
 #include <mutex>
 #include <functional>
-#include <openvdb/io/Stream.h>
 #include <set>
 #include <tbb/task_arena.h>
 #include <sstream>
@@ -24,7 +23,7 @@
 #include "skybrick/store/checksum.h"
 #include "skybrick/store/shard_source.h"
 #include "skybrick/store/writer.h"
-#include "vdb.h"
+#include "vdb_codec.h"
 
 namespace skybrick {
 
@@ -39,7 +38,6 @@ std::string StoreIdFromPath(const std::string& path) {
 namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
-constexpr int kLeaf = 8;
 std::atomic<uint64_t> g_store_counter{1};
 
 int GridIndex(Method m) { return m == Method::kData ? 0 : (m == Method::kMax ? 1 : 2); }
@@ -50,35 +48,11 @@ std::string Hex32(uint32_t v) {
   return buf;
 }
 
-// A read-only, seekable istream buffer over verified bytes in memory (OpenVDB's io::Stream parses
-// from any istream; nothing is memory-mapped or loaded later from the file).
-class MemoryInBuf : public std::streambuf {
- public:
-  MemoryInBuf(const char* data, size_t size) {
-    char* p = const_cast<char*>(data);
-    setg(p, p, p + size);
-  }
-
- protected:
-  pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
-    const off_type base = dir == std::ios_base::beg   ? 0
-                          : dir == std::ios_base::cur ? static_cast<off_type>(gptr() - eback())
-                                                      : static_cast<off_type>(egptr() - eback());
-    const off_type p = base + off;
-    if (p < 0 || p > egptr() - eback()) return pos_type(off_type(-1));
-    setg(eback(), eback() + p, egptr());
-    return pos_type(p);
-  }
-  pos_type seekpos(pos_type p, std::ios_base::openmode m) override {
-    return seekoff(off_type(p), std::ios_base::beg, m);
-  }
-};
-
 // One shard file, read whole, verified and parsed: its grids (every voxel decoded, nothing loaded
 // later) and which of its brick columns hold data. Immutable once made, so any number of threads
 // decode bricks from it at once.
 struct ParsedShard {
-  openvdb::FloatGrid::ConstPtr grids[3];
+  std::unique_ptr<const detail::VdbShard> vdb;  // its grids, in the OpenVDB codec module
   int64_t bytes = 0;  // what the parsed trees hold in memory
 };
 
@@ -423,91 +397,18 @@ class StoreImpl final : public Store {
     // One buffer per thread, kept: its pages are faulted in once, not for every shard.
     thread_local ByteBuffer buf;
     SKYBRICK_RETURN_IF_ERROR(ReadVerified(rel, entry, &buf));
+    SKYBRICK_ASSIGN_OR_RETURN(const detail::VdbCodec* codec, detail::LoadVdbCodec());
+    SKYBRICK_ASSIGN_OR_RETURN(auto vdb, codec->ParseShard(buf.data(), buf.size(), rel, level, s, m_.store_uuid,
+                                                          grids_[static_cast<size_t>(level)]));
     auto parsed = std::make_shared<ParsedShard>();
-    openvdb::MetaMap::Ptr meta;
-    openvdb::GridPtrVecPtr grids;
-    try {
-      MemoryInBuf sb(buf.data(), buf.size());
-      std::istream is(&sb);
-      openvdb::io::Stream vs(is, /*delayLoad=*/false);
-      meta = vs.getMetadata();
-      grids = vs.getGrids();
-    } catch (const std::exception& e) {
-      return DataLoss("store file " + rel + " cannot be parsed: " + e.what());
-    } catch (...) {
-      return DataLoss("store file " + rel + " cannot be parsed");
-    }
-    if (!meta || !grids) return DataLoss("store file " + rel + " cannot be parsed");
-    if (!m_.store_uuid.empty()) {
-      // Identity: a shard of another store, level or place (a swap, a copy) is refused even when
-      // its bytes match a manifest entry.
-      auto str = [&](const char* k) {
-        auto v = meta->getMetadata<openvdb::StringMetadata>(k);
-        return v ? v->value() : std::string("(none)");
-      };
-      auto i64 = [&](const char* k) -> int64_t {
-        if (auto v = meta->getMetadata<openvdb::Int64Metadata>(k)) return v->value();
-        if (auto v = meta->getMetadata<openvdb::Int32Metadata>(k)) return v->value();
-        return -1;
-      };
-      const std::string uuid = str("skybrick_store");
-      const int64_t l = i64("skybrick_level"), x = i64("skybrick_shard_x"), y = i64("skybrick_shard_y"),
-                    z = i64("skybrick_shard_z");
-      if (uuid != m_.store_uuid)
-        return DataLoss("store file " + rel + " belongs to another store (store " + uuid +
-                        ", this store is " + m_.store_uuid + ")");
-      if (l != level || x != s.x || y != s.y || z != s.z)
-        return DataLoss("store file " + rel + " is in the wrong place: it holds level " +
-                        std::to_string(l) + " shard (" + std::to_string(x) + "," + std::to_string(y) +
-                        "," + std::to_string(z) + ")");
-    }
-    const Box3 sbox = grids_[static_cast<size_t>(level)].ShardBox(s);
-    for (Method method : level == 0 ? std::vector<Method>{Method::kData}
-                                    : std::vector<Method>{Method::kMax, Method::kMean}) {
-      openvdb::FloatGrid::Ptr g;
-      for (const auto& gb : *grids)
-        if (gb && gb->getName() == MethodName(method)) g = openvdb::gridPtrCast<openvdb::FloatGrid>(gb);
-      if (!g)
-        return DataLoss("store file " + rel + " has no float grid '" + MethodName(method) + "'");
-      // Leaves outside the shard's box are never read, but a verified file has none.
-      const openvdb::CoordBBox bb = g->evalActiveVoxelBoundingBox();
-      if (!bb.empty() &&
-          (bb.min().x() < sbox.inclusive_min().x || bb.min().y() < sbox.inclusive_min().y ||
-           bb.min().z() < sbox.inclusive_min().z || bb.max().x() >= sbox.exclusive_max().x ||
-           bb.max().y() >= sbox.exclusive_max().y || bb.max().z() >= sbox.exclusive_max().z))
-        return DataLoss("store file " + rel + " holds voxels outside its shard");
-      parsed->bytes += static_cast<int64_t>(g->tree().memUsage());
-      parsed->grids[GridIndex(method)] = g;
-    }
+    parsed->bytes = vdb->MemoryBytes();
+    parsed->vdb = std::move(vdb);
     return parsed;
   }
 
   // Occupancy of every grid of a parsed shard: which brick columns hold an active leaf or tile.
   void MarkOccupancy(const LevelGrid& grid, Index3 s, const ParsedShard& p, ShardSlot* slot) const {
-    const int64_t per = grid.shard_xy / grid.brick;
-    const Box3 sbox = grid.ShardBox(s);
-    for (int g = 0; g < 3; ++g) {
-      if (!p.grids[g]) continue;
-      auto& occ = slot->occupied[g];
-      occ.assign(static_cast<size_t>(per * per), 0);
-      const auto& tree = p.grids[g]->tree();
-      auto mark = [&](const openvdb::CoordBBox& bb) {
-        for (int64_t y = bb.min().y(); y <= bb.max().y(); y += grid.brick)
-          for (int64_t x = bb.min().x(); x <= bb.max().x(); x += grid.brick) {
-            if (!sbox.Contains(Index3{x, y, sbox.inclusive_min().z})) continue;
-            occ[static_cast<size_t>(LocalBrick(grid, {x / grid.brick, y / grid.brick, 0}))] = 1;
-          }
-      };
-      for (auto it = tree.cbeginLeaf(); it; ++it)
-        mark(openvdb::CoordBBox(it->origin(), it->origin().offsetBy(kLeaf - 1)));
-      auto vit = tree.cbeginValueOn();
-      vit.setMaxDepth(openvdb::FloatTree::RootNodeType::LEVEL - 1);  // tiles only
-      for (; vit; ++vit) {
-        openvdb::CoordBBox bb;
-        vit.getBoundingBox(bb);
-        mark(bb);
-      }
-    }
+    p.vdb->MarkOccupancy(grid, s, slot->occupied);
     slot->occupancy_known.store(true, std::memory_order_release);
   }
 
@@ -562,89 +463,6 @@ class StoreImpl final : public Store {
     return p;
   }
 
-  // Decodes one brick from a parsed shard into a new Brick; null when it holds no finite voxel.
-  // OpenVDB leaves are z fastest, bricks x fastest: each leaf is transposed into place. A brick
-  // made only of full leaves and tiles (the common case inside a cube) is written once, without
-  // the NaN fill first.
-  std::shared_ptr<Brick> DecodeBrick(const LevelGrid& grid, const openvdb::FloatTree& tree,
-                                     Index3 brick) const {
-    const int b = grid.brick;
-    const Box3 box = grid.BrickBox(brick);
-    const Index3 o = {brick.x * b, brick.y * b, brick.z * b};
-    const Index3 lo = box.inclusive_min(), hi = box.exclusive_max();
-    // First pass: what covers each 8^3 block (a leaf, a tile, or nothing).
-    struct Part {
-      const openvdb::FloatTree::LeafNodeType* leaf;
-      float tile;
-      int kind;  // 0 blank, 1 tile, 2 full leaf, 3 partial leaf
-      int64_t x, y, z;
-    };
-    thread_local std::vector<Part> parts;
-    parts.clear();
-    bool full = box.shape() == Index3{b, b, b};
-    bool any = false;
-    for (int64_t z = lo.z; z < hi.z; z += kLeaf)
-      for (int64_t y = lo.y; y < hi.y; y += kLeaf)
-        for (int64_t x = lo.x; x < hi.x; x += kLeaf) {
-          const openvdb::Coord c(static_cast<int>(x), static_cast<int>(y), static_cast<int>(z));
-          Part p{nullptr, 0.f, 0, x, y, z};
-          if (const auto* leaf = tree.probeConstLeaf(c)) {
-            const auto& mask = leaf->getValueMask();
-            if (!mask.isOff()) p = Part{leaf, 0.f, mask.isOn() ? 2 : 3, x, y, z};
-          } else if (tree.probeValue(c, p.tile)) {
-            p.kind = 1;
-          }
-          full &= p.kind == 1 || p.kind == 2;
-          any |= p.kind != 0;
-          parts.push_back(p);
-        }
-    if (!any) return nullptr;
-    auto out = std::make_shared<Brick>();
-    const size_t n3 = static_cast<size_t>(b) * b * b;
-    if (full) out->values.resize(n3);
-    else out->values.assign(n3, kNaN);
-    float* v = out->values.data();
-    for (const Part& p : parts) {
-      if (p.kind == 0) continue;
-      float* base = v + ((p.z - o.z) * b + (p.y - o.y)) * b + (p.x - o.x);
-      if (p.kind == 1) {
-        for (int lz = 0; lz < kLeaf; ++lz)
-          for (int ly = 0; ly < kLeaf; ++ly) std::fill_n(base + (lz * b + ly) * b, kLeaf, p.tile);
-        continue;
-      }
-      const float* data = p.leaf->buffer().data();
-      if (p.kind == 2) {
-        for (int lz = 0; lz < kLeaf; ++lz)
-          for (int ly = 0; ly < kLeaf; ++ly) {
-            float* row = base + (lz * b + ly) * b;
-            for (int lx = 0; lx < kLeaf; ++lx) row[lx] = data[(lx << 6) | (ly << 3) | lz];
-          }
-        continue;
-      }
-      const auto& mask = p.leaf->getValueMask();
-      for (auto it = mask.beginOn(); it; ++it) {
-        const openvdb::Index i = it.pos();
-        const int lx = static_cast<int>(i >> 6), ly = static_cast<int>((i >> 3) & 7), lz = static_cast<int>(i & 7);
-        base[(lz * b + ly) * b + lx] = data[i];
-      }
-    }
-    float mn = std::numeric_limits<float>::infinity(), mx = -mn;
-    int64_t n = 0;
-    for (size_t i = 0; i < n3; ++i) {
-      const float x = v[i];
-      if (x == x) {
-        mn = std::min(mn, x);
-        mx = std::max(mx, x);
-        ++n;
-      }
-    }
-    if (n == 0) return nullptr;
-    out->min = mn;
-    out->max = mx;
-    out->finite_count = n;
-    return out;
-  }
-
   // The bricks `bricks` (all in one shard) of grid `method`: each from the cache, blank from the
   // shard's occupancy, or decoded (in parallel) from the shard read once. Calls fn(i, brick or null)
   // once per brick, from any thread. `wanted` (with keep) is a brick the caller needs even if the
@@ -678,14 +496,14 @@ class StoreImpl final : public Store {
     }
     if (missing.empty()) return Status::Ok();
     SKYBRICK_ASSIGN_OR_RETURN(auto parsed, GetParsed(level, s, stats));
-    const auto& tree = parsed->grids[g]->tree();
+    const detail::VdbShard& vdb = *parsed->vdb;
     std::atomic<int64_t> touched{0}, loaded{0};
     std::mutex keep_mu;
     // Isolated: a worker waiting here must not pick up an outer task that needs this shard's lock.
     tbb::this_task_arena::isolate([&] {
       tbb::parallel_for(size_t{0}, missing.size(), [&](size_t k) {
         const size_t i = missing[k];
-        std::shared_ptr<Brick> brick = DecodeBrick(grid, tree, bricks[i]);
+        std::shared_ptr<Brick> brick = vdb.DecodeBrick(g, grid, bricks[i]);
         if (brick) {
           ++touched;
           ++loaded;
@@ -766,7 +584,6 @@ class StoreImpl final : public Store {
 }  // namespace
 
 Result<std::shared_ptr<Store>> Store::Open(const std::string& path_text, StoreOptions options) {
-  detail::InitVdb();
   std::string path = path_text;
   while (path.size() > 1 && path.back() == '/') path.pop_back();
   std::error_code ec;

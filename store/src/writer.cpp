@@ -13,122 +13,15 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <openvdb/io/File.h>
-#include <openvdb/openvdb.h>
 
 #include "skybrick/store/checksum.h"
-#include "vdb.h"
+#include "vdb_codec.h"
 
 namespace skybrick {
 
 namespace fs = std::filesystem;
 
 namespace {
-
-constexpr int kLeaf = 8;  // OpenVDB's leaf edge (FloatTree is Tree4<float, 5, 4, 3>)
-
-// Gathers one 8^3 leaf block from a dense view (blank outside the view) and adds it to the tree:
-// nothing when blank, a tile when every voxel is finite with identical bits, a leaf otherwise.
-// Returns whether anything was added. The source is walked row by row (x fastest) and scattered
-// into OpenVDB's z-fastest leaf order, which stays in L1.
-bool AddLeafBlock(openvdb::FloatTree& tree, const DenseView& view, Index3 origin) {
-  alignas(64) float block[kLeaf * kLeaf * kLeaf];
-  uint64_t mask[kLeaf] = {0};  // OpenVDB's NodeMask<3> words: word x holds bit (y << 3 | z)
-  const Index3 vmin = view.region.inclusive_min();
-  const Index3 vshape = view.region.shape();
-  const int64_t ox = origin.x - vmin.x, oy = origin.y - vmin.y, oz = origin.z - vmin.z;
-  const bool inside = ox >= 0 && oy >= 0 && oz >= 0 && ox + kLeaf <= vshape.x &&
-                      oy + kLeaf <= vshape.y && oz + kLeaf <= vshape.z;
-  int finite = 0;
-  for (int z = 0; z < kLeaf; ++z) {
-    for (int y = 0; y < kLeaf; ++y) {
-      const int64_t gy = oy + y, gz = oz + z;
-      const bool row_in = inside || (gy >= 0 && gz >= 0 && gy < vshape.y && gz < vshape.z);
-      const float* row = row_in ? view.values + (gz * vshape.y + gy) * vshape.x + ox : nullptr;
-      for (int x = 0; x < kLeaf; ++x) {
-        float v = std::numeric_limits<float>::quiet_NaN();
-        if (row && (inside || (ox + x >= 0 && ox + x < vshape.x))) v = row[x];
-        const bool ok = std::isfinite(v);
-        finite += ok;
-        mask[x] |= static_cast<uint64_t>(ok) << ((y << 3) | z);
-        block[(x << 6) | (y << 3) | z] = ok ? v : 0.f;
-      }
-    }
-  }
-  if (finite == 0) return false;
-  const openvdb::Coord c(static_cast<openvdb::Int32>(origin.x), static_cast<openvdb::Int32>(origin.y),
-                         static_cast<openvdb::Int32>(origin.z));
-  if (finite == kLeaf * kLeaf * kLeaf) {
-    uint32_t first;
-    std::memcpy(&first, &block[0], 4);
-    bool constant = true;
-    for (int i = 1; i < 512 && constant; ++i) {
-      uint32_t b;
-      std::memcpy(&b, &block[i], 4);
-      constant = (b == first);
-    }
-    if (constant) {
-      tree.addTile(1, c, block[0], true);
-      return true;
-    }
-  }
-  auto* leaf = new openvdb::FloatTree::LeafNodeType(c, 0.f, false);
-  std::memcpy(leaf->buffer().data(), block, sizeof block);
-  auto& vm = leaf->getValueMask();
-  for (int w = 0; w < kLeaf; ++w) vm.template getWord<uint64_t>(static_cast<openvdb::Index>(w)) = mask[w];
-  tree.addLeaf(leaf);
-  return true;
-}
-
-// A seekable output buffer (OpenVDB patches grid offsets after writing them) that keeps its
-// capacity between shards, so writing a shard allocates and faults in no new memory.
-class MemoryStreamBuf : public std::streambuf {
- public:
-  void Reset() { size_ = pos_ = 0; }
-  const char* data() const { return buf_.data(); }
-  size_t size() const { return size_; }
-
- protected:
-  std::streamsize xsputn(const char* s, std::streamsize n) override {
-    const size_t end = pos_ + static_cast<size_t>(n);
-    if (end > buf_.size()) buf_.resize(std::max(end, buf_.size() * 3 / 2 + 4096));
-    std::memcpy(buf_.data() + pos_, s, static_cast<size_t>(n));
-    pos_ = end;
-    size_ = std::max(size_, pos_);
-    return n;
-  }
-  int_type overflow(int_type c) override {
-    if (c == traits_type::eof()) return traits_type::not_eof(c);
-    const char ch = traits_type::to_char_type(c);
-    xsputn(&ch, 1);
-    return c;
-  }
-  pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
-    const off_type base = dir == std::ios_base::beg   ? 0
-                          : dir == std::ios_base::cur ? static_cast<off_type>(pos_)
-                                                      : static_cast<off_type>(size_);
-    const off_type p = base + off;
-    if (p < 0) return pos_type(off_type(-1));
-    pos_ = static_cast<size_t>(p);
-    return pos_type(p);
-  }
-  pos_type seekpos(pos_type p, std::ios_base::openmode m) override {
-    return seekoff(off_type(p), std::ios_base::beg, m);
-  }
-
- private:
-  std::vector<char> buf_;
-  size_t size_ = 0, pos_ = 0;
-};
-
-// io::File::write is an ofstream around Archive::write(os, grids, seekable=true, meta); this is the
-// same call on a memory buffer, so the file is byte-identical and its checksum needs no re-read.
-class MemoryArchive : public openvdb::io::Archive {
- public:
-  void WriteTo(std::ostream& os, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& meta) {
-    write(os, grids, /*seekable=*/true, meta);
-  }
-};
 
 Status WriteWhole(const std::string& path, const char* data, size_t size) {
   int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -154,89 +47,30 @@ Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Ind
                                     const LevelGrid& grid,
                                     const std::vector<std::pair<Method, DenseView>>& views,
                                     const std::string& store_uuid) {
-  detail::InitVdb();
-  const Box3 box = grid.ShardBox(shard);
-  openvdb::GridPtrVec grids;
-  bool any = false;
-  const double voxel = std::ldexp(1.0, level);
-  for (const auto& [method, view] : views) {
-    auto g = openvdb::FloatGrid::create(0.f);
-    g->setName(MethodName(method));
-    auto xform = openvdb::math::Transform::createLinearTransform(voxel);
-    // Voxel (i,j,k) of level L fills [i*2^L, (i+1)*2^L) of level-0 space: its centre is (i+0.5)*2^L.
-    xform->postTranslate(openvdb::Vec3d(0.5 * voxel));
-    g->setTransform(xform);
-    g->insertMeta("skybrick_level", openvdb::Int32Metadata(level));
-    g->insertMeta("skybrick_method", openvdb::StringMetadata(MethodName(method)));
-    auto& tree = g->tree();
-    const Index3 lo = box.inclusive_min(), hi = box.exclusive_max();
-    for (int64_t z = lo.z; z < hi.z; z += kLeaf)
-      for (int64_t y = lo.y; y < hi.y; y += kLeaf)
-        for (int64_t x = lo.x; x < hi.x; x += kLeaf) any |= AddLeafBlock(tree, view, {x, y, z});
-    grids.push_back(g);
-  }
+  // Encoded first: a blank shard makes no folder.
   ShardWriteResult result;
-  if (!any) return result;
-  result.relative_path = ShardPath(level, shard);
-  const fs::path path = fs::path(store_dir) / result.relative_path;
+  const std::string rel = ShardPath(level, shard);
+  const fs::path path = fs::path(store_dir) / rel;
+  SKYBRICK_ASSIGN_OR_RETURN(const detail::VdbCodec* codec, detail::LoadVdbCodec());
+  std::pair<const char*, size_t> bytes;
+  SKYBRICK_RETURN_IF_ERROR(codec->EncodeShard(level, shard, grid, views, store_uuid, path.string(), &bytes));
+  if (bytes.second == 0) return result;
+  result.relative_path = rel;
   std::error_code ec;
   fs::create_directories(path.parent_path(), ec);
   if (ec) return IoError("cannot create folder " + path.parent_path().string() + ": " + ec.message());
-  thread_local MemoryStreamBuf buffer;
-  buffer.Reset();
-  try {
-    std::ostream os(&buffer);
-    MemoryArchive archive;
-    archive.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
-    openvdb::MetaMap meta;
-    meta.insertMeta("creator", openvdb::StringMetadata("skybrick"));
-    // The shard's identity, checked by the reader against where it found the file.
-    if (!store_uuid.empty()) meta.insertMeta("skybrick_store", openvdb::StringMetadata(store_uuid));
-    meta.insertMeta("skybrick_level", openvdb::Int32Metadata(level));
-    meta.insertMeta("skybrick_shard_x", openvdb::Int64Metadata(shard.x));
-    meta.insertMeta("skybrick_shard_y", openvdb::Int64Metadata(shard.y));
-    meta.insertMeta("skybrick_shard_z", openvdb::Int64Metadata(shard.z));
-    openvdb::GridCPtrVec cgrids(grids.begin(), grids.end());
-    archive.WriteTo(os, cgrids, meta);
-    if (!os) return IoError("cannot encode " + path.string());
-  } catch (const std::exception& e) {
-    return IoError("cannot encode " + path.string() + ": " + e.what());
-  }
-  SKYBRICK_RETURN_IF_ERROR(WriteWhole(path.string(), buffer.data(), buffer.size()));
-  result.entry.size = static_cast<int64_t>(buffer.size());
-  result.entry.crc32c = Crc32c(0, buffer.data(), buffer.size());
+  const char* data = bytes.first;
+  const size_t size = bytes.second;
+  SKYBRICK_RETURN_IF_ERROR(WriteWhole(path.string(), data, size));
+  result.entry.size = static_cast<int64_t>(size);
+  result.entry.crc32c = Crc32c(0, data, size);
   return result;
 }
 
 Status ScanShardValues(const std::string& file, Method method,
                        const std::function<void(const float*, size_t)>& fn) {
-  detail::InitVdb();
-  try {
-    openvdb::io::File f(file);
-    f.open(/*delayLoad=*/false);
-    auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid(MethodName(method)));
-    if (!grid) return DataLoss(file + ": grid '" + MethodName(method) + "' is not float");
-    float run[512];
-    for (auto it = grid->tree().cbeginLeaf(); it; ++it) {
-      const float* data = it->buffer().data();
-      size_t n = 0;
-      for (auto v = it->cbeginValueOn(); v; ++v) run[n++] = data[v.pos()];
-      fn(run, n);
-    }
-    auto vit = grid->tree().cbeginValueOn();
-    vit.setMaxDepth(openvdb::FloatTree::RootNodeType::LEVEL - 1);
-    for (; vit; ++vit) {
-      std::fill(run, run + 512, *vit);
-      for (openvdb::Index64 left = vit.getVoxelCount(); left > 0;) {
-        const size_t n = static_cast<size_t>(std::min<openvdb::Index64>(left, 512));
-        fn(run, n);
-        left -= n;
-      }
-    }
-  } catch (const std::exception& e) {
-    return DataLoss("store file " + file + " is corrupt: " + e.what());
-  }
-  return Status::Ok();
+  SKYBRICK_ASSIGN_OR_RETURN(const detail::VdbCodec* codec, detail::LoadVdbCodec());
+  return codec->ScanShardValues(file, method, fn);
 }
 
 Result<FileEntry> ChecksumFile(const std::string& path) {
