@@ -271,6 +271,59 @@ TEST(Cli, when_a_command_writes_no_image_then_openimageio_is_never_loaded_and_re
   EXPECT_EQ(testing::ReadBytes(t / "r.png").substr(1, 3), "PNG");
 }
 
+TEST(Cli, when_a_command_reads_no_shard_then_openvdb_is_never_loaded_and_the_first_shard_loads_it) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
+  const std::string store = testing::IngestCube(t.path(), c, "c", 8, 16);
+  ASSERT_FALSE(store.empty());
+  for (const std::string& args : {std::string("--help"), "info " + store, "info --json " + store}) {
+    const std::string loaded = LoadedObjects(args);
+    ASSERT_NE(loaded.find("libskybrick_store"), std::string::npos) << "LD_DEBUG listed nothing: " << args;
+    EXPECT_EQ(loaded.find("libopenvdb"), std::string::npos) << args;
+    EXPECT_EQ(loaded.find("libskybrick_vdb_codec"), std::string::npos) << args;
+  }
+  // A read of a shard and an ingest that writes one load the module, and OpenVDB with it.
+  for (const std::string& args :
+       {"roi " + store + " --box 3:4,3:4,0:8 --level 0 --format f32 -o " + (t / "s.f32"),
+        "ingest " + (t / "c.raw") + " " + (t / "d.skyb") + " --dims 16,16,8"}) {
+    const std::string loaded = LoadedObjects(args);
+    EXPECT_NE(loaded.find("libskybrick_vdb_codec.so"), std::string::npos) << args;
+    EXPECT_NE(loaded.find("libopenvdb"), std::string::npos) << args;
+  }
+  // The spectrum read through the module is the cube's.
+  const std::string spectrum = testing::ReadBytes(t / "s.f32");
+  ASSERT_EQ(spectrum.size(), 8 * sizeof(float));
+  for (int z = 0; z < 8; ++z) {
+    float v;
+    std::memcpy(&v, spectrum.data() + z * sizeof(float), sizeof v);
+    const float want = c.at(3, 3, z);
+    if (std::isnan(want)) EXPECT_TRUE(std::isnan(v)) << z;
+    else EXPECT_EQ(v, want) << z;
+  }
+}
+
+TEST(Cli, when_the_openvdb_codec_module_is_missing_then_a_shard_read_fails_with_one_line_naming_it) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
+  const std::string store = testing::IngestCube(t.path(), c, "c", 8, 16);
+  ASSERT_FALSE(store.empty());
+  // SKYBRICK_VDB_CODEC is tried first; a file that is no module is an error, not a fallback.
+  testing::WriteBytes(t / "bogus.so", "not an ELF file");
+  const std::string env = "SKYBRICK_VDB_CODEC=" + (t / "bogus.so") + " " + SKYBRICK_BIN;
+  for (const std::string& args :
+       {" roi " + store + " --box 3:4,3:4,0:8 --level 0 --format f32 -o " + (t / "s.f32"),
+        " ingest " + (t / "c.raw") + " " + (t / "d.skyb") + " --dims 16,16,8"}) {
+    const int rc = std::system((env + args + " 2>" + (t / "err")).c_str());
+    EXPECT_EQ(WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, 1) << args;
+    const std::string err = testing::ReadBytes(t / "err");
+    EXPECT_NE(err.find("bogus.so"), std::string::npos) << args << ": " << err;
+    EXPECT_EQ(Lines(err), 1) << args << ": " << err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(t / "d.skyb"));
+  // A command that reads no shard does not need the module.
+  EXPECT_EQ(std::system((env + " info " + store + " >/dev/null 2>&1").c_str()), 0);
+}
+
 TEST(Cli, when_the_image_codecs_module_is_missing_then_render_fails_with_one_line_naming_it) {
   TempDir t;
   testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
