@@ -11,6 +11,22 @@ namespace skybrick::detail {
 
 namespace {
 
+// RTLD_DEEPBIND: libopenvdb binds its ~70,000 references to its own symbols (and its libraries')
+// before it searches the executable's ~50 objects, so loading it costs what it cost at startup
+// (without it, +20-25 ms of symbol lookups). The sanitizers' runtimes refuse it.
+#if defined(__SANITIZE_ADDRESS__)
+#define SKYBRICK_NO_DEEPBIND 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define SKYBRICK_NO_DEEPBIND 1
+#endif
+#endif
+#ifdef SKYBRICK_NO_DEEPBIND
+constexpr int kDlopenFlags = RTLD_NOW | RTLD_LOCAL;
+#else
+constexpr int kDlopenFlags = RTLD_NOW | RTLD_LOCAL | RTLD_DEEPBIND;
+#endif
+
 std::string Folder(const std::string& path) {
   const size_t slash = path.rfind('/');
   return slash == std::string::npos ? "." : path.substr(0, slash);
@@ -54,7 +70,7 @@ Result<const VdbCodec*> LoadVdbCodec() {
       }
       // Kept loaded for the life of the process (OpenVDB has global state, and parsed shards
       // hold the module's code).
-      void* module = ::dlopen(place.c_str(), RTLD_NOW | RTLD_LOCAL);
+      void* module = ::dlopen(place.c_str(), kDlopenFlags);
       if (!module) {
         error = std::string("cannot load ") + place + ": " + ::dlerror();
         return;
