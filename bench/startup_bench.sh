@@ -2,7 +2,8 @@
 # Startup cost of commands that write no image (issue #14): `skybrick --help`, `info` and a
 # one-spectrum `roi` of the l1448 sample cube (53 values, level 0), each run 10 times; per command
 # the median wall time, user+system CPU time and peak RSS (ru_maxrss, which counts the pages of
-# shared libraries the process touched), and the shared objects it loaded (LD_DEBUG=files).
+# shared libraries the process touched), the shared objects it loaded (LD_DEBUG=files) and whether
+# OpenImageIO and OpenVDB were among them.
 # The same for an older build when given, side by side in one run.
 #   bench/startup_bench.sh [SKYBRICK] [OLD_SKYBRICK]
 # Prints a Markdown table; needs python3.
@@ -34,17 +35,18 @@ def objects(argv):
     for f in glob.glob(out + ".*"): os.remove(f)
     run(argv, dict(os.environ, LD_DEBUG="files", LD_DEBUG_OUTPUT=out))
     text = "".join(open(f, errors="replace").read() for f in glob.glob(out + ".*"))
-    return text.count("calling init:"), "OpenImageIO" in text
+    return text.count("calling init:"), "OpenImageIO" in text, "libopenvdb" in text
 
-print("| build | command | wall ms (median of 10) | CPU ms | peak RSS MiB | shared objects | OpenImageIO |")
-print("|---|---|---|---|---|---|---|")
+print("| build | command | wall ms (median of 10) | CPU ms | peak RSS MiB | shared objects | OpenImageIO | OpenVDB |")
+print("|---|---|---|---|---|---|---|---|")
 for label, b in zip(["this", "old"], bins):
     for name, args in cmds:
         argv = [b] + args
         run(argv)  # page cache warm
         rs = [run(argv) for _ in range(10)]
-        n, oiio = objects(argv)
-        print("| %s | %s | %.1f | %.1f | %.1f | %d | %s |" % (
+        n, oiio, vdb = objects(argv)
+        print("| %s | %s | %.1f | %.1f | %.1f | %d | %s | %s |" % (
             label, name, 1e3 * statistics.median(r[0] for r in rs), 1e3 * statistics.median(r[1] for r in rs),
-            statistics.median(r[2] for r in rs), n, "loaded" if oiio else "not loaded"))
+            statistics.median(r[2] for r in rs), n, "loaded" if oiio else "not loaded",
+            "loaded" if vdb else "not loaded"))
 PY
