@@ -104,7 +104,7 @@ Result<SpectralOptions> SpectralParams(const ParamMap& p, const Manifest& m) {
   }
   if (auto v = Get(p, "restfreq")) {
     SKYBRICK_ASSIGN_OR_RETURN(double f, ParseDouble(*v, "restfreq"));
-    if (!(f > 0) || !std::isfinite(f)) return InvalidArgument("restfreq " + *v + " must be a positive frequency in Hz");
+    if (!(f >= 1) || !(f <= 1e30)) return InvalidArgument("restfreq " + *v + " must be a frequency in Hz, 1 to 1e30");
     o.restfreq = f;
   }
   auto w = SpectralWorld(m, o);

@@ -15,6 +15,7 @@
 #include "common/test_util.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
+#include "skybrick/products/product.h"
 #include "skybrick/products/products.h"
 #include "skybrick/lod/world.h"
 #include "skybrick/store/pyramid.h"
@@ -504,11 +505,21 @@ TEST_F(AstroTest, when_a_product_is_asked_by_cli_and_http_then_the_bytes_are_ide
     EXPECT_EQ(cli.size(), http.size());
     EXPECT_TRUE(cli == http);
   }
+  // The OpenAPI document lists each product's parameters from the table that parses them.
+  const json api = json::parse(Body("/api/v1/openapi.json"));
+  for (const ProductSpec& spec : ProductSpecs()) {
+    const json& params = api["paths"]["/api/v1/cubes/{id}/" + std::string(spec.name)]["get"]["parameters"];
+    ASSERT_EQ(params.size(), spec.params.size() + 1) << spec.name;  // + the path's id
+    for (size_t i = 0; i < spec.params.size(); ++i) EXPECT_EQ(params[i + 1]["name"], spec.params[i].name);
+  }
   // Bad input: one line on stderr, exit 1 (a bad value) or 2 (a bad option).
   std::string err;
   EXPECT_EQ(testing::RunSkybrick("moment " + *dir_ / "stores/radio.skyb --level 7", &err), 1);
   EXPECT_EQ(err, "skybrick moment: error: level 7 does not exist (levels 0..2)\n");
   EXPECT_EQ(testing::RunSkybrick("pv " + *dir_ / "stores/radio.skyb --nope 1", &err), 2);
+  auto huge = Get("/api/v1/cubes/radio/pv?path=0,0;1e9,1e9");  // was std::bad_alloc, 500
+  ASSERT_TRUE(huge);
+  EXPECT_EQ(huge->status, 400) << huge->body;
   auto r = Get("/api/v1/cubes/radio/moment?level=7");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 400);
