@@ -16,6 +16,8 @@ struct IngestArgs {
   std::string input, output, dims, dtype = "f32", endian = "little", memory = "1GiB";
   std::string stokes;
   int hdu = -1, threads = 0, brick = 32, shard = 256;
+  int64_t column = 0;
+  std::string store_uuid;
   bool force = false, quiet = false;
 };
 
@@ -43,7 +45,10 @@ Runner AddIngest(CLI::App& app) {
       "FITS when it ends in .fits .fit .fts .fz or .gz, else raw.\n"
       "The input is streamed: peak memory stays under --memory-limit whatever the cube size.\n"
       "Example: skybrick ingest cube.fits cube.skyb\n"
-      "         skybrick ingest cube.raw cube.skyb --dims 853,384,431 --dtype f32");
+      "         skybrick ingest cube.raw cube.skyb --dims 853,384,431 --dtype f32\n"
+      "In parallel over MPI (each rank reads and writes its own z-slab; the same options on every\n"
+      "rank, --memory-limit and --threads per rank; .gz, CASA and HDF5 input by rank 0 alone):\n"
+      "         mpirun -np 4 skybrick ingest cube.fits cube.skyb   (see docs/scale-out.md)");
   app.add_option("INPUT", a->input, "Raw, FITS or IDIA HDF5 cube, or CASA/MIRIAD image folder")->required();
   app.add_option("OUTPUT", a->output, "Store folder to create (by convention NAME.skyb)")->required();
   app.add_option("--dims", a->dims, "Raw only: NX,NY,NZ (x fastest in the file)");
@@ -64,6 +69,12 @@ Runner AddIngest(CLI::App& app) {
       ->capture_default_str();
   app.add_flag("--force", a->force, "Replace an existing store (only once the new one is complete)");
   app.add_flag("-q,--quiet", a->quiet, "No progress on stderr");
+  app.add_option("--store-uuid", a->store_uuid,
+                 "Store id to record (default: a random one); the same input, options and id give "
+                 "byte-identical shard files");
+  // Expert/testing: the stage-0 column edge (a multiple of --shard), as if the planes were too wide
+  // for the memory limit. Hidden from --help.
+  app.add_option("--column", a->column, "")->group("")->check(CLI::PositiveNumber);
   return [a]() -> int {
     IngestOptions o;
     o.input = a->input;
@@ -101,19 +112,42 @@ Runner AddIngest(CLI::App& app) {
     o.force = a->force;
     o.brick = a->brick;
     o.shard_xy = a->shard;
+    o.force_column = a->column;
+    if (!a->store_uuid.empty()) {
+      bool valid = a->store_uuid.size() <= 64;
+      for (char c : a->store_uuid) valid = valid && (std::isalnum(static_cast<unsigned char>(c)) || c == '-');
+      if (!valid) {
+        Fail("ingest", "--store-uuid '" + a->store_uuid + "' must be up to 64 letters, digits and '-'");
+        return 2;
+      }
+    }
+    o.store_uuid = a->store_uuid;
     o.progress = !a->quiet;
     o.command_line = "skybrick ingest " + a->input + " " + a->output;
     if (!a->stokes.empty()) o.command_line += " --stokes " + a->stokes;
     std::vector<IngestReport> reports;
+    Status failed;
     if (all_stokes) {
       auto r = IngestEachStokes(o);
-      if (!r.ok()) return Fail("ingest", r.status().message());
-      reports = std::move(*r);
+      if (!r.ok()) failed = r.status();
+      else reports = std::move(*r);
     } else {
       auto r = Ingest(o);
-      if (!r.ok()) return Fail("ingest", r.status().message());
-      reports.push_back(std::move(*r));
+      if (!r.ok()) failed = r.status();
+      else reports.push_back(std::move(*r));
     }
+    if (!failed.ok()) {
+      // Each rank says what it knows before MPI_Finalize (collective), so that no rank has exited,
+      // and made mpirun end the others, before they have said theirs.
+      const int rc = IngestRanks() > 1
+                         ? Fail("ingest", "rank " + std::to_string(IngestRank()) + ": " + failed.message())
+                         : Fail("ingest", failed.message());
+      std::fflush(stderr);
+      FinalizeIngestRanks();
+      return rc;
+    }
+    FinalizeIngestRanks();
+    if (IngestRank() != 0) return 0;  // rank 0 reports
     for (const IngestReport& r : reports) {
       if (all_stokes && !a->quiet) std::fprintf(stderr, "skybrick ingest: wrote %s\n", r.output.c_str());
       if (r.clamped > 0)

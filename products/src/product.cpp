@@ -783,6 +783,32 @@ std::string RenumberAxis1To2(const std::string& card) {
   return out + card.substr(8);
 }
 
+// The work of a PV slice grows with its path's length, its width and its channels: each is
+// bounded, and so is their product, before any of it is done (width=2147483647 ran for minutes).
+Status CheckPvWork(const Manifest& m, const PvRequest& q) {
+  if (q.path.size() > static_cast<size_t>(kMaxPvPathPoints))
+    return InvalidArgument("path has " + std::to_string(q.path.size()) + " points; this server's limit is " +
+                           std::to_string(kMaxPvPathPoints));
+  if (!(q.width > 0) || !(q.width <= kMaxPvWidth))
+    return InvalidArgument("width must be in (0, " + std::to_string(static_cast<int>(kMaxPvWidth)) +
+                           "] level-0 voxels (this server's limit)");
+  if (q.level < 0 || q.level >= m.level_count()) return Status::Ok();  // ReadPv says what is wrong
+  const double f = std::ldexp(1.0, q.level);
+  double length = 0;
+  for (size_t i = 0; i + 1 < q.path.size(); ++i) {
+    const double dx = q.path[i + 1].first - q.path[i].first, dy = q.path[i + 1].second - q.path[i].second;
+    if (std::isfinite(dx) && std::isfinite(dy)) length += std::hypot(dx, dy);
+  }
+  const double z1 = q.z1 < 0 ? static_cast<double>(m.dims.z) : static_cast<double>(q.z1);
+  const double channels = std::max(1.0, std::ceil((z1 - static_cast<double>(q.z0)) / f));
+  const double samples = (length / f + 1) * std::max(1.0, std::round(q.width / f)) * channels;
+  if (samples > kMaxPvSamples)
+    return OutOfRange("this PV slice needs about " + std::to_string(static_cast<int64_t>(samples)) +
+                      " samples (positions x width x channels), above this server's limit of " +
+                      std::to_string(static_cast<int64_t>(kMaxPvSamples)) + "; ask for a coarser level, fewer channels or a narrower width");
+  return Status::Ok();
+}
+
 }  // namespace
 
 Result<PvQuery> ParsePvRequest(const Manifest& m, const ParamMap& p) {
@@ -814,14 +840,16 @@ Result<PvQuery> ParsePvRequest(const Manifest& m, const ParamMap& p) {
   SKYBRICK_ASSIGN_OR_RETURN(out.format, FormatParam(p, "fits"));
   TransferFunction tf;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(p, m.robust_min, m.robust_max, &tf));
+  SKYBRICK_RETURN_IF_ERROR(CheckPvWork(m, q));
   out.colour = ColourParams(p);
   SKYBRICK_ASSIGN_OR_RETURN(out.spectral, SpectralParams(p, m));
   return out;
 }
 
-Result<Answer> ExecutePv(const Store& s, const PvQuery& query) {
+Result<Answer> ExecutePv(const Store& s, const PvQuery& query, const CancelToken* cancel) {
   const Manifest& m = s.manifest();
-  const PvRequest& q = query.read;
+  PvRequest q = query.read;
+  q.cancel = cancel;
   const std::string& format = query.format;
   TransferFunction tf;
   SKYBRICK_RETURN_IF_ERROR(ParseColour(query.colour, m.robust_min, m.robust_max, &tf));
@@ -884,7 +912,8 @@ Result<Answer> ExecutePv(const Store& s, const PvQuery& query) {
   return a;
 }
 
-Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCoordinates& w, const ParamMap& p) {
+Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCoordinates& w, const ParamMap& p,
+                          const CancelToken* cancel) {
   const Manifest& m = s.manifest();
   if (kind == "value") {
     SKYBRICK_ASSIGN_OR_RETURN(ValueQuery q, ParseValueRequest(m, p));
@@ -912,7 +941,7 @@ Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCo
   }
   if (kind == "pv") {
     SKYBRICK_ASSIGN_OR_RETURN(PvQuery q, ParsePvRequest(m, p));
-    return ExecutePv(s, q);
+    return ExecutePv(s, q, cancel);
   }
   return InvalidArgument("no product '" + kind + "'");
 }

@@ -106,6 +106,7 @@ class MemoryStreamBuf : public std::streambuf {
  public:
   void Reset() { size_ = pos_ = 0; }
   const char* data() const { return buf_.data(); }
+  char* mutable_data() { return buf_.data(); }
   size_t size() const { return size_; }
 
  protected:
@@ -342,7 +343,7 @@ class Codec final : public VdbCodec {
 
   Status EncodeShard(int level, Index3 shard, const LevelGrid& grid,
                      const std::vector<std::pair<Method, DenseView>>& views, const std::string& store_uuid,
-                     const std::string& path, std::pair<const char*, size_t>* bytes) const override {
+                     const std::string& path, std::pair<char*, size_t>* bytes) const override {
     const Box3 box = grid.ShardBox(shard);
     openvdb::GridPtrVec grids;
     bool any = false;
@@ -385,7 +386,7 @@ class Codec final : public VdbCodec {
     } catch (const std::exception& e) {
       return IoError("cannot encode " + path + ": " + e.what());
     }
-    *bytes = {buffer.data(), buffer.size()};
+    *bytes = {buffer.mutable_data(), buffer.size()};
     return Status::Ok();
   }
 

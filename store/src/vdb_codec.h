@@ -47,12 +47,12 @@ class VdbCodec {
                                                       int level, Index3 s, const std::string& store_uuid,
                                                       const LevelGrid& grid) const = 0;
   // Encodes one shard from dense views of its grids into a buffer owned by the calling thread
-  // (valid until its next call): *bytes is empty when the shard holds no finite voxel. Errors:
+  // (valid until its next call; the caller may rewrite it): *bytes is empty when the shard holds no finite voxel. Errors:
   // IoError naming `path`.
   virtual Status EncodeShard(int level, Index3 shard, const LevelGrid& grid,
                              const std::vector<std::pair<Method, DenseView>>& views,
                              const std::string& store_uuid, const std::string& path,
-                             std::pair<const char*, size_t>* bytes) const = 0;
+                             std::pair<char*, size_t>* bytes) const = 0;
   // ScanShardValues (writer.h) of a shard file.
   virtual Status ScanShardValues(const std::string& file, Method method,
                                  const std::function<void(const float*, size_t)>& fn) const = 0;

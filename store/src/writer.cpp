@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -22,6 +23,33 @@ namespace skybrick {
 namespace fs = std::filesystem;
 
 namespace {
+
+// OpenVDB stamps every file with a random UUID (header bytes 21..56: magic 8, file version 4, library
+// version 8, has-offsets 1, then 36 characters). We replace it with one derived from the rest of the
+// file and the shard's place, so an ingest is reproducible: two runs, serial or over MPI ranks, write
+// byte-identical shards. OpenVDB only compares UUIDs to tell files apart, which this keeps.
+void ReplaceUuidWithContentHash(char* data, size_t size, int level, Index3 shard) {
+  constexpr size_t kAt = 21, kLen = 36;
+  if (size < kAt + kLen || data[kAt + 8] != '-' || data[kAt + 13] != '-' || data[kAt + 18] != '-' ||
+      data[kAt + 23] != '-')
+    return;  // not the layout we know: keep OpenVDB's own
+  auto mix = [](uint64_t z) {  // splitmix64's finaliser
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  const uint64_t crc = Crc32c(0, data + kAt + kLen, size - kAt - kLen);
+  const uint64_t place = (static_cast<uint64_t>(level) << 56) ^ (static_cast<uint64_t>(shard.z) << 36) ^
+                         (static_cast<uint64_t>(shard.y) << 18) ^ static_cast<uint64_t>(shard.x);
+  uint64_t hi = mix(crc ^ (static_cast<uint64_t>(size) << 32)), lo = mix(hi ^ mix(place));
+  hi = (hi & ~0xf000ULL) | 0x8000ULL;                   // version 8: custom
+  lo = (lo & ~(3ULL << 62)) | (2ULL << 62);             // RFC 4122 variant
+  char text[40];
+  std::snprintf(text, sizeof text, "%08x-%04x-%04x-%04x-%012llx", static_cast<unsigned>(hi >> 32),
+                static_cast<unsigned>((hi >> 16) & 0xffff), static_cast<unsigned>(hi & 0xffff),
+                static_cast<unsigned>(lo >> 48), static_cast<unsigned long long>(lo & 0xffffffffffffULL));
+  std::memcpy(data + kAt, text, kLen);
+}
 
 Status WriteWhole(const std::string& path, const char* data, size_t size) {
   int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -52,14 +80,15 @@ Result<ShardWriteResult> WriteShard(const std::string& store_dir, int level, Ind
   const std::string rel = ShardPath(level, shard);
   const fs::path path = fs::path(store_dir) / rel;
   SKYBRICK_ASSIGN_OR_RETURN(const detail::VdbCodec* codec, detail::LoadVdbCodec());
-  std::pair<const char*, size_t> bytes;
+  std::pair<char*, size_t> bytes;
   SKYBRICK_RETURN_IF_ERROR(codec->EncodeShard(level, shard, grid, views, store_uuid, path.string(), &bytes));
   if (bytes.second == 0) return result;
   result.relative_path = rel;
   std::error_code ec;
   fs::create_directories(path.parent_path(), ec);
   if (ec) return IoError("cannot create folder " + path.parent_path().string() + ": " + ec.message());
-  const char* data = bytes.first;
+  char* data = bytes.first;
+  ReplaceUuidWithContentHash(data, bytes.second, level, shard);
   const size_t size = bytes.second;
   SKYBRICK_RETURN_IF_ERROR(WriteWhole(path.string(), data, size));
   result.entry.size = static_cast<int64_t>(size);
@@ -104,6 +133,17 @@ std::string Hidden(const fs::path& output, const std::string& what, long pid) {
       .string();
 }
 
+// Whether process `pid` runs. An exited one not yet reaped (a zombie: in a container whose PID 1
+// does not reap, a killed MPI rank stays one) answers kill(pid, 0) but holds nothing.
+bool ProcessAlive(long pid) {
+  if (::kill(static_cast<pid_t>(pid), 0) != 0) return false;
+  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  std::getline(f, line);
+  const size_t paren = line.rfind(')');  // "pid (comm) S ...": comm may hold spaces and parens
+  return !(paren != std::string::npos && paren + 2 < line.size() && line[paren + 2] == 'Z');
+}
+
 // Removes ".<name>.partial-<pid>" folders left by killed ingests whose process is gone.
 void RemoveStalePartials(const fs::path& output) {
   std::error_code ec;
@@ -112,7 +152,7 @@ void RemoveStalePartials(const fs::path& output) {
     const std::string name = e.path().filename().string();
     if (name.rfind(prefix, 0) != 0) continue;
     long pid = std::strtol(name.c_str() + prefix.size(), nullptr, 10);
-    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) == 0 && pid != ::getpid()) continue;
+    if (pid > 0 && ProcessAlive(pid) && pid != ::getpid()) continue;
     fs::remove_all(e.path(), ec);
   }
 }

@@ -22,6 +22,7 @@
 
 #include "admission.h"
 #include "common/test_util.h"
+#include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/roi.h"
@@ -868,6 +869,7 @@ class SmallServer {
 };
 
 TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the_deadline_and_others_are_served) {
+  ASSERT_TRUE(AcceptGuardLinked());  // the guard's accept(2) is linked into this test (--as-needed)
   ServerOptions so;
   so.threads = 4;
   so.request_deadline_ms = 1000;
@@ -937,7 +939,8 @@ TEST(ServerDoor, when_connections_exceed_the_cap_then_the_extra_ones_get_503_at_
   for (int i = 0; i < 4; ++i) idle.push_back(Connect(port));  // 2 hold threads, 2 wait
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   const int extra = Connect(port);
-  const std::string req = "GET /healthz HTTP/1.1\r\nHost: a\r\n\r\n";
+  // (/healthz and /metrics would be answered 200 by the reserved lane: hardening_test.cpp.)
+  const std::string req = "GET /api/v1/cubes HTTP/1.1\r\nHost: a\r\n\r\n";
   ASSERT_EQ(send(extra, req.data(), req.size(), MSG_NOSIGNAL), static_cast<ssize_t>(req.size()));
   const std::string answer = ReadUntilClosed(extra, 5000);
   close(extra);

@@ -5,6 +5,7 @@
 // OpenAPI document is generated from the same tables.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
@@ -14,6 +15,7 @@
 #include "skybrick/lod/world.h"
 #include "skybrick/products/products.h"
 #include "skybrick/products/spectral.h"
+#include "skybrick/store/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
@@ -93,6 +95,12 @@ struct MomentQuery {
   ParamMap colour;  // colormap, stretch, vmin, vmax as given (png), checked
   SpectralOptions spectral;
 };
+// Bounds on the parameters that scale a PV slice's work (docs/operations.md, "Limits"): a path's
+// points, its width, and their product with the channels, checked by ParsePvRequest.
+constexpr int kMaxPvPathPoints = 256;
+constexpr double kMaxPvWidth = 4096;                        // level-0 voxels across the path
+constexpr double kMaxPvSamples = double(int64_t{1} << 28);  // positions x width x channels
+
 struct PvQuery {
   PvRequest read;
   std::string format = "fits";
@@ -117,11 +125,14 @@ Result<Answer> ExecuteStats(const Store& s, const StatsQuery& q);
 Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q);
 Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q);
 Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& q);
-Result<Answer> ExecutePv(const Store& s, const PvQuery& q);
+// `cancel` (may be null) is checked once per channel: a cancelled slice stops with
+// ResourceExhausted and the token's reason.
+Result<Answer> ExecutePv(const Store& s, const PvQuery& q, const CancelToken* cancel = nullptr);
 
 // Parse then execute the product `kind` (a ProductSpecs() name). Errors: InvalidArgument for a
 // bad parameter or an unknown kind, as Parse/Execute.
-Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCoordinates& w, const ParamMap& p);
+Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCoordinates& w, const ParamMap& p,
+                          const CancelToken* cancel = nullptr);
 
 // axis, index, level, tu, tv come from the path /tiles/{axis}/{index}/{level}/{tu}/{tv}. Errors:
 // InvalidArgument quoting the bad parameter; NotFound for a tile outside its plane.

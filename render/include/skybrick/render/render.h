@@ -10,6 +10,7 @@
 #include "skybrick/render/camera.h"
 #include "skybrick/render/cost_model.h"
 #include "skybrick/render/transfer.h"
+#include "skybrick/store/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
@@ -42,6 +43,9 @@ struct RenderRequest {
   // keeps one per cube, so that no render's choice depends on renders of other cubes. Null: the
   // fitted coefficients alone, and nothing is learnt.
   std::shared_ptr<RenderCostModel> cost_model;
+  // Checked once per tile row: when it says cancelled, the render stops and returns
+  // ResourceExhausted with its reason (the server's deadline, a client gone, shutdown).
+  const CancelToken* cancel = nullptr;
 };
 
 struct RenderStats {
