@@ -4,6 +4,9 @@
 # cores busy): per-route request counts, errors, p50/p99/max latency, and the server's RSS over
 # time (it must level off at its limits, not grow).
 #   bench/soak.sh [SECONDS=180] [WORKDIR]
+# With a hostile share (issue 13): SOAK_OPTS="--hostile 0.1" bench/soak.sh 60 adds hostile clients
+# (ranges, deep JSON, huge widths, long paths, abandoned renders, slow reads, trickled headers) and
+# counts the normal clients apart; bench/soak.cpp lists the kinds.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 bin="$here/../build/release"
