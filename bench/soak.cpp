@@ -96,6 +96,7 @@ std::string ReadStatus(int fd, double timeout_s, const std::atomic<bool>& stop) 
     if (Since(t0) >= timeout_s) return "HTTP " + head.substr(9, 3) + " (still sending at timeout)";
     return "HTTP " + head.substr(9, 3);
   }
+  if (stop.load()) return "cut by the end of the run";
   return Since(t0) >= timeout_s ? "timeout" : "closed, no answer";
 }
 
