@@ -221,6 +221,7 @@ int main(int argc, char** argv) {
         const int fd = Connect(host, port);
         if (fd < 0) {
           note(kind, "connect failed");
+          std::this_thread::sleep_for(std::chrono::milliseconds(100));  // no busy loop when the server is gone
           continue;
         }
         const bool sent = SendAll(fd, req);
@@ -236,6 +237,7 @@ int main(int argc, char** argv) {
         const int fd = Connect(host, port, 4096);
         if (fd < 0) {
           note("slow read (10 MB ROI)", "connect failed");
+          std::this_thread::sleep_for(std::chrono::milliseconds(100));  // no busy loop when the server is gone
           continue;
         }
         SendAll(fd, Get(c + "/roi?budget=10MB&format=f32"));
@@ -263,6 +265,7 @@ int main(int argc, char** argv) {
         const int fd = Connect(host, port);
         if (fd < 0) {
           note("trickled headers", "connect failed");
+          std::this_thread::sleep_for(std::chrono::milliseconds(100));  // no busy loop when the server is gone
           continue;
         }
         const auto a = Clock::now();
