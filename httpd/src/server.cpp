@@ -465,7 +465,7 @@ class ServerImpl final : public Server {
     // Held until the answer's last byte is written (the provider owns it), so that clients that
     // read slowly cannot hold payloads beyond --max-inflight.
     auto hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
-    auto payload = ExecuteRoi(store, *plan);
+    auto payload = ExecuteRoi(store, *plan, tls_cancel.get());
     if (!payload.ok()) return ReplyRead(res, cube, payload.status());
     metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
     res.set_header("X-Skybrick-Bricks-Read", std::to_string(payload->roi.stats.bricks_touched));

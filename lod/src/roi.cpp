@@ -1,5 +1,6 @@
 #include "skybrick/lod/roi.h"
 
+#include <algorithm>
 #include <limits>
 
 namespace skybrick {
@@ -43,8 +44,21 @@ Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {
   roi.box_level = LevelBoxFromLevel0(box0, req.level);
   roi.box0 = Level0BoxFromLevel(roi.box_level, req.level, m.dims);
   roi.values.resize(static_cast<size_t>(roi.box_level.Volume()));
-  SKYBRICK_RETURN_IF_ERROR(
-      store.ReadBox(req.level, roi.method, roi.box_level, roi.values.data(), &roi.stats));
+  // In slabs of whole brick layers in z (contiguous in the x-fastest output), so that a cancelled
+  // request stops between slabs; each slab holds at least ~64 bricks so the store's parallel read
+  // keeps its width, and slab edges on brick layers keep the brick and shard counts those of one read.
+  const int64_t b = std::max<int64_t>(1, m.brick);
+  const Index3 lo = roi.box_level.inclusive_min(), hi = roi.box_level.exclusive_max(), sh = roi.box_level.shape();
+  const int64_t per_layer = ((hi.x - 1) / b - lo.x / b + 1) * ((hi.y - 1) / b - lo.y / b + 1);
+  const int64_t layers = std::max<int64_t>(1, (64 + per_layer - 1) / per_layer);
+  for (int64_t z = lo.z; z < hi.z;) {
+    if (IsCancelled(req.cancel)) return ResourceExhausted(req.cancel->Reason());
+    const int64_t z_end = std::min(hi.z, (z / b + layers) * b);
+    const Box3 slab({lo.x, lo.y, z}, {hi.x, hi.y, z_end});
+    float* dst = roi.values.data() + (z - lo.z) * sh.x * sh.y;
+    SKYBRICK_RETURN_IF_ERROR(store.ReadBox(req.level, roi.method, slab, dst, &roi.stats));
+    z = z_end;
+  }
   return roi;
 }
 

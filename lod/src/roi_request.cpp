@@ -106,10 +106,10 @@ Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& q, const RoiLimits& 
   return p;
 }
 
-Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan) {
+Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const CancelToken* cancel) {
   RoiPayload out;
   out.format = plan.format;
-  SKYBRICK_ASSIGN_OR_RETURN(out.roi, ReadRoi(store, {plan.box0, plan.level, plan.method}));
+  SKYBRICK_ASSIGN_OR_RETURN(out.roi, ReadRoi(store, {plan.box0, plan.level, plan.method, cancel}));
   const Index3 shape = out.roi.box_level.shape();
   switch (plan.format) {
     case RoiFormat::kNpy: out.bytes = EncodeNpy(out.roi.values, shape); break;

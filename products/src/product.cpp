@@ -379,11 +379,13 @@ Result<SpectrumQuery> ParseSpectrumRequest(const Manifest& m, const ParamMap& p)
   return out;
 }
 
-Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& native, const SpectrumQuery& query) {
+Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& native, const SpectrumQuery& query,
+                               const CancelToken* cancel) {
   const Manifest& m = s.manifest();
   SKYBRICK_ASSIGN_OR_RETURN(auto converted, SpectralWorld(m, query.spectral));
   const WorldCoordinates& w = converted ? *converted : native;
-  const SpectrumRequest& q = query.read;
+  SpectrumRequest q = query.read;
+  q.cancel = cancel;
   const double cx = query.cx, cy = query.cy;
   const std::string& format = query.format;
   SKYBRICK_ASSIGN_OR_RETURN(Spectrum sp, ReadSpectrum(s, q));
@@ -465,11 +467,11 @@ Result<StatsQuery> ParseStatsRequest(const Manifest& m, const ParamMap& p) {
   return q;
 }
 
-Result<Answer> ExecuteStats(const Store& s, const StatsQuery& q) {
+Result<Answer> ExecuteStats(const Store& s, const StatsQuery& q, const CancelToken* cancel) {
   const Box3& box = q.box;
   const int level = q.level;
   const Method method = q.method;
-  SKYBRICK_ASSIGN_OR_RETURN(BoxStats st, ReadBoxStats(s, box, level, method));
+  SKYBRICK_ASSIGN_OR_RETURN(BoxStats st, ReadBoxStats(s, box, level, method, cancel));
   json j = {{"box", box.ToString()}, {"level", level}, {"min", Num(st.min)}, {"max", Num(st.max)},
             {"mean", Num(st.mean)}, {"std", Num(st.std)}, {"sum", Num(st.sum)}, {"finite", st.finite},
             {"blank", st.blank}};
@@ -509,7 +511,7 @@ Result<HistogramQuery> ParseHistogramRequest(const Manifest& m, const ParamMap& 
   return q;
 }
 
-Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q) {
+Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q, const CancelToken* cancel) {
   const Manifest& m = s.manifest();
   Answer a;
   if (q.whole_cube) {
@@ -519,7 +521,7 @@ Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q) {
     a.headers.push_back({"X-Skybrick-Bricks-Read", "0"});
     return a;
   }
-  SKYBRICK_ASSIGN_OR_RETURN(BoxHistogram h, ReadBoxHistogram(s, q.box, q.level, q.method, q.bins, q.lo, q.hi));
+  SKYBRICK_ASSIGN_OR_RETURN(BoxHistogram h, ReadBoxHistogram(s, q.box, q.level, q.method, q.bins, q.lo, q.hi, cancel));
   json j = {{"source", "box"}, {"box", q.box.ToString()}, {"level", q.level}, {"lo", h.lo}, {"hi", h.hi},
             {"counts", h.counts}, {"blank", h.blank}, {"under", h.under}, {"over", h.over}};
   a.body = j.dump();
@@ -706,11 +708,12 @@ Result<MomentQuery> ParseMomentRequest(const Manifest& m, const ParamMap& p) {
   return out;
 }
 
-Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query) {
+Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query, const CancelToken* cancel) {
   const Manifest& m = s.manifest();
   SKYBRICK_ASSIGN_OR_RETURN(auto converted, SpectralWorld(m, query.spectral));
   MomentRequest q = query.read;
   q.world = converted.get();
+  q.cancel = cancel;
   const std::string& format = query.format;
   SKYBRICK_ASSIGN_OR_RETURN(MomentMap mm, ReadMoment(s, q));
   double lo = INFINITY, hi = -INFINITY;
@@ -921,15 +924,15 @@ Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCo
   }
   if (kind == "spectrum") {
     SKYBRICK_ASSIGN_OR_RETURN(SpectrumQuery q, ParseSpectrumRequest(m, p));
-    return ExecuteSpectrum(s, w, q);
+    return ExecuteSpectrum(s, w, q, cancel);
   }
   if (kind == "stats") {
     SKYBRICK_ASSIGN_OR_RETURN(StatsQuery q, ParseStatsRequest(m, p));
-    return ExecuteStats(s, q);
+    return ExecuteStats(s, q, cancel);
   }
   if (kind == "histogram") {
     SKYBRICK_ASSIGN_OR_RETURN(HistogramQuery q, ParseHistogramRequest(m, p));
-    return ExecuteHistogram(s, q);
+    return ExecuteHistogram(s, q, cancel);
   }
   if (kind == "slice") {
     SKYBRICK_ASSIGN_OR_RETURN(SliceQuery q, ParseSliceRequest(m, p));
@@ -937,7 +940,7 @@ Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCo
   }
   if (kind == "moment") {
     SKYBRICK_ASSIGN_OR_RETURN(MomentQuery q, ParseMomentRequest(m, p));
-    return ExecuteMoment(s, q);
+    return ExecuteMoment(s, q, cancel);
   }
   if (kind == "pv") {
     SKYBRICK_ASSIGN_OR_RETURN(PvQuery q, ParsePvRequest(m, p));

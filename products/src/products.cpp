@@ -38,9 +38,10 @@ Status CheckChannels(Index3 d, int64_t z0, int64_t z1) {
 }
 
 // Reads `box` (level voxels) in chunks of whole brick layers in z (and bands of rows when a layer
-// is too large), calling fn(chunk, values) for each.
+// is too large), calling fn(chunk, values) for each. `cancel` (may be null) is checked before each
+// chunk: a cancelled read stops with ResourceExhausted and the token's reason.
 Status ForEachChunk(const Store& store, int level, Method method, const Box3& box, ReadStats* stats,
-                    const std::function<void(const Box3&, const float*)>& fn) {
+                    const CancelToken* cancel, const std::function<void(const Box3&, const float*)>& fn) {
   const int64_t b = store.manifest().brick;
   const Index3 lo = box.inclusive_min(), hi = box.exclusive_max(), sh = box.shape();
   std::vector<float> buf;
@@ -49,6 +50,7 @@ Status ForEachChunk(const Store& store, int level, Method method, const Box3& bo
     const int64_t rows = std::max<int64_t>(1, std::min<int64_t>(sh.y, kChunkVoxels / std::max<int64_t>(1, sh.x * (z_end - z))));
     for (int64_t y = lo.y; y < hi.y; y += rows) {
       const Box3 c({lo.x, y, z}, {hi.x, std::min(hi.y, y + rows), z_end});
+      if (IsCancelled(cancel)) return ResourceExhausted(cancel->Reason());
       buf.resize(static_cast<size_t>(c.Volume()));
       SKYBRICK_RETURN_IF_ERROR(store.ReadBox(level, method, c, buf.data(), stats));
       fn(c, buf.data());
@@ -136,7 +138,7 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
   out.count.assign(static_cast<size_t>(nz), 0);
   const Method method = req.level == 0 ? Method::kData : req.method;
   ReadStats rs;
-  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, method, boxL, &rs, [&](const Box3& c, const float* v) {
+  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, method, boxL, &rs, req.cancel, [&](const Box3& c, const float* v) {
     const Index3 lo = c.inclusive_min(), sh = c.shape();
     for (int64_t z = 0; z < sh.z; ++z)
       for (int64_t y = 0; y < sh.y; ++y)
@@ -164,7 +166,8 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
   return out;
 }
 
-Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method) {
+Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method,
+                              const CancelToken* cancel) {
   const Manifest& m = store.manifest();
   SKYBRICK_RETURN_IF_ERROR(CheckLevel(m, level));
   if (box.IsEmpty() || !Box3::FromDims(m.dims).Contains(box))
@@ -184,7 +187,7 @@ Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Me
     return static_cast<double>(std::min(m.dims[a], (i + 1) << level) - std::min(m.dims[a], i << level));
   };
   ReadStats rs;
-  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method, boxL, &rs,
+  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method, boxL, &rs, cancel,
                                         [&](const Box3& c, const float* v) {
                                           const Index3 cl = c.inclusive_min(), cs = c.shape();
                                           int64_t i = 0;
@@ -269,13 +272,14 @@ Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Me
 }
 
 Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int level, Method method, int bins,
-                                      std::optional<double> lo, std::optional<double> hi) {
+                                      std::optional<double> lo, std::optional<double> hi,
+                                      const CancelToken* cancel) {
   if (bins < 1 || bins > 65536) return InvalidArgument("bins must be 1..65536");
   if ((lo && !std::isfinite(*lo)) || (hi && !std::isfinite(*hi))) return InvalidArgument("lo and hi must be finite");
   BoxHistogram h;
   int64_t reads = 0;
   if (!lo || !hi) {
-    SKYBRICK_ASSIGN_OR_RETURN(BoxStats st, ReadBoxStats(store, box, level, method));
+    SKYBRICK_ASSIGN_OR_RETURN(BoxStats st, ReadBoxStats(store, box, level, method, cancel));
     reads += st.bricks_read;
     if (!lo) lo = st.finite > 0 ? st.min : 0.0;
     if (!hi) hi = st.finite > 0 ? st.max : 0.0;
@@ -291,7 +295,7 @@ Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int l
   const double span = *hi - *lo, scale = span > 0 ? bins / span : 0;
   ReadStats rs;
   SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method,
-                                        LevelBoxFromLevel0(box, level), &rs, [&](const Box3& c, const float* v) {
+                                        LevelBoxFromLevel0(box, level), &rs, cancel, [&](const Box3& c, const float* v) {
                                           const int64_t n = c.Volume();
                                           for (int64_t i = 0; i < n; ++i) {
                                             const double x = v[i];
@@ -455,7 +459,7 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
   ReadStats rs;
   const bool clip = req.clip.has_value();
   const double clip_v = clip ? *req.clip : 0;
-  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, req.level == 0 ? Method::kData : req.method, boxL, &rs,
+  SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, req.level == 0 ? Method::kData : req.method, boxL, &rs, req.cancel,
                                         [&](const Box3& c, const float* v) {
     // Rows are independent pixels: parallel over them, channels in order within each.
     const Index3 cl = c.inclusive_min(), cs = c.shape();

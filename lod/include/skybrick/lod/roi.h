@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "skybrick/store/box.h"
+#include "skybrick/store/cancel.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/store.h"
 
@@ -19,6 +20,9 @@ struct RoiRequest {
   Box3 box0;                 // level-0 box; must lie inside the cube and be non-empty
   int level = 0;
   Method method = Method::kMax;
+  // Checked before each slab of brick layers in z (may be null): a cancelled read stops with
+  // ResourceExhausted and the token's reason.
+  const CancelToken* cancel = nullptr;
 };
 
 struct Roi {

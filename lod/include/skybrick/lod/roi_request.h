@@ -46,8 +46,9 @@ struct RoiPayload {
   Roi roi;  // its values are moved out into bytes; level, boxes and stats remain
   RoiFormat format = RoiFormat::kNpy;
 };
-// Reads and encodes. Errors: from the store (DataLoss names the file) or the encoder.
-Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan);
+// Reads and encodes. Errors: from the store (DataLoss names the file) or the encoder;
+// ResourceExhausted with the token's reason when `cancel` (may be null) says stop mid-read.
+Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const CancelToken* cancel = nullptr);
 
 // A stable text of the plan, for cache keys and ETags.
 std::string RoiPlanKey(const RoiPlan& p);

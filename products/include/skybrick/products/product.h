@@ -120,13 +120,15 @@ Result<PvQuery> ParsePvRequest(const Manifest& m, const ParamMap& p);
 // ---- Execution: read the store, encode the answer ------------------------------------------------
 // Cost: the bricks of the request's region (bounded chunks). Thread-safe (the Store is).
 Result<Answer> ExecuteValue(const Store& s, const WorldCoordinates& w, const ValueQuery& q);
-Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& w, const SpectrumQuery& q);
-Result<Answer> ExecuteStats(const Store& s, const StatsQuery& q);
-Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q);
+// `cancel` (may be null) is checked once per chunk (a brick layer of channels; per channel for PV):
+// a cancelled product stops with ResourceExhausted and the token's reason. A slice is one plane,
+// read at once, and a value one voxel: neither takes a token.
+Result<Answer> ExecuteSpectrum(const Store& s, const WorldCoordinates& w, const SpectrumQuery& q,
+                               const CancelToken* cancel = nullptr);
+Result<Answer> ExecuteStats(const Store& s, const StatsQuery& q, const CancelToken* cancel = nullptr);
+Result<Answer> ExecuteHistogram(const Store& s, const HistogramQuery& q, const CancelToken* cancel = nullptr);
 Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q);
-Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& q);
-// `cancel` (may be null) is checked once per channel: a cancelled slice stops with
-// ResourceExhausted and the token's reason.
+Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& q, const CancelToken* cancel = nullptr);
 Result<Answer> ExecutePv(const Store& s, const PvQuery& q, const CancelToken* cancel = nullptr);
 
 // Parse then execute the product `kind` (a ProductSpecs() name). Errors: InvalidArgument for a

@@ -41,6 +41,7 @@ struct SpectrumRequest {
   SpectrumStat stat = SpectrumStat::kMean;
   int level = 0;
   Method method = Method::kMean;    // above level 0
+  const CancelToken* cancel = nullptr;  // checked once per chunk (a brick layer of channels)
 };
 
 struct Spectrum {
@@ -73,7 +74,10 @@ struct BoxStats {
   std::string flux_reason;
   int64_t bricks_read = 0;
 };
-Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method);
+// `cancel` (may be null; for stats and histograms) is checked once per chunk (a brick layer of
+// channels): a cancelled read stops with ResourceExhausted and the token's reason.
+Result<BoxStats> ReadBoxStats(const Store& store, const Box3& box, int level, Method method,
+                              const CancelToken* cancel = nullptr);
 
 struct BoxHistogram {
   double lo = 0, hi = 0;        // the binned range; values outside it are counted in under/over
@@ -83,7 +87,8 @@ struct BoxHistogram {
 };
 // Bins in [1, 65536]; lo/hi default to the box's finite min and max.
 Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int level, Method method, int bins,
-                                      std::optional<double> lo, std::optional<double> hi);
+                                      std::optional<double> lo, std::optional<double> hi,
+                                      const CancelToken* cancel = nullptr);
 
 // ---- Plane tiles ---------------------------------------------------------------------------
 constexpr int kTileSize = 256;
@@ -143,6 +148,7 @@ struct MomentRequest {
   Method method = Method::kMean;
   // The spectral coordinates s_k (e.g. a WorldCoordinates::Converted one); null = the cube's own.
   const WorldCoordinates* world = nullptr;
+  const CancelToken* cancel = nullptr;  // checked once per chunk (a brick layer of channels)
 };
 Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req);
 
