@@ -8,6 +8,7 @@
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/lod/formats.h"
 #include "skybrick/lod/roi.h"
+#include "skybrick/lod/roi_request.h"
 
 namespace skybrick {
 namespace {
@@ -122,6 +123,65 @@ TEST(Formats, when_encoding_u8_then_blank_is_0_and_the_range_maps_to_1_to_255) {
   std::string flat = EncodeU8(v, 0.5, 0.5);
   EXPECT_EQ(static_cast<unsigned char>(flat[2]), 1);
   EXPECT_EQ(static_cast<unsigned char>(flat[3]), 255);
+}
+
+// Issue 13: an ROI is read in slabs of brick layers (here 2 layers of 8: 35 bricks a layer, at
+// least 64 a slab), checking the cancel token before each. Slab reads give the bytes and brick
+// counts of one whole-box read, from an unaligned first channel too.
+TEST_F(RoiTest, when_read_in_slabs_then_values_and_bricks_are_those_of_one_read) {
+  const Box3 box({0, 0, 3}, {50, 40, 30});
+  std::vector<float> direct(static_cast<size_t>(box.Volume()));
+  ReadStats ds;
+  ASSERT_TRUE(store_->ReadBox(0, Method::kData, box, direct.data(), &ds).ok());
+  CancelToken live;
+  int calls = 0;
+  live.SetProbe([&calls] { ++calls; return false; }, std::chrono::milliseconds(0));
+  auto roi = ReadRoi(*store_, {box, 0, Method::kData, &live});
+  ASSERT_TRUE(roi.ok()) << roi.status().message();
+  EXPECT_EQ(calls, 2);  // slabs z 3:16 and 16:30
+  ASSERT_EQ(roi->values.size(), direct.size());
+  EXPECT_EQ(std::memcmp(roi->values.data(), direct.data(), direct.size() * sizeof(float)), 0);
+  EXPECT_EQ(roi->stats.bricks_touched, ds.bricks_touched);
+  EXPECT_EQ(roi->stats.bricks_touched, 7 * 5 * 4);
+  // And against the cube itself, at a level too (no token).
+  for (int64_t z = 3; z < 30; z += 13)
+    EXPECT_EQ(roi->values[static_cast<size_t>(((z - 3) * 40 + 17) * 50 + 33)], cube_.at(33, 17, z)) << z;
+  auto l1 = ReadRoi(*store_, {Box3::FromDims(cube_.dims), 1, Method::kMax});
+  ASSERT_TRUE(l1.ok());
+  const Box3 b1 = l1->box_level;
+  std::vector<float> d1(static_cast<size_t>(b1.Volume()));
+  ASSERT_TRUE(store_->ReadBox(1, Method::kMax, b1, d1.data()).ok());
+  EXPECT_EQ(std::memcmp(l1->values.data(), d1.data(), d1.size() * sizeof(float)), 0);
+}
+
+TEST_F(RoiTest, when_the_token_is_cancelled_then_the_roi_stops_with_its_reason) {
+  CancelToken tok;
+  int calls = 0;
+  tok.SetProbe([&calls] { return ++calls >= 2; }, std::chrono::milliseconds(0));
+  auto roi = ReadRoi(*store_, {Box3({0, 0, 3}, {50, 40, 30}), 0, Method::kData, &tok});
+  ASSERT_FALSE(roi.ok());
+  EXPECT_EQ(roi.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(roi.status().message(), "the client closed the connection");
+  EXPECT_EQ(calls, 2);  // stopped before the second slab
+  // Through the server's path (plan, then execute) with an expired deadline.
+  RoiParams q;
+  q.box = "0:50,0:40,0:30";
+  q.level = "0";
+  auto plan = PlanRoi(store_->manifest(), q, RoiLimits{});
+  ASSERT_TRUE(plan.ok()) << plan.status().message();
+  CancelToken expired;
+  expired.SetDeadline(CancelToken::Clock::now());
+  auto payload = ExecuteRoi(*store_, *plan, &expired);
+  ASSERT_FALSE(payload.ok());
+  EXPECT_EQ(payload.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_NE(payload.status().message().find("--max-request-time"), std::string::npos);
+  // No token: the same bytes as a live one.
+  auto plain = ExecuteRoi(*store_, *plan);
+  CancelToken live;
+  auto with = ExecuteRoi(*store_, *plan, &live);
+  ASSERT_TRUE(plain.ok() && with.ok());
+  EXPECT_EQ(plain->bytes, with->bytes);
+  EXPECT_EQ(plain->bytes.size(), 128u + 50 * 40 * 30 * 4);  // npy: header then the floats
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
+#include "skybrick/products/product.h"
 #include "skybrick/products/products.h"
 #include "skybrick/lod/world.h"
 #include "skybrick/store/pyramid.h"
@@ -624,6 +625,98 @@ TEST(World, when_the_cube_has_no_header_then_it_says_so) {
   EXPECT_FALSE(w.At(0, 0, 0).ok());
   EXPECT_EQ(FormatHms(359.99999999), "00h00m00.000s");
   EXPECT_EQ(FormatDms(-0.5), "-00d30m00.00s");
+}
+
+// Issue 13: the region products check the request's cancel token once per chunk (a brick layer of
+// channels). A probe that says "gone" on its second call (probe interval 0: every check asks)
+// stops the read at the second of TestCube's three brick layers, so the check is per chunk, not
+// only at the start.
+TEST(Products, when_the_token_is_cancelled_then_moments_stats_histograms_and_spectra_stop_with_its_reason) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  auto gone_on_second_check = [](CancelToken* tok, int* calls) {
+    tok->SetProbe([calls] { return ++*calls >= 2; }, std::chrono::milliseconds(0));
+  };
+  {
+    CancelToken tok;
+    int calls = 0;
+    gone_on_second_check(&tok, &calls);
+    MomentRequest q;
+    q.cancel = &tok;
+    auto mm = ReadMoment(*s, q);
+    ASSERT_FALSE(mm.ok());
+    EXPECT_EQ(mm.status().code(), StatusCode::kResourceExhausted);
+    EXPECT_EQ(mm.status().message(), "the client closed the connection");
+    EXPECT_EQ(calls, 2);
+  }
+  const Box3 all = Box3::FromDims(c.dims);
+  CancelToken expired;
+  expired.SetDeadline(CancelToken::Clock::now());
+  {
+    auto st = ReadBoxStats(*s, all, 0, Method::kMean, &expired);
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.status().code(), StatusCode::kResourceExhausted);
+    EXPECT_NE(st.status().message().find("--max-request-time"), std::string::npos) << st.status().message();
+  }
+  CancelToken cancelled;
+  cancelled.Cancel();
+  {
+    auto h = ReadBoxHistogram(*s, all, 0, Method::kMean, 10, 0.0, 5.0, &cancelled);
+    ASSERT_FALSE(h.ok());
+    EXPECT_EQ(h.status().code(), StatusCode::kResourceExhausted);
+    EXPECT_EQ(h.status().message(), "the request was cancelled");
+    // lo/hi from the box's own stats: that first pass is cancelled too.
+    auto d = ReadBoxHistogram(*s, all, 0, Method::kMean, 10, std::nullopt, std::nullopt, &cancelled);
+    ASSERT_FALSE(d.ok());
+    EXPECT_EQ(d.status().code(), StatusCode::kResourceExhausted);
+  }
+  {
+    SpectrumRequest q;
+    q.shape = SpectrumRequest::Shape::kBox;
+    q.box = all;
+    q.cancel = &cancelled;
+    auto sp = ReadSpectrum(*s, q);
+    ASSERT_FALSE(sp.ok());
+    EXPECT_EQ(sp.status().code(), StatusCode::kResourceExhausted);
+  }
+  // Through RunProduct (the server's path): every region product passes its token on.
+  const WorldCoordinates world(s->manifest());
+  for (const std::string kind : {"moment", "stats", "histogram", "spectrum"}) {
+    ParamMap p;
+    if (kind == "stats" || kind == "histogram") p["box"] = "0:37,0:29,0:23";
+    if (kind == "spectrum") p["box"] = "0:37,0:29";
+    auto a = RunProduct(kind, *s, world, p, &cancelled);
+    ASSERT_FALSE(a.ok()) << kind;
+    EXPECT_EQ(a.status().code(), StatusCode::kResourceExhausted) << kind << ": " << a.status().message();
+  }
+}
+
+// A live token (never cancelled) changes nothing: the same bytes as with no token at all.
+TEST(Products, when_the_token_is_live_then_region_products_are_the_same_bytes_as_without_one) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  const WorldCoordinates world(s->manifest());
+  CancelToken live;
+  int calls = 0;
+  live.SetProbe([&calls] { ++calls; return false; }, std::chrono::milliseconds(0));
+  for (const std::string kind : {"moment", "stats", "histogram", "spectrum"}) {
+    ParamMap p;
+    if (kind == "stats" || kind == "histogram") p["box"] = "1:36,2:27,1:22";
+    if (kind == "spectrum") p["box"] = "1:36,2:27";
+    auto plain = RunProduct(kind, *s, world, p);
+    ASSERT_TRUE(plain.ok()) << kind << ": " << plain.status().message();
+    const int before = calls;
+    auto with = RunProduct(kind, *s, world, p, &live);
+    ASSERT_TRUE(with.ok()) << kind << ": " << with.status().message();
+    EXPECT_GT(calls, before) << kind << " never checked its token";
+    EXPECT_FALSE(plain->body.empty());
+    EXPECT_EQ(plain->body, with->body) << kind;
+    EXPECT_EQ(plain->headers, with->headers) << kind;
+  }
 }
 
 }  // namespace
