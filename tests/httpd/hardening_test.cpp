@@ -310,6 +310,32 @@ TEST_F(HardeningTest, when_a_request_outlives_max_request_time_then_it_is_stoppe
   EXPECT_EQ(small->status, 200);
 }
 
+// Issue 13: moment maps and ROI cutouts check the token too (per brick layer / slab). With a 1 ms
+// limit the check before the big cube's last chunk (after three of 192x192x32 voxels read, or the
+// ROI's second slab after 72 bricks) is always past it; with the default limit the same requests answer.
+TEST_F(HardeningTest, when_a_moment_or_roi_outlives_max_request_time_then_it_is_stopped_with_503) {
+  const std::string moment = "/api/v1/cubes/big/moment?order=0&format=f32";
+  const std::string roi = "/api/v1/cubes/big/roi?level=0&format=f32";
+  {
+    ServerOptions o = Options();
+    o.max_request_time_ms = 1;
+    Running srv(Stores(), o);
+    auto c = srv.Client();
+    ExpectError(c.Get(moment), 503, "max-request-time");
+    ExpectError(c.Get(roi), 503, "max-request-time");
+  }
+  Running srv(Stores(), Options());
+  auto c = srv.Client();
+  auto m = c.Get(moment);
+  ASSERT_TRUE(m);
+  EXPECT_EQ(m->status, 200) << m->body;
+  EXPECT_EQ(m->body.size(), 192u * 192 * 4);
+  auto r = c.Get(roi);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body.substr(0, 200);
+  EXPECT_EQ(r->body.size(), 192u * 192 * 128 * 4);
+}
+
 TEST_F(HardeningTest, when_the_server_stops_during_a_long_render_then_it_stops_within_its_grace) {
   ServerOptions o = Options();
   o.shutdown_grace_ms = 300;
