@@ -31,7 +31,12 @@ for t in "${targets[@]}"; do
   fi
   echo "fuzz: $t for ${secs}s"
   # -max_len bounds inputs; crashes land in the corpus folder as crash-<sha1>.
-  if ! ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+  # The server target keeps a running server (its worker and TBB threads) for the whole process;
+  # LeakSanitizer's stop-the-world tracer faults on those threads at exit (seen here: "Tracer
+  # caught signal 11" after a clean run), so that target runs with ASan and UBSan but no leak check.
+  leaks=1
+  [ "$t" = server ] && leaks=0
+  if ! ASAN_OPTIONS=detect_leaks=$leaks UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
       build/fuzz/tests/fuzz/fuzz_$t "$run_corpus" -max_total_time="$secs" -max_len=65536 \
       -artifact_prefix="$corpus/" -print_final_stats=1 2>"build/fuzz/fuzz_$t.log"; then
     echo "fuzz: $t FOUND A CRASH (see build/fuzz/fuzz_$t.log and $corpus/crash-*)"
