@@ -185,7 +185,7 @@ class Hdf5Source final : public VolumeSource {
     if (cls != H5T_FLOAT && cls != H5T_INTEGER)
       return InvalidArgument(path_ + ": 0/DATA is not a numeric dataset");
     as_float_ = cls == H5T_FLOAT && H5Tget_size(type.get()) == 4;
-    info_.type_name = std::string("hdf5 idia ") + (cls == H5T_FLOAT ? "float" : "int") +
+    info_.type_name = std::string("hdf5 idia ") + (cls == H5T_FLOAT ? "float" : H5Tget_sign(type.get()) == H5T_SGN_NONE ? "uint" : "int") +
                       std::to_string(8 * H5Tget_size(type.get()));
     std::vector<int64_t> lengths;  // storage order, fastest first = FITS axis order
     for (int a = nd - 1; a >= 0; --a) lengths.push_back(static_cast<int64_t>(dims_[static_cast<size_t>(a)]));

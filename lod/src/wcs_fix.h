@@ -99,11 +99,15 @@ inline bool ConvertSpectral(struct wcsprm* w, const std::string& ctype, double r
   char code[9] = "";
   std::snprintf(code, sizeof code, "%.4s-???", ctype.c_str());
   const bool needs_rest = std::strncmp(w->ctype[i], code, 4) != 0;
+  // The header's own type, for the message: a failed wcssptr may leave the translated one behind.
+  std::string axis = std::string(w->ctype[i]).substr(0, 8);
+  while (!axis.empty() && axis.back() == ' ') axis.pop_back();
+  if (axis.size() > 4 && axis.compare(4, std::string::npos, std::string(axis.size() - 4, '-')) == 0) axis.resize(4);
   if (wcssptr(w, &i, code) != 0 || wcsset(w) != 0) {
     *why = needs_rest && !(w->restfrq > 0) && !(w->restwav > 0)
-               ? "the spectral axis (" + std::string(w->ctype[i]).substr(0, 8) + ") converts to " + ctype +
+               ? "the spectral axis (" + axis + ") converts to " + ctype +
                      " only with a rest frequency: give restfreq= (Hz)"
-               : "the spectral axis (" + std::string(w->ctype[i]).substr(0, 8) + ") does not convert to " + ctype;
+               : "the spectral axis (" + axis + ") does not convert to " + ctype;
     return false;
   }
   return true;

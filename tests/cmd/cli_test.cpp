@@ -376,5 +376,16 @@ TEST(Cli, when_serve_gets_sighup_then_it_rescans_and_a_damaged_store_does_not_ke
   EXPECT_NE(log.find("SIGINT, stopping"), std::string::npos) << log;
 }
 
+
+// The message names the header's axis type (l1448's VOPT), not the translation wcslib tried.
+TEST(Cli, when_a_velocity_needs_a_rest_frequency_then_the_error_names_the_headers_axis) {
+  TempDir t;
+  std::string err;
+  ASSERT_EQ(RunSkybrick("ingest " + std::string(SKYBRICK_SHARED_DATA) + "/l1448_13co.fits " + (t / "l.skyb"), &err), 0) << err;
+  EXPECT_EQ(RunSkybrick("value " + (t / "l.skyb") + " --x 52 --y 52 --z 26 --spectral vrad", &err), 1);
+  EXPECT_EQ(err, "skybrick value: error: spectral=vrad: the spectral axis (VOPT) converts to VRAD only with a "
+                 "rest frequency: give restfreq= (Hz)\n");
+}
+
 }  // namespace
 }  // namespace skybrick
