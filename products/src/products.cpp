@@ -117,10 +117,14 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
     case SpectrumRequest::Shape::kCircle: {
       if (!(req.radius > 0) || !std::isfinite(req.radius) || !std::isfinite(req.cx) || !std::isfinite(req.cy))
         return InvalidArgument("circle needs a finite centre and a positive radius");
-      const int64_t x0 = std::max<int64_t>(0, static_cast<int64_t>(std::floor(req.cx - req.radius)));
-      const int64_t y0 = std::max<int64_t>(0, static_cast<int64_t>(std::floor(req.cy - req.radius)));
-      const int64_t x1 = std::min<int64_t>(d.x, static_cast<int64_t>(std::ceil(req.cx + req.radius)) + 1);
-      const int64_t y1 = std::min<int64_t>(d.y, static_cast<int64_t>(std::ceil(req.cy + req.radius)) + 1);
+      // Clamped in double before the cast: a radius of 1e300 is the whole plane, not an overflow.
+      auto to_index = [](double v, int64_t hi) {
+        return static_cast<int64_t>(std::min(static_cast<double>(hi), std::max(0.0, v)));
+      };
+      const int64_t x0 = to_index(std::floor(req.cx - req.radius), d.x);
+      const int64_t y0 = to_index(std::floor(req.cy - req.radius), d.y);
+      const int64_t x1 = to_index(std::ceil(req.cx + req.radius) + 1, d.x);
+      const int64_t y1 = to_index(std::ceil(req.cy + req.radius) + 1, d.y);
       if (x0 >= x1 || y0 >= y1) return InvalidArgument("circle lies outside the cube (dims " + d.ToString() + ")");
       xy = Box3({x0, y0, 0}, {x1, y1, 1});
       break;

@@ -387,5 +387,18 @@ TEST(Cli, when_a_velocity_needs_a_rest_frequency_then_the_error_names_the_header
                  "rest frequency: give restfreq= (Hz)\n");
 }
 
+
+// A radius too large for an index (1e300) is the whole plane, as 1e10 is (it was "outside the cube").
+TEST(Cli, when_a_circle_is_larger_than_any_index_then_its_spectrum_is_the_whole_planes) {
+  TempDir t;
+  std::string err;
+  ASSERT_EQ(RunSkybrick("ingest " + std::string(SKYBRICK_SHARED_DATA) + "/l1448_13co.fits " + (t / "l.skyb"), &err), 0) << err;
+  ASSERT_EQ(RunSkybrick("spectrum " + (t / "l.skyb") + " --circle 52,52,1e300 --stat sum -o " + (t / "a.json"), &err), 0) << err;
+  ASSERT_EQ(RunSkybrick("spectrum " + (t / "l.skyb") + " --box 0:105,0:105 --stat sum -o " + (t / "b.json"), &err), 0) << err;
+  const std::string a = testing::ReadBytes(t / "a.json"), b = testing::ReadBytes(t / "b.json");
+  ASSERT_FALSE(a.empty());
+  EXPECT_EQ(a.substr(a.find("\"values\"")), b.substr(b.find("\"values\""))) << "the same sums as the whole-plane box";
+}
+
 }  // namespace
 }  // namespace skybrick
