@@ -274,7 +274,20 @@ class Hdf5Source final : public VolumeSource {
       }
       return Status::Ok();
     }
-    if (n != 1) return Status::Ok();  // a numeric array is not a FITS card
+    // A WCS card the file holds in a form FITS cannot (an array, NaN, infinity) is refused: with the
+    // card left out, wcslib would build the world coordinates on its defaults (CDELT 1) and every
+    // coordinate served would be wrong without a word.
+    const bool is_wcs = key.rfind("CRVAL", 0) == 0 || key.rfind("CDELT", 0) == 0 || key.rfind("CRPIX", 0) == 0 ||
+                        key.rfind("CROTA", 0) == 0 ||
+                        ((key.rfind("PC", 0) == 0 || key.rfind("CD", 0) == 0) && key.size() > 2 &&
+                         std::isdigit(static_cast<unsigned char>(key[2]))) ||
+                        key == "RESTFRQ" || key == "RESTFREQ";
+    if (n != 1) {
+      if (is_wcs && cls != H5T_STRING)
+        return InvalidArgument(path_ + ": attribute " + name + " holds " + std::to_string(n) +
+                               " values; a WCS card holds one");
+      return Status::Ok();  // a numeric array is not a FITS card
+    }
     if (cls == H5T_ENUM || (cls == H5T_INTEGER && H5Tget_size(type.get()) == 1 && (key == "SIMPLE" || key == "EXTEND"))) {
       // h5py writes numpy booleans as an enum {FALSE, TRUE} of int8.
       int8_t b = 0;
@@ -287,7 +300,10 @@ class Hdf5Source final : public VolumeSource {
     } else if (cls == H5T_FLOAT) {
       double v = 0;
       if (H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &v) < 0) return InvalidArgument(path_ + ": cannot read attribute " + name);
-      // FITS has no literal for NaN or infinity: such an attribute gives no card rather than a made-up value.
+      // FITS has no literal for NaN or infinity: such an attribute gives no card rather than a made-up
+      // value, and a WCS one makes the file's coordinates unusable.
+      if (!std::isfinite(v) && is_wcs)
+        return InvalidArgument(path_ + ": attribute " + name + " is " + RealText(v) + "; the world coordinates need a number");
       if (std::isfinite(v)) info_.header_cards.push_back(ValueCard(card_key, RealText(v)));
     }
     return Status::Ok();

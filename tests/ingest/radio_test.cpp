@@ -444,6 +444,25 @@ TEST(RadioHdf5, when_hdf5_is_not_in_the_idia_schema_or_not_hdf5_then_the_error_s
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
 }
 
+// A WCS attribute FITS cannot hold (NaN, an array) is refused: left out, wcslib would serve
+// coordinates built on its defaults (a hostile test found CDELT3 = NaN giving a 1 Hz channel).
+TEST(RadioHdf5, when_a_wcs_attribute_is_nan_or_an_array_then_ingest_refuses_naming_it) {
+  REQUIRE_INPUTS("hdf5");
+  Inputs& in = Inputs::Get();
+  TempDir t;
+  for (const auto& [name, value] : {std::pair<std::string, std::string>{"CDELT3", "float('nan')"},
+                                    {"CRVAL1", "np.array([1.0, 2.0])"}}) {
+    fs::copy_file(in / "cube.h5", t / "w.h5", fs::copy_options::overwrite_existing);
+    const std::string cmd = Python() + " -c \"import h5py, numpy as np; f = h5py.File('" + (t / "w.h5") +
+                            "', 'a'); f['0'].attrs['" + name + "'] = " + value + "; f.close()\"";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    auto r = IngestPath(t / "w.h5", t / "o.skyb");
+    ASSERT_FALSE(r.ok()) << name;
+    EXPECT_NE(r.status().message().find("attribute " + name), std::string::npos) << r.status().message();
+    EXPECT_FALSE(testing::Exists(t / "o.skyb"));
+  }
+}
+
 // A MIRIAD image of cube.fits written with casacore's own copy of MIRIAD's I/O library (no MIRIAD
 // writer is packaged for Debian): MIRIAD's units (radians, GHz), NaN pixels flagged bad.
 void WriteMiriadFromFits(const std::string& fits_path, const std::string& out) {
