@@ -7,6 +7,7 @@
 #include <tbb/parallel_invoke.h>
 
 #include <cctype>
+#include <cstdint>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -17,6 +18,7 @@
 #include <filesystem>
 #include <future>
 #include <mutex>
+#include <new>
 #include <thread>
 
 #include "skybrick/ingest/progress.h"
@@ -343,7 +345,22 @@ Result<std::vector<IngestReport>> IngestEachStokes(const IngestOptions& o) {
   return reports;
 }
 
+namespace {
+Result<IngestReport> IngestImpl(const IngestOptions& o_in);
+}  // namespace
+
+// The driver boundary: an allocation failure anywhere below becomes a Status (unwinding runs the
+// builder's destructor, which removes the partial folder) instead of escaping as bad_alloc.
 Result<IngestReport> Ingest(const IngestOptions& o_in) {
+  try {
+    return IngestImpl(o_in);
+  } catch (const std::bad_alloc&) {
+    return ResourceExhausted("ingest of " + o_in.input + " ran out of memory (the cube is too large for this machine)");
+  }
+}
+
+namespace {
+Result<IngestReport> IngestImpl(const IngestOptions& o_in) {
   if (o_in.stokes == kAllStokes) return InvalidArgument("--stokes all makes several stores: use IngestEachStokes");
   IngestOptions o = o_in;
   if (!o.stokes_name.empty()) {
@@ -472,6 +489,15 @@ Result<IngestReport> Ingest(const IngestOptions& o_in) {
   const std::pair<int64_t, int64_t> planes = rank < plan.ranks ? plan.RankPlanes(rank) : std::pair<int64_t, int64_t>{0, 0};
   const int64_t z0 = planes.first, z1 = planes.second;
   const bool busy = z1 > z0;
+  // The per-plane statistics below are O(nz): a cube declaring billions of planes would throw
+  // bad_alloc there. Refuse it with one line instead (dims.z, not z1 - z0, so every rank agrees).
+  {
+    const int64_t stats_bytes = dims.z * static_cast<int64_t>(sizeof(detail::RunningStats));
+    if (dims.z > INT64_MAX / static_cast<int64_t>(sizeof(detail::RunningStats)) || stats_bytes > o.memory_limit)
+      return ResourceExhausted(o.input + " declares " + dims.ToString() + ": the statistics of its " +
+                               std::to_string(dims.z) + " planes alone need " + std::to_string(stats_bytes) +
+                               " bytes, over the memory limit of " + std::to_string(o.memory_limit));
+  }
 
   // The other ranks open the input (when they have planes to read) and the stage-0 scratch cube that
   // rank 0 created.
@@ -719,5 +745,6 @@ Result<IngestReport> Ingest(const IngestOptions& o_in) {
   report.manifest = std::move(m);
   return report;
 }
+}  // namespace
 
 }  // namespace skybrick

@@ -3,7 +3,9 @@
 
 #include <cfloat>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <filesystem>
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
@@ -146,6 +148,33 @@ TEST(Extremes, when_histogram_is_built_then_it_counts_every_finite_voxel_in_the_
   EXPECT_EQ(h.counts, ref);
   EXPECT_LT(s->manifest().robust_min, -2.9);
   EXPECT_GT(s->manifest().robust_max, 6.9);
+}
+
+}  // namespace
+}  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+// Issue 17c: a raw cube declaring 2^31 planes (a sparse 128 GiB file) threw an uncaught bad_alloc
+// sizing the per-plane statistics and left a hidden partial folder behind.
+TEST(Extremes, when_a_cube_declares_billions_of_planes_then_ingest_refuses_it_and_leaves_nothing) {
+  TempDir t;
+  const std::string in = t.path() + "/big.raw";
+  { std::FILE* f = std::fopen(in.c_str(), "wb"); ASSERT_TRUE(f); std::fclose(f); }
+  std::filesystem::resize_file(in, 4ull * 4 * (1ull << 31) * 4);  // sparse
+  IngestOptions o;
+  o.input = in;
+  o.output = t.path() + "/o.skyb";
+  o.dims = Index3{4, 4, int64_t{1} << 31};
+  auto r = Ingest(o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_NE(r.status().message().find("2147483648 planes"), std::string::npos) << r.status().message();
+  std::filesystem::remove(in);
+  int left = 0;
+  for (const auto& e : std::filesystem::directory_iterator(t.path())) { (void)e; ++left; }
+  EXPECT_EQ(left, 0);
 }
 
 }  // namespace
