@@ -687,7 +687,14 @@ Result<MomentQuery> ParseMomentRequest(const Manifest& m, const ParamMap& p) {
   }
   if (auto b = Get(p, "box")) {
     const std::string text = *b;
-    SKYBRICK_ASSIGN_OR_RETURN(q.box, Box3::Parse(std::count(text.begin(), text.end(), ',') == 1 ? text + ",0:1" : text));
+    // The moment's box is 2-D (x and y; channels= picks z): a 3-D one would have its z range
+    // silently dropped, so it is refused.
+    if (std::count(text.begin(), text.end(), ',') != 1)
+      return InvalidArgument("box " + text + " is not x0:x1,y0:y1 (a moment map's box is 2-D; use channels= for z)");
+    SKYBRICK_ASSIGN_OR_RETURN(q.box, Box3::Parse(text + ",0:1"));
+    // An empty box means "the whole plane" to ReadMoment: one given by the user must not.
+    if (q.box.IsEmpty())
+      return InvalidArgument("box " + text + " is empty");
   }
   if (auto ch = Get(p, "channels")) {
     SKYBRICK_ASSIGN_OR_RETURN(auto r, RangeParam(*ch, "channels"));

@@ -721,3 +721,28 @@ TEST(Products, when_the_token_is_live_then_region_products_are_the_same_bytes_as
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+// Issue 17c: an empty moment box returned the whole plane, and a 3-D one lost its z range silently.
+TEST(Products, when_a_moment_box_is_empty_or_three_d_then_it_is_refused) {
+  TempDir t;
+  auto s = testing::IngestAndOpen(t.path(), TestCube());
+  ASSERT_TRUE(s);
+  for (const std::string box : {"0:0,0:10", "5:5,5:5"}) {
+    auto q = ParseMomentRequest(s->manifest(), ParamMap{{"box", box}});
+    ASSERT_FALSE(q.ok()) << box;
+    EXPECT_EQ(q.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(q.status().message(), "box " + box + " is empty");
+  }
+  auto q3 = ParseMomentRequest(s->manifest(), ParamMap{{"box", "0:4,0:4,0:2"}});
+  ASSERT_FALSE(q3.ok());
+  EXPECT_EQ(q3.status().message(), "box 0:4,0:4,0:2 is not x0:x1,y0:y1 (a moment map's box is 2-D; use channels= for z)");
+  auto ok = ParseMomentRequest(s->manifest(), ParamMap{{"box", "1:4,2:5"}});
+  ASSERT_TRUE(ok.ok()) << ok.status().message();
+  EXPECT_EQ(ok->read.box, Box3({1, 2, 0}, {4, 5, 1}));
+}
+
+}  // namespace
+}  // namespace skybrick
