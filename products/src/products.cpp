@@ -292,7 +292,10 @@ Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int l
   h.lo = *lo;
   h.hi = *hi;
   h.counts.assign(static_cast<size_t>(bins), 0);
-  const double span = *hi - *lo, scale = span > 0 ? bins / span : 0;
+  // hi - lo overflows to inf for lo, hi near -+DBL_MAX: then bin on halves (exact scaling by 2,
+  // so the same bins), whose span is finite.
+  const bool halve = !std::isfinite(*hi - *lo);
+  const double f = halve ? 0.5 : 1.0, lo_f = *lo * f, span = *hi * f - lo_f, scale = span > 0 ? bins / span : 0;
   ReadStats rs;
   SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, level, level == 0 ? Method::kData : method,
                                         LevelBoxFromLevel0(box, level), &rs, cancel, [&](const Box3& c, const float* v) {
@@ -306,7 +309,14 @@ Result<BoxHistogram> ReadBoxHistogram(const Store& store, const Box3& box, int l
                                             } else if (x > *hi) {
                                               ++h.over;
                                             } else {
-                                              const int64_t k = std::min<int64_t>(bins - 1, static_cast<int64_t>((x - *lo) * scale));
+                                              int64_t k = std::min<int64_t>(bins - 1, static_cast<int64_t>((x * f - lo_f) * scale));
+                                              if (halve) {
+                                                // (x - lo) / span cannot resolve a small x against a huge lo:
+                                                // settle the bin against its (halved) edges.
+                                                const double xh = x * f, width_h = span / bins;
+                                                while (k > 0 && xh < lo_f + static_cast<double>(k) * width_h) --k;
+                                                while (k < bins - 1 && xh >= lo_f + static_cast<double>(k + 1) * width_h) ++k;
+                                              }
                                               ++h.counts[static_cast<size_t>(k)];
                                             }
                                           }

@@ -744,5 +744,25 @@ TEST(Products, when_a_moment_box_is_empty_or_three_d_then_it_is_refused) {
   EXPECT_EQ(ok->read.box, Box3({1, 2, 0}, {4, 5, 1}));
 }
 
+
+// Issue 17c: lo = -1e308, hi = 1e308 made hi - lo inf, so every voxel fell in bin 0.
+TEST(Products, when_the_histogram_range_spans_almost_all_doubles_then_the_bins_are_still_right) {
+  TempDir t;
+  Cube c{{16, 4, 4}, std::vector<float>(256)};
+  for (size_t i = 0; i < c.v.size(); ++i) c.v[i] = static_cast<float>(static_cast<int>(i % 16) - 6);
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  auto h = ReadBoxHistogram(*s, Box3::FromDims(c.dims), 0, Method::kMean, 4, -1e308, 1e308);
+  ASSERT_TRUE(h.ok()) << h.status().message();
+  // Bin edges -1e308, -5e307, 0, 5e307, 1e308: the 6 negatives of each row in bin 1, the rest in bin 2.
+  EXPECT_EQ(h->counts, (std::vector<int64_t>{0, 96, 160, 0}));
+  EXPECT_EQ(h->under + h->over + h->blank, 0);
+  // Through the request parser too (the CLI's and the server's path).
+  auto a = RunProduct("histogram", *s, WorldCoordinates(s->manifest()),
+                      ParamMap{{"lo", "-1e308"}, {"hi", "1e308"}, {"bins", "4"}}, nullptr);
+  ASSERT_TRUE(a.ok()) << a.status().message();
+  EXPECT_NE(a->body.find("[0,96,160,0]"), std::string::npos) << a->body;
+}
+
 }  // namespace
 }  // namespace skybrick
