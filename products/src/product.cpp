@@ -812,10 +812,14 @@ Status CheckPvWork(const Manifest& m, const PvRequest& q) {
   const double z1 = q.z1 < 0 ? static_cast<double>(m.dims.z) : static_cast<double>(q.z1);
   const double channels = std::max(1.0, std::ceil((z1 - static_cast<double>(q.z0)) / f));
   const double samples = (length / f + 1) * std::max(1.0, std::round(q.width / f)) * channels;
-  if (samples > kMaxPvSamples)
-    return OutOfRange("this PV slice needs about " + std::to_string(static_cast<int64_t>(samples)) +
+  if (samples > kMaxPvSamples) {
+    // samples may be far beyond int64 (a path of 1e300 voxels): print the double, not a cast of it.
+    char about[32];
+    std::snprintf(about, sizeof about, "%.3g", samples);
+    return OutOfRange("this PV slice needs about " + std::string(about) +
                       " samples (positions x width x channels), above this server's limit of " +
                       std::to_string(static_cast<int64_t>(kMaxPvSamples)) + "; ask for a coarser level, fewer channels or a narrower width");
+  }
   return Status::Ok();
 }
 

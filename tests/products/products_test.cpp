@@ -764,5 +764,20 @@ TEST(Products, when_the_histogram_range_spans_almost_all_doubles_then_the_bins_a
   EXPECT_NE(a->body.find("[0,96,160,0]"), std::string::npos) << a->body;
 }
 
+
+// Issue 17c: a path 2e300 voxels long made the refusal say "needs about -9223372036854775808 samples".
+TEST(Products, when_a_pv_path_is_astronomically_long_then_the_refusal_gives_the_sample_count_as_a_double) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  auto q = ParsePvRequest(s->manifest(), ParamMap{{"path", "-1e300,10;1e300,20"}});
+  ASSERT_FALSE(q.ok());
+  EXPECT_EQ(q.status().code(), StatusCode::kOutOfRange);
+  // (hypot(2e300, 10) + 1) x width 1 x 23 channels = 4.6e301.
+  EXPECT_EQ(q.status().message().rfind("this PV slice needs about 4.6e+301 samples (positions x width x channels)", 0), 0u)
+      << q.status().message();
+}
+
 }  // namespace
 }  // namespace skybrick
