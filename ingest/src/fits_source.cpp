@@ -202,7 +202,7 @@ class FitsSource final : public VolumeSource {
     if (naxis_ == 3) {
       keep[0] = 0, keep[1] = 1, keep[2] = 2;
       nkeep = 3;
-      if (opt.stokes > 0) return InvalidArgument(path_ + " has no Stokes axis; drop --stokes");
+      if (opt.stokes >= 0) return InvalidArgument(path_ + " has no Stokes axis; drop --stokes");
     } else {
       // Four axes: drop the Stokes axis (CTYPEn = 'STOKES') or else a length-1 axis.
       int drop = -1;

@@ -149,6 +149,21 @@ TEST(Fits, when_stokes_axis_is_longer_than_1_then_stokes_option_selects_the_plan
   EXPECT_FALSE(IngestFile(t / "c.fits", t / "d.skyb", 3).ok());
 }
 
+// Issue 17c: --stokes 0 on a 3-D FITS was accepted, while CASA and HDF5 refuse it.
+TEST(Fits, when_a_3d_image_is_given_stokes_0_then_it_is_refused_as_casa_and_hdf5_do) {
+  TempDir t;
+  std::vector<double> v(4 * 3 * 2, 1.0);
+  testing::FitsSpec spec;
+  spec.naxes = {4, 3, 2};
+  testing::WriteFits(t / "c.fits", spec, v);
+  auto r = IngestFile(t / "c.fits", t / "a.skyb", 0);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(r.status().message(), (t / "c.fits") + " has no Stokes axis; drop --stokes");
+  EXPECT_FALSE(testing::Exists(t / "a.skyb"));
+  EXPECT_TRUE(IngestFile(t / "c.fits", t / "b.skyb").ok());
+}
+
 TEST(Fits, when_image_is_in_an_extension_or_tile_compressed_then_it_ingests) {
   TempDir t;
   std::vector<double> v(9 * 7 * 5);
