@@ -687,7 +687,14 @@ Result<MomentQuery> ParseMomentRequest(const Manifest& m, const ParamMap& p) {
   }
   if (auto b = Get(p, "box")) {
     const std::string text = *b;
-    SKYBRICK_ASSIGN_OR_RETURN(q.box, Box3::Parse(std::count(text.begin(), text.end(), ',') == 1 ? text + ",0:1" : text));
+    // The moment's box is 2-D (x and y; channels= picks z): a 3-D one would have its z range
+    // silently dropped, so it is refused.
+    if (std::count(text.begin(), text.end(), ',') != 1)
+      return InvalidArgument("box " + text + " is not x0:x1,y0:y1 (a moment map's box is 2-D; use channels= for z)");
+    SKYBRICK_ASSIGN_OR_RETURN(q.box, Box3::Parse(text + ",0:1"));
+    // An empty box means "the whole plane" to ReadMoment: one given by the user must not.
+    if (q.box.IsEmpty())
+      return InvalidArgument("box " + text + " is empty");
   }
   if (auto ch = Get(p, "channels")) {
     SKYBRICK_ASSIGN_OR_RETURN(auto r, RangeParam(*ch, "channels"));
@@ -805,10 +812,14 @@ Status CheckPvWork(const Manifest& m, const PvRequest& q) {
   const double z1 = q.z1 < 0 ? static_cast<double>(m.dims.z) : static_cast<double>(q.z1);
   const double channels = std::max(1.0, std::ceil((z1 - static_cast<double>(q.z0)) / f));
   const double samples = (length / f + 1) * std::max(1.0, std::round(q.width / f)) * channels;
-  if (samples > kMaxPvSamples)
-    return OutOfRange("this PV slice needs about " + std::to_string(static_cast<int64_t>(samples)) +
+  if (samples > kMaxPvSamples) {
+    // samples may be far beyond int64 (a path of 1e300 voxels): print the double, not a cast of it.
+    char about[32];
+    std::snprintf(about, sizeof about, "%.3g", samples);
+    return OutOfRange("this PV slice needs about " + std::string(about) +
                       " samples (positions x width x channels), above this server's limit of " +
                       std::to_string(static_cast<int64_t>(kMaxPvSamples)) + "; ask for a coarser level, fewer channels or a narrower width");
+  }
   return Status::Ok();
 }
 

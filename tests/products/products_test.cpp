@@ -721,3 +721,63 @@ TEST(Products, when_the_token_is_live_then_region_products_are_the_same_bytes_as
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+// Issue 17c: an empty moment box returned the whole plane, and a 3-D one lost its z range silently.
+TEST(Products, when_a_moment_box_is_empty_or_three_d_then_it_is_refused) {
+  TempDir t;
+  auto s = testing::IngestAndOpen(t.path(), TestCube());
+  ASSERT_TRUE(s);
+  for (const std::string box : {"0:0,0:10", "5:5,5:5"}) {
+    auto q = ParseMomentRequest(s->manifest(), ParamMap{{"box", box}});
+    ASSERT_FALSE(q.ok()) << box;
+    EXPECT_EQ(q.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(q.status().message(), "box " + box + " is empty");
+  }
+  auto q3 = ParseMomentRequest(s->manifest(), ParamMap{{"box", "0:4,0:4,0:2"}});
+  ASSERT_FALSE(q3.ok());
+  EXPECT_EQ(q3.status().message(), "box 0:4,0:4,0:2 is not x0:x1,y0:y1 (a moment map's box is 2-D; use channels= for z)");
+  auto ok = ParseMomentRequest(s->manifest(), ParamMap{{"box", "1:4,2:5"}});
+  ASSERT_TRUE(ok.ok()) << ok.status().message();
+  EXPECT_EQ(ok->read.box, Box3({1, 2, 0}, {4, 5, 1}));
+}
+
+
+// Issue 17c: lo = -1e308, hi = 1e308 made hi - lo inf, so every voxel fell in bin 0.
+TEST(Products, when_the_histogram_range_spans_almost_all_doubles_then_the_bins_are_still_right) {
+  TempDir t;
+  Cube c{{16, 4, 4}, std::vector<float>(256)};
+  for (size_t i = 0; i < c.v.size(); ++i) c.v[i] = static_cast<float>(static_cast<int>(i % 16) - 6);
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  auto h = ReadBoxHistogram(*s, Box3::FromDims(c.dims), 0, Method::kMean, 4, -1e308, 1e308);
+  ASSERT_TRUE(h.ok()) << h.status().message();
+  // Bin edges -1e308, -5e307, 0, 5e307, 1e308: the 6 negatives of each row in bin 1, the rest in bin 2.
+  EXPECT_EQ(h->counts, (std::vector<int64_t>{0, 96, 160, 0}));
+  EXPECT_EQ(h->under + h->over + h->blank, 0);
+  // Through the request parser too (the CLI's and the server's path).
+  auto a = RunProduct("histogram", *s, WorldCoordinates(s->manifest()),
+                      ParamMap{{"lo", "-1e308"}, {"hi", "1e308"}, {"bins", "4"}}, nullptr);
+  ASSERT_TRUE(a.ok()) << a.status().message();
+  EXPECT_NE(a->body.find("[0,96,160,0]"), std::string::npos) << a->body;
+}
+
+
+// Issue 17c: a path 2e300 voxels long made the refusal say "needs about -9223372036854775808 samples".
+TEST(Products, when_a_pv_path_is_astronomically_long_then_the_refusal_gives_the_sample_count_as_a_double) {
+  TempDir t;
+  Cube c = TestCube();
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  auto q = ParsePvRequest(s->manifest(), ParamMap{{"path", "-1e300,10;1e300,20"}});
+  ASSERT_FALSE(q.ok());
+  EXPECT_EQ(q.status().code(), StatusCode::kOutOfRange);
+  // (hypot(2e300, 10) + 1) x width 1 x 23 channels = 4.6e301.
+  EXPECT_EQ(q.status().message().rfind("this PV slice needs about 4.6e+301 samples (positions x width x channels)", 0), 0u)
+      << q.status().message();
+}
+
+}  // namespace
+}  // namespace skybrick
