@@ -1,42 +1,13 @@
 #include "image_codecs.h"
 
-#include <dlfcn.h>
-#include <unistd.h>
-
-#include <cstdlib>
 #include <mutex>
-#include <vector>
+#include <string>
+
+#include "skybrick/store/module.h"
 
 namespace skybrick {
 
 namespace {
-
-std::string Folder(const std::string& path) {
-  const size_t slash = path.rfind('/');
-  return slash == std::string::npos ? "." : path.substr(0, slash);
-}
-
-// Where the module may be, in order: $SKYBRICK_IMAGE_CODECS (a file), beside the library or
-// executable holding this code (the build tree, and an install that keeps them together),
-// beside the executable, ../lib/skybrick/ from it, then where the build put it.
-std::vector<std::string> Places() {
-  std::vector<std::string> places;
-  if (const char* env = std::getenv("SKYBRICK_IMAGE_CODECS"); env && *env) places.push_back(env);
-  Dl_info info;
-  if (dladdr(reinterpret_cast<void*>(&Places), &info) && info.dli_fname && info.dli_fname[0] == '/')
-    places.push_back(Folder(info.dli_fname) + "/" SKYBRICK_IMAGE_CODECS_FILE);
-  char exe[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", exe, sizeof exe - 1);
-  if (n > 0) {
-    const std::string dir = Folder(std::string(exe, static_cast<size_t>(n)));
-    places.push_back(dir + "/" SKYBRICK_IMAGE_CODECS_FILE);
-    places.push_back(dir + "/../lib/skybrick/" SKYBRICK_IMAGE_CODECS_FILE);
-  }
-#ifdef SKYBRICK_IMAGE_CODECS_BUILD_PATH
-  places.push_back(SKYBRICK_IMAGE_CODECS_BUILD_PATH);
-#endif
-  return places;
-}
 
 struct Codecs {
   SkybrickEncodeImageFn encode = nullptr;
@@ -47,24 +18,19 @@ const Codecs& LoadCodecs() {
   static Codecs codecs;
   static std::once_flag once;
   std::call_once(once, [] {
-    std::string tried;
-    for (const std::string& place : Places()) {
-      if (::access(place.c_str(), R_OK) != 0) {
-        tried += (tried.empty() ? "" : ", ") + place;
-        continue;
-      }
-      // Kept loaded for the life of the process (OpenImageIO has global state).
-      void* module = ::dlopen(place.c_str(), RTLD_NOW | RTLD_LOCAL);
-      if (!module) {
-        codecs.error = std::string("cannot load ") + place + ": " + ::dlerror();
-        return;
-      }
-      codecs.encode = reinterpret_cast<SkybrickEncodeImageFn>(::dlsym(module, SKYBRICK_IMAGE_CODECS_ENTRY_NAME));
-      if (!codecs.encode) codecs.error = place + " has no " SKYBRICK_IMAGE_CODECS_ENTRY_NAME;
-      return;
-    }
-    codecs.error = "the image codecs module " SKYBRICK_IMAGE_CODECS_FILE " is not installed (looked in " + tried +
-                   "; set SKYBRICK_IMAGE_CODECS to its path)";
+    ModuleSpec spec;
+    spec.what = "the image codecs module";
+    spec.file = SKYBRICK_IMAGE_CODECS_FILE;
+    spec.env = "SKYBRICK_IMAGE_CODECS";
+#ifdef SKYBRICK_IMAGE_CODECS_BUILD_PATH
+    spec.build_path = SKYBRICK_IMAGE_CODECS_BUILD_PATH;
+#endif
+    spec.entry = SKYBRICK_IMAGE_CODECS_ENTRY_NAME;
+    spec.anchor = reinterpret_cast<const void*>(&LoadCodecs);
+    // Kept loaded for the life of the process (OpenImageIO has global state).
+    auto entry = LoadModuleEntry(spec);
+    if (entry.ok()) codecs.encode = reinterpret_cast<SkybrickEncodeImageFn>(*entry);
+    else codecs.error = entry.status().message();
   });
   return codecs;
 }
