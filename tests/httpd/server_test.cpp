@@ -1085,7 +1085,7 @@ TEST(ServerFaults, when_memory_is_tight_then_the_cache_stays_in_budget_and_overs
     th.emplace_back([&] {
       httplib::Client c2("127.0.0.1", (*s)->port());
       c2.set_read_timeout(60);
-      auto r = c2.Get("/api/v1/cubes/m/render?width=256&height=256&level=0&step=0.01&mode=mip");
+      auto r = c2.Get("/api/v1/cubes/m/render?width=256&height=256&level=0&step=0.01&mode=composite&vmin=-1e30&vmax=1e30&opacity=0.0001");
       if (!r) return ++other, void();
       if (r->status == 200) ++ok;
       else if (r->status == 503) {
