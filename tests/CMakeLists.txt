@@ -68,6 +68,10 @@ target_link_libraries(products_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB n
 skybrick_test(httpd_hardening_test httpd/hardening_test.cpp)
 target_link_libraries(httpd_hardening_test PRIVATE skybrick::accept_guard skybrick::httpd PkgConfig::HTTPLIB
   nlohmann_json::nlohmann_json)
+# The transport writes each answer as one unit (issue 15): BufferedSocketStream (httpd/src).
+skybrick_test(httpd_transport_test httpd/transport_test.cpp httpd/tcp_segments.cpp)
+target_link_libraries(httpd_transport_test PRIVATE skybrick::httpd PkgConfig::HTTPLIB)
+target_include_directories(httpd_transport_test PRIVATE ${PROJECT_SOURCE_DIR}/httpd/src)
 
 # The viewer in a real browser (tests/browser/viewer.test.mjs): needs node, chromium and
 # `npm ci --prefix tests/browser` (scripts/test.sh does all three). Screenshots go to

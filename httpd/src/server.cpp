@@ -630,6 +630,12 @@ class ServerImpl final : public Server {
     gauge("skybrick_connections_per_client_max", "The cap on open connections from one address.", "gauge", per_client_);
     gauge("skybrick_connections_timed_out_total",
           "Connections closed for not sending a whole request within the deadline.", "counter", cc.timed_out);
+    gauge("skybrick_answers_written_total", "Answers handed to the kernel whole.", "counter",
+          transport_counters_.answers.load());
+    gauge("skybrick_answers_split_total",
+          "Answers the kernel's send buffer did not take in one call (a kill of the process before "
+          "their last call cuts them after their headers).",
+          "counter", transport_counters_.split.load());
     const auto cubes = CurrentCubes();
     int64_t damaged = 0;
     for (const auto& c : cubes) damaged += c->damaged;
@@ -667,6 +673,7 @@ class ServerImpl final : public Server {
     svr_.transport.read_timeout_ms = 10000;
     svr_.transport.keep_alive_ms = 5000;
     svr_.transport.write_deadline_ms = std::max(1, opt_.write_deadline_ms);
+    svr_.transport.counters = &transport_counters_;
     svr_.set_payload_max_length(1 << 20);
     svr_.set_tcp_nodelay(true);
     svr_.set_pre_routing_handler([this](const Req& req, Res& res) {
@@ -879,6 +886,7 @@ class ServerImpl final : public Server {
   std::condition_variable stop_cv_;
   std::atomic<bool> stopping_{false};  // set under stop_mu_ (the re-scan thread waits on stop_cv_)
   std::atomic<int64_t> stop_at_{std::numeric_limits<int64_t>::max()};
+  detail::TransportCounters transport_counters_;  // before svr_: its connections count here
   HttpServer svr_;
   int listen_fd_ = -1;
   int max_connections_ = 0;

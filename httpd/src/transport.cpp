@@ -4,6 +4,7 @@
 #include <poll.h>
 #include <strings.h>
 #include <sys/socket.h>
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -108,6 +109,12 @@ bool BufferedSocketStream::is_writable() const { return WaitWritable(); }
 
 ssize_t BufferedSocketStream::read(char* ptr, size_t size) {
   if (off_ >= len_) {
+    // What the client waits for before it sends more (100 Continue) goes out first: an interim
+    // answer, a unit of its own.
+    if (!out_.empty()) {
+      if (!Flush()) return -1;
+      sends_ = 0;
+    }
     if (!is_readable()) return -1;
     ssize_t n;
     do n = recv(fd_, buf_.data(), buf_.size(), 0);
@@ -123,18 +130,62 @@ ssize_t BufferedSocketStream::read(char* ptr, size_t size) {
 }
 
 ssize_t BufferedSocketStream::write(const char* ptr, size_t size) {
-  size_t done = 0;
-  while (done < size) {
-    if (!WaitWritable()) return -1;  // the write deadline passed, or the client is gone
-    const ssize_t n = send(fd_, ptr + done, size - done, MSG_NOSIGNAL | MSG_DONTWAIT);
-    if (n < 0) {
-      if (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK) continue;
-      return -1;
-    }
-    done += static_cast<size_t>(n);
-    written_ += n;
+  if (failed_) return -1;
+  if (out_.size() + size <= kKeepBytes) {
+    out_.append(ptr, size);
+    return static_cast<ssize_t>(size);
   }
-  return static_cast<ssize_t>(size);
+  // The kept bytes (the status line and headers) and this write (the body) in one call.
+  const bool ok = SendAll(out_.data(), out_.size(), ptr, size);
+  out_.clear();
+  failed_ = !ok;
+  return ok ? static_cast<ssize_t>(size) : -1;
+}
+
+bool BufferedSocketStream::SendAll(const char* a, size_t na, const char* b, size_t nb) {
+  if (answer_start_ == Clock::time_point()) answer_start_ = Clock::now();
+  size_t off = 0;
+  const size_t total = na + nb;
+  while (off < total) {
+    iovec iov[2];
+    int count = 0;
+    if (off < na) iov[count++] = {const_cast<char*>(a) + off, na - off};
+    if (nb > 0) {
+      const size_t in_b = off > na ? off - na : 0;
+      iov[count++] = {const_cast<char*>(b) + in_b, nb - in_b};
+    }
+    msghdr m{};
+    m.msg_iov = iov;
+    m.msg_iovlen = static_cast<size_t>(count);
+    const ssize_t n = ::sendmsg(fd_, &m, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n > 0) {
+      off += static_cast<size_t>(n);
+      written_ += n;
+      ++sends_;
+      if (off == total) break;
+    } else if (n < 0 && errno != EINTR && errno != EAGAIN && errno != EWOULDBLOCK) {
+      return false;
+    }
+    if (!WaitWritable()) return false;  // the write deadline passed, or the client is gone
+  }
+  return true;
+}
+
+bool BufferedSocketStream::Flush() {
+  if (failed_) return false;
+  if (out_.empty()) return true;
+  failed_ = !SendAll(out_.data(), out_.size(), nullptr, 0);
+  out_.clear();
+  return !failed_;
+}
+
+bool BufferedSocketStream::EndAnswer() {
+  const bool ok = Flush();
+  if (opt_.counters && sends_ > 0) {
+    if (ok) opt_.counters->answers.fetch_add(1, std::memory_order_relaxed);
+    if (sends_ > 1) opt_.counters->split.fetch_add(1, std::memory_order_relaxed);
+  }
+  return ok;
 }
 
 void BufferedSocketStream::get_remote_ip_and_port(std::string& ip, int& port) const { NameOf(fd_, true, ip, port); }
@@ -143,6 +194,9 @@ void BufferedSocketStream::get_local_ip_and_port(std::string& ip, int& port) con
 void BufferedSocketStream::StartAnswer() {
   answer_start_ = Clock::time_point();
   written_ = 0;
+  out_.clear();
+  sends_ = 0;
+  failed_ = false;
 }
 
 void ServeConnection(int fd, const TransportOptions& o, const std::function<bool()>& stopping,
@@ -161,7 +215,9 @@ void ServeConnection(int fd, const TransportOptions& o, const std::function<bool
     strm.StartAnswer();
     bool closed = false;
     const bool ok = process(strm, left == 1 || stopping(), closed);
+    const bool sent = strm.EndAnswer();
     cs.hold.reset();  // the answer is written (or abandoned)
+    if (!sent) break;  // the client is gone, or did not read it in time
     if (cs.close_after) {
       linger = ok;
       break;

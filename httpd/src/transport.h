@@ -27,12 +27,21 @@
 
 namespace skybrick::detail {
 
+// What the transport saw of the answers it wrote (the server's /metrics).
+struct TransportCounters {
+  std::atomic<int64_t> answers{0};  // answers handed to the kernel whole
+  // Answers the kernel did not take in one call (its send buffer was full): until their last
+  // byte is handed over, a kill of this process cuts them after their headers.
+  std::atomic<int64_t> split{0};
+};
+
 struct TransportOptions {
   int read_timeout_ms = 10000;       // one read waiting for bytes
   int keep_alive_ms = 5000;          // idle between requests
   int keep_alive_max = 100;          // requests per connection
   int write_deadline_ms = 60000;     // an answer's base write time ...
   int64_t write_min_rate = 1 << 20;  // ... plus its bytes at this rate (bytes/s)
+  TransportCounters* counters = nullptr;  // optional, outlives the connections
 };
 
 // What the server knows of the connection a worker thread is serving (thread-local).
@@ -49,6 +58,15 @@ ConnectionState& CurrentConnection();
 const CancelToken* CurrentCancel();
 
 // The stream httplib reads requests from and writes answers to.
+//
+// An answer goes to the kernel as one unit: httplib writes the status line and headers, then the
+// body, in separate calls; the stream keeps the small pieces and hands them over together with
+// the next large one (one sendmsg of several buffers) or when the answer ends (Flush). So a
+// process killed while building an answer has sent nothing of it (a balancer retries the request
+// elsewhere), and one killed after has sent all of it, as long as the kernel's send buffer holds
+// the answer (the kernel delivers what it holds after the process is gone; the connection then
+// ends with FIN, not RST, since the request was read). Larger answers are handed over in several
+// calls: TransportCounters::split counts them.
 class BufferedSocketStream final : public httplib::Stream {
  public:
   BufferedSocketStream(int fd, const TransportOptions& o) : fd_(fd), opt_(o) {}
@@ -63,9 +81,19 @@ class BufferedSocketStream final : public httplib::Stream {
   bool has_buffered() const { return off_ < len_; }
   // A new answer starts: its write deadline is set from now.
   void StartAnswer();
+  // Hands what is kept of the current answer to the kernel; false when the write deadline passed
+  // or the client is gone. Also done before waiting for the client's bytes (100 Continue).
+  bool Flush();
+  // The current answer is over: flushes it and counts it.
+  bool EndAnswer();
+
+  // Small writes are kept up to this many bytes; a write that would pass it goes out with them.
+  static constexpr size_t kKeepBytes = 64 << 10;
 
  private:
   bool WaitWritable() const;
+  // Sends `a` then `b` whole, in as few calls as the kernel allows.
+  bool SendAll(const char* a, size_t na, const char* b, size_t nb);
   int fd_;
   TransportOptions opt_;
   std::vector<char> buf_ = std::vector<char>(16 << 10);
@@ -74,6 +102,9 @@ class BufferedSocketStream final : public httplib::Stream {
   // handler's own time is --max-request-time's business).
   mutable std::chrono::steady_clock::time_point answer_start_;
   int64_t written_ = 0;  // bytes of the current answer
+  std::string out_;      // kept bytes of the current answer, not yet sent
+  int sends_ = 0;        // calls that sent bytes of the current answer
+  bool failed_ = false;  // a send of the current answer failed
 };
 
 // Serves one accepted connection: requests in order until the client closes, keep-alive runs
