@@ -24,13 +24,21 @@ die() {
 }
 usage() { echo "local-fleet: $*" >&2; echo "usage: $0 start STORES... --replicas N --port P --run-dir DIR [--bin PATH] [-- SERVE_OPTS...] | restart I --run-dir DIR | stop --run-dir DIR" >&2; exit 2; }
 
+# Whether process $1 runs: a killed process stays a zombie until its parent (init, or whatever
+# reaper adopted it) collects it, and that one is as dead as it gets.
+alive() {
+  local st
+  st="$(ps -o stat= -p "$1" 2>/dev/null)" || return 1
+  [[ -n "$st" && "$st" != Z* ]]
+}
+
 # Waits up to $2 seconds for http://127.0.0.1:$1/healthz to answer 200 (and gives up early when
 # process $3, if given, has exited).
 wait_healthy() {
   local port=$1 limit=$2 pid=${3:-} i
   for ((i = 0; i < limit * 20; ++i)); do
     if curl -fsS -o /dev/null --max-time 1 "http://127.0.0.1:$port/healthz" 2>/dev/null; then return 0; fi
-    [ -n "$pid" ] && ! kill -0 "$pid" 2>/dev/null && return 1
+    [ -n "$pid" ] && ! alive "$pid" && return 1
     sleep 0.05
   done
   return 1
@@ -53,7 +61,7 @@ start_replica() {
   for ((k = 0; k < 400; ++k)); do
     got="$(sed -n 's|.* on http://127\.0\.0\.1:\([0-9][0-9]*\)/.*|\1|p' "$log" | head -n 1)"
     [ -n "$got" ] && break
-    kill -0 "$pid" 2>/dev/null || die "replica $i exited: $(tail -n 1 "$log")"
+    alive "$pid" || die "replica $i exited: $(tail -n 1 "$log")"
     sleep 0.05
   done
   [ -n "$got" ] || die "replica $i did not start listening in 20 s (see $log)"
@@ -92,7 +100,7 @@ case "$cmd" in
     [ -n "$bin" ] && [ -x "$bin" ] || die "no skybrick binary (give --bin PATH)"
     mkdir -p "$run_dir"
     run_dir="$(cd "$run_dir" && pwd)"
-    [ -e "$run_dir/balancer.pid" ] && kill -0 "$(cat "$run_dir/balancer.pid")" 2>/dev/null &&
+    [ -e "$run_dir/balancer.pid" ] && alive "$(cat "$run_dir/balancer.pid")" &&
       die "a fleet already runs from $run_dir (stop it first)"
     if curl -fsS -o /dev/null --max-time 1 "http://127.0.0.1:$port/healthz" 2>/dev/null; then
       die "port $port already answers"
@@ -129,7 +137,7 @@ case "$cmd" in
   restart)
     [[ "$index" =~ ^[1-9][0-9]*$ ]] || usage "restart needs a replica number"
     [ -f "$run_dir/replica-$index.port" ] || die "no replica $index in $run_dir"
-    if [ -f "$run_dir/replica-$index.pid" ] && kill -0 "$(cat "$run_dir/replica-$index.pid")" 2>/dev/null; then
+    if [ -f "$run_dir/replica-$index.pid" ] && alive "$(cat "$run_dir/replica-$index.pid")"; then
       die "replica $index is still running"
     fi
     p="$(cat "$run_dir/replica-$index.port")"
@@ -143,18 +151,18 @@ case "$cmd" in
     for f in "$run_dir"/balancer.pid "$run_dir"/replica-*.pid; do
       [ -f "$f" ] || continue
       p="$(cat "$f")"
-      if [[ "$p" =~ ^[0-9]+$ ]] && kill -0 "$p" 2>/dev/null; then
+      if [[ "$p" =~ ^[0-9]+$ ]] && alive "$p"; then
         kill -TERM "$p" 2>/dev/null || true
         pids+=("$p")
       fi
     done
     for ((k = 0; k < 100; ++k)); do
-      alive=0
-      for p in "${pids[@]}"; do kill -0 "$p" 2>/dev/null && alive=1; done
-      [ $alive -eq 0 ] && break
+      left=0
+      for p in "${pids[@]}"; do alive "$p" && left=1; done
+      [ $left -eq 0 ] && break
       sleep 0.05
     done
-    for p in "${pids[@]}"; do kill -0 "$p" 2>/dev/null && kill -KILL "$p" 2>/dev/null || true; done
+    for p in "${pids[@]}"; do alive "$p" && kill -KILL "$p" 2>/dev/null || true; done
     rm -f "$run_dir"/balancer.pid "$run_dir"/replica-*.pid "$run_dir/haproxy.sock"
     ;;
   *) usage "unknown command '$cmd'" ;;

@@ -2,8 +2,9 @@
 """The fleet of deploy/local-fleet.sh: 3 replicas behind HAProxy on one store folder.
 
   fleet_test.py SKYBRICK LOCAL_FLEET DATA_DIR load      mixed load for 20 s, a replica SIGKILLed and
-                                                        restarted: no failed answer, answers identical
-                                                        to one server's, decodes <= 1.5x one server's
+                                                        restarted: no failed or cut answer, answers
+                                                        identical to one server's, decodes <= 1.5x
+                                                        one server's
   fleet_test.py SKYBRICK LOCAL_FLEET DATA_DIR reingest  a cube re-ingested with --force under the
                                                         fleet: every replica serves the new version
                                                         within 5 s (exit 77 = skipped when `serve`
@@ -168,14 +169,14 @@ def load_test(tmp):
                 started = time.monotonic()
                 status, body = get(port, r)
                 good = status == 200 and hashlib.sha256(body).hexdigest() == expected[r]
-                # The one loss no balancer can retry: an answer the killed replica had already begun
-                # (its headers forwarded to the client) when SIGKILL came. Counted apart, and only
-                # for requests that were in flight at that instant.
-                cut = (status == CUT and killed_at[0] is not None and started <= killed_at[0])
+                # Cut: the headers came, the body was cut short (what a balancer cannot retry: the
+                # replica writes each answer as one unit so that a kill leaves none half-sent).
+                cut = status == CUT
                 with lock:
                     counts["ok" if good else "cut" if cut else "failed"] += 1
                     if not good and counts["failed"] + counts["cut"] <= 8:
-                        print(f"{'cut by the kill' if cut else 'failed answer'}: {r} -> {status} {body[:120]!r}",
+                        when = "" if killed_at[0] is None else f", started {started - killed_at[0]:+.3f} s from the kill"
+                        print(f"{'cut answer' if cut else 'failed answer'}: {r} -> {status}{when} {body[:120]!r}",
                               flush=True)
 
         threads = [threading.Thread(target=client, args=(s,)) for s in range(4)]
@@ -191,13 +192,18 @@ def load_test(tmp):
         print(f"restarted replica {victim} at {20 - (stop_at - time.monotonic()):.1f} s", flush=True)
         for t in threads:
             t.join()
-        print(f"load: {counts['ok']} good answers, {counts['failed']} failed, {counts['cut']} cut "
-              "mid-body by the SIGKILL itself", flush=True)
+        # What the balancer retried (it logs only sessions with a retry, an error or a 5xx).
+        log = open(os.path.join(run, "balancer.log"), errors="replace").read()
+        retried = len(re.findall(r" [A-Za-z-]{4} \d+/\d+/\d+/\d+/\+?[1-9]\d* ", log))
+        print(f"load: {counts['ok']} good answers, {counts['failed']} failed, {counts['cut']} cut after "
+              f"their headers; the balancer retried {retried} requests", flush=True)
         check(counts["failed"] == 0, f"{counts['failed']} failed or different answers under load")
-        check(counts["cut"] <= 4, f"{counts['cut']} answers cut: more than the 4 clients had in flight")
+        check(counts["cut"] == 0, f"{counts['cut']} answers cut after their headers")
         check(counts["ok"] >= 100, f"only {counts['ok']} answers in 20 s")
         # The restarted replica rejoined: the balancer sent it requests again.
         served = get(replica_ports[victim - 1], "/metrics")[1]
+        split = [metric(p, "skybrick_answers_split_total") for p in replica_ports]
+        print(f"answers the kernel took in more than one call, per replica: {split}", flush=True)
         rejoined = sum(int(n) for n in re.findall(rb'^skybrick_requests_total\{route="/api/v1/cubes/\{id\}/[^"]*",status="200"\} (\d+)', served, re.M))
         check(rejoined > 0, f"the restarted replica {victim} served no cube request after rejoining")
     finally:
