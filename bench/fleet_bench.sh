@@ -56,7 +56,7 @@ bport=$(free_port)
 for path in /healthz /api/v1/cubes/soak; do
   for c in 1 16; do
     for target in "$direct_port" "$bport"; do
-      res=$(wrk -t1 -c$c -d5s --latency "http://127.0.0.1:$target$path" | awk '/Latency/ && !l {l=$2} /Requests\/sec/ {r=$2} END {print l, r}')
+      res=$(wrk -t1 -c$c -d5s --latency "http://127.0.0.1:$target$path" | awk '/Latency/ && !l {l=$2} /^ +99%/ {p=$2} /Requests\/sec/ {r=$2} END {print l "/" p, r}')
       overhead+=("$path c=$c port=$target $res")
     done
   done
@@ -83,7 +83,7 @@ done
 
 {
 echo
-echo "What the balancer adds (wrk, 5 s each; latency = wrk's mean; direct port $direct_port):"
+echo "What the balancer adds (wrk, 5 s each; latency = wrk's mean / p99; direct port $direct_port):"
 echo
 echo "| path | connections | direct: latency, req/s | through HAProxy: latency, req/s |"
 echo "|---|---|---|---|"
