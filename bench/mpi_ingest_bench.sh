@@ -29,6 +29,9 @@ for kind in ${KINDS:-raw fits}; do
   bytes=$(stat -c %s "$in")
   dims=()
   [ "$kind" = raw ] && dims=(--dims "$nx,$ny,$nz")
+  # One store id for every run: each shard records its store's id, so shards compare equal only
+  # between stores ingested with the same --store-uuid (as the serial and parallel runs here are).
+  dims+=(--store-uuid 0f1e2d3c-4b5a-6978-8796-a5b4c3d2e1f0)
   cat "$in" >/dev/null  # warm
   serial_s=""
   cores=$(nproc)
