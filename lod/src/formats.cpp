@@ -15,7 +15,7 @@ void AppendLittleEndianFloats(std::string* out, const std::vector<float>& values
 }
 }  // namespace
 
-std::string EncodeNpyShape(const std::vector<float>& values, const std::vector<int64_t>& shape) {
+std::string NpyHeader(const std::vector<int64_t>& shape) {
   std::string dims;
   for (size_t i = 0; i < shape.size(); ++i) dims += (i ? ", " : "") + std::to_string(shape[i]);
   if (shape.size() == 1) dims += ",";  // a 1-tuple in Python
@@ -29,6 +29,11 @@ std::string EncodeNpyShape(const std::vector<float>& values, const std::vector<i
   out.push_back(static_cast<char>(len & 0xff));
   out.push_back(static_cast<char>(len >> 8));
   out += dict;
+  return out;
+}
+
+std::string EncodeNpyShape(const std::vector<float>& values, const std::vector<int64_t>& shape) {
+  std::string out = NpyHeader(shape);
   AppendLittleEndianFloats(&out, values);
   return out;
 }

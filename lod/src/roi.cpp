@@ -34,7 +34,7 @@ Result<int> ChooseLevel(const Manifest& m, const Box3& box0, int bytes_per_voxel
                     " bytes");
 }
 
-Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {
+Result<Roi> RoiShape(const Store& store, const RoiRequest& req) {
   const Manifest& m = store.manifest();
   SKYBRICK_ASSIGN_OR_RETURN(Box3 box0, CheckBox(req.box0, m.dims, false));
   SKYBRICK_RETURN_IF_ERROR(CheckLevel(req.level, m.level_count()));
@@ -43,22 +43,37 @@ Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {
   roi.method = req.level == 0 ? Method::kData : req.method;
   roi.box_level = LevelBoxFromLevel0(box0, req.level);
   roi.box0 = Level0BoxFromLevel(roi.box_level, req.level, m.dims);
-  roi.values.resize(static_cast<size_t>(roi.box_level.Volume()));
+  return roi;
+}
+
+Status ReadRoiInto(const Store& store, const RoiRequest& req, float* out, Roi* roi) {
+  SKYBRICK_ASSIGN_OR_RETURN(*roi, RoiShape(store, req));
+  const Manifest& m = store.manifest();
   // In slabs of whole brick layers in z (contiguous in the x-fastest output), so that a cancelled
   // request stops between slabs; each slab holds at least ~64 bricks so the store's parallel read
   // keeps its width, and slab edges on brick layers keep the brick and shard counts those of one read.
   const int64_t b = std::max<int64_t>(1, m.brick);
-  const Index3 lo = roi.box_level.inclusive_min(), hi = roi.box_level.exclusive_max(), sh = roi.box_level.shape();
+  const Index3 lo = roi->box_level.inclusive_min(), hi = roi->box_level.exclusive_max(),
+               sh = roi->box_level.shape();
   const int64_t per_layer = ((hi.x - 1) / b - lo.x / b + 1) * ((hi.y - 1) / b - lo.y / b + 1);
   const int64_t layers = std::max<int64_t>(1, (64 + per_layer - 1) / per_layer);
   for (int64_t z = lo.z; z < hi.z;) {
     if (IsCancelled(req.cancel)) return ResourceExhausted(req.cancel->Reason());
     const int64_t z_end = std::min(hi.z, (z / b + layers) * b);
     const Box3 slab({lo.x, lo.y, z}, {hi.x, hi.y, z_end});
-    float* dst = roi.values.data() + (z - lo.z) * sh.x * sh.y;
-    SKYBRICK_RETURN_IF_ERROR(store.ReadBox(req.level, roi.method, slab, dst, &roi.stats));
+    float* dst = out + (z - lo.z) * sh.x * sh.y;
+    SKYBRICK_RETURN_IF_ERROR(store.ReadBox(req.level, roi->method, slab, dst, &roi->stats));
     z = z_end;
   }
+  return Status::Ok();
+}
+
+Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {
+  SKYBRICK_ASSIGN_OR_RETURN(Roi shape, RoiShape(store, req));
+  std::vector<float> values(static_cast<size_t>(shape.box_level.Volume()));
+  Roi roi;
+  SKYBRICK_RETURN_IF_ERROR(ReadRoiInto(store, req, values.data(), &roi));
+  roi.values = std::move(values);
   return roi;
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/formats.h"
@@ -109,7 +110,22 @@ Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& q, const RoiLimits& 
 Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const CancelToken* cancel) {
   RoiPayload out;
   out.format = plan.format;
-  SKYBRICK_ASSIGN_OR_RETURN(out.roi, ReadRoi(store, {plan.box0, plan.level, plan.method, cancel}));
+  const RoiRequest req{plan.box0, plan.level, plan.method, cancel};
+  if (plan.format == RoiFormat::kF32 || plan.format == RoiFormat::kNpy) {
+    // Read straight into the answer: its header, then the floats (little-endian, as in memory
+    // on x86-64 and aarch64), with no vector in between to fill, fault in and copy.
+    SKYBRICK_ASSIGN_OR_RETURN(Roi shape, RoiShape(store, req));
+    const Index3 sh = shape.box_level.shape();
+    const std::string head = plan.format == RoiFormat::kNpy ? NpyHeader({sh.z, sh.y, sh.x}) : std::string();
+    out.bytes.resize(head.size() + static_cast<size_t>(shape.box_level.Volume()) * sizeof(float));
+    std::memcpy(&out.bytes[0], head.data(), head.size());
+    // The header is 0 or a multiple of 64 bytes, and the string's buffer comes from malloc.
+    float* values = reinterpret_cast<float*>(&out.bytes[head.size()]);
+    const Status s = ReadRoiInto(store, req, values, &out.roi);
+    if (!s.ok()) return s;
+    return out;
+  }
+  SKYBRICK_ASSIGN_OR_RETURN(out.roi, ReadRoi(store, req));
   const Index3 shape = out.roi.box_level.shape();
   switch (plan.format) {
     case RoiFormat::kNpy: out.bytes = EncodeNpy(out.roi.values, shape); break;
