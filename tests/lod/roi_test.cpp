@@ -184,5 +184,36 @@ TEST_F(RoiTest, when_the_token_is_cancelled_then_the_roi_stops_with_its_reason) 
   EXPECT_EQ(plain->bytes.size(), 128u + 50 * 40 * 30 * 4);  // npy: header then the floats
 }
 
+// f32 and npy answers are read straight into the answer's buffer: the same bytes as encoding the
+// values ReadRoi gives, at level 0 and at a coarser level, for a box with blank margins.
+TEST_F(RoiTest, when_f32_or_npy_is_asked_then_the_bytes_equal_the_encoded_values) {
+  for (const char* level : {"0", "1", "2"}) {
+    for (const char* fmt : {"f32", "npy"}) {
+      RoiParams q;
+      q.box = "3:47,1:40,2:29";
+      q.level = level;
+      q.method = "mean";
+      q.format = fmt;
+      auto plan = PlanRoi(store_->manifest(), q, RoiLimits{});
+      ASSERT_TRUE(plan.ok()) << plan.status().message();
+      auto payload = ExecuteRoi(*store_, *plan);
+      ASSERT_TRUE(payload.ok()) << payload.status().message();
+      auto roi = ReadRoi(*store_, {plan->box0, plan->level, plan->method});
+      ASSERT_TRUE(roi.ok());
+      const std::string want = std::string(fmt) == "f32" ? EncodeF32(roi->values)
+                                                          : EncodeNpy(roi->values, roi->box_level.shape());
+      EXPECT_EQ(payload->bytes, want) << level << " " << fmt;
+      EXPECT_EQ(payload->roi.box_level, roi->box_level);
+      EXPECT_EQ(payload->roi.stats.bricks_touched, roi->stats.bricks_touched);
+      if (std::string(level) == "0") {
+        // Level 0 holds the cube's own values.
+        const float* v = reinterpret_cast<const float*>(payload->bytes.data() + (want.size() - roi->values.size() * 4));
+        const float c = cube_.at(3, 1, 2);
+        EXPECT_TRUE(v[0] == c || (std::isnan(v[0]) && std::isnan(c))) << v[0] << " " << c;
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace skybrick
