@@ -4,7 +4,9 @@
 # one spectrum of the 853x384x431 float32 cube (565 MB; bench/gen_cube makes it as FITS, ingested
 # from that file). Warm: median of 5 after a first read (server and Python process kept, so both
 # page cache and brick cache are warm). Cold: page cache dropped (`echo 3 > drop_caches`, root) and
-# a fresh server / a fresh file open, one read. Python timings exclude the interpreter's start (the
+# a fresh server / a fresh file open, one read. "astropy open+slice" is astropy warm as a script
+# or notebook cell that opens the file for its cutout meets it (open, slice, copy, close; page
+# cache warm), beside the kept open memmap. Python timings exclude the interpreter's start (the
 # file open is included); ours are curl's time_total (request to last byte on loopback).
 #   bench/cutout_compare.sh [WORKDIR]        needs root for the cold runs
 set -euo pipefail
@@ -44,6 +46,12 @@ if mode == "astropy":
     f = fits.open(path, memmap=True)
     d = f[0].data
     get = lambda: np.array(d[z0:z1, y0:y1, x0:x1], dtype=np.float32)
+elif mode == "astropy_open":
+    # What a script or a notebook cell that opens the file for its cutout pays: open, slice, close.
+    from astropy.io import fits
+    def get():
+        with fits.open(path, memmap=True) as f:
+            return np.array(f[0].data[z0:z1, y0:y1, x0:x1], dtype=np.float32)
 else:
     import fitsio
     f = fitsio.FITS(path)
@@ -63,8 +71,8 @@ PY
 shapes=("8 MiB box:300:428:100:228:150:278" "64 MiB box:200:456:64:320:100:356"
         "one plane:0:853:0:384:215:216" "one spectrum:400:401:200:201:0:431")
 {
-echo "| shape | MB | ours f32 warm ms | ours npy warm ms | astropy warm ms | fitsio warm ms | ours f32 cold ms | ours npy cold ms | astropy cold ms | fitsio cold ms | warm ours/astropy | cold ours/astropy |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
+echo "| shape | MB | ours f32 warm ms | ours npy warm ms | astropy warm ms | astropy open+slice warm ms | fitsio warm ms | ours f32 cold ms | ours npy cold ms | astropy cold ms | fitsio cold ms | warm ours/astropy | warm ours/astropy open+slice | cold ours/astropy |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 } | tee "$out"
 for s in "${shapes[@]}"; do
   IFS=: read -r name x0 x1 y0 y1 z0 z1 <<<"$s"
@@ -79,12 +87,13 @@ for s in "${shapes[@]}"; do
   done
   drop; read -r ac _ < <(pyread astropy "$x0" "$x1" "$y0" "$y1" "$z0" "$z1" 0)
   read -r _ aw < <(pyread astropy "$x0" "$x1" "$y0" "$y1" "$z0" "$z1" 5)
+  read -r _ ow < <(pyread astropy_open "$x0" "$x1" "$y0" "$y1" "$z0" "$z1" 5)
   drop; read -r fc _ < <(pyread fitsio "$x0" "$x1" "$y0" "$y1" "$z0" "$z1" 0)
   read -r _ fw < <(pyread fitsio "$x0" "$x1" "$y0" "$y1" "$z0" "$z1" 5)
-  awk -v n="$name" -v mb="$mb" -v owf="${warm[f32]}" -v own="${warm[npy]}" -v aw="$aw" -v fw="$fw" \
+  awk -v n="$name" -v mb="$mb" -v owf="${warm[f32]}" -v own="${warm[npy]}" -v aw="$aw" -v ow="$ow" -v fw="$fw" \
       -v ocf="${cold[f32]}" -v ocn="${cold[npy]}" -v ac="$ac" -v fc="$fc" 'BEGIN {
-    printf "| %s | %s | %.1f | %.1f | %.1f | %.1f | %.0f | %.0f | %.0f | %.0f | %.2f | %.2f |\n",
-      n, mb, owf*1e3, own*1e3, aw*1e3, fw*1e3, ocf*1e3, ocn*1e3, ac*1e3, fc*1e3, owf/aw, ocf/ac }' | tee -a "$out"
+    printf "| %s | %s | %.1f | %.1f | %.3f | %.1f | %.1f | %.0f | %.0f | %.0f | %.0f | %.2f | %.2f | %.2f |\n",
+      n, mb, owf*1e3, own*1e3, aw*1e3, ow*1e3, fw*1e3, ocf*1e3, ocn*1e3, ac*1e3, fc*1e3, owf/aw, owf/ow, ocf/ac }' | tee -a "$out"
 done
 "$bin/bench/crc_bench" 2>/dev/null | tee -a "$out"
 echo "written $out" >&2
