@@ -91,7 +91,7 @@ inline __attribute__((always_inline)) Four SampleFour(const float* vals, int row
 
 // Whether all four samples at fq lie in hidden cells of m (whose cell_max is not null).
 // The cells are found from the coordinates the samples are taken at, so the test is exact.
-inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Pos& at) {
+inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Pos& at, float up_to) {
   const V4 ux = at.ux, uy = at.uy, uz = at.uz;
   // Cell indices as floats: exact (truncation of non-negative values, products below 2^24).
   const V4 cx = __builtin_convertvector(__builtin_convertvector(ux * m.inv_edge, I4), V4);
@@ -100,8 +100,17 @@ inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Po
   const float n = static_cast<float>(m.cells);
   const I4 idx = __builtin_convertvector((cz * n + cy) * n + cx, I4);
   const float* c = m.cell_max;
-  return c[idx[0]] <= m.hidden_up_to && c[idx[1]] <= m.hidden_up_to && c[idx[2]] <= m.hidden_up_to &&
-         c[idx[3]] <= m.hidden_up_to;
+  return c[idx[0]] <= up_to && c[idx[1]] <= up_to && c[idx[2]] <= up_to && c[idx[3]] <= up_to;
+}
+inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Pos& at) {
+  return AllHidden(m, at, m.hidden_up_to);
+}
+
+// The largest of v's four lanes (none NaN).
+inline float MaxLane(V4 v) {
+  const __m128 x = reinterpret_cast<__m128>(v);
+  const __m128 h = _mm_max_ps(x, _mm_movehl_ps(x, x));
+  return _mm_cvtss_f32(_mm_max_ss(h, _mm_shuffle_ps(h, h, 1)));
 }
 
 inline int BlankLanes(V4 v) {
@@ -112,7 +121,7 @@ inline int BlankLanes(V4 v) {
 }  // namespace
 #endif
 
-SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* taken) {
+SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* taken, float floor) {
   // Locals: the out-of-line blank path could otherwise be assumed to change *r.
   const float* vals = r.vals;
   const int row = r.row, plane = r.plane;
@@ -122,6 +131,10 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* t
   int64_t q = r.q0, skipped = 0;
   const Majorant m = mj;
   const bool test = m.cell_max != nullptr;
+  // The threshold rises with the run's own maximum: a cell at or below max(maximum, floor) cannot
+  // change the pixel either (exact: every skipped sample is at or below a sample taken, or at or
+  // below the floor once a finite sample is held).
+  float up_to = m.hidden_up_to;
 #if SKYBRICK_SSE2
   if (q1 - q >= 4) {
     V4 bestv = {-INFINITY, -INFINITY, -INFINITY, -INFINITY};
@@ -129,7 +142,7 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* t
     V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
     for (; q + 4 <= q1; q += 4, fq += 4) {
       const Pos at = PosFour(bx, by, bz, sx, sy, sz, fq);
-      if (test && AllHidden(m, at)) {
+      if (test && AllHidden(m, at, up_to)) {
         skipped += 4;
         continue;
       }
@@ -142,19 +155,24 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* t
           }
       }
       bestv = reinterpret_cast<V4>(_mm_max_ps(reinterpret_cast<__m128>(bestv), reinterpret_cast<__m128>(s.v)));
+      if (test) {
+        const float h = MaxLane(bestv);
+        if (h > up_to) up_to = std::max(h, floor);
+      }
     }
-    best = std::max(std::max(bestv[0], bestv[1]), std::max(bestv[2], bestv[3]));
+    best = MaxLane(bestv);
   }
 #endif
   for (; q < q1; ++q) {
     const float f = static_cast<float>(q);
     const float ux = bx + f * sx, uy = by + f * sy, uz = bz + f * sz;
-    if (test && m.Hidden(ux, uy, uz)) {
+    if (test && m.Hidden(ux, uy, uz, up_to)) {
       ++skipped;
       continue;
     }
     const float v = SampleInBrick(vals, row, plane, ux, uy, uz);
     if (v > best) best = v;  // false for NaN
+    if (test && best > up_to) up_to = std::max(best, floor);
   }
   if (taken) *taken = r.q1 - r.q0 - skipped;
   return best;

@@ -33,12 +33,13 @@ struct Majorant {
   int cells = 0;       // per axis
   float inv_edge = 0;  // 1 / edge, a power of two
   float hidden_up_to = -INFINITY;
-  // Whether the cell of local coordinates u (all >= 0) is hidden.
-  bool Hidden(float ux, float uy, float uz) const {
+  // Whether the cell of local coordinates u (all >= 0) is at or below up_to (hidden_up_to: hidden).
+  bool Hidden(float ux, float uy, float uz, float up_to) const {
     const int cx = static_cast<int>(ux * inv_edge), cy = static_cast<int>(uy * inv_edge),
               cz = static_cast<int>(uz * inv_edge);
-    return cell_max[(static_cast<size_t>(cz) * cells + cy) * cells + cx] <= hidden_up_to;
+    return cell_max[(static_cast<size_t>(cz) * cells + cy) * cells + cx] <= up_to;
   }
+  bool Hidden(float ux, float uy, float uz) const { return Hidden(ux, uy, uz, hidden_up_to); }
 };
 
 // The composite lookup table (see render.cpp): entry i = (alpha, alpha r, alpha g, alpha b) at
@@ -51,9 +52,11 @@ struct CompositeLut {
 };
 
 // The largest finite sample of the run; -infinity when none is finite or taken. With a majorant
-// (hidden_up_to = the ray's maximum so far) hidden samples are not taken: they cannot beat it.
-// *taken (if not null) gets the samples taken.
-float MipRun(const Run& r, const Majorant& m = {}, int64_t* taken = nullptr);
+// (hidden_up_to = what the ray's maximum so far hides: -inf before its first finite sample, else
+// max(maximum, floor)) hidden samples are not taken: they cannot change the pixel. The threshold
+// rises within the run as its own maximum does: to max(run's maximum, floor). *taken (if not null)
+// gets the samples taken.
+float MipRun(const Run& r, const Majorant& m = {}, int64_t* taken = nullptr, float floor = -INFINITY);
 // Composites the run front to back into acc = (r, g, b, transmittance), skipping blank samples
 // and, with a majorant (hidden_up_to = the largest transparent value), hidden ones, until the
 // transmittance falls below `termination` (the ray is finished: acc[3] < termination

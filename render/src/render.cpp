@@ -12,7 +12,7 @@
 
 #include "brick_table.h"
 #include "clip.h"
-#include "kernels.h"
+#include "integrators.h"
 #include "skybrick/store/pyramid.h"
 
 namespace skybrick {
@@ -21,10 +21,6 @@ namespace {
 
 using detail::BrickTable;
 using detail::Clip;
-using detail::FloorInt;
-using detail::kCell;
-using detail::kNaN;
-using detail::PaddedBrick;
 
 // The largest float at or below v.
 float FloatAtOrBelow(double v) {
@@ -198,279 +194,57 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const float vmin_f = static_cast<float>(tf.vmin);
   const detail::CompositeLut clut{lut.data(), vmin_f, lut_scale_f, kLut, lut_nearest};
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
-  // Per ray: where it is and what it has gathered; `advance` marches it one brick at a time.
-  struct RayState {
-    double oL[3], dL[3], inv_d[3];
-    double t0, t1, dt, inv_dt, len0;
-    int64_t n, k;
-    float acc[4];  // composite: r, g, b, transmittance
-    float best;    // MIP: the largest sample so far
-    bool active;
-  };
   const Vec3 scale = cam.scale();
-  const int b = table.brick();
-  const float fmask = static_cast<float>(b - 1), fb = static_cast<float>(b);
-  // Starts the ray of pixel (i, j).
-  auto start_ray = [&](int i, int j, RayState& st) {
+  // Starts the ray of pixel (i, j): false when it misses the crop.
+  auto start_ray = [&](int i, int j, detail::LevelRay& ray) {
     Vec3 o, d;
     cam.Ray(i, j, &o, &d);
     // Display -> level-0 voxel space -> level space.
     const double o0[3] = {o.x / scale.x, o.y / scale.y, o.z / scale.z};
     const double d0[3] = {d.x / scale.x, d.y / scale.y, d.z / scale.z};
-    for (int a = 0; a < 3; ++a) st.oL[a] = o0[a] / f, st.dL[a] = d0[a] / f;
-    st.len0 = std::sqrt(d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]);
-    const double lenL = st.len0 / f;
-    st.acc[0] = st.acc[1] = st.acc[2] = 0, st.acc[3] = 1;
-    st.best = kNaN;
-    st.k = st.n = 0;
-    st.active = Clip(st.oL, st.dL, blo, bhi, &st.t0, &st.t1) && lenL > 0;
-    if (!st.active) return;
-    st.dt = step / lenL;
-    st.n = static_cast<int64_t>(std::ceil((st.t1 - st.t0) / st.dt));
+    for (int a = 0; a < 3; ++a) ray.o[a] = o0[a] / f, ray.d[a] = d0[a] / f;
+    ray.len0 = std::sqrt(d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]);
+    const double lenL = ray.len0 / f;
+    ray.n = 0;
+    if (!(Clip(ray.o, ray.d, blo, bhi, &ray.t0, &ray.t1) && lenL > 0)) return false;
+    ray.dt = step / lenL;
+    ray.n = static_cast<int64_t>(std::ceil((ray.t1 - ray.t0) / ray.dt));
     // Per ray, so that nothing per brick divides.
-    st.inv_dt = 1 / st.dt;
-    for (int a = 0; a < 3; ++a) st.inv_d[a] = st.dL[a] != 0 ? 1 / st.dL[a] : 0;
-    st.active = st.n > 0;
+    ray.inv_dt = 1 / ray.dt;
+    for (int a = 0; a < 3; ++a) ray.inv_d[a] = ray.d[a] != 0 ? 1 / ray.d[a] : 0;
+    return ray.n > 0;
   };
-  // Marches the ray through the samples whose midpoints lie in its next brick: the brick's lookup,
-  // its visibility test and its pointer are taken once for all of them. Returns the samples taken;
-  // clears st.active when the ray is finished.
-  auto advance = [&](RayState& st) -> int64_t {
-    const double* oL = st.oL;
-    const double* dL = st.dL;
-    const double t0 = st.t0, t1 = st.t1, dt = st.dt, inv_dt = st.inv_dt, len0 = st.len0;
-    const int64_t n = st.n;
-    float* acc = st.acc;
-    float& best = st.best;
-    int64_t k = st.k;
-    int64_t taken = 0;
-    bool done = false;
-    const double tm0 = t0 + (static_cast<double>(k) + 0.5) * dt;
-    const double p0[3] = {oL[0] + tm0 * dL[0], oL[1] + tm0 * dL[1], oL[2] + tm0 * dL[2]};
-    int64_t c[3];
-    const bool in_table = table.BrickCoords(p0[0], p0[1], p0[2], c);
-    const int64_t e = in_table ? table.Linear(c) : -1;
-    int64_t kend = k + 1;
-    double org[3] = {0, 0, 0};
-    if (in_table) {
-      // Where the ray leaves the region the brick serves (its box moved up half a voxel): the
-      // nearest exit face over the axes.
-      double eb = std::numeric_limits<double>::infinity();
-      for (int a = 0; a < 3; ++a) {
-        org[a] = table.Origin(c, a);
-        if (dL[a] == 0) continue;
-        const double face = org[a] + 0.5 + (dL[a] > 0 ? b : 0);
-        eb = std::min(eb, (face - oL[a]) * st.inv_d[a]);
-      }
-      // Samples k' < (eb - t0) / dt - 0.5 have their midpoints before the exit.
-      const double last = -static_cast<double>(FloorInt(-((eb - t0) * inv_dt - 0.5)));  // ceil
-      if (last > static_cast<double>(kend)) kend = std::min<int64_t>(n, static_cast<int64_t>(last));
-    }
-    const float bound = e >= 0 ? table.Bound(e) : kNaN;
-    const bool invisible = bound != bound || (mip ? (best == best && bound <= best) : table.Clear(e));
-    if (invisible) {
-      if (e >= 0) skipped[static_cast<size_t>(e)].store(1, std::memory_order_relaxed);
-      // The ray's last, shorter segment samples at its own midpoint, which may lie in another
-      // brick: it alone is taken (below, through its own brick's bound).
-      if (kend < n || k >= n) {
-        st.k = kend;
-        st.active = kend < n;
-        return 0;
-      }
-      k = n - 1;
-    }
-    // A brick whose padding lies inside the crop samples from its padded brick: every sample with
-    // its lower neighbour in the brick reads that one array. Otherwise the plain brick and, at its
-    // upper faces, its neighbours.
-    const bool padded = !invisible && table.PaddedInteriorAt(c);
-    const PaddedBrick* pb = padded ? table.GetPadded(static_cast<size_t>(e)) : nullptr;
-    const float* pvals = pb ? pb->values.data() : nullptr;
-    const Brick* brick = pvals || invisible ? nullptr : table.Get(static_cast<size_t>(e));
-    const float* vals = brick ? brick->values.data() : nullptr;
-    const Brick* nb[8] = {brick};
-    unsigned nb_known = 1;
-    // Fast samples need all eight neighbours inside the array they read and inside the crop.
-    const bool inside_crop = !invisible && (padded || table.InteriorAt(c));
-    const float* kv = pvals ? pvals : vals;                  // what the fast samples read
-    const int row = pvals ? b + 1 : b, plane = row * row;
-    const float fast_hi = pvals ? fb : fmask;               // their local coordinates' bound
-    // Local coordinates of sample k0 in the brick (voxel centres at integers), and their change per
-    // sample, in single precision: sample k is at base + (k - k0) * delta.
-    const int64_t kfirst = k;
-    const double tf0 = t0 + (static_cast<double>(k) + 0.5) * dt;
-    const float bx = static_cast<float>(oL[0] + tf0 * dL[0] - org[0] - 0.5);
-    const float by = static_cast<float>(oL[1] + tf0 * dL[1] - org[1] - 0.5);
-    const float bz = static_cast<float>(oL[2] + tf0 * dL[2] - org[2] - 0.5);
-    const float sx = static_cast<float>(dt * dL[0]), sy = static_cast<float>(dt * dL[1]),
-                sz = static_cast<float>(dt * dL[2]);
-    // The run of samples whose eight neighbours all lie inside this brick (with a margin for
-    // rounding) goes to the tight kernels; the ray's last, shorter segment never does.
-    int64_t core_a = kend, core_b = kend;
-    if (inside_crop && (mip || use_lut)) {
-      double lo_q = static_cast<double>(k - kfirst), hi_q = static_cast<double>(std::min(kend, n - 1) - kfirst);
-      const float base[3] = {bx, by, bz}, inc[3] = {sx, sy, sz};
-      constexpr double kMargin = 1e-3;
-      for (int a = 0; a < 3 && lo_q < hi_q; ++a) {
-        const double lim_lo = kMargin, lim_hi = fast_hi - kMargin;
-        if (inc[a] == 0) {
-          if (!(base[a] >= lim_lo && base[a] <= lim_hi)) hi_q = lo_q;
-          continue;
-        }
-        const double inv = st.inv_d[a] * inv_dt;  // 1 / inc[a], up to float rounding of inc
-        double qa = (lim_lo - base[a]) * inv, qb = (lim_hi - base[a]) * inv;
-        if (qa > qb) std::swap(qa, qb);
-        lo_q = std::max(lo_q, static_cast<double>(-FloorInt(-qa)));    // ceil
-        hi_q = std::min(hi_q, static_cast<double>(FloorInt(qb) + 1));  // exclusive
-      }
-      if (lo_q < hi_q) {
-        core_a = kfirst + static_cast<int64_t>(lo_q);
-        core_b = kfirst + static_cast<int64_t>(hi_q);
-      }
-    }
-    // Whether a cell of the padded brick with majorant cm holds nothing this ray can see.
-    auto cell_hidden = [&](float cm) {
-      return skip && (mip ? (cm == -INFINITY || cm <= best) : cm <= clear_f);
-    };
-    // The padded brick's majorant grid for the kernels, hiding cells at or below `up_to`.
-    auto majorant = [&](float up_to) {
-      return pb && skip ? detail::Majorant{pb->cell_max.data(), pb->cells, 1.f / kCell, up_to} : detail::Majorant{};
-    };
-    for (; k < kend; ++k) {
-      if (k == core_a) {
-        const detail::Run run{kv, row, plane, bx, by, bz, sx, sy, sz, core_a - kfirst, core_b - kfirst};
-        if (!kv) {
-          // A blank brick: its samples away from its faces are all blank.
-          taken += core_b - core_a;
-        } else if (mip) {
-          // Cells whose majorant cannot beat the ray's maximum are not sampled.
-          int64_t got = 0;
-          const float m = detail::MipRun(run, majorant(best == best ? best : -INFINITY), &got);
-          taken += got;
-          if (m != -INFINITY && !(m <= best)) best = m;
-          if (best >= mip_saturated) {
-            done = true;
-            break;
+  // One integrator per mode, one per ray; the tile loop is the same for both.
+  detail::CompositeIntegrator::Setup composite;
+  composite.tf = &tf;
+  composite.skip = skip;
+  composite.lut = clut;
+  composite.use_lut = use_lut;
+  composite.termination = termination;
+  composite.clear = clear_f;
+  detail::MipIntegrator::Setup mip_setup;
+  mip_setup.tf = &tf;
+  mip_setup.skip = skip;
+  mip_setup.saturated = mip_saturated;
+  mip_setup.floor = skip ? FloatAtOrBelow(tf.ZeroUpTo()) : -INFINITY;
+  auto tiles = [&](auto make_integrator) {
+    tbb::parallel_for(
+        tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
+          int64_t local_samples = 0;
+          for (int j = r.rows().begin(); j != r.rows().end(); ++j) {
+            if (IsCancelled(req.cancel)) return;
+            for (int i = r.cols().begin(); i != r.cols().end(); ++i) {
+              auto integrator = make_integrator();
+              detail::LevelRay ray;
+              if (start_ray(i, j, ray)) local_samples += detail::March(table, ray, integrator, skipped);
+              integrator.Finish(&img.rgba[(static_cast<size_t>(j) * img.width + i) * 4]);
+            }
           }
-        } else {
-          // Cells whose majorant is transparent are not sampled.
-          taken += detail::CompositeRun(run, clut, termination, acc, majorant(clear_f));
-          if (acc[3] < termination) {
-            done = true;
-            break;
-          }
-        }
-        k = core_b - 1;
-        continue;
-      }
-      const bool last_seg = k == n - 1;
-      const double ta = t0 + static_cast<double>(k) * dt;
-      const double tb = last_seg ? t1 : ta + dt;
-      ++taken;
-      float v;
-      const float q = static_cast<float>(k - kfirst);
-      const float ux = bx + q * sx, uy = by + q * sy, uz = bz + q * sz;
-      if (!last_seg && inside_crop && ux >= 0 && uy >= 0 && uz >= 0 && ux < fast_hi && uy < fast_hi && uz < fast_hi) {
-        if (!kv) continue;  // a blank brick away from its faces
-        if (pb && skip) {
-          const int cx = static_cast<int>(ux) / kCell, cy = static_cast<int>(uy) / kCell,
-                    cz = static_cast<int>(uz) / kCell;
-          if (cell_hidden(pb->cell_max[(static_cast<size_t>(cz) * pb->cells + cy) * pb->cells + cx])) {
-            --taken;  // not taken after all
-            continue;
-          }
-        }
-        v = detail::SampleInBrick(kv, row, plane, ux, uy, uz);
-      } else if (!pvals && !last_seg && inside_crop && ux >= -0.5f && uy >= -0.5f && uz >= -0.5f && ux < fb && uy < fb &&
-                 uz < fb) {
-        const float u[3] = {ux, uy, uz};
-        // Most such samples cross one face only, into a neighbour that is there: the fast path.
-        int axis = -1;
-        bool one_face = vals != nullptr;
-        for (int a = 0; a < 3; ++a) {
-          if (u[a] >= fmask) {
-            one_face &= axis < 0;
-            axis = a;
-          } else if (u[a] < 0) {
-            one_face = false;
-          }
-        }
-        const float* up = one_face && axis >= 0 ? table.UpperNeighbour(c, axis, nb, &nb_known) : nullptr;
-        v = up ? detail::SampleAcross(vals, up, table.shift(), axis, ux, uy, uz) : table.SampleEdge(c, u, nb, &nb_known);
-      } else {
-        // The last segment, or near a face of a padded brick, or the table's first half voxel:
-        // padded bricks serve these too where they can, so warm renders touch no decoded brick.
-        const double tm = 0.5 * (ta + tb);
-        const double pm[3] = {oL[0] + tm * dL[0], oL[1] + tm * dL[1], oL[2] + tm * dL[2]};
-        if (last_seg) {
-          // Its own brick's bound decides, as for whole runs: an invisible brick is never read.
-          int64_t cl[3];
-          const float bl = table.BrickCoords(pm[0], pm[1], pm[2], cl) ? table.Bound(table.Linear(cl)) : kNaN;
-          if (bl != bl || (mip ? (best == best && bl <= best) : table.Clear(table.Linear(cl)))) {
-            --taken;
-            continue;
-          }
-        }
-        v = table.SampleAny(pm[0], pm[1], pm[2]);
-      }
-      if (v != v) continue;
-      if (mip) {
-        if (!(v <= best)) best = v;
-        if (best >= mip_saturated) {
-          done = true;
-          break;
-        }
-        continue;
-      }
-      bool finished;
-      if (use_lut && !last_seg) {
-        finished = detail::CompositeStep(v, clut, termination, acc);
-      } else {
-        const double ell = (tb - ta) * len0;  // segment length in level-0 voxels
-        const double t = tf.Normalize(v);
-        const double a_unit = tf.Opacity(t);
-        if (a_unit <= 0) continue;
-        const float alpha = static_cast<float>(a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, ell));
-        float col[3];
-        tf.Color(t, col);
-        finished = detail::Blend(alpha, alpha * col[0], alpha * col[1], alpha * col[2], termination, acc);
-      }
-      if (finished) {
-        done = true;
-        break;
-      }
-    }
-    st.k = done ? n : kend;
-    st.active = !done && kend < n;
-    return taken;
+          samples += local_samples;
+        });
   };
-  auto finish_ray = [&](const RayState& st, float* px) {
-    if (mip) {
-      if (st.best == st.best) {
-        float col[3];
-        tf.Color(tf.Normalize(st.best), col);
-        px[0] = col[0], px[1] = col[1], px[2] = col[2], px[3] = 1;
-      } else {
-        px[0] = tf.background[0], px[1] = tf.background[1], px[2] = tf.background[2], px[3] = 0;
-      }
-    } else {
-      for (int q = 0; q < 3; ++q) px[q] = st.acc[q] + st.acc[3] * tf.background[q];
-      px[3] = 1 - st.acc[3];
-    }
-  };
-  tbb::parallel_for(
-      tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
-        int64_t local_samples = 0;
-        for (int j = r.rows().begin(); j != r.rows().end(); ++j) {
-          if (IsCancelled(req.cancel)) return;
-          for (int i = r.cols().begin(); i != r.cols().end(); ++i) {
-            RayState st;
-            start_ray(i, j, st);
-            while (st.active) local_samples += advance(st);
-            finish_ray(st, &img.rgba[(static_cast<size_t>(j) * img.width + i) * 4]);
-          }
-        }
-        samples += local_samples;
-      });
+  if (mip) tiles([&] { return detail::MipIntegrator(mip_setup); });
+  else tiles([&] { return detail::CompositeIntegrator(composite); });
   if (IsCancelled(req.cancel)) return ResourceExhausted(req.cancel->Reason());
   SKYBRICK_RETURN_IF_ERROR(table.error());
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();

@@ -107,6 +107,14 @@ double TransferFunction::SaturatedFrom() const {
   return Normalize(v) >= 1 ? v : std::numeric_limits<double>::infinity();
 }
 
+double TransferFunction::ZeroUpTo() const {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (!std::isfinite(vmin)) return -kInf;
+  double v = vmax > vmin ? vmin : std::nextafter(vmin, -kInf);  // with vmin == vmax, t = 1 at vmin
+  if (Normalize(v) > 0) v = std::nextafter(v, -kInf);
+  return Normalize(v) <= 0 ? v : -kInf;
+}
+
 Result<std::vector<std::pair<double, double>>> ParseOpacity(const std::string& text) {
   std::vector<std::pair<double, double>> pts;
   if (text.find(':') == std::string::npos) {

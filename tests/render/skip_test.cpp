@@ -87,6 +87,8 @@ TEST(RenderSkip, when_skipping_then_images_equal_those_that_sample_everything_wi
         const std::string what = std::string(mode == RenderMode::kMip ? "mip " : "composite ") + w.name +
                                  " level " + std::to_string(v.level) + (v.crop ? " crop" : "");
         EXPECT_LE(MaxStep8(*a, *b), 1) << what;
+        // MIP has no table: what it skips cannot change a bit.
+        if (mode == RenderMode::kMip) EXPECT_TRUE(a->rgba == b->rgba) << what;
         EXPECT_LE(with.samples, without.samples) << what << " " << with.samples << " " << without.samples;
         EXPECT_EQ(without.bricks_skipped, 0) << what;
         if (std::string(w.name) == "sparse" && v.level == 0 && !v.crop && !v.eye) {
@@ -106,6 +108,105 @@ TEST(RenderSkip, when_skipping_then_images_equal_those_that_sample_everything_wi
   // some MIP ones (cells that cannot beat the ray's maximum).
   EXPECT_LT(sparse_samples[0][1] * 2, sparse_samples[0][0]);
   EXPECT_LT(sparse_samples[1][1], sparse_samples[1][0]);
+}
+
+// MIP: every value at or below vmin has the colour of t = 0, so once a ray holds a finite maximum
+// the cells and bricks whose majorant is at or below max(maximum, vmin) are not sampled; the image
+// is the same bit for bit (no table, no rounding: the maximum's colour is that of t = 0 either way).
+TEST(RenderSkip, when_mip_majorants_are_at_or_below_vmin_then_they_are_skipped_and_the_image_is_the_same_bits) {
+  TempDir t;
+  Cube c = testing::MakeCube({48, 40, 36}, 7);
+  for (int z = 20; z < 30; ++z)
+    for (int y = 6; y < 18; ++y)
+      for (int x = 25; x < 40; ++x) c.at(x, y, z) += 4.f;
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  struct Case {
+    const char* name;
+    double vmin, vmax;
+    RenderStats with, without;
+  };
+  Case cases[] = {{"hides nothing", -10, 5, {}, {}}, {"sparse", 0.98, 5, {}, {}}, {"hides everything", 100, 200, {}, {}}};
+  for (Case& w : cases) {
+    RenderRequest r;
+    r.mode = RenderMode::kMip;
+    r.camera.width = 72;
+    r.camera.height = 48;
+    r.level = 0;
+    r.tf.vmin = w.vmin;
+    r.tf.vmax = w.vmax;
+    r.tf.colormap = Colormap::kInferno;
+    auto a = Render(*s, r, &w.with);
+    r.skip_invisible = false;
+    auto b = Render(*s, r, &w.without);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_TRUE(a->rgba == b->rgba) << w.name << ": MIP skipping changes no bit";
+    EXPECT_EQ(w.without.bricks_skipped, 0) << w.name;
+  }
+  const Case &nothing = cases[0], &sparse = cases[1], &everything = cases[2];
+  // Without skipping every window takes the same samples; with it, the higher the lower bound, the
+  // fewer: a lower bound of -10 skips only what cannot beat the ray's maximum.
+  EXPECT_EQ(nothing.without.samples, everything.without.samples);
+  EXPECT_LT(nothing.with.samples, nothing.without.samples);
+  EXPECT_LT(sparse.with.samples * 2, nothing.with.samples);
+  EXPECT_LT(everything.with.samples * 5, sparse.with.samples);
+  // With everything at or below vmin a ray samples until its first finite value, then skips every
+  // run after it: the bricks behind the cube's near faces are never read.
+  EXPECT_LT(everything.with.samples, everything.without.samples / 20);
+  EXPECT_GT(everything.with.bricks_skipped, 0);
+  EXPECT_EQ(everything.with.bricks_read + everything.with.bricks_skipped, nothing.with.bricks_read);
+  EXPECT_EQ(nothing.with.bricks_skipped, 0);
+}
+
+TEST(RenderSkip, when_a_mip_ray_meets_only_values_below_vmin_behind_blanks_then_it_shows_the_bottom_colour_not_the_background) {
+  TempDir t;
+  // Zeros behind a blank front half (x < 24, seen along +x), and a blank strip (y < 4) all through.
+  Cube c{{48, 24, 24}, std::vector<float>(48 * 24 * 24, 0.f)};
+  for (int z = 0; z < 24; ++z)
+    for (int y = 0; y < 24; ++y)
+      for (int x = 0; x < 48; ++x)
+        if (x < 24 || y < 4) c.at(x, y, z) = std::nanf("");
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  RenderRequest r;
+  r.mode = RenderMode::kMip;
+  r.camera.width = 24;
+  r.camera.height = 24;
+  r.camera.eye = Vec3{-30, 12, 12};
+  r.camera.center = Vec3{24, 12, 12};
+  r.camera.up = Vec3{0, 0, 1};
+  r.camera.ortho = 24.0;
+  r.level = 0;
+  r.tf.vmin = 1;
+  r.tf.vmax = 2;
+  r.tf.colormap = Colormap::kViridis;
+  r.tf.background[0] = 1.f;
+  RenderStats with, without;
+  auto a = Render(*s, r, &with);
+  r.skip_invisible = false;
+  auto b = Render(*s, r, &without);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_TRUE(a->rgba == b->rgba);
+  float bottom[3];
+  r.tf.Color(0, bottom);
+  int shown = 0, background = 0;
+  for (size_t p = 0; p + 3 < a->rgba.size(); p += 4) {
+    const float* px = &a->rgba[p];
+    if (px[3] == 1.f) {
+      ++shown;
+      EXPECT_EQ(px[0], bottom[0]);
+      EXPECT_EQ(px[1], bottom[1]);
+      EXPECT_EQ(px[2], bottom[2]);
+    } else {
+      ++background;
+      EXPECT_EQ(px[3], 0.f);
+      EXPECT_EQ(px[0], 1.f) << "the background";
+    }
+  }
+  // Columns are 1 voxel apart: 4 of the 24 (y < 4) see only blanks.
+  EXPECT_EQ(background, 4 * 24);
+  EXPECT_EQ(shown, 20 * 24);
+  EXPECT_LT(with.samples, without.samples);
 }
 
 TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {

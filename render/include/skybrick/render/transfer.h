@@ -38,6 +38,9 @@ struct TransferFunction {
   // The smallest value whose normalised value is 1: every value from it up has the same colour
   // (+inf if none). O(1).
   double SaturatedFrom() const;
+  // The largest value whose normalised value is 0: every value at or below it has the colour of
+  // t = 0 (vmin; with vmin == vmax the value just below it; -inf if none). O(1).
+  double ZeroUpTo() const;
 };
 
 // Parses "a" (a scalar) or "t0:a0,t1:a1,..." (points). Errors quote the text.
