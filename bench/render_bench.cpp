@@ -1,4 +1,6 @@
-// Times renders in one process: the first (decoding bricks) and the median of warm repeats.
+// Times renders in one process: the first (decoding bricks) and the median (and the fastest) of
+// warm repeats, in wall and CPU time (user + system: on a shared machine the fastest CPU time moves
+// least with the load).
 //   render_bench STORE [--repeat N] [--cache MiB] [--raw FILE] [--skip 0|1] [--name value ...]   (render parameters as for
 //   skybrick render; --raw writes the last image's float RGBA, row 0 first, for comparing builds)
 #include <algorithm>
@@ -75,11 +77,13 @@ int main(int argc, char** argv) {
   if (!cost.ok()) return std::fprintf(stderr, "%s\n", cost.status().message().c_str()), 1;
   std::printf("{\"level\":%d,\"step\":%g,\"first_ms\":%.1f,\"warm_ms\":%.1f,\"predicted_ms\":%.1f,"
               "\"est_rays\":%.0f,\"est_samples\":%.0f,\"est_runs\":%.0f,\"bricks_read\":%lld,\"skipped\":%lld,"
-              "\"samples\":%lld,\"ns_per_sample\":%.1f,\"first_cpu_ms\":%.1f,\"warm_cpu_ms\":%.1f}\n",
+              "\"samples\":%lld,\"ns_per_sample\":%.1f,\"first_cpu_ms\":%.1f,\"warm_cpu_ms\":%.1f,"
+              "\"warm_min_ms\":%.1f,\"warm_cpu_min_ms\":%.1f}\n",
               first.level, first.step, first.ms, warm.empty() ? 0 : warm[warm.size() / 2], cost->ms, cost->rays,
               cost->samples, cost->runs,
               (long long)first.bricks_read, (long long)first.bricks_skipped, (long long)first.samples,
               warm.empty() ? 0 : warm[warm.size() / 2] * 1e6 / std::max<int64_t>(1, first.samples) * 2, first_cpu,
-              warm_cpu.empty() ? 0 : warm_cpu[warm_cpu.size() / 2]);
+              warm_cpu.empty() ? 0 : warm_cpu[warm_cpu.size() / 2], warm.empty() ? 0 : warm.front(),
+              warm_cpu.empty() ? 0 : warm_cpu.front());
   return 0;
 }

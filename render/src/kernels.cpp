@@ -92,15 +92,17 @@ inline __attribute__((always_inline)) Four SampleFour(const float* vals, int row
 // Whether all four samples at fq lie in hidden cells of m (whose cell_max is not null).
 // The cells are found from the coordinates the samples are taken at, so the test is exact.
 inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Pos& at, float up_to) {
-  const V4 ux = at.ux, uy = at.uy, uz = at.uz;
-  // Cell indices as floats: exact (truncation of non-negative values, products below 2^24).
-  const V4 cx = __builtin_convertvector(__builtin_convertvector(ux * m.inv_edge, I4), V4);
-  const V4 cy = __builtin_convertvector(__builtin_convertvector(uy * m.inv_edge, I4), V4);
-  const V4 cz = __builtin_convertvector(__builtin_convertvector(uz * m.inv_edge, I4), V4);
-  const float n = static_cast<float>(m.cells);
-  const I4 idx = __builtin_convertvector((cz * n + cy) * n + cx, I4);
+  // Cell indices: truncation of non-negative coordinates times a power of two (exact), combined
+  // with shifts (cells per axis is a power of two).
+  const I4 cx = __builtin_convertvector(at.ux * m.inv_edge, I4);
+  const I4 cy = __builtin_convertvector(at.uy * m.inv_edge, I4);
+  const I4 cz = __builtin_convertvector(at.uz * m.inv_edge, I4);
+  const I4 idx = (((cz << m.shift) | cy) << m.shift) | cx;
   const float* c = m.cell_max;
-  return c[idx[0]] <= up_to && c[idx[1]] <= up_to && c[idx[2]] <= up_to && c[idx[3]] <= up_to;
+  // One branch for the four, not one per lane (no faster on the project's machine, where these
+  // loads' cache misses, not the arithmetic, are the cost; no slower either).
+  const __m128 cm = _mm_setr_ps(c[idx[0]], c[idx[1]], c[idx[2]], c[idx[3]]);
+  return _mm_movemask_ps(_mm_cmple_ps(cm, _mm_set1_ps(up_to))) == 15;
 }
 inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Pos& at) {
   return AllHidden(m, at, m.hidden_up_to);

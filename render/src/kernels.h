@@ -30,7 +30,8 @@ struct Run {
 // skip the four when all are hidden. Null cell_max: every sample is taken.
 struct Majorant {
   const float* cell_max = nullptr;
-  int cells = 0;       // per axis
+  int cells = 0;       // per axis, a power of two
+  int shift = 0;       // log2(cells)
   float inv_edge = 0;  // 1 / edge, a power of two
   float hidden_up_to = -INFINITY;
   // Whether the cell of local coordinates u (all >= 0) is at or below up_to (hidden_up_to: hidden).
