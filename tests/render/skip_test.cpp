@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "common/test_util.h"
@@ -348,6 +349,35 @@ TEST(RenderCostModel, when_renders_run_without_a_model_then_later_predictions_do
   for (int i = 0; i < 3; ++i) ASSERT_TRUE(Render(*s, r, nullptr).ok());
   r.cost_model = nullptr;
   EXPECT_EQ(PredictRenderMs(*s, r, 0, 0.5, 2)->ms, before);
+}
+
+}  // namespace
+}  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+TEST(RenderTransfer, when_asked_for_the_bounds_of_t_0_and_t_1_then_they_are_the_last_and_first_values_there) {
+  const double inf = std::numeric_limits<double>::infinity();
+  for (const Stretch st : {Stretch::kLinear, Stretch::kSqrt, Stretch::kLog, Stretch::kAsinh}) {
+    TransferFunction tf;
+    tf.stretch = st;
+    tf.vmin = 0.3, tf.vmax = 2;
+    EXPECT_EQ(tf.ZeroUpTo(), 0.3);
+    EXPECT_EQ(tf.Normalize(tf.ZeroUpTo()), 0);
+    EXPECT_GT(tf.Normalize(std::nextafter(tf.ZeroUpTo(), inf)), 0);
+    EXPECT_EQ(tf.SaturatedFrom(), 2);
+    EXPECT_EQ(tf.Normalize(tf.SaturatedFrom()), 1);
+    // vmin == vmax: t = 1 at vmin, 0 below it.
+    tf.vmin = tf.vmax = -1.5;
+    EXPECT_EQ(tf.ZeroUpTo(), std::nextafter(-1.5, -inf));
+    EXPECT_EQ(tf.Normalize(tf.ZeroUpTo()), 0);
+    EXPECT_EQ(tf.Normalize(-1.5), 1);
+    EXPECT_EQ(tf.SaturatedFrom(), -1.5);
+  }
+  TransferFunction odd;
+  odd.vmin = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(odd.ZeroUpTo(), -inf) << "no value is known to map to 0";
 }
 
 }  // namespace
