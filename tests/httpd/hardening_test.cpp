@@ -280,7 +280,9 @@ TEST_F(HardeningTest, when_a_parameter_would_scale_work_without_bound_then_400_o
 // A render the server allows but that runs for minutes (4096x4096, step 0.125 at level 0).
 const char* kLongRender = "/api/v1/cubes/l1448/render?width=4096&height=4096&step=0.125&level=0&format=png";
 
-TEST_F(HardeningTest, when_a_render_client_leaves_then_the_render_slot_is_free_within_a_second) {
+// The long render runs for minutes; the bounds below (seconds) prove it was stopped, with room for
+// a loaded 2-core machine (ctest -j2 beside other tests: 1.0-1.5 s seen at load 8 for a 1 s bound).
+TEST_F(HardeningTest, when_a_render_client_leaves_then_the_render_slot_is_free_within_seconds) {
   ServerOptions o = Options();
   o.max_renders = 1;
   Running srv(Stores(), o);
@@ -294,7 +296,7 @@ TEST_F(HardeningTest, when_a_render_client_leaves_then_the_render_slot_is_free_w
   auto small = c.Get("/api/v1/cubes/l1448/render?width=32&height=32");
   ASSERT_TRUE(small);
   EXPECT_EQ(small->status, 200) << small->body;
-  EXPECT_LT(Since(left), 1.0);
+  EXPECT_LT(Since(left), 3.0);
 }
 
 TEST_F(HardeningTest, when_a_request_outlives_max_request_time_then_it_is_stopped_with_503) {
@@ -348,7 +350,7 @@ TEST_F(HardeningTest, when_the_server_stops_during_a_long_render_then_it_stops_w
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const auto t = Clock::now();
   srv.reset();  // Stop() and join Run()
-  EXPECT_LT(Since(t), 1.5);
+  EXPECT_LT(Since(t), 3.0);  // the grace (0.3 s) and a tile row's work, on a loaded machine
   client.join();
 }
 
