@@ -242,6 +242,37 @@ namespace {
 
 // The shared objects a run of `skybrick ARGS` loaded (LD_DEBUG=files lists each one on stderr,
 // those opened with dlopen included).
+// serve and render run themselves again once with glibc.malloc.hugetlb=1 (transparent huge pages
+// for malloc's large regions), in the same process (the PID a script got from `$!`); a
+// GLIBC_TUNABLES that names the tunable is kept, so =0 opts out.
+TEST(Cli, when_serve_starts_then_it_runs_with_huge_pages_for_malloc_unless_told_not_to) {
+  TempDir t;
+  testing::Cube c = testing::MakeCube({8, 8, 8}, 5);
+  const std::string store = testing::IngestCube(t.path(), c, "h");
+  ASSERT_FALSE(store.empty());
+  for (const std::string& env : {std::string("env -u GLIBC_TUNABLES"), std::string("env GLIBC_TUNABLES=glibc.malloc.hugetlb=0")}) {
+    const std::string cmd = "(" + env + " " + SKYBRICK_BIN + " serve " + store + " --port 0 -q 2>" + (t / "err") +
+                            " & pid=$!; sleep 1; tr '\\0' '\\n' </proc/$pid/environ | grep '^GLIBC_TUNABLES=' >" +
+                            (t / "env") + "; kill -INT $pid; wait $pid)";
+    const int rc = std::system(cmd.c_str());
+    EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 0) << testing::ReadBytes(t / "err");
+    const std::string seen = testing::ReadBytes(t / "env");
+    if (env.find("-u") != std::string::npos)
+      EXPECT_EQ(seen, "GLIBC_TUNABLES=glibc.malloc.hugetlb=1\n") << cmd;
+    else
+      EXPECT_EQ(seen, "GLIBC_TUNABLES=glibc.malloc.hugetlb=0\n") << cmd;
+  }
+  // Other commands are not run again (their start stays short).
+  const std::string cmd = std::string("env -u GLIBC_TUNABLES sh -c 'exec ") + SKYBRICK_BIN + " info " + store +
+                          " >/dev/null; echo $?' >" + (t / "rc") + "; env -u GLIBC_TUNABLES strace -f -e trace=execve -o " +
+                          (t / "trace") + " " + SKYBRICK_BIN + " info " + store + " >/dev/null 2>&1";
+  if (std::system("command -v strace >/dev/null 2>&1") == 0) {
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    const std::string trace = testing::ReadBytes(t / "trace");
+    EXPECT_EQ(trace.find("/proc/self/exe"), std::string::npos) << trace;
+  }
+}
+
 std::string LoadedObjects(const std::string& args) {
   TempDir t;
   const std::string cmd = "LD_DEBUG=files LD_DEBUG_OUTPUT=" + (t / "ld") + " " + SKYBRICK_BIN + " " + args +
