@@ -11,6 +11,10 @@
 #   bench/render_compare.sh [WORKDIR]
 # Needs python3-vtk9 and xvfb (scripts/install-deps.sh). Prints Markdown tables.
 set -euo pipefail
+# render_bench runs as `skybrick serve` and `skybrick render` do (they exec themselves with this
+# tunable: transparent huge pages for malloc's large regions, docs/operations.md); VTK's Python
+# runs as it is. THP=glibc.malloc.hugetlb=0 measures ours without.
+thp=${THP:-glibc.malloc.hugetlb=1}
 here=$(cd "$(dirname "$0")" && pwd)
 bin="$here/../build/release"
 work=${1:-/tmp/skybrick-render-compare}
@@ -37,7 +41,7 @@ for window in default sparse; do
   for size in "${sizes[@]}"; do
     read -r w h <<<"$size"
     for mode in composite mip; do
-      ours=$("$bin/bench/render_bench" "$store" --repeat 3 --mode "$mode" --width "$w" --height "$h" \
+      ours=$(GLIBC_TUNABLES=$thp "$bin/bench/render_bench" "$store" --repeat 3 --mode "$mode" --width "$w" --height "$h" \
         --vmin "$vmin" --vmax "$vmax" --opacity "$a" --step 0.5)
       vtk=$(xvfb-run -a "$py" "$here/vtk_bench.py" --opacity "$a" "$raw" 853 384 431 "$vmin" "$vmax" "$mode" "$w" "$h")
       of=$(field "$ours" first_ms); ow=$(field "$ours" warm_ms)
@@ -60,7 +64,7 @@ for k in 0 1 2 3 4 5; do
   share=$("$py" -c "import numpy as np; d=np.fromfile('$raw', dtype='<f4'); f=d[np.isfinite(d)]; print('%.3f' % (100.0 * np.count_nonzero(f > $vmin) / f.size))")
   row="| $k | $share"
   for mode in composite mip; do
-    ours=$("$bin/bench/render_bench" "$store" --repeat 3 --mode "$mode" --width 1385 --height 500 \
+    ours=$(GLIBC_TUNABLES=$thp "$bin/bench/render_bench" "$store" --repeat 3 --mode "$mode" --width 1385 --height 500 \
       --vmin "$vmin" --vmax "$smax" --opacity 0.1 --step 0.5)
     row="$row | $(printf '%.0f' "$(field "$ours" warm_ms)") | $(field "$ours" samples)"
   done
