@@ -14,3 +14,7 @@ add_executable(soak soak.cpp)
 target_link_libraries(soak PRIVATE PkgConfig::HTTPLIB Threads::Threads)
 add_executable(crc_bench crc_bench.cpp)
 target_link_libraries(crc_bench PRIVATE skybrick::store)
+# Native shard reader against OpenVDB's parse (private store headers).
+add_executable(shard_read_bench shard_read_bench.cpp)
+target_link_libraries(shard_read_bench PRIVATE skybrick::store)
+target_include_directories(shard_read_bench PRIVATE ${PROJECT_SOURCE_DIR}/store/src)

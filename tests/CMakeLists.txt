@@ -85,3 +85,6 @@ else()
   message(WARNING "node or chromium not found: the browser test is not built (scripts/install-deps.sh installs them)")
 endif()
 add_subdirectory(fuzz)
+# The native shard reader against OpenVDB's parse (store/src/shard_reader.h, vdb_codec.h: private).
+skybrick_test(shard_reader_test store/shard_reader_test.cpp)
+target_include_directories(shard_reader_test PRIVATE ${PROJECT_SOURCE_DIR}/store/src)

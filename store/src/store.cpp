@@ -23,6 +23,7 @@
 #include "skybrick/store/checksum.h"
 #include "skybrick/store/shard_source.h"
 #include "skybrick/store/writer.h"
+#include "shard_reader.h"
 #include "vdb_codec.h"
 
 namespace skybrick {
@@ -52,8 +53,8 @@ std::string Hex32(uint32_t v) {
 // later) and which of its brick columns hold data. Immutable once made, so any number of threads
 // decode bricks from it at once.
 struct ParsedShard {
-  std::unique_ptr<const detail::VdbShard> vdb;  // its grids, in the OpenVDB codec module
-  int64_t bytes = 0;  // what the parsed trees hold in memory
+  std::unique_ptr<const detail::VdbShard> vdb;  // its grids (shard_reader.cpp)
+  int64_t bytes = 0;  // what the parsed shard holds in memory
 };
 
 // Per shard, for the store's lifetime: the load lock (one parse of a shard at a time), the parsed
@@ -397,9 +398,9 @@ class StoreImpl final : public Store {
     // One buffer per thread, kept: its pages are faulted in once, not for every shard.
     thread_local ByteBuffer buf;
     SKYBRICK_RETURN_IF_ERROR(ReadVerified(rel, entry, &buf));
-    SKYBRICK_ASSIGN_OR_RETURN(const detail::VdbCodec* codec, detail::LoadVdbCodec());
-    SKYBRICK_ASSIGN_OR_RETURN(auto vdb, codec->ParseShard(buf.data(), buf.size(), rel, level, s, m_.store_uuid,
-                                                          grids_[static_cast<size_t>(level)]));
+    // The native reader (shard_reader.cpp): bounds-checked, and no OpenVDB to load.
+    SKYBRICK_ASSIGN_OR_RETURN(auto vdb, detail::ParseShardNative(buf.data(), buf.size(), rel, level, s,
+                                                                 m_.store_uuid, grids_[static_cast<size_t>(level)]));
     auto parsed = std::make_shared<ParsedShard>();
     parsed->bytes = vdb->MemoryBytes();
     parsed->vdb = std::move(vdb);

@@ -271,26 +271,27 @@ TEST(Cli, when_a_command_writes_no_image_then_openimageio_is_never_loaded_and_re
   EXPECT_EQ(testing::ReadBytes(t / "r.png").substr(1, 3), "PNG");
 }
 
-TEST(Cli, when_a_command_reads_no_shard_then_openvdb_is_never_loaded_and_the_first_shard_loads_it) {
+TEST(Cli, when_a_command_only_reads_then_openvdb_is_never_loaded_and_the_first_shard_written_loads_it) {
   TempDir t;
   testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
   const std::string store = testing::IngestCube(t.path(), c, "c", 8, 16);
   ASSERT_FALSE(store.empty());
-  for (const std::string& args : {std::string("--help"), "info " + store, "info --json " + store}) {
+  // Shards are parsed by the store's own reader (store/src/shard_reader.cpp), not OpenVDB.
+  for (const std::string& args : {std::string("--help"), "info " + store, "info --json " + store,
+                                  "info --verify " + store,
+                                  "roi " + store + " --box 3:4,3:4,0:8 --level 0 --format f32 -o " + (t / "s.f32")}) {
     const std::string loaded = LoadedObjects(args);
     ASSERT_NE(loaded.find("libskybrick_store"), std::string::npos) << "LD_DEBUG listed nothing: " << args;
     EXPECT_EQ(loaded.find("libopenvdb"), std::string::npos) << args;
     EXPECT_EQ(loaded.find("libskybrick_vdb_codec"), std::string::npos) << args;
   }
-  // A read of a shard and an ingest that writes one load the module, and OpenVDB with it.
-  for (const std::string& args :
-       {"roi " + store + " --box 3:4,3:4,0:8 --level 0 --format f32 -o " + (t / "s.f32"),
-        "ingest " + (t / "c.raw") + " " + (t / "d.skyb") + " --dims 16,16,8"}) {
-    const std::string loaded = LoadedObjects(args);
-    EXPECT_NE(loaded.find("libskybrick_vdb_codec.so"), std::string::npos) << args;
-    EXPECT_NE(loaded.find("libopenvdb"), std::string::npos) << args;
+  // An ingest that writes a shard loads the module, and OpenVDB with it.
+  {
+    const std::string loaded = LoadedObjects("ingest " + (t / "c.raw") + " " + (t / "d.skyb") + " --dims 16,16,8");
+    EXPECT_NE(loaded.find("libskybrick_vdb_codec.so"), std::string::npos);
+    EXPECT_NE(loaded.find("libopenvdb"), std::string::npos);
   }
-  // The spectrum read through the module is the cube's.
+  // The spectrum read without OpenVDB is the cube's.
   const std::string spectrum = testing::ReadBytes(t / "s.f32");
   ASSERT_EQ(spectrum.size(), 8 * sizeof(float));
   for (int z = 0; z < 8; ++z) {
@@ -302,7 +303,7 @@ TEST(Cli, when_a_command_reads_no_shard_then_openvdb_is_never_loaded_and_the_fir
   }
 }
 
-TEST(Cli, when_the_openvdb_codec_module_is_missing_then_a_shard_read_fails_with_one_line_naming_it) {
+TEST(Cli, when_the_openvdb_codec_module_is_missing_then_ingest_fails_with_one_line_naming_it_and_reads_work) {
   TempDir t;
   testing::Cube c = testing::MakeCube({16, 16, 8}, 3);
   const std::string store = testing::IngestCube(t.path(), c, "c", 8, 16);
@@ -310,9 +311,7 @@ TEST(Cli, when_the_openvdb_codec_module_is_missing_then_a_shard_read_fails_with_
   // SKYBRICK_VDB_CODEC is tried first; a file that is no module is an error, not a fallback.
   testing::WriteBytes(t / "bogus.so", "not an ELF file");
   const std::string env = "SKYBRICK_VDB_CODEC=" + (t / "bogus.so") + " " + SKYBRICK_BIN;
-  for (const std::string& args :
-       {" roi " + store + " --box 3:4,3:4,0:8 --level 0 --format f32 -o " + (t / "s.f32"),
-        " ingest " + (t / "c.raw") + " " + (t / "d.skyb") + " --dims 16,16,8"}) {
+  for (const std::string& args : {" ingest " + (t / "c.raw") + " " + (t / "d.skyb") + " --dims 16,16,8"}) {
     const int rc = std::system((env + args + " 2>" + (t / "err")).c_str());
     EXPECT_EQ(WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, 1) << args;
     const std::string err = testing::ReadBytes(t / "err");
@@ -320,8 +319,12 @@ TEST(Cli, when_the_openvdb_codec_module_is_missing_then_a_shard_read_fails_with_
     EXPECT_EQ(Lines(err), 1) << args << ": " << err;
   }
   EXPECT_FALSE(std::filesystem::exists(t / "d.skyb"));
-  // A command that reads no shard does not need the module.
+  // Commands that only read do not need the module.
   EXPECT_EQ(std::system((env + " info " + store + " >/dev/null 2>&1").c_str()), 0);
+  EXPECT_EQ(std::system((env + " info --verify " + store + " >/dev/null 2>&1").c_str()), 0);
+  EXPECT_EQ(std::system((env + " roi " + store + " --box 3:4,3:4,0:8 --level 0 --format f32 -o " + (t / "s.f32") +
+                         " >/dev/null 2>&1").c_str()), 0);
+  EXPECT_EQ(std::filesystem::file_size(t / "s.f32"), 8 * sizeof(float));
 }
 
 TEST(Cli, when_the_image_codecs_module_is_missing_then_render_fails_with_one_line_naming_it) {

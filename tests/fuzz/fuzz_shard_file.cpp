@@ -2,12 +2,13 @@
 // Store::ReadBox, ReadBrick and IsBrickStored, with the store's own manifest: the bytes must be
 // refused (DataLoss naming the file) unless they are the original shard, and a read that succeeds
 // must return the original data. This is the property verified reads give: damaged bytes never
-// reach OpenVDB.
+// reach the parser.
 // With SKYBRICK_FUZZ_LISTED=1 the first input byte may also pick (odd) a manifest re-written
 // (re-checksummed) to list these bytes' size and CRC-32C, so that they pass verification and reach
-// OpenVDB's parser. That fuzzes OpenVDB itself, which is not safe on crafted bytes (session 5: a
-// metadata string length read from the file makes it allocate 3.8 GB within seconds), so it is off
-// by default and not part of CI's smoke run; see tests/fuzz/README.md.
+// the shard parser: the native reader (store/src/shard_reader.cpp), which must refuse them with
+// DataLoss or decode them, never crash or allocate from a length it has not checked. (Before
+// session 6 this reached OpenVDB, which made a 3.8 GB allocation from a metadata length within
+// seconds.)
 //    With bit 1 also set the manifest is a version 1 one (no store id), so that bytes without our
 //    identity metadata get past the identity check to the brick decoder.
 // The good store is made once per process under /tmp (a small cube ingested with 8^3 bricks).
