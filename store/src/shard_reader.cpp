@@ -483,7 +483,9 @@ bool NativeShard::ReadTree(Cursor& c, int g, bool* outside, size_t* block_start)
     leaf.first = static_cast<uint32_t>(ng.values.size());
     const size_t at = ng.values.size();
     ng.values.resize(at + active);
-    if (!all) {
+    if (active == 0) {
+      // nothing to copy (values may still be empty: no memcpy to its null data)
+    } else if (!all) {
       std::memcpy(ng.values.data() + at, stored, active * 4);
     } else {
       size_t k = at;
