@@ -24,6 +24,8 @@
 //   values of the active slots only (all slots for kind 6).
 #include "shard_reader.h"
 
+#include "skybrick/store/shard_source.h"  // UninitAllocator
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -200,7 +202,7 @@ struct NativeGrid {
     int64_t x, y, z;
   };
   std::vector<Leaf> leaves;
-  std::vector<float> values;
+  std::vector<float, UninitAllocator<float>> values;  // not zeroed before the copy
   std::vector<float> tiles;
   std::vector<std::pair<uint64_t, int64_t>> index;  // block key -> leaf i (>= 0) or tile -(i + 1)
   std::vector<std::pair<int64_t, int64_t>> tile_origins;  // x, y of each tile (occupancy)
@@ -469,7 +471,8 @@ bool NativeShard::ReadTree(Cursor& c, int g, bool* outside, size_t* block_start)
   for (const auto& l : ng.leaves)
     for (uint64_t w : l.mask) total += static_cast<uint64_t>(__builtin_popcountll(w));
   if (!c.Need(total * 4 + uint64_t{ng.leaves.size()} * 65, "leaf buffers")) return false;
-  ng.values.reserve(static_cast<size_t>(total));
+  ng.values.resize(static_cast<size_t>(total));
+  size_t at = 0;
   for (auto& leaf : ng.leaves) {
     const char* p = c.Take(64, "leaf buffer mask");
     if (!p) return false;
@@ -479,10 +482,8 @@ bool NativeShard::ReadTree(Cursor& c, int g, bool* outside, size_t* block_start)
     const char* stored;
     bool all;
     if (!ReadValues(c, active, 512, &stored, &all, "leaf values")) return false;
-    if (ng.values.size() + 512 > std::numeric_limits<uint32_t>::max()) return c.Fail("too many values");
-    leaf.first = static_cast<uint32_t>(ng.values.size());
-    const size_t at = ng.values.size();
-    ng.values.resize(at + active);
+    if (at + 512 > std::numeric_limits<uint32_t>::max()) return c.Fail("too many values");
+    leaf.first = static_cast<uint32_t>(at);
     if (active == 0) {
       // nothing to copy (values may still be empty: no memcpy to its null data)
     } else if (!all) {
@@ -493,6 +494,7 @@ bool NativeShard::ReadTree(Cursor& c, int g, bool* outside, size_t* block_start)
         for (uint64_t bits = leaf.mask[w]; bits; bits &= bits - 1)
           std::memcpy(&ng.values[k++], stored + 4 * ((w << 6) | __builtin_ctzll(bits)), 4);
     }
+    at += active;
   }
   std::sort(ng.index.begin(), ng.index.end());
   // Two entries for one block cannot come from one internal node (a slot is a child or a tile);
