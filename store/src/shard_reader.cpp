@@ -205,21 +205,25 @@ struct NativeGrid {
   std::vector<float, UninitAllocator<float>> values;  // not zeroed before the copy
   std::vector<float> tiles;
   std::vector<std::pair<uint64_t, int64_t>> index;  // block key -> leaf i (>= 0) or tile -(i + 1)
+  // The same as a table by block key (kNone: nothing), when the shard's blocks are few enough.
+  std::vector<int32_t> dense;
+  static constexpr int32_t kNone = std::numeric_limits<int32_t>::min();
   std::vector<std::pair<int64_t, int64_t>> tile_origins;  // x, y of each tile (occupancy)
   int64_t Bytes() const {
     return static_cast<int64_t>(leaves.capacity() * sizeof(Leaf) + values.capacity() * 4 + tiles.capacity() * 4 +
-                                index.capacity() * sizeof(index[0]) +
+                                index.capacity() * sizeof(index[0]) + dense.capacity() * 4 +
                                 tile_origins.capacity() * sizeof(tile_origins[0]));
   }
 };
 
 class NativeShard final : public VdbShard {
  public:
-  NativeShard(const LevelGrid& grid, Index3 s) : sbox_(grid.ShardBox(s)) {
+  NativeShard(const LevelGrid& grid, Index3 s, size_t file_size) : sbox_(grid.ShardBox(s)), file_size_(file_size) {
     const Index3 lo = sbox_.inclusive_min();
     // Blocks of the unclipped shard (a multiple of 8 on each axis: brick and shard_xy are).
     nbx_ = grid.shard_xy / kLeaf;
     nby_ = grid.shard_xy / kLeaf;
+    nbz_ = grid.brick / kLeaf;
     lo_ = lo;
   }
 
@@ -277,10 +281,17 @@ class NativeShard final : public VdbShard {
           Part p{nullptr, 0.f, 0, x, y, z};
           if (sbox_.Contains(Index3{x, y, z})) {
             const uint64_t key = Key(x, y, z);
-            auto it = std::lower_bound(ng.index.begin(), ng.index.end(), std::make_pair(key, std::numeric_limits<int64_t>::min()));
-            if (it != ng.index.end() && it->first == key) {
-              if (it->second >= 0) {
-                const NativeGrid::Leaf& leaf = ng.leaves[static_cast<size_t>(it->second)];
+            int64_t ref = NativeGrid::kNone;
+            if (!ng.dense.empty()) {
+              ref = ng.dense[static_cast<size_t>(key)];
+            } else {
+              auto it = std::lower_bound(ng.index.begin(), ng.index.end(),
+                                         std::make_pair(key, std::numeric_limits<int64_t>::min()));
+              if (it != ng.index.end() && it->first == key) ref = it->second;
+            }
+            if (ref != NativeGrid::kNone) {
+              if (ref >= 0) {
+                const NativeGrid::Leaf& leaf = ng.leaves[static_cast<size_t>(ref)];
                 bool on = true, off = true;
                 for (uint64_t w : leaf.mask) {
                   on &= w == ~uint64_t{0};
@@ -289,7 +300,7 @@ class NativeShard final : public VdbShard {
                 if (!off) p = Part{&leaf, 0.f, on ? 2 : 3, x, y, z};
               } else {
                 p.kind = 1;
-                p.tile = ng.tiles[static_cast<size_t>(-it->second - 1)];
+                p.tile = ng.tiles[static_cast<size_t>(-ref - 1)];
               }
             }
           }
@@ -351,7 +362,8 @@ class NativeShard final : public VdbShard {
 
   Box3 sbox_;
   Index3 lo_;
-  int64_t nbx_ = 0, nby_ = 0;
+  size_t file_size_ = 0;
+  int64_t nbx_ = 0, nby_ = 0, nbz_ = 0;
   bool present_[3] = {false, false, false};
   NativeGrid grids_[3];
 };
@@ -501,6 +513,13 @@ bool NativeShard::ReadTree(Cursor& c, int g, bool* outside, size_t* block_start)
   // checked all the same.
   for (size_t i = 1; i < ng.index.size(); ++i)
     if (ng.index[i].first == ng.index[i - 1].first) return c.Fail("two nodes cover one 8^3 block");
+  // A table by block key when it costs little next to the file (default layout: 4096 blocks,
+  // 16 KiB): one load per block in DecodeBrick instead of a binary search.
+  const uint64_t blocks = static_cast<uint64_t>(nbx_ * nby_ * nbz_);
+  if ((blocks <= (uint64_t{1} << 14) || blocks * 4 <= file_size_) && ng.leaves.size() < (size_t{1} << 30)) {
+    ng.dense.assign(static_cast<size_t>(blocks), NativeGrid::kNone);
+    for (const auto& [key, ref] : ng.index) ng.dense[static_cast<size_t>(key)] = static_cast<int32_t>(ref);
+  }
   return true;
 }
 
@@ -519,7 +538,7 @@ Result<std::unique_ptr<VdbShard>> ParseShardNative(const char* data, size_t size
                                                    int level, Index3 s, const std::string& store_uuid,
                                                    const LevelGrid& grid) {
   auto fail = [&](const Cursor& c) { return DataLoss("store file " + rel + " cannot be parsed: " + c.error()); };
-  auto shard = std::make_unique<NativeShard>(grid, s);
+  auto shard = std::make_unique<NativeShard>(grid, s, size);
   Cursor c(data, size);
   int64_t magic = 0;
   uint32_t version = 0, lib_major = 0, lib_minor = 0;

@@ -145,7 +145,10 @@ TEST(ShardReaderCrossCheck, when_synthetic_cubes_are_read_then_every_brick_match
   };
   const Case cases[] = {{{1, 1, 1}, 8, 16},   {{45, 37, 29}, 8, 16},  {{45, 37, 29}, 16, 32},
                         {{70, 41, 67}, 32, 64}, {{64, 64, 64}, 8, 64}, {{9, 130, 17}, 16, 128},
-                        {{200, 3, 5}, 8, 8}};
+                        {{200, 3, 5}, 8, 8},
+                        // 65536 blocks in a small file: decoded through the sorted block index
+                        // rather than the table by block key
+                        {{70, 41, 9}, 8, 2048}};
   int k = 0;
   for (const Case& cs : cases) {
     Cube c = ExtremeCube(cs.dims, 7u + static_cast<uint32_t>(k));
