@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <iterator>
 #include <limits>
 #include <string>
 #include <vector>
@@ -288,6 +289,8 @@ TEST(ShardReaderDamage, when_crafted_shards_pass_the_crc_then_they_are_data_loss
     EXPECT_NE(st.message().find(c.says), std::string::npos) << c.label << ": " << st.message();
   }
   // OpenVDB allocated gigabytes from such lengths; the native reader allocates what the file holds.
+  std::printf("%zu crafted shards: peak RSS grew by %lld KiB\n", std::size(crafts),
+              static_cast<long long>(PeakRssKiB() - before));
   EXPECT_LT(PeakRssKiB() - before, 64 * 1024) << "peak RSS grew by " << (PeakRssKiB() - before) << " KiB";
   ASSERT_TRUE(fx.Read(fx.bytes).ok());
 }
