@@ -1,8 +1,11 @@
-// Private to store/: the seam between the store (store.cpp reads shards, writer.cpp writes them)
-// and the OpenVDB codec module (vdb_codec.cpp, built as libskybrick_vdb_codec.so, the only code
-// that links OpenVDB). The module is loaded with dlopen on the first shard parsed or written
-// (LoadVdbCodec, vdb_codec_loader.cpp), so commands that touch no shard (--help, info, ingest
-// before its first shard) never load OpenVDB and its libraries (~35 ms and ~30 MiB at start).
+// Private to store/: the seam between the store's writer (writer.cpp writes shards and scans their
+// values) and the OpenVDB codec module (vdb_codec.cpp, built as libskybrick_vdb_codec.so, the only
+// code that links OpenVDB). The module is loaded with dlopen on the first shard written
+// (LoadVdbCodec, vdb_codec_loader.cpp), so commands that write no shard (--help, info, roi, serve)
+// never load OpenVDB and its libraries (~35 ms and ~30 MiB at start). Shards are read by the native
+// reader (shard_reader.h), which implements VdbShard without OpenVDB; the module's ParseShard is kept
+// as the reference that tests/store/shard_reader_test.cpp and bench/shard_read_bench.cpp compare
+// the native reader with, brick for brick.
 // Same compiler and library on both sides: the types below cross as they are; no exception does.
 #pragma once
 
@@ -42,7 +45,9 @@ class VdbCodec {
  public:
   virtual ~VdbCodec() = default;
   // Parses the verified bytes of shard file `rel` (level, index s) of a store whose id is
-  // store_uuid (empty: a version 1 store, identity not checked). Errors: DataLoss naming rel.
+  // store_uuid (empty: a version 1 store, identity not checked) with OpenVDB. Not used by the store
+  // (OpenVDB is not safe on crafted bytes): the reference for the native reader's tests and bench.
+  // Errors: DataLoss naming rel.
   virtual Result<std::unique_ptr<VdbShard>> ParseShard(const char* data, size_t size, const std::string& rel,
                                                       int level, Index3 s, const std::string& store_uuid,
                                                       const LevelGrid& grid) const = 0;
