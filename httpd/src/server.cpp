@@ -709,6 +709,13 @@ class ServerImpl final : public Server {
         refuse = "Transfer-Encoding other than a single 'chunked' is refused";
       else if (req.get_header_value_count("Content-Length") > 1)
         refuse = "a request with more than one Content-Length is refused";
+      else if (req.method != "POST" && req.method != "PUT" && req.method != "PATCH" && req.method != "DELETE" &&
+               (req.has_header("Transfer-Encoding") ||
+                (req.has_header("Content-Length") && req.get_header_value("Content-Length") != "0")))
+        // httplib reads no body for these methods: left on the connection, the body's bytes
+        // would be parsed as the next request, and behind a balancer that reuses the connection
+        // for other clients, another client would get its answer (request smuggling).
+        refuse = "a " + req.method + " request with a body is refused (only POST requests carry one)";
       if (!refuse.empty()) {
         conn.close_after = true;
         Reply(res, InvalidArgument(refuse));

@@ -441,6 +441,46 @@ TEST_F(HardeningTest, when_a_request_has_both_content_length_and_transfer_encodi
   }
 }
 
+// A GET (or HEAD, OPTIONS) with a body: httplib reads no body for these methods, so its bytes
+// would be parsed as the next request on the connection; behind HAProxy, which reuses the
+// connection for other clients, another client got that answer (hostile test, session 6: 16 of
+// 20 tries). Refused with 400 and the connection closed; the hidden request is never answered.
+// Content-Length: 0 is no body and is served.
+TEST_F(HardeningTest, when_a_get_carries_a_body_then_400_and_close_and_the_hidden_request_is_never_answered) {
+  Running srv(Stores(), Options());
+  const std::string hidden = "GET /api/v1/cubes HTTP/1.1\r\nHost: x\r\n\r\n";
+  for (const std::string head :
+       {"GET /api/v1/cubes/l1448/spectrum?x=1&y=1 HTTP/1.1\r\nHost: x\r\nContent-Length: " + std::to_string(hidden.size()) + "\r\n",
+        "HEAD /api/v1/cubes/l1448 HTTP/1.1\r\nHost: x\r\nContent-Length: " + std::to_string(hidden.size()) + "\r\n",
+        std::string("GET /api/v1/cubes/l1448/spectrum?x=1&y=1 HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n")}) {
+    SCOPED_TRACE(head);
+    const int fd = Connect(srv.port());
+    ASSERT_GE(fd, 0);
+    const bool chunked = head.find("chunked") != std::string::npos;
+    char size[16];
+    std::snprintf(size, sizeof size, "%zx", hidden.size());
+    SendAll(fd, head + "\r\n" + (chunked ? std::string(size) + "\r\n" + hidden + "\r\n0\r\n\r\n" : hidden));
+    bool closed = false;
+    const std::string out = ReadAll(fd, 3, &closed);
+    close(fd);
+    EXPECT_EQ(out.rfind("HTTP/1.1 400", 0), 0u) << out;
+    if (head.rfind("HEAD", 0) != 0)  // a HEAD answer has no body to say why
+      EXPECT_NE(out.find("with a body is refused"), std::string::npos) << out;
+    EXPECT_EQ(out.find("\"cubes\""), std::string::npos) << out;
+    EXPECT_EQ(out.find("HTTP/1.1 200"), std::string::npos) << out;
+    EXPECT_TRUE(closed);
+  }
+  // No body: served, and the connection stays usable.
+  const int fd = Connect(srv.port());
+  ASSERT_GE(fd, 0);
+  SendAll(fd, "GET /healthz HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n\r\n" + hidden);
+  bool closed = false;
+  const std::string out = ReadAll(fd, 2, &closed);
+  close(fd);
+  EXPECT_EQ(out.rfind("HTTP/1.1 200", 0), 0u) << out;
+  EXPECT_NE(out.find("\"cubes\""), std::string::npos) << out;
+}
+
 TEST_F(HardeningTest, when_the_bearer_scheme_is_in_any_case_then_the_token_is_accepted) {
   ServerOptions o = Options();
   o.tokens = {"0123456789abcdef-token"};
