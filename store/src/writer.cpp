@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -127,8 +128,24 @@ Result<FileEntry> ChecksumFile(const std::string& path) {
 
 namespace {
 
+// Who may judge a partial folder abandoned: only a process on the same host and in the same PID
+// namespace can tell from its PID whether its writer still runs. The tag names both: the host
+// name (letters, digits, '-', '.') and the PID namespace's inode, e.g. "node12.4026531836".
+std::string OwnerTag() {
+  char host[256] = {0};
+  if (::gethostname(host, sizeof host - 1) != 0) host[0] = 0;
+  std::string h;
+  for (const char* c = host; *c; ++c)
+    if (std::isalnum(static_cast<unsigned char>(*c)) || *c == '-' || *c == '.') h += *c;
+  if (h.empty()) h = "host";
+  struct stat st{};
+  const unsigned long long ns = ::stat("/proc/self/ns/pid", &st) == 0 ? static_cast<unsigned long long>(st.st_ino) : 0;
+  return h + "." + std::to_string(ns);
+}
+
+// ".<name>.<what>-<owner tag>~<pid>"
 std::string Hidden(const fs::path& output, const std::string& what, long pid) {
-  return (output.parent_path() / ("." + output.filename().string() + "." + what + "-" +
+  return (output.parent_path() / ("." + output.filename().string() + "." + what + "-" + OwnerTag() + "~" +
                                   std::to_string(pid)))
       .string();
 }
@@ -144,14 +161,28 @@ bool ProcessAlive(long pid) {
   return !(paren != std::string::npos && paren + 2 < line.size() && line[paren + 2] == 'Z');
 }
 
-// Removes ".<name>.partial-<pid>" folders left by killed ingests whose process is gone.
+// Removes ".<name>.partial-<owner>~<pid>" folders left by killed ingests: only those of this
+// host and PID namespace whose process is gone. A partial folder of another node of a shared
+// filesystem, or of another container, may belong to an ingest that is running: it is left alone
+// (its own node's next ingest removes it when it is stale). Folders of the old form
+// ".<name>.partial-<pid>" (before session 6) are judged by their PID as before.
 void RemoveStalePartials(const fs::path& output) {
   std::error_code ec;
   const std::string prefix = "." + output.filename().string() + ".partial-";
+  const std::string mine = OwnerTag();
   for (const auto& e : fs::directory_iterator(output.parent_path(), ec)) {
     const std::string name = e.path().filename().string();
     if (name.rfind(prefix, 0) != 0) continue;
-    long pid = std::strtol(name.c_str() + prefix.size(), nullptr, 10);
+    const std::string rest = name.substr(prefix.size());
+    const size_t tilde = rest.rfind('~');
+    std::string pid_text = rest;
+    if (tilde != std::string::npos) {
+      if (rest.substr(0, tilde) != mine) continue;  // another host or namespace: not ours to judge
+      pid_text = rest.substr(tilde + 1);
+    } else if (rest.empty() || rest.find_first_not_of("0123456789") != std::string::npos) {
+      continue;  // not a name we write
+    }
+    long pid = std::strtol(pid_text.c_str(), nullptr, 10);
     if (pid > 0 && ProcessAlive(pid) && pid != ::getpid()) continue;
     fs::remove_all(e.path(), ec);
   }
@@ -246,6 +277,21 @@ std::string NewStoreUuid() {
 Status StoreBuilder::Commit(const Manifest& manifest_in) {
   Manifest manifest = manifest_in;
   if (manifest.store_uuid.empty()) manifest.store_uuid = uuid_;
+  // Every file the manifest lists is in the partial folder, with its size: a store is never
+  // committed with files missing (removed from under the ingest by another process, say).
+  {
+    std::error_code ec;
+    if (!fs::is_directory(partial_, ec))
+      return IoError("the partial store " + partial_ + " is gone (removed by another process?); nothing committed");
+    for (const auto& [rel, entry] : manifest.files) {
+      const auto size = fs::file_size(fs::path(partial_) / rel, ec);
+      if (ec) return IoError("store file " + rel + " is missing from " + partial_ +
+                             " (removed by another process?); nothing committed");
+      if (static_cast<int64_t>(size) != entry.size)
+        return IoError("store file " + rel + " in " + partial_ + " has " + std::to_string(size) +
+                       " bytes, the manifest says " + std::to_string(entry.size) + "; nothing committed");
+    }
+  }
   const std::string tmp = partial_ + "/" + kManifestName + ".tmp";
   SKYBRICK_RETURN_IF_ERROR(WriteFileSynced(tmp, ManifestToJson(manifest)));
   if (::rename(tmp.c_str(), (partial_ + "/" + kManifestName).c_str()) != 0)

@@ -1,6 +1,11 @@
 // Reading a store: bricks touched and loaded, the cache budget, concurrency, and damaged files
 // reported by name.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cctype>
 
 #include <cmath>
 #include <cstring>
@@ -9,6 +14,7 @@
 #include <thread>
 
 #include "common/test_util.h"
+#include "skybrick/store/writer.h"
 #include "skybrick/ingest/ingest.h"
 
 namespace skybrick {
@@ -151,6 +157,49 @@ TEST_F(StoreTest, when_opening_a_folder_that_is_not_a_store_then_not_found) {
   testing::WriteBytes(store_path() + "/manifest.json", "{\"format\": \"skybrick-store\"}");
   auto s = Store::Open(store_path());
   EXPECT_EQ(s.status().code(), StatusCode::kDataLoss);
+}
+
+// Partial folders: only this host's and PID namespace's, of a process that is gone, are removed
+// by the next ingest; another node's (a shared filesystem) is left alone, however old. A commit
+// whose manifest lists a file that is not there (removed from under the ingest) is refused.
+TEST(StoreBuilderTest, when_partials_of_other_hosts_exist_then_they_are_kept_and_a_missing_file_stops_the_commit) {
+  TempDir t;
+  namespace fs = std::filesystem;
+  char host[256] = {0};
+  ASSERT_EQ(gethostname(host, sizeof host - 1), 0);
+  std::string h;
+  for (const char* c = host; *c; ++c)
+    if (std::isalnum(static_cast<unsigned char>(*c)) || *c == '-' || *c == '.') h += *c;
+  struct stat st {};
+  ASSERT_EQ(stat("/proc/self/ns/pid", &st), 0);
+  const std::string mine = h + "." + std::to_string(static_cast<unsigned long long>(st.st_ino));
+  // A PID that runs nowhere: a child that has exited and been reaped.
+  const pid_t gone = fork();
+  if (gone == 0) _exit(0);
+  ASSERT_GT(gone, 0);
+  waitpid(gone, nullptr, 0);
+  const fs::path other = t / (".c.skyb.partial-othernode.4026531836~" + std::to_string(gone));
+  const fs::path stale = t / (".c.skyb.partial-" + mine + "~" + std::to_string(gone));
+  const fs::path live = t / (".c.skyb.partial-" + mine + "~" + std::to_string(getppid()));
+  const fs::path legacy = t / (".c.skyb.partial-" + std::to_string(gone));
+  for (const auto& d : {other, stale, live, legacy}) ASSERT_TRUE(fs::create_directory(d)) << d;
+  auto b = StoreBuilder::Create(t / "c.skyb", false);
+  ASSERT_TRUE(b.ok()) << b.status().message();
+  EXPECT_TRUE(fs::exists(other)) << "another node's partial folder is not ours to judge";
+  EXPECT_TRUE(fs::exists(live)) << "a running writer's folder";
+  EXPECT_FALSE(fs::exists(stale));
+  EXPECT_FALSE(fs::exists(legacy));
+  EXPECT_NE((*b)->dir().find(".c.skyb.partial-" + mine + "~" + std::to_string(getpid())), std::string::npos)
+      << (*b)->dir();
+  // A manifest listing a file that is not in the partial folder: refused, nothing committed.
+  Manifest m;
+  m.dims = {1, 1, 1};
+  m.files["L0/z00000/x0000_y0000.vdb"] = FileEntry{};
+  m.files["L0/z00000/x0000_y0000.vdb"].size = 100;
+  const Status s = (*b)->Commit(m);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("L0/z00000/x0000_y0000.vdb is missing"), std::string::npos) << s.message();
+  EXPECT_FALSE(fs::exists(t / "c.skyb"));
 }
 
 }  // namespace

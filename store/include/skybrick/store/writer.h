@@ -47,10 +47,12 @@ Status ScanShardValues(const std::string& file, Method method,
 // CRC-32C and size of a whole file.
 Result<FileEntry> ChecksumFile(const std::string& path);
 
-// A store being written: a hidden sibling folder ".<name>.partial-<pid>" that becomes OUTPUT only in
-// Commit(). Destroying it without Commit() removes the partial folder, so a failed ingest leaves
-// nothing; a killed one leaves only the hidden folder, which never opens as a store and is removed
-// by the next ingest to the same OUTPUT.
+// A store being written: a hidden sibling folder ".<name>.partial-<host>.<pid namespace>~<pid>" that
+// becomes OUTPUT only in Commit(). Destroying it without Commit() removes the partial folder, so a
+// failed ingest leaves nothing; a killed one leaves only the hidden folder, which never opens as a
+// store and is removed by the next ingest to the same OUTPUT on the same host and PID namespace
+// (a partial folder of another node of a shared filesystem is never judged from here). Commit
+// refuses when a file the manifest lists is missing or has another size.
 class StoreBuilder {
  public:
   // Errors: AlreadyExists when OUTPUT exists and !force; InvalidArgument when OUTPUT exists but is not
