@@ -102,6 +102,11 @@ case "$cmd" in
     run_dir="$(cd "$run_dir" && pwd)"
     [ -e "$run_dir/balancer.pid" ] && alive "$(cat "$run_dir/balancer.pid")" &&
       die "a fleet already runs from $run_dir (stop it first)"
+    # Replicas left running by a fleet whose balancer died: `stop` first, or their pid files
+    # would be overwritten and they would never be stopped.
+    for f in "$run_dir"/replica-*.pid; do
+      [ -e "$f" ] && alive "$(cat "$f")" && die "replica $(basename "$f" .pid | sed 's/replica-//') of an earlier fleet still runs from $run_dir (stop it first)"
+    done
     if curl -fsS -o /dev/null --max-time 1 "http://127.0.0.1:$port/healthz" 2>/dev/null; then
       die "port $port already answers"
     fi
@@ -137,6 +142,8 @@ case "$cmd" in
   restart)
     [[ "$index" =~ ^[1-9][0-9]*$ ]] || usage "restart needs a replica number"
     [ -f "$run_dir/replica-$index.port" ] || die "no replica $index in $run_dir"
+    [ -e "$run_dir/balancer.pid" ] && alive "$(cat "$run_dir/balancer.pid")" ||
+      die "no fleet runs from $run_dir (its balancer is not running): start one"
     if [ -f "$run_dir/replica-$index.pid" ] && alive "$(cat "$run_dir/replica-$index.pid")"; then
       die "replica $index is still running"
     fi
