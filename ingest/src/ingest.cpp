@@ -516,11 +516,11 @@ Result<IngestReport> IngestImpl(const IngestOptions& o_in) {
       // Every rank writes into rank 0's partial folder: OUTPUT must be on a filesystem they share.
       std::error_code ec;
       if (!fs::is_directory(dir, ec))
-        st = InvalidArgument("rank " + std::to_string(rank) + " does not see " + dir +
+        st = InvalidArgument("it does not see " + dir +
                              ": the output folder must be on a filesystem every rank shares");
       if (st.ok()) st = open_source(dir);
       if (st.ok() && source->info().dims != dims)
-        st = Internal("rank " + std::to_string(rank) + " sees " + o.input + " as " +
+        st = Internal("it sees " + o.input + " as " +
                       source->info().dims.ToString() + ", rank 0 as " + dims.ToString());
       if (st.ok() && stage0.spill) {
         auto sc = detail::AccScratch::Open(scratch0, LevelDims(dims, stage0.top_level + 1));
