@@ -26,7 +26,7 @@ soak() {
   local port=$1 pid=$2 log=$3
   "$bin/bench/soak" 127.0.0.1 "$port" soak "$pid" --seconds "$secs" --clients 16 >"$log"
   local totals
-  totals=$(sed -n 's/.*(\([0-9]*\)\/s), \([0-9]*\) errors.*/\1 \2/p' "$log")
+  totals=$(sed -n 's/.*(\([0-9]*\)\/s), \([0-9]*\) failed.*/\1 \2/p' "$log")
   echo "$totals $(awk -F'|' '
     /^\| metadata / {m=$6} /^\| roi 1MB / {r=$6} /^\| tile / {t=$6} /^\| render/ {g=$6}
     END {gsub(/ /, "", m); gsub(/ /, "", r); gsub(/ /, "", t); gsub(/ /, "", g); print m, r, t, g}' "$log")"
