@@ -32,6 +32,17 @@ alive() {
   [[ -n "$st" && "$st" != Z* ]]
 }
 
+# Whether process $1 runs and is this fleet's: its executable is the fleet's skybrick binary
+# (DIR/bin) or haproxy. A pid file can outlive its process (a crash, a reboot) and its number be
+# reused by an unrelated process, which must never be signalled or taken for a replica.
+ours() {
+  alive "$1" || return 1
+  local exe
+  exe="$(readlink -f "/proc/$1/exe" 2>/dev/null)" || return 1
+  [ "$(basename "$exe")" = haproxy ] && return 0
+  [ -f "$run_dir/bin" ] && [ "$exe" = "$(readlink -f "$(cat "$run_dir/bin")")" ]
+}
+
 # Waits up to $2 seconds for http://127.0.0.1:$1/healthz to answer 200 (and gives up early when
 # process $3, if given, has exited).
 wait_healthy() {
@@ -100,12 +111,12 @@ case "$cmd" in
     [ -n "$bin" ] && [ -x "$bin" ] || die "no skybrick binary (give --bin PATH)"
     mkdir -p "$run_dir"
     run_dir="$(cd "$run_dir" && pwd)"
-    [ -e "$run_dir/balancer.pid" ] && alive "$(cat "$run_dir/balancer.pid")" &&
+    [ -e "$run_dir/balancer.pid" ] && ours "$(cat "$run_dir/balancer.pid")" &&
       die "a fleet already runs from $run_dir (stop it first)"
     # Replicas left running by a fleet whose balancer died: `stop` first, or their pid files
     # would be overwritten and they would never be stopped.
     for f in "$run_dir"/replica-*.pid; do
-      [ -e "$f" ] && alive "$(cat "$f")" && die "replica $(basename "$f" .pid | sed 's/replica-//') of an earlier fleet still runs from $run_dir (stop it first)"
+      [ -e "$f" ] && ours "$(cat "$f")" && die "replica $(basename "$f" .pid | sed 's/replica-//') of an earlier fleet still runs from $run_dir (stop it first)"
     done
     if curl -fsS -o /dev/null --max-time 1 "http://127.0.0.1:$port/healthz" 2>/dev/null; then
       die "port $port already answers"
@@ -142,9 +153,9 @@ case "$cmd" in
   restart)
     [[ "$index" =~ ^[1-9][0-9]*$ ]] || usage "restart needs a replica number"
     [ -f "$run_dir/replica-$index.port" ] || die "no replica $index in $run_dir"
-    [ -e "$run_dir/balancer.pid" ] && alive "$(cat "$run_dir/balancer.pid")" ||
+    [ -e "$run_dir/balancer.pid" ] && ours "$(cat "$run_dir/balancer.pid")" ||
       die "no fleet runs from $run_dir (its balancer is not running): start one"
-    if [ -f "$run_dir/replica-$index.pid" ] && alive "$(cat "$run_dir/replica-$index.pid")"; then
+    if [ -f "$run_dir/replica-$index.pid" ] && ours "$(cat "$run_dir/replica-$index.pid")"; then
       die "replica $index is still running"
     fi
     p="$(cat "$run_dir/replica-$index.port")"
@@ -158,7 +169,7 @@ case "$cmd" in
     for f in "$run_dir"/balancer.pid "$run_dir"/replica-*.pid; do
       [ -f "$f" ] || continue
       p="$(cat "$f")"
-      if [[ "$p" =~ ^[0-9]+$ ]] && alive "$p"; then
+      if [[ "$p" =~ ^[0-9]+$ ]] && ours "$p"; then
         kill -TERM "$p" 2>/dev/null || true
         pids+=("$p")
       fi
