@@ -8,6 +8,7 @@
 #include "commands.h"
 #include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
+#include "skybrick/render/render.h"
 #include "skybrick/store/units.h"
 
 namespace skybrick::cmd {
@@ -134,6 +135,9 @@ Runner AddServe(CLI::App& app) {
     std::fprintf(stderr, "skybrick serve: %zu cube%s on http://%s:%d/ (Ctrl-C stops)\n",
                  (*server)->cube_count(), (*server)->cube_count() == 1 ? "" : "s", o.bind.c_str(),
                  (*server)->port());
+    // The image codecs (OpenImageIO, ~0.4 s to load) are loaded now, beside serving, rather than
+    // by the first render or tile a viewer asks for.
+    std::thread preload([] { (void)PreloadImageCodecs(); });
     Server* s = server->get();
     std::thread waiter([set, s]() mutable {
       int sig = 0;
@@ -149,6 +153,7 @@ Runner AddServe(CLI::App& app) {
     // Run returned: stopped by a signal, or the listener failed. Wake the waiter if needed.
     pthread_kill(waiter.native_handle(), SIGTERM);
     waiter.join();
+    preload.join();
     return 0;
   };
 }

@@ -37,6 +37,8 @@ const Codecs& LoadCodecs() {
 
 }  // namespace
 
+bool PreloadImageCodecs() { return LoadCodecs().encode != nullptr; }
+
 Result<std::string> EncodeImage(const Image& img, const std::string& format, int png_level) {
   // Bad formats are answered without loading anything.
   if (format != "png" && format != "jpeg" && format != "jpg" && format != "exr")

@@ -95,5 +95,10 @@ Result<int> AutoLevel(const Store& store, const RenderRequest& request, const Ca
 // background. Errors: InvalidArgument
 // for an unknown format, Internal when OpenImageIO fails.
 Result<std::string> EncodeImage(const Image& image, const std::string& format, int png_level = 6);
+// Loads the image codecs module now (OpenImageIO and its ~260 libraries: ~0.4 s here) instead of
+// on the first encode; `skybrick serve` calls it on a thread of its own once it listens, so that a
+// fresh server's first render or tile does not wait for it. Returns whether it could be loaded
+// (EncodeImage then says why not).
+bool PreloadImageCodecs();
 
 }  // namespace skybrick
