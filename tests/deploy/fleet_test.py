@@ -17,7 +17,6 @@ import random
 import re
 import shutil
 import signal
-import socket
 import struct
 import subprocess
 import sys
@@ -27,6 +26,8 @@ import time
 import urllib.error
 import urllib.request
 
+from fleet_common import free_port, mixed_requests, run_fleet, run_ingest
+
 SKYBRICK, FLEET, DATA, MODE = sys.argv[1:5]
 failures = []
 
@@ -35,12 +36,6 @@ def check(ok, what):
     if not ok:
         failures.append(what)
         print("FAIL:", what, flush=True)
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 CUT = -1  # status of an answer whose headers came but whose body was cut short
@@ -86,32 +81,11 @@ def start_server(stores, log):
 
 
 def fleet(*args):
-    r = subprocess.run([FLEET, *args], capture_output=True, text=True, timeout=120)
-    if r.returncode != 0:
-        raise SystemExit(f"local-fleet.sh {' '.join(args)} failed: {r.stderr.strip()}")
+    run_fleet(FLEET, *args)
 
 
 def ingest(src, out, *extra):
-    r = subprocess.run([SKYBRICK, "ingest", src, out, "-q", *extra], capture_output=True, text=True)
-    if r.returncode != 0:
-        raise SystemExit(f"ingest {src} failed: {r.stderr.strip()}")
-
-
-def mixed_requests():
-    """Cutouts, spectra, tiles and small renders of both cubes."""
-    reqs = []
-    for cube, (nx, ny, nz) in (("l1448", (105, 105, 53)), ("ngc6503", (64, 64, 30))):
-        base = f"/api/v1/cubes/{cube}"
-        for i in range(6):
-            x0, y0, z0 = (i * 13) % (nx - 20), (i * 7) % (ny - 20), (i * 5) % (nz - 10)
-            reqs.append(f"{base}/roi?box={x0}:{x0 + 20},{y0}:{y0 + 20},{z0}:{z0 + 10}&level=0&format=f32")
-            reqs.append(f"{base}/spectrum?x={x0 + 3}&y={y0 + 4}")
-            reqs.append(f"{base}/tiles/z/{z0 + i}/0/0/0")
-        reqs.append(f"{base}/roi?budget=64KB&format=f32")
-        for eye in ("3,-1,1", "-2,2,1.5", "0.5,3,0.5"):
-            reqs.append(f"{base}/render?width=96&height=64&mode=mip&eye={eye}")
-        reqs.append(f"{base}/render?width=80&height=80&mode=composite")
-    return reqs
+    run_ingest(SKYBRICK, src, out, *extra)
 
 
 def load_test(tmp):

@@ -22,12 +22,13 @@ import random
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+
+from fleet_common import free_port, mixed_requests, run_fleet, run_ingest
 
 ap = argparse.ArgumentParser()
 ap.add_argument("skybrick")
@@ -39,12 +40,6 @@ ap.add_argument("--clients", type=int, default=4)
 ap.add_argument("--big", action="store_true")
 ap.add_argument("--keep", action="store_true", help="keep the run folder (printed)")
 a = ap.parse_args()
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def get(port, path, timeout=60):
@@ -75,34 +70,11 @@ def get(port, path, timeout=60):
 
 
 def ingest(src, out, *extra):
-    r = subprocess.run([a.skybrick, "ingest", src, out, "-q", *extra], capture_output=True, text=True)
-    if r.returncode != 0:
-        raise SystemExit(f"ingest {src} failed: {r.stderr.strip()}")
+    run_ingest(a.skybrick, src, out, *extra)
 
 
 def fleet(*args):
-    r = subprocess.run([a.fleet, *args], capture_output=True, text=True, timeout=120)
-    if r.returncode != 0:
-        raise SystemExit(f"local-fleet.sh {' '.join(args)} failed: {r.stderr.strip()}")
-
-
-def mixed_requests():
-    reqs = []
-    for cube, (nx, ny, nz) in (("l1448", (105, 105, 53)), ("ngc6503", (64, 64, 30))):
-        base = f"/api/v1/cubes/{cube}"
-        for i in range(6):
-            x0, y0, z0 = (i * 13) % (nx - 20), (i * 7) % (ny - 20), (i * 5) % (nz - 10)
-            reqs.append(f"{base}/roi?box={x0}:{x0 + 20},{y0}:{y0 + 20},{z0}:{z0 + 10}&level=0&format=f32")
-            reqs.append(f"{base}/spectrum?x={x0 + 3}&y={y0 + 4}")
-            reqs.append(f"{base}/tiles/z/{z0 + i}/0/0/0")
-        reqs.append(f"{base}/roi?budget=64KB&format=f32")
-        for eye in ("3,-1,1", "-2,2,1.5", "0.5,3,0.5"):
-            reqs.append(f"{base}/render?width=96&height=64&mode=mip&eye={eye}")
-        reqs.append(f"{base}/render?width=80&height=80&mode=composite")
-        if a.big:
-            for budget in ("256KB", "1MB", "2MB", "4MB"):
-                reqs.append(f"{base}/roi?budget={budget}&format=f32")
-    return reqs
+    run_fleet(a.fleet, *args)
 
 
 def kind(path):
@@ -121,7 +93,7 @@ try:
     os.makedirs(stores)
     ingest(os.path.join(a.data, "l1448_13co.fits"), os.path.join(stores, "l1448.skyb"), "--brick", "16", "--shard", "64")
     ingest(os.path.join(a.data, "NGC6503_fv_datacube.fit"), os.path.join(stores, "ngc6503.skyb"), "--brick", "16", "--shard", "64")
-    reqs = mixed_requests()
+    reqs = mixed_requests(a.big)
     port = free_port()
     fleet("start", stores, "--replicas", "3", "--port", str(port), "--run-dir", run, "--bin", a.skybrick)
     expected = {}
