@@ -47,7 +47,6 @@ Result<Roi> RoiShape(const Store& store, const RoiRequest& req) {
 }
 
 Status ReadRoiInto(const Store& store, const RoiRequest& req, float* out, Roi* roi) {
-  SKYBRICK_ASSIGN_OR_RETURN(*roi, RoiShape(store, req));
   const Manifest& m = store.manifest();
   // In slabs of whole brick layers in z (contiguous in the x-fastest output), so that a cancelled
   // request stops between slabs; each slab holds at least ~64 bricks so the store's parallel read
@@ -69,9 +68,8 @@ Status ReadRoiInto(const Store& store, const RoiRequest& req, float* out, Roi* r
 }
 
 Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {
-  SKYBRICK_ASSIGN_OR_RETURN(Roi shape, RoiShape(store, req));
-  std::vector<float> values(static_cast<size_t>(shape.box_level.Volume()));
-  Roi roi;
+  SKYBRICK_ASSIGN_OR_RETURN(Roi roi, RoiShape(store, req));
+  std::vector<float> values(static_cast<size_t>(roi.box_level.Volume()));
   SKYBRICK_RETURN_IF_ERROR(ReadRoiInto(store, req, values.data(), &roi));
   roi.values = std::move(values);
   return roi;

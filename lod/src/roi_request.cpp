@@ -114,15 +114,14 @@ Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const Can
   if (plan.format == RoiFormat::kF32 || plan.format == RoiFormat::kNpy) {
     // Read straight into the answer: its header, then the floats (little-endian, as in memory
     // on x86-64 and aarch64), with no vector in between to fill, fault in and copy.
-    SKYBRICK_ASSIGN_OR_RETURN(Roi shape, RoiShape(store, req));
-    const Index3 sh = shape.box_level.shape();
+    SKYBRICK_ASSIGN_OR_RETURN(out.roi, RoiShape(store, req));
+    const Index3 sh = out.roi.box_level.shape();
     const std::string head = plan.format == RoiFormat::kNpy ? NpyHeader({sh.z, sh.y, sh.x}) : std::string();
-    out.bytes.resize(head.size() + static_cast<size_t>(shape.box_level.Volume()) * sizeof(float));
+    out.bytes.resize(head.size() + static_cast<size_t>(out.roi.box_level.Volume()) * sizeof(float));
     std::memcpy(&out.bytes[0], head.data(), head.size());
     // The header is 0 or a multiple of 64 bytes, and the string's buffer comes from malloc.
     float* values = reinterpret_cast<float*>(&out.bytes[head.size()]);
-    const Status s = ReadRoiInto(store, req, values, &out.roi);
-    if (!s.ok()) return s;
+    SKYBRICK_RETURN_IF_ERROR(ReadRoiInto(store, req, values, &out.roi));
     return out;
   }
   SKYBRICK_ASSIGN_OR_RETURN(out.roi, ReadRoi(store, req));

@@ -38,13 +38,14 @@ struct Roi {
 // or level; DataLoss from the store.
 Result<Roi> ReadRoi(const Store& store, const RoiRequest& request);
 
-// The same read into memory the caller owns: `out` receives box_level.Volume() floats (x fastest,
-// NaN blank); *roi gets everything but values (left empty). The answer path uses it to read
-// straight into the encoded payload (f32, npy) instead of into a vector that is then copied:
-// on this VM, first touches of fresh memory are most of a warm cutout's cost. RoiShape gives the
-// box before the read, so the caller can size `out`.
+// The same read into memory the caller owns, in two steps: RoiShape validates the request and
+// gives the Roi without values (its box sizes `out`: box_level.Volume() floats, x fastest, NaN
+// blank); ReadRoiInto then reads into `out` and adds the read's counts to that Roi's stats. The
+// answer path uses it to read straight into the encoded payload (f32, npy) instead of into a
+// vector that is then copied: on this VM, first touches of fresh memory are most of a warm
+// cutout's cost.
 Result<Roi> RoiShape(const Store& store, const RoiRequest& request);
-Status ReadRoiInto(const Store& store, const RoiRequest& request, float* out, Roi* roi);
+Status ReadRoiInto(const Store& store, const RoiRequest& request, float* out, Roi* shape);
 
 // Validates a level-0 box against the cube dims: non-empty and inside (or clipped when `clip`).
 Result<Box3> CheckBox(const Box3& box0, Index3 dims, bool clip);
