@@ -545,6 +545,7 @@ class ServerImpl final : public Server {
     res.set_header("X-Skybrick-Predicted-Ms", ms);
     std::snprintf(ms, sizeof ms, "%g", stats.step);
     res.set_header("X-Skybrick-Step", ms);
+    res.set_header("X-Skybrick-Coarsened", stats.coarsened ? "1" : "0");
     const char* type = parsed->format == "png" ? "image/png" : parsed->format == "jpeg" ? "image/jpeg" : "image/x-exr";
     SendHeld(res, std::move(*bytes), type, std::move(hold));
   }
@@ -727,7 +728,7 @@ class ServerImpl final : public Server {
                        "ETag, Content-Disposition, X-Skybrick-Level, X-Skybrick-Shape, "
                        "X-Skybrick-Box, X-Skybrick-Bricks-Read, X-Skybrick-Bricks-Decoded, "
                        "X-Skybrick-Method, X-Skybrick-Render-Ms, X-Skybrick-Bricks-Skipped, X-Skybrick-Unit, "
-                       "X-Skybrick-Step, X-Skybrick-Predicted-Ms");
+                       "X-Skybrick-Step, X-Skybrick-Predicted-Ms, X-Skybrick-Coarsened");
         if (opt_.cors_origin != "*") res.set_header("Vary", "Origin");
       }
       res.set_header("X-Content-Type-Options", "nosniff");

@@ -99,6 +99,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   SKYBRICK_ASSIGN_OR_RETURN(Camera cam, Camera::Make(req.camera, crop));
   int level = req.level;
   double step = req.step;
+  int full_level = level;  // what the render would use without a budget
   const int threads = tbb::this_task_arena::max_concurrency();
   const RenderCostModel fresh;
   const RenderCostModel& model = req.cost_model ? *req.cost_model : fresh;
@@ -106,6 +107,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   bool costed = false;
   if (level < 0) {
     SKYBRICK_ASSIGN_OR_RETURN(level, AutoLevel(store, req, cam));
+    full_level = level;
     if (req.budget_ms > 0) {
       costed = true;
       // The budget ladder: the finest level first (a coarser level costs more fidelity than a
@@ -253,6 +255,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   if (stats) {
     stats->level = level;
     stats->step = step;
+    stats->coarsened = level != full_level || step != req.step;
     stats->predicted_ms = cost.ms;
     stats->bricks_read = table.loaded();
     stats->bricks_skipped = 0;

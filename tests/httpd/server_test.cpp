@@ -546,6 +546,11 @@ TEST_F(ServerTest, when_a_render_is_asked_then_an_image_comes_back_with_its_head
   EXPECT_EQ(quick->get_header_value("ETag"), "");
   EXPECT_EQ(quick->get_header_value("Cache-Control"), "no-store");
   EXPECT_EQ(r->get_header_value("X-Skybrick-Step"), "0.5");
+  EXPECT_EQ(r->get_header_value("X-Skybrick-Coarsened"), "0");
+  // A budget no render can meet takes the last rung (the coarsest level, its longest step).
+  auto tight = c.Get("/api/v1/cubes/l1448/render?width=64&height=48&budget=0.000001");
+  ASSERT_EQ(tight->status, 200) << tight->body;
+  EXPECT_EQ(tight->get_header_value("X-Skybrick-Coarsened"), "1");
   ExpectError(c.Get("/api/v1/cubes/l1448/render?budget=100&level=0"), 400, "level=auto");
   ExpectError(c.Get("/api/v1/cubes/l1448/render?budget=0"), 400, "budget");
 }

@@ -77,8 +77,9 @@ function changed() {
 
 // The HQ image for what is on screen. With "quick HQ first", a render the server fits into a
 // 100 ms budget (`budget=100`: a longer step or a coarser level) replaces the LOD view first, then
-// the full render replaces it; when the budget needed no coarsening (X-Skybrick-Step is the full
-// step) the quick image is the full one. state.hqShown counts full images, state.hqQuick quick ones.
+// the full render replaces it; when the budget needed no coarsening (X-Skybrick-Coarsened: 0) the
+// quick image is the full one (its step alone does not tell: the budget may have taken a coarser
+// level at the full step, which drew the silhouette a pixel off in the browser test now and then). state.hqShown counts full images, state.hqQuick quick ones.
 async function requestHq() {
   if (!state.id) return;
   const params = renderParams();
@@ -104,7 +105,7 @@ async function requestHq() {
     if ($('quick').checked) {
       const q = await fetchShow({ ...params, budget: 100 });
       state.hqQuick = (state.hqQuick || 0) + 1;
-      if (Number(q.res.headers.get('X-Skybrick-Step')) === 0.5) {
+      if (q.res.headers.get('X-Skybrick-Coarsened') === '0') {
         state.hqKey = q.url;
         state.hqShown = (state.hqShown || 0) + 1;
         status(line('HQ', q.res));

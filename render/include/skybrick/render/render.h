@@ -52,6 +52,7 @@ struct RenderStats {
   int level = 0;
   double step = 0;             // the step taken, in voxels of `level`
   double predicted_ms = 0;     // the cost model's prediction for that level and step
+  bool coarsened = false;      // a time budget made level or step coarser than without one
   int64_t bricks_read = 0;     // distinct stored bricks decoded or taken from the cache
   int64_t bricks_skipped = 0;  // bricks some ray reached that none read (invisible or blank):
                                // disjoint from bricks_read
