@@ -558,7 +558,15 @@ TEST_F(ServerTest, when_a_render_is_asked_then_an_image_comes_back_with_its_head
 TEST_F(ServerTest, when_metrics_are_scraped_then_requests_cache_and_bricks_are_counted) {
   auto c = Client();
   c.Get("/api/v1/cubes/synth/roi?level=0");
+  // A request is counted once its answer is written (its duration includes the writing): a large
+  // answer goes to the kernel in one call, so the client can read it and scrape before the
+  // server's thread has counted it. Scrape until it is there (at most 2 s).
   auto m = c.Get("/metrics");
+  for (int i = 0; i < 40 && m && m->body.find("route=\"/api/v1/cubes/{id}/roi\",status=\"200\"") == std::string::npos; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    m = c.Get("/metrics");
+  }
+  ASSERT_TRUE(m);
   ASSERT_EQ(m->status, 200);
   EXPECT_NE(m->body.find("skybrick_requests_total{route=\"/api/v1/cubes/{id}/roi\",status=\"200\"}"),
             std::string::npos);
