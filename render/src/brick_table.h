@@ -32,8 +32,8 @@ constexpr int kCell = 2;
 // A brick with one more layer on each axis's upper side (see BrickTable::GetPadded) and its
 // majorant grid.
 struct PaddedBrick final : CacheEntry {
-  std::vector<float> values;    // (b + 1)^3, rows b + 1 apart
-  std::vector<float> cell_max;  // cells^3, x fastest: per cell of kCell^3 voxels, the largest
+  BrickValues values;    // (b + 1)^3, rows b + 1 apart
+  BrickValues cell_max;  // cells^3, x fastest: per cell of kCell^3 voxels, the largest
                                 // finite value among the cell's voxels and the layer above it on
                                 // each axis (all a sample whose lower trilinear neighbour lies in
                                 // the cell reads); -inf when none is finite

@@ -30,7 +30,7 @@ Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const
   thread_local std::vector<float> mx, my;
   mx.resize(static_cast<size_t>(p) * p * nc);
   my.resize(static_cast<size_t>(p) * nc * nc);
-  std::vector<float>& v = out->values;
+  BrickValues& v = out->values;
   v.reserve(static_cast<size_t>(p) * p * p);
   for (int z = 0; z <= b; ++z)
     for (int y = 0; y <= b; ++y) {

@@ -202,7 +202,7 @@ struct NativeGrid {
     int64_t x, y, z;
   };
   std::vector<Leaf> leaves;
-  std::vector<float, UninitAllocator<float>> values;  // not zeroed before the copy
+  BrickValues values;  // not zeroed before the copy; its memory reused shard after shard
   std::vector<float> tiles;
   std::vector<std::pair<uint64_t, int64_t>> index;  // block key -> leaf i (>= 0) or tile -(i + 1)
   // The same as a table by block key (kNone: nothing), when the shard's blocks are few enough.

@@ -11,6 +11,8 @@
 #include <unordered_map>
 #include <vector>
 
+#include "skybrick/store/brick_memory.h"
+
 namespace skybrick {
 
 // Anything the cache can hold: it only asks the size, for its byte budget.
@@ -21,7 +23,7 @@ struct CacheEntry {
 
 // A decoded brick: brick^3 floats, x fastest, NaN for blank (and for voxels outside the cube).
 struct Brick final : CacheEntry {
-  std::vector<float> values;
+  BrickValues values;  // huge-page memory, reused when freed (brick_memory.h)
   float min = 0, max = 0;  // over finite voxels; meaningless when finite_count == 0
   int64_t finite_count = 0;
   size_t Bytes() const override { return values.size() * sizeof(float) + sizeof(Brick); }

@@ -1,0 +1,70 @@
+// Memory for the arrays a reading process makes by the thousand: decoded bricks, the renderer's
+// padded bricks, the values of parsed shards. A first render of a 565 MB cube asks for ~1.7 GB of
+// them; taken from malloc, that memory came from the thread arenas in 4 KiB pages, each first
+// touch a page fault (on the project's VM ~3 us each: a third of the first render), and the
+// parsed shards' 8 MiB arrays were mapped and unmapped afresh for every shard.
+//
+// Here, blocks of 16 KiB to 16 MiB are carved from 64 MiB regions that ask the kernel for huge
+// pages (MADV_HUGEPAGE: used where transparent huge pages are "always" or "madvise"), and a freed
+// block is kept, by size class (8 per doubling: at most 12.5 % rounding), for the next array of
+// its class: memory a cache evicts is reused without a fault. Free blocks beyond a limit give their
+// pages back to the kernel (MADV_DONTNEED), so the process's resident memory follows what is in
+// use. Smaller and larger arrays go to operator new and mmap.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <new>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+namespace skybrick {
+
+// At least `bytes` bytes, aligned to 64; throws std::bad_alloc when the kernel gives no memory.
+void* BrickMemoryAllocate(size_t bytes);
+// Returns a block from BrickMemoryAllocate with the same `bytes`.
+void BrickMemoryFree(void* p, size_t bytes) noexcept;
+
+struct BrickMemoryStats {
+  int64_t reserved = 0;       // address space taken from the kernel for size-classed blocks
+  int64_t in_use = 0;         // bytes of the blocks handed out (their class sizes)
+  int64_t free_resident = 0;  // bytes of free blocks whose pages are kept for reuse
+  int64_t reused = 0;         // allocations served by a freed block
+  int64_t carved = 0;         // allocations served by new address space
+};
+BrickMemoryStats GetBrickMemoryStats();
+// Free blocks keep at most this many bytes resident (default 256 MiB); beyond, pages go back.
+void SetBrickMemoryFreeLimit(int64_t bytes);
+
+// A std::allocator for BrickMemory whose default construction leaves floats uninitialised: a
+// decoder writes every value, so zeroing first is a wasted pass over the memory.
+template <class T>
+struct BrickAllocator {
+  using value_type = T;
+  BrickAllocator() = default;
+  template <class U>
+  BrickAllocator(const BrickAllocator<U>&) noexcept {}
+  T* allocate(size_t n) {
+    if (n > static_cast<size_t>(-1) / sizeof(T)) throw std::bad_alloc();
+    return static_cast<T*>(BrickMemoryAllocate(n * sizeof(T)));
+  }
+  void deallocate(T* p, size_t n) noexcept { BrickMemoryFree(p, n * sizeof(T)); }
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... A>
+  void construct(U* p, A&&... a) {
+    ::new (static_cast<void*>(p)) U(std::forward<A>(a)...);
+  }
+  template <class U>
+  bool operator==(const BrickAllocator<U>&) const noexcept { return true; }
+  template <class U>
+  bool operator!=(const BrickAllocator<U>&) const noexcept { return false; }
+};
+
+// The float arrays of bricks (resize() leaves new values uninitialised; assign() fills).
+using BrickValues = std::vector<float, BrickAllocator<float>>;
+
+}  // namespace skybrick

@@ -1,0 +1,136 @@
+#include "skybrick/store/brick_memory.h"
+
+#include <sys/mman.h>
+
+#include <cstdint>
+#include <mutex>
+#include <unordered_map>
+
+namespace skybrick {
+namespace {
+
+constexpr size_t kSmall = size_t{16} << 10;    // below: operator new
+constexpr size_t kLarge = size_t{16} << 20;    // above: a mapping of its own
+constexpr size_t kRegion = size_t{64} << 20;   // address space asked of the kernel at once
+constexpr size_t kHuge = size_t{2} << 20;      // huge page size (x86-64)
+
+// The size class of a block of kSmall..kLarge bytes: rounded up to 8 steps per power of two.
+size_t ClassSize(size_t bytes) {
+  const int e = 63 - __builtin_clzll(static_cast<unsigned long long>(bytes - 1));  // 2^e < bytes <= 2^(e+1)
+  const size_t fine = size_t{1} << (e - 3);  // (2^(e+1) - 2^e) / 8
+  return (bytes + fine - 1) / fine * fine;
+}
+
+// Address space aligned to huge pages, marked for them; null if the kernel refuses.
+void* MapHuge(size_t bytes) {
+  const size_t want = bytes + kHuge;
+  void* raw = mmap(nullptr, want, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
+  if (raw == MAP_FAILED) return nullptr;
+  const uintptr_t start = reinterpret_cast<uintptr_t>(raw);
+  const uintptr_t aligned = (start + kHuge - 1) & ~(uintptr_t{kHuge} - 1);
+  if (aligned > start) munmap(raw, aligned - start);
+  const uintptr_t end = start + want, used = aligned + bytes;
+  if (end > used) munmap(reinterpret_cast<void*>(used), end - used);
+  void* p = reinterpret_cast<void*>(aligned);
+  madvise(p, bytes, MADV_HUGEPAGE);  // advice: where THP is off, plain pages
+  return p;
+}
+
+struct Pool {
+  std::mutex mu;
+  // Free blocks by class size: pages kept (reused without a fault), pages given back.
+  std::unordered_map<size_t, std::vector<void*>> resident, released;
+  char* next = nullptr;  // the current region's unused part
+  size_t left = 0;
+  int64_t free_limit = int64_t{256} << 20;
+  BrickMemoryStats stats;
+};
+
+Pool& ThePool() {
+  static Pool* pool = new Pool;  // never destroyed: blocks may be freed by static destructors
+  return *pool;
+}
+
+}  // namespace
+
+void* BrickMemoryAllocate(size_t bytes) {
+  if (bytes == 0) bytes = 1;
+  if (bytes < kSmall) return ::operator new(bytes, std::align_val_t{64});
+  if (bytes > kLarge) {
+    void* p = MapHuge(bytes);
+    if (!p) throw std::bad_alloc();
+    return p;
+  }
+  const size_t size = ClassSize(bytes);
+  Pool& pool = ThePool();
+  std::lock_guard<std::mutex> lock(pool.mu);
+  for (auto* lists : {&pool.resident, &pool.released}) {
+    auto it = lists->find(size);
+    if (it != lists->end() && !it->second.empty()) {
+      void* p = it->second.back();
+      it->second.pop_back();
+      if (lists == &pool.resident) pool.stats.free_resident -= static_cast<int64_t>(size);
+      pool.stats.in_use += static_cast<int64_t>(size);
+      ++pool.stats.reused;
+      return p;
+    }
+  }
+  if (pool.left < size) {
+    // The rest of the region (smaller than this block) stays unused: at most one block's worth.
+    void* region = MapHuge(kRegion);
+    if (!region) throw std::bad_alloc();
+    pool.next = static_cast<char*>(region);
+    pool.left = kRegion;
+    pool.stats.reserved += static_cast<int64_t>(kRegion);
+  }
+  void* p = pool.next;
+  pool.next += size;
+  pool.left -= size;
+  pool.stats.in_use += static_cast<int64_t>(size);
+  ++pool.stats.carved;
+  return p;
+}
+
+void BrickMemoryFree(void* p, size_t bytes) noexcept {
+  if (!p) return;
+  if (bytes == 0) bytes = 1;
+  if (bytes < kSmall) {
+    ::operator delete(p, std::align_val_t{64});
+    return;
+  }
+  if (bytes > kLarge) {
+    munmap(p, bytes);
+    return;
+  }
+  const size_t size = ClassSize(bytes);
+  Pool& pool = ThePool();
+  std::lock_guard<std::mutex> lock(pool.mu);
+  pool.stats.in_use -= static_cast<int64_t>(size);
+  try {
+    if (pool.stats.free_resident + static_cast<int64_t>(size) > pool.free_limit) {
+      madvise(p, size, MADV_DONTNEED);  // the pages go back; the address is kept for its class
+      pool.released[size].push_back(p);
+    } else {
+      pool.resident[size].push_back(p);
+      pool.stats.free_resident += static_cast<int64_t>(size);
+    }
+  } catch (...) {
+    // No memory for the list's growth: give the pages back and forget the block (its address
+    // space stays reserved).
+    madvise(p, size, MADV_DONTNEED);
+  }
+}
+
+BrickMemoryStats GetBrickMemoryStats() {
+  Pool& pool = ThePool();
+  std::lock_guard<std::mutex> lock(pool.mu);
+  return pool.stats;
+}
+
+void SetBrickMemoryFreeLimit(int64_t bytes) {
+  Pool& pool = ThePool();
+  std::lock_guard<std::mutex> lock(pool.mu);
+  pool.free_limit = bytes < 0 ? 0 : bytes;
+}
+
+}  // namespace skybrick
