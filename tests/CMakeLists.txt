@@ -55,7 +55,8 @@ target_compile_definitions(radio_test PRIVATE SKYBRICK_TEST_SOURCE_DIR="${CMAKE_
 target_link_libraries(radio_test PRIVATE ${CASACORE_LIB_casa_mirlib} ${CASACORE_LIB_casa_images}
   ${CASACORE_LIB_casa_coordinates} ${CASACORE_LIB_casa_lattices} ${CASACORE_LIB_casa_tables}
   ${CASACORE_LIB_casa_casa} ${CASACORE_LIB_casa_scimath})
-skybrick_test(render_test render/render_test.cpp render/skip_test.cpp render/golden_test.cpp)
+skybrick_test(render_test render/render_test.cpp render/skip_test.cpp render/golden_test.cpp render/padded_test.cpp)
+target_include_directories(render_test PRIVATE ${PROJECT_SOURCE_DIR}/render/src)  # brick_table.h
 target_link_libraries(render_test PRIVATE skybrick::render)
 skybrick_test(httpd_test httpd/server_test.cpp)
 target_link_libraries(httpd_test PRIVATE skybrick::accept_guard skybrick::httpd PkgConfig::HTTPLIB PkgConfig::WCSLIB

@@ -57,7 +57,13 @@ constexpr uint32_t kBoundsKind = 2;
 // first cost a sixth of a first render), and the majorant grid computed separably. `stored` is
 // left 0 for the caller. Errors: InvalidArgument without src[0], Internal for a brick of another
 // size. O(brick^3).
+// The padded brick of a brick from the eight decoded bricks it draws on (src[m]: the brick at offset
+// (m & 1, m >> 1 & 1, m >> 2); null: blank or beyond the level), with its majorant grid. The
+// renderer has the store decode padded bricks straight (BrickTable::MakePaddedShard); this is the
+// reference its tests compare them with.
 Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick);
+// Fills out->cell_max (and cells) from its (b + 1)^3 values.
+void ComputeMajorant(PaddedBrick* out, int brick);
 
 // floor(x) as an integer, for |x| < 2^62, without a libm call.
 inline int64_t FloorInt(double x) {
@@ -97,6 +103,7 @@ class BrickTable {
     padded_.resize(count);
     pptr_ = std::vector<std::atomic<const PaddedBrick*>>(count);
     pdone_ = std::vector<std::atomic<uint8_t>>(count);
+    pcounted_ = std::vector<std::atomic<uint8_t>>(count);
     counted_ = std::vector<std::atomic<uint8_t>>(count);
     used_ = std::vector<std::atomic<uint8_t>>(count);
     bound_.assign(count, kNaN);
@@ -313,42 +320,23 @@ class BrickTable {
   // brick is blank (or on an error, kept for error()). Counts the brick and the stored neighbours
   // it holds as read.
   const PaddedBrick* GetPadded(size_t e) {
-    if (pdone_[e].load(std::memory_order_acquire)) return pptr_[e].load(std::memory_order_relaxed);
-    std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
-    if (pdone_[e].load(std::memory_order_relaxed)) return pptr_[e].load(std::memory_order_relaxed);
+    if (pdone_[e].load(std::memory_order_acquire)) {
+      if (!pcounted_[e].load(std::memory_order_relaxed)) CountPadded(e);
+      return pptr_[e].load(std::memory_order_relaxed);
+    }
     const Index3 bi = BrickOf(e);
-    const BrickKey key = store_.DerivedKey(kPaddedKind, level_, method_, bi);
-    // Only this file keeps entries of kPaddedKind: the entry is a PaddedBrick.
-    auto pb = std::static_pointer_cast<const PaddedBrick>(store_.FindDerived(key));
-    if (!pb) {
-      auto r = MakePadded(bi);
-      if (!r.ok()) {
-        std::lock_guard<std::mutex> elock(err_mu_);
-        if (err_.ok()) err_ = r.status();
-      } else if (*r) {
-        pb = *r;
-        store_.KeepDerived(key, pb);
-      } else if (!done_[e].load(std::memory_order_relaxed)) {
-        // The brick is blank: so is its decoded entry, which Get() need not read again.
-        ptr_[e].store(nullptr, std::memory_order_relaxed);
-        done_[e].store(1, std::memory_order_release);
-      }
+    {
+      // One maker per shard at a time: it makes every padded brick of the shard this render wants.
+      std::lock_guard<std::mutex> lock(shard_mu_[static_cast<size_t>(grid_.ShardLinear(grid_.ShardOfBrick(bi))) % kStripes]);
+      if (!pdone_[e].load(std::memory_order_relaxed)) MakePaddedShard(e);
     }
-    if (pb) {
-      Count(e);
-      for (int m = 1; m < 8; ++m)
-        if (pb->stored & (1u << m)) {
-          const int64_t x = bi.x - lo_.x + (m & 1), y = bi.y - lo_.y + ((m >> 1) & 1), z = bi.z - lo_.z + (m >> 2);
-          if (x < n_.x && y < n_.y && z < n_.z) Count(Index(x, y, z));
-        }
-    }
-    padded_[e] = pb;
-    pptr_[e].store(pb.get(), std::memory_order_relaxed);
-    pdone_[e].store(1, std::memory_order_release);
-    return pb.get();
+    CountPadded(e);
+    return pptr_[e].load(std::memory_order_relaxed);
   }
 
   int64_t loaded() const { return loaded_.load(); }
+  // Bricks decoded from the shards by this render (as padded bricks or as decoded ones).
+  int64_t decoded() const { return decoded_.load(); }
   // Whether entry e's stored brick was read (decoded or taken from the cache) by this render.
   bool Read(size_t e) const { return counted_[e].load(std::memory_order_relaxed) != 0; }
   // Whether this render decoded bricks from disk or made padded ones: it was not warm.
@@ -440,31 +428,98 @@ class BrickTable {
   void Count(size_t e) {
     if (!counted_[e].exchange(1, std::memory_order_relaxed)) ++loaded_;
   }
-  // Builds the padded brick of level brick bi (see GetPadded). Null when bi is blank.
-  Result<std::shared_ptr<const PaddedBrick>> MakePadded(const Index3& bi) {
-    ReadStats rs;
-    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<const Brick> own, store_.ReadBrickWith(level_, method_, bi, wanted_, &rs));
-    decoded_ += rs.bricks_loaded;
-    if (!own) return std::shared_ptr<const PaddedBrick>();
-    ++padded_made_;
-    Copied(bi);
-    const Index3 count = grid_.BrickCount();
-    uint32_t stored = 0;
-    // The brick and its seven upper neighbours (null: blank or beyond the level).
-    std::shared_ptr<const Brick> src[8] = {own};
-    for (int m = 1; m < 8; ++m) {
-      const Index3 nb{bi.x + (m & 1), bi.y + ((m >> 1) & 1), bi.z + (m >> 2)};
-      if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
-      rs = ReadStats();
-      SKYBRICK_ASSIGN_OR_RETURN(src[m], store_.ReadBrickWith(level_, method_, nb, wanted_, &rs));
-      decoded_ += rs.bricks_loaded;
-      if (!src[m]) continue;
-      stored |= 1u << m;
-      Copied(nb);
+  // Counts entry e's padded brick, once: the brick and the stored neighbours it holds as read.
+  void CountPadded(size_t e) {
+    if (pcounted_[e].exchange(1, std::memory_order_relaxed)) return;
+    const PaddedBrick* pb = pptr_[e].load(std::memory_order_relaxed);
+    if (!pb) return;
+    Count(e);
+    const Index3 bi = BrickOf(e);
+    for (int m = 1; m < 8; ++m)
+      if (pb->stored & (1u << m)) {
+        const int64_t x = bi.x - lo_.x + (m & 1), y = bi.y - lo_.y + ((m >> 1) & 1), z = bi.z - lo_.z + (m >> 2);
+        if (x < n_.x && y < n_.y && z < n_.z) Count(Index(x, y, z));
+      }
+  }
+  void SetPadded(size_t f, std::shared_ptr<const PaddedBrick> pb) {
+    if (!pb) {
+      // The brick is blank: so is its decoded entry, which Get() need not read again.
+      std::lock_guard<std::mutex> lock(load_mu_[f % kStripes]);
+      if (!done_[f].load(std::memory_order_relaxed)) {
+        ptr_[f].store(nullptr, std::memory_order_relaxed);
+        done_[f].store(1, std::memory_order_release);
+      }
     }
-    SKYBRICK_ASSIGN_OR_RETURN(std::shared_ptr<PaddedBrick> out, MakePaddedBrick(src, grid_.brick));
-    out->stored = stored;
-    return std::shared_ptr<const PaddedBrick>(std::move(out));
+    pptr_[f].store(pb.get(), std::memory_order_relaxed);
+    padded_[f] = std::move(pb);
+    pdone_[f].store(1, std::memory_order_release);
+  }
+  // Makes the padded brick of entry e and of every entry of the same shard that this render may
+  // sample through one (visible, its padding inside the crop, not made yet): from the cache, or
+  // decoded by the store straight into padded bricks (Store::ReadPaddedBricks: no decoded brick is
+  // made or kept), kept in the cache. Called with the shard's lock held.
+  void MakePaddedShard(size_t e) {
+    const Index3 bi = BrickOf(e);
+    const Index3 s = grid_.ShardOfBrick(bi);
+    const int64_t per = grid_.shard_xy / grid_.brick;
+    std::vector<size_t> batch;
+    std::vector<Index3> bricks;
+    for (int64_t y = std::max(lo_.y, s.y * per); y < std::min(hi_.y, (s.y + 1) * per); ++y)
+      for (int64_t x = std::max(lo_.x, s.x * per); x < std::min(hi_.x, (s.x + 1) * per); ++x) {
+        const Index3 nb{x, y, bi.z};
+        const int64_t c[3] = {x - lo_.x, y - lo_.y, bi.z - lo_.z};
+        const size_t f = static_cast<size_t>(Linear(c));
+        if (pdone_[f].load(std::memory_order_relaxed)) continue;
+        if (f != e) {
+          if (!PaddedInteriorAt(c) || bound_[f] != bound_[f]) continue;
+          if (wanted_ && !wanted_(nb)) continue;
+        }
+        const BrickKey key = store_.DerivedKey(kPaddedKind, level_, method_, nb);
+        // Only this file keeps entries of kPaddedKind: the entry is a PaddedBrick.
+        if (auto hit = std::static_pointer_cast<const PaddedBrick>(store_.FindDerived(key))) {
+          SetPadded(f, std::move(hit));
+          continue;
+        }
+        batch.push_back(f);
+        bricks.push_back(nb);
+      }
+    if (batch.empty()) return;
+    const int b = grid_.brick;
+    const size_t p3 = static_cast<size_t>(b + 1) * (b + 1) * (b + 1);
+    std::vector<std::shared_ptr<PaddedBrick>> made(batch.size());
+    ReadStats rs;
+    Status st = store_.ReadPaddedBricks(
+        level_, method_, bricks,
+        [&](size_t i) {
+          made[i] = std::make_shared<PaddedBrick>();
+          made[i]->values.resize(p3);  // not zeroed: every value is written
+          return made[i]->values.data();
+        },
+        [&](size_t i, uint32_t stored) {
+          if (!(stored & 1u)) {
+            made[i].reset();
+            return;
+          }
+          made[i]->stored = stored & ~1u;
+          ComputeMajorant(made[i].get(), b);
+        },
+        &rs);
+    decoded_ += rs.bricks_loaded;
+    if (!st.ok()) {
+      {
+        std::lock_guard<std::mutex> elock(err_mu_);
+        if (err_.ok()) err_ = st;
+      }
+      for (size_t f : batch) SetPadded(f, nullptr);
+      return;
+    }
+    for (size_t i = 0; i < batch.size(); ++i) {
+      if (made[i]) {
+        ++padded_made_;
+        store_.KeepDerived(store_.DerivedKey(kPaddedKind, level_, method_, bricks[i]), made[i]);
+      }
+      SetPadded(batch[i], std::move(made[i]));
+    }
   }
   const Store& store_;
   int level_;
@@ -481,6 +536,8 @@ class BrickTable {
   std::vector<std::shared_ptr<const PaddedBrick>> padded_;
   std::vector<std::atomic<const PaddedBrick*>> pptr_;
   std::vector<std::atomic<uint8_t>> pdone_;
+  std::vector<std::atomic<uint8_t>> pcounted_;  // CountPadded has run
+  std::mutex shard_mu_[kStripes];               // by shard: MakePaddedShard
   std::vector<std::atomic<uint8_t>> counted_;
   std::vector<std::atomic<uint8_t>> used_;    // the decoded brick was sampled directly
   std::mutex load_mu_[kStripes];

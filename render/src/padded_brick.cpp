@@ -2,20 +2,11 @@
 
 namespace skybrick::detail {
 
-Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick) {
+void ComputeMajorant(PaddedBrick* out, int brick) {
+  // Separable: maxima over [c i, c i + c] along x (row by row), then y, then z. The scratch is the
+  // thread's, kept: zero-filling two fresh scratch arrays per brick cost as much memory traffic as
+  // the brick itself.
   const int b = brick, p = b + 1;
-  const size_t want = static_cast<size_t>(b) * b * b;
-  for (int m = 0; m < 8; ++m)
-    if (src[m] && src[m]->values.size() != want)
-      return Internal("a decoded brick holds " + std::to_string(src[m]->values.size()) + " values, not " +
-                      std::to_string(want));
-  if (!src[0]) return InvalidArgument("a padded brick needs its own brick");
-  // Written once, row by row in order: no fill beforehand (a fill of every padded brick before
-  // copying over it cost a sixth of a first render). The majorant grid is computed separably:
-  // maxima over [c i, c i + c] along x (each row as it is written, while it is in the cache), then
-  // y, then z. The scratch is the thread's, kept: zero-filling two fresh scratch arrays per brick
-  // cost as much memory traffic as the brick itself.
-  auto out = std::make_shared<PaddedBrick>();
   const int c = std::min(kCell, b), nc = b / c;
   out->cells = nc;
   constexpr float kNegInf = -std::numeric_limits<float>::infinity();
@@ -30,8 +21,37 @@ Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const
   thread_local std::vector<float> mx, my;
   mx.resize(static_cast<size_t>(p) * p * nc);
   my.resize(static_cast<size_t>(p) * nc * nc);
+  const float* v = out->values.data();
+  for (int z = 0; z <= b; ++z)
+    for (int y = 0; y <= b; ++y) {
+      const float* row = v + (static_cast<size_t>(z) * p + y) * p;
+      float* mrow = &mx[(static_cast<size_t>(z) * p + y) * nc];
+      for (int i = 0; i < nc; ++i) mrow[i] = window_max(row + static_cast<size_t>(i * c), 1);
+    }
+  for (int z = 0; z < p; ++z)
+    for (int j = 0; j < nc; ++j)
+      for (int i = 0; i < nc; ++i)
+        my[(static_cast<size_t>(z) * nc + j) * nc + i] = window_max(&mx[(static_cast<size_t>(z) * p + j * c) * nc + i], nc);
+  out->cell_max.resize(static_cast<size_t>(nc) * nc * nc);
+  float* cm = out->cell_max.data();
+  for (int k = 0; k < nc; ++k)
+    for (int j = 0; j < nc; ++j)
+      for (int i = 0; i < nc; ++i)
+        *cm++ = window_max(&my[(static_cast<size_t>(k * c) * nc + j) * nc + i], static_cast<size_t>(nc) * nc);
+}
+
+Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick) {
+  const int b = brick;
+  const size_t want = static_cast<size_t>(b) * b * b;
+  for (int m = 0; m < 8; ++m)
+    if (src[m] && src[m]->values.size() != want)
+      return Internal("a decoded brick holds " + std::to_string(src[m]->values.size()) + " values, not " +
+                      std::to_string(want));
+  if (!src[0]) return InvalidArgument("a padded brick needs its own brick");
+  // Written once, row by row in order: no fill beforehand.
+  auto out = std::make_shared<PaddedBrick>();
   BrickValues& v = out->values;
-  v.reserve(static_cast<size_t>(p) * p * p);
+  v.reserve(static_cast<size_t>(b + 1) * (b + 1) * (b + 1));
   for (int z = 0; z <= b; ++z)
     for (int y = 0; y <= b; ++y) {
       // Row (y, z) of the padded brick: b values of the brick at offset (0, dy, dz), then the
@@ -40,22 +60,11 @@ Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const
       const size_t off = (static_cast<size_t>(dz ? 0 : z) * b + (dy ? 0 : y)) * b;
       const Brick* main = src[(dz << 2) | (dy << 1)].get();
       const Brick* next = src[(dz << 2) | (dy << 1) | 1].get();
-      const size_t row = v.size();
       if (main) v.insert(v.end(), main->values.data() + off, main->values.data() + off + b);
       else v.insert(v.end(), static_cast<size_t>(b), kNaN);
       v.push_back(next ? next->values[off] : kNaN);
-      float* mrow = &mx[(static_cast<size_t>(z) * p + y) * nc];
-      for (int i = 0; i < nc; ++i) mrow[i] = window_max(&v[row + static_cast<size_t>(i * c)], 1);
     }
-  for (int z = 0; z < p; ++z)
-    for (int j = 0; j < nc; ++j)
-      for (int i = 0; i < nc; ++i)
-        my[(static_cast<size_t>(z) * nc + j) * nc + i] = window_max(&mx[(static_cast<size_t>(z) * p + j * c) * nc + i], nc);
-  out->cell_max.reserve(static_cast<size_t>(nc) * nc * nc);
-  for (int k = 0; k < nc; ++k)
-    for (int j = 0; j < nc; ++j)
-      for (int i = 0; i < nc; ++i)
-        out->cell_max.push_back(window_max(&my[(static_cast<size_t>(k * c) * nc + j) * nc + i], static_cast<size_t>(nc) * nc));
+  ComputeMajorant(out.get(), b);
   return out;
 }
 

@@ -258,6 +258,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     stats->coarsened = level != full_level || step != req.step;
     stats->predicted_ms = cost.ms;
     stats->bricks_read = table.loaded();
+    stats->bricks_decoded = table.decoded();
     stats->bricks_skipped = 0;
     for (size_t e = 0; e < skipped.size(); ++e)
       stats->bricks_skipped += skipped[e].load() && !table.Read(e);

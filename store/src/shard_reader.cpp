@@ -357,6 +357,61 @@ class NativeShard final : public VdbShard {
     return out;
   }
 
+  // DecodeBoxInto, leaf by leaf: each 8^3 block the box meets is written once into the caller's
+  // layout (full leaves transposed straight from the file's z-fastest order, partial ones through
+  // a 512-value scratch, tiles filled, absent blocks NaN).
+  void DecodeBoxInto(int g, const LevelGrid&, const Box3& box, float* out, int64_t sy, int64_t sz) const override {
+    const NativeGrid& ng = grids_[g];
+    const Index3 lo = box.inclusive_min(), hi = box.exclusive_max();
+    if (box.IsEmpty()) return;
+    float scratch[512];
+    auto floor8 = [](int64_t v) { return v & ~int64_t{kLeaf - 1}; };
+    for (int64_t bz = floor8(lo.z); bz < hi.z; bz += kLeaf)
+      for (int64_t by = floor8(lo.y); by < hi.y; by += kLeaf)
+        for (int64_t bx = floor8(lo.x); bx < hi.x; bx += kLeaf) {
+          const int64_t x0 = std::max(lo.x, bx), x1 = std::min(hi.x, bx + kLeaf);
+          const int64_t y0 = std::max(lo.y, by), y1 = std::min(hi.y, by + kLeaf);
+          const int64_t z0 = std::max(lo.z, bz), z1 = std::min(hi.z, bz + kLeaf);
+          int64_t ref = NativeGrid::kNone;
+          if (sbox_.Contains(Index3{bx, by, bz})) {
+            const uint64_t key = Key(bx, by, bz);
+            if (!ng.dense.empty()) {
+              ref = ng.dense[static_cast<size_t>(key)];
+            } else {
+              auto it = std::lower_bound(ng.index.begin(), ng.index.end(),
+                                         std::make_pair(key, std::numeric_limits<int64_t>::min()));
+              if (it != ng.index.end() && it->first == key) ref = it->second;
+            }
+          }
+          auto row = [&](int64_t y, int64_t z) { return out + (z - lo.z) * sz + (y - lo.y) * sy - lo.x; };
+          if (ref == NativeGrid::kNone || ref < 0) {
+            const float v = ref == NativeGrid::kNone ? kNaN : ng.tiles[static_cast<size_t>(-ref - 1)];
+            for (int64_t z = z0; z < z1; ++z)
+              for (int64_t y = y0; y < y1; ++y) std::fill(row(y, z) + x0, row(y, z) + x1, v);
+            continue;
+          }
+          const NativeGrid::Leaf& leaf = ng.leaves[static_cast<size_t>(ref)];
+          bool on = true;
+          for (uint64_t w : leaf.mask) on &= w == ~uint64_t{0};
+          const float* data = ng.values.data() + leaf.first;
+          if (!on) {
+            // Active values are packed in mask order (x slowest, z fastest).
+            std::fill_n(scratch, 512, kNaN);
+            size_t k = 0;
+            for (int w = 0; w < 8; ++w)
+              for (uint64_t bits = leaf.mask[w]; bits; bits &= bits - 1)
+                scratch[(w << 6) | __builtin_ctzll(bits)] = data[k++];
+            data = scratch;
+          }
+          for (int64_t z = z0; z < z1; ++z)
+            for (int64_t y = y0; y < y1; ++y) {
+              float* r = row(y, z);
+              const float* src = data + (((y - by) << 3) | (z - bz));
+              for (int64_t x = x0; x < x1; ++x) r[x] = src[(x - bx) << 6];
+            }
+        }
+  }
+
   // Parses one grid's tree (after its transform) into grids_[g]; false with c failed.
   bool ReadTree(Cursor& c, int g, bool* outside, size_t* block_start);
 
@@ -533,6 +588,25 @@ bool IsUuidText(const char* p) {
 }
 
 }  // namespace
+
+void VdbShard::DecodeBoxInto(int g, const LevelGrid& grid, const Box3& box, float* out, int64_t sy,
+                             int64_t sz) const {
+  if (box.IsEmpty()) return;
+  const Index3 lo = box.inclusive_min(), hi = box.exclusive_max();
+  const int64_t b = grid.brick;
+  for (int64_t cz = lo.z / b; cz <= (hi.z - 1) / b; ++cz)
+    for (int64_t cy = lo.y / b; cy <= (hi.y - 1) / b; ++cy)
+      for (int64_t cx = lo.x / b; cx <= (hi.x - 1) / b; ++cx) {
+        const std::shared_ptr<Brick> brick = DecodeBrick(g, grid, {cx, cy, cz});
+        const Box3 part = box.Intersect(grid.BrickBox({cx, cy, cz}));
+        const Index3 p0 = part.inclusive_min(), p1 = part.exclusive_max();
+        for (int64_t z = p0.z; z < p1.z; ++z)
+          for (int64_t y = p0.y; y < p1.y; ++y)
+            for (int64_t x = p0.x; x < p1.x; ++x)
+              out[(z - lo.z) * sz + (y - lo.y) * sy + (x - lo.x)] =
+                  brick ? brick->values[static_cast<size_t>(((z - cz * b) * b + (y - cy * b)) * b + (x - cx * b))] : kNaN;
+      }
+}
 
 Result<std::unique_ptr<VdbShard>> ParseShardNative(const char* data, size_t size, const std::string& rel,
                                                    int level, Index3 s, const std::string& store_uuid,

@@ -68,6 +68,40 @@ struct ShardSlot {
   std::vector<uint8_t> occupied[3];
 };
 
+// Parts of the lower faces of one shard's grid (its planes at the shard's first x, y and z),
+// decoded for the aprons of the padded bricks of the shards below it (Store::ReadPaddedBricks)
+// and cached. Filled brick by brick: a brick's part of a plane (its first layer on that axis) is
+// decoded only once a padded brick's apron reaches it, so a brick that no visible brick touches is
+// never decoded, not even its first layer.
+struct ShardFaces final : CacheEntry {
+  Box3 box;              // the shard's box, clipped to the level
+  int64_t per = 1;       // brick columns per shard axis (x and y)
+  BrickValues plane[3];  // 0: {x0} x Y x Z (y fastest); 1: X x {y0} x Z; 2: X x Y x {z0}
+  std::vector<uint8_t> filled[3];  // per brick of the plane: 0: by y; 1: by x; 2: by (y, x)
+  size_t Bytes() const override {
+    return (plane[0].size() + plane[1].size() + plane[2].size()) * sizeof(float) + filled[2].size() * 3 +
+           sizeof(ShardFaces);
+  }
+  // The tile (brick of the plane) of brick nb (local column lx, ly).
+  static size_t Tile(int axis, int64_t lx, int64_t ly, int64_t per) {
+    return static_cast<size_t>(axis == 0 ? ly : axis == 1 ? lx : ly * per + lx);
+  }
+  float* At(int axis, int64_t x, int64_t y, int64_t z) {
+    const Index3 lo = box.inclusive_min(), sh = box.shape();
+    if (axis == 2) return &plane[2][static_cast<size_t>((y - lo.y) * sh.x + (x - lo.x))];
+    if (axis == 1) return &plane[1][static_cast<size_t>((z - lo.z) * sh.x + (x - lo.x))];
+    return &plane[0][static_cast<size_t>((z - lo.z) * sh.y + (y - lo.y))];
+  }
+  // Copies `part` (inside box, on its lower face on `axis`) into out's layout.
+  void CopyInto(int axis, const Box3& part, float* out, int64_t sy, int64_t sz) const {
+    const Index3 p0 = part.inclusive_min(), p1 = part.exclusive_max();
+    auto* self = const_cast<ShardFaces*>(this);  // At only reads here
+    for (int64_t z = p0.z; z < p1.z; ++z)
+      for (int64_t y = p0.y; y < p1.y; ++y)
+        for (int64_t x = p0.x; x < p1.x; ++x) out[(z - p0.z) * sz + (y - p0.y) * sy + (x - p0.x)] = *self->At(axis, x, y, z);
+  }
+};
+
 class StoreImpl final : public Store {
  public:
   StoreImpl(std::string path, Manifest m, StoreOptions opt)
@@ -307,6 +341,140 @@ class StoreImpl final : public Store {
     return lb < static_cast<int64_t>(occ.size()) && occ[static_cast<size_t>(lb)] != 0;
   }
 
+  Status ReadPaddedBricks(int level, Method method, const std::vector<Index3>& bricks,
+                          const std::function<float*(size_t)>& begin,
+                          const std::function<void(size_t, uint32_t)>& end, ReadStats* stats) const override {
+    SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
+    if (bricks.empty()) return Status::Ok();
+    method = EffectiveMethod(level, method);
+    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
+    const Index3 count = grid.BrickCount(), dims = grid.dims;
+    const Box3 all = Box3::FromDims(count);
+    const Index3 s = grid.ShardOfBrick(bricks.front());
+    for (const Index3& bi : bricks) {
+      if (!all.Contains(bi))
+        return InvalidArgument("brick " + bi.ToString() + " is outside level " + std::to_string(level));
+      if (!(grid.ShardOfBrick(bi) == s))
+        return InvalidArgument("bricks " + bricks.front().ToString() + " and " + bi.ToString() +
+                               " are in different shards");
+    }
+    ReadStats local;
+    ShardSlot* slot = FindSlot(level, s);
+    if (!slot) {  // a blank shard is not stored
+      for (size_t i = 0; i < bricks.size(); ++i) end(i, 0);
+      return Status::Ok();
+    }
+    const int g = GridIndex(method);
+    const int64_t b = grid.brick, p = b + 1;
+    auto stored_at = [&](const Index3& nb) -> bool {
+      if (!all.Contains(nb)) return false;
+      const Index3 t = grid.ShardOfBrick(nb);
+      ShardSlot* ts = FindSlot(level, t);
+      if (!ts || !ts->occupancy_known.load(std::memory_order_acquire)) return false;
+      const auto& occ = ts->occupied[g];
+      return !occ.empty() && occ[static_cast<size_t>(LocalBrick(grid, nb))] != 0;
+    };
+    // Blank bricks (the shard's topology, once known) cost no read.
+    std::shared_ptr<const ParsedShard> parsed;
+    if (!slot->occupancy_known.load(std::memory_order_acquire)) {
+      SKYBRICK_ASSIGN_OR_RETURN(parsed, GetParsed(level, s, &local));
+    }
+    std::vector<size_t> todo;
+    for (size_t i = 0; i < bricks.size(); ++i) {
+      if (stored_at(bricks[i])) todo.push_back(i);
+      else end(i, 0);
+    }
+    if (todo.empty()) {
+      if (stats) stats->shards_opened += local.shards_opened;
+      return Status::Ok();
+    }
+    if (!parsed) {
+      SKYBRICK_ASSIGN_OR_RETURN(parsed, GetParsed(level, s, &local));
+    }
+    auto face_axis = [](int k) { return (k & 4) ? 2 : (k & 2) ? 1 : 0; };
+    std::shared_ptr<const ShardFaces> faces[8];
+    std::vector<Index3> need[8];
+    for (size_t i : todo)
+      for (int m = 1; m < 8; ++m) {
+        const Index3 bi = bricks[i];
+        const Index3 nb{bi.x + (m & 1), bi.y + ((m >> 1) & 1), bi.z + (m >> 2)};
+        if (!all.Contains(nb)) continue;
+        const Index3 t = grid.ShardOfBrick(nb);
+        const int k = static_cast<int>((t.x - s.x) | ((t.y - s.y) << 1) | ((t.z - s.z) << 2));
+        if (k != 0) need[k].push_back(nb);
+      }
+    for (int k = 1; k < 8; ++k) {
+      if (need[k].empty()) continue;
+      const Index3 t{s.x + (k & 1), s.y + ((k >> 1) & 1), s.z + (k >> 2)};
+      SKYBRICK_ASSIGN_OR_RETURN(faces[k], GetFaces(level, method, t, face_axis(k), need[k], &local));
+    }
+    const detail::VdbShard& vdb = *parsed->vdb;
+    std::atomic<int64_t> made{0};
+    tbb::this_task_arena::isolate([&] {
+      tbb::parallel_for(size_t{0}, todo.size(), [&](size_t j) {
+        const size_t i = todo[j];
+        const Index3 bi = bricks[i];
+        float* out = begin(i);
+        const Index3 o{bi.x * b, bi.y * b, bi.z * b};
+        // A brick at the level's upper edge: what lies beyond the level is NaN.
+        if (o.x + p > dims.x || o.y + p > dims.y || o.z + p > dims.z)
+          std::fill_n(out, static_cast<size_t>(p * p * p), kNaN);
+        uint32_t stored = 0;
+        for (int m = 0; m < 8; ++m) {
+          const Index3 d{m & 1, (m >> 1) & 1, m >> 2};
+          Index3 lo, hi;
+          for (int a = 0; a < 3; ++a) {
+            lo[a] = d[a] ? o[a] + b : o[a];
+            hi[a] = std::min(d[a] ? o[a] + b + 1 : o[a] + b, dims[a]);
+          }
+          const Box3 part(lo, hi);
+          if (part.IsEmpty()) continue;
+          float* at = out + ((lo.z - o.z) * p + (lo.y - o.y)) * p + (lo.x - o.x);
+          const Index3 nb{bi.x + d.x, bi.y + d.y, bi.z + d.z};
+          if (m != 0 && stored_at(nb)) stored |= 1u << m;
+          const Index3 t = grid.ShardOfBrick(nb);
+          const int k = static_cast<int>((t.x - s.x) | ((t.y - s.y) << 1) | ((t.z - s.z) << 2));
+          if (k == 0) {
+            vdb.DecodeBoxInto(g, grid, part, at, p, p * p);
+          } else if (faces[k]) {
+            faces[k]->CopyInto(face_axis(k), part, at, p, p * p);
+          } else {
+            const Index3 sh = part.shape();
+            for (int64_t z = 0; z < sh.z; ++z)
+              for (int64_t y = 0; y < sh.y; ++y) std::fill_n(at + (z * p + y) * p, static_cast<size_t>(sh.x), kNaN);
+          }
+        }
+        // Bit 0, as DecodeBrick's null: the brick itself holds a finite voxel.
+        const Index3 own = grid.BrickBox(bi).shape();
+        bool finite = false;
+        for (int64_t z = 0; z < own.z && !finite; ++z)
+          for (int64_t y = 0; y < own.y && !finite; ++y) {
+            const float* r = out + (z * p + y) * p;
+            for (int64_t x = 0; x < own.x; ++x)
+              if (r[x] == r[x]) {
+                finite = true;
+                break;
+              }
+          }
+        if (finite) {
+          stored |= 1u;
+          ++made;
+        }
+        end(i, finite ? stored : 0);
+      });
+    });
+    local.bricks_loaded += made;
+    local.bricks_touched += made;
+    if (stats) {
+      stats->bricks_touched += local.bricks_touched;
+      stats->bricks_loaded += local.bricks_loaded;
+      stats->shards_opened += local.shards_opened;
+    }
+    std::lock_guard<std::mutex> lock(shards_mu_);
+    TrimShards();
+    return Status::Ok();
+  }
+
  private:
   static Method EffectiveMethod(int level, Method m) {
     if (level == 0) return Method::kData;
@@ -345,6 +513,9 @@ class StoreImpl final : public Store {
     return std::static_pointer_cast<const Brick>(opt_.cache->Find(key));
   }
 
+  // The kind of the cache entries of shard faces (ShardFaces): beyond every derived kind (k + 1
+  // for a uint32_t k).
+  static constexpr uint64_t kFacesKind = uint64_t{1} << 36;
   BrickKey CacheKey(uint64_t kind, int level, Method method, Index3 brick) const {
     const Index3 nb = grids_[static_cast<size_t>(level)].BrickCount();
     BrickKey k;
@@ -411,6 +582,62 @@ class StoreImpl final : public Store {
   void MarkOccupancy(const LevelGrid& grid, Index3 s, const ParsedShard& p, ShardSlot* slot) const {
     p.vdb->MarkOccupancy(grid, s, slot->occupied);
     slot->occupancy_known.store(true, std::memory_order_release);
+  }
+
+  // The lower faces of shard t's grid `method` (ShardFaces) with the parts on face `axis` of the
+  // bricks `nbs` (all in t) filled: from the cache, or with the missing parts decoded from the
+  // parsed shard into a copy that replaces the cached one. Null when the shard is not stored.
+  Result<std::shared_ptr<const ShardFaces>> GetFaces(int level, Method method, Index3 t, int axis,
+                                                     const std::vector<Index3>& nbs, ReadStats* stats) const {
+    if (!FindSlot(level, t)) return std::shared_ptr<const ShardFaces>();
+    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
+    const int64_t per = grid.shard_xy / grid.brick;
+    BrickKey key = CacheKey(kFacesKind, level, method, {0, 0, 0});
+    key.words[2] = static_cast<uint64_t>(grid.ShardLinear(t));
+    auto have = std::static_pointer_cast<const ShardFaces>(opt_.cache->Find(key));
+    auto tile_of = [&](const Index3& nb) {
+      return ShardFaces::Tile(axis, nb.x - t.x * per, nb.y - t.y * per, per);
+    };
+    std::vector<Index3> missing;
+    for (const Index3& nb : nbs)
+      if (!have || !have->filled[axis][tile_of(nb)]) missing.push_back(nb);
+    if (missing.empty()) return have;
+    SKYBRICK_ASSIGN_OR_RETURN(auto parsed, GetParsed(level, t, stats));
+    std::shared_ptr<ShardFaces> f;
+    if (have) {
+      f = std::make_shared<ShardFaces>(*have);
+    } else {
+      f = std::make_shared<ShardFaces>();
+      f->box = grid.ShardBox(t);
+      f->per = per;
+      const Index3 sh = f->box.shape();
+      f->plane[0].resize(static_cast<size_t>(sh.y * sh.z));
+      f->plane[1].resize(static_cast<size_t>(sh.x * sh.z));
+      f->plane[2].resize(static_cast<size_t>(sh.x * sh.y));
+      f->filled[0].assign(static_cast<size_t>(per), 0);
+      f->filled[1].assign(static_cast<size_t>(per), 0);
+      f->filled[2].assign(static_cast<size_t>(per * per), 0);
+    }
+    const int g = GridIndex(method);
+    const Index3 lo = f->box.inclusive_min(), sh = f->box.shape();
+    for (const Index3& nb : missing) {
+      uint8_t& done = f->filled[axis][tile_of(nb)];
+      if (done) continue;
+      // The brick's first layer on `axis`: the part of the face it holds.
+      const Box3 bb = grid.BrickBox(nb);
+      Index3 hi = bb.exclusive_max();
+      hi[axis] = lo[axis] + 1;
+      const Box3 part(bb.inclusive_min(), hi);
+      const Index3 p0 = part.inclusive_min();
+      float* at = f->At(axis, p0.x, p0.y, p0.z);
+      // Strides of the plane's layout in x, y, z terms.
+      const int64_t sy = axis == 0 ? 1 : axis == 1 ? 0 : sh.x;
+      const int64_t sz = axis == 0 ? sh.y : axis == 1 ? sh.x : 0;
+      parsed->vdb->DecodeBoxInto(g, grid, part, at, sy, sz);
+      done = 1;
+    }
+    opt_.cache->Insert(key, f);
+    return std::shared_ptr<const ShardFaces>(std::move(f));
   }
 
   // The parsed shard: from the open-shard LRU or read now (one reader per shard at a time).

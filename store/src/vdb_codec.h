@@ -39,6 +39,12 @@ class VdbShard {
   virtual void MarkOccupancy(const LevelGrid& grid, Index3 s, std::vector<uint8_t> occupied[3]) const = 0;
   // One brick of grid g as a new Brick; null when it holds no finite voxel.
   virtual std::shared_ptr<Brick> DecodeBrick(int g, const LevelGrid& grid, Index3 brick) const = 0;
+  // The voxels of `box` (inside this shard's box, clipped to the level) of grid g, the same values
+  // DecodeBrick gives (NaN where no active voxel is), written at out[(z - z0) sz + (y - y0) sy +
+  // (x - x0)]: straight into a caller's layout (the renderer's padded bricks). This default decodes
+  // the bricks the box meets and copies; the native reader decodes the box's leaves only.
+  virtual void DecodeBoxInto(int g, const LevelGrid& grid, const Box3& box, float* out, int64_t sy,
+                             int64_t sz) const;
 };
 
 class VdbCodec {

@@ -56,6 +56,7 @@ struct RenderStats {
   int64_t bricks_read = 0;     // distinct stored bricks decoded or taken from the cache
   int64_t bricks_skipped = 0;  // bricks some ray reached that none read (invisible or blank):
                                // disjoint from bricks_read
+  int64_t bricks_decoded = 0;  // bricks this render decoded from the shards (not in the cache)
   int64_t samples = 0;
   double ms = 0;
 };

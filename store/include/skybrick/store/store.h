@@ -86,6 +86,21 @@ class Store {
                                                              const std::function<bool(Index3)>& wanted,
                                                              ReadStats* stats = nullptr) const = 0;
 
+  // Bricks with a one-voxel apron, decoded straight from the shards into the caller's memory (no
+  // decoded brick is made or cached on the way: the renderer's padded bricks). For each bricks[i]
+  // (all in one shard), the (b + 1)^3 voxels [b bi, b bi + b] on each axis, x fastest, rows b + 1
+  // apart; NaN where blank or beyond the level. The apron comes from the next bricks, which may lie
+  // in the next shards: of those only the lower faces are decoded, once, and kept in the cache.
+  // begin(i) gives the memory for bricks[i] and is called only for bricks whose own shard topology
+  // holds something; end(i, stored) follows once it is written, where stored bit 0 says the brick
+  // itself holds a finite voxel and bit m (1..7) that the brick at offset (m & 1, m >> 1 & 1,
+  // m >> 2) is stored (its topology); end(i, 0) for a blank brick, with no begin. Both are called
+  // from any thread, in parallel. Errors: as ReadBox (DataLoss naming a damaged file).
+  virtual Status ReadPaddedBricks(int level, Method method, const std::vector<Index3>& bricks,
+                                  const std::function<float*(size_t)>& begin,
+                                  const std::function<void(size_t, uint32_t)>& end,
+                                  ReadStats* stats = nullptr) const = 0;
+
   // Entries derived from this store's bricks (the renderer's padded bricks, say), kept in the
   // store's cache beside the decoded bricks so that both share one byte budget and one LRU order.
   // The caller names its kind of entry with `kind` (any number it picks for itself; kinds never

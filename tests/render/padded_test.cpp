@@ -1,0 +1,162 @@
+// The renderer's padded bricks, decoded by the store straight from the shards
+// (Store::ReadPaddedBricks), are those made from decoded bricks (MakePaddedBrick), bit for bit.
+#include <gtest/gtest.h>
+
+#include <cfloat>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <random>
+#include <string>
+
+#include "brick_table.h"
+#include "common/test_util.h"
+
+namespace skybrick {
+namespace {
+
+using testing::Cube;
+using testing::TempDir;
+
+// A cube with the extremes: noise, a blank block, a constant block, values near FLT_MAX,
+// denormals, negative infinity, all-negative and NaN-speckled parts, odd sizes.
+Cube Extremes(Index3 dims) {
+  Cube c = testing::MakeCube(dims, 11, -2.f, 3.f);
+  for (int64_t z = 0; z < dims.z; ++z)
+    for (int64_t y = 0; y < dims.y; ++y)
+      for (int64_t x = 0; x < dims.x; ++x) {
+        float& v = c.at(x, y, z);
+        if (x < 9 && y < 11 && z < 10) v = std::numeric_limits<float>::quiet_NaN();
+        else if (x >= 16 && x < 24 && y >= 8 && y < 16 && z < 8) v = 5.f;  // a constant 8^3 block
+        else if (x + y + z == 30) v = FLT_MAX * 0.99f;
+        else if ((x * 7 + y * 3 + z) % 97 == 0) v = 1e-42f;  // denormal
+        else if ((x * 5 + y + z * 3) % 131 == 0) v = -std::numeric_limits<float>::infinity();
+        else if (z > dims.z - 6) v = -100.f - v;
+        else if ((x + 2 * y + 3 * z) % 17 == 0) v = std::numeric_limits<float>::quiet_NaN();
+      }
+  return c;
+}
+
+struct Made {
+  std::vector<float> values;
+  uint32_t stored = 0;
+  bool begun = false, ended = false;
+};
+
+// Every brick of every level and grid: ReadPaddedBricks, shard by shard (in the given order of
+// shards, each shard's bricks in a random subset first, then all), against MakePaddedBrick.
+void CompareAll(const Store& s, uint32_t seed) {
+  const Manifest& m = s.manifest();
+  std::mt19937 rng(seed);
+  for (int level = 0; level < m.level_count(); ++level) {
+    const LevelGrid grid{m.levels[static_cast<size_t>(level)].dims, m.brick, m.shard_xy};
+    const Index3 count = grid.BrickCount(), shards = grid.ShardCount();
+    const int b = m.brick, p = b + 1;
+    const int64_t per = grid.shard_xy / b;
+    for (Method method : level == 0 ? std::vector<Method>{Method::kData} : std::vector<Method>{Method::kMax, Method::kMean}) {
+      std::vector<Index3> order;
+      for (int64_t z = 0; z < shards.z; ++z)
+        for (int64_t y = 0; y < shards.y; ++y)
+          for (int64_t x = 0; x < shards.x; ++x) order.push_back({x, y, z});
+      std::shuffle(order.begin(), order.end(), rng);
+      for (const Index3& sh : order) {
+        std::vector<Index3> bricks;
+        for (int64_t y = sh.y * per; y < std::min(count.y, (sh.y + 1) * per); ++y)
+          for (int64_t x = sh.x * per; x < std::min(count.x, (sh.x + 1) * per); ++x) bricks.push_back({x, y, sh.z});
+        for (int pass = 0; pass < 2; ++pass) {
+          std::vector<Index3> ask = bricks;
+          if (pass == 0) {
+            std::shuffle(ask.begin(), ask.end(), rng);
+            ask.resize((ask.size() + 1) / 2);
+          }
+          std::vector<Made> made(ask.size());
+          ReadStats rs;
+          Status st = s.ReadPaddedBricks(
+              level, method, ask,
+              [&](size_t i) {
+                made[i].begun = true;
+                made[i].values.assign(static_cast<size_t>(p) * p * p, 12345.f);  // all overwritten
+                return made[i].values.data();
+              },
+              [&](size_t i, uint32_t stored) {
+                made[i].ended = true;
+                made[i].stored = stored;
+              },
+              &rs);
+          ASSERT_TRUE(st.ok()) << st.message();
+          for (size_t i = 0; i < ask.size(); ++i) {
+            const Index3 bi = ask[i];
+            SCOPED_TRACE("level " + std::to_string(level) + " grid " + MethodName(method) + " brick " + bi.ToString() +
+                         " pass " + std::to_string(pass));
+            ASSERT_TRUE(made[i].ended);
+            std::shared_ptr<const Brick> src[8];
+            uint32_t want_stored = 0;
+            for (int k = 0; k < 8; ++k) {
+              const Index3 nb{bi.x + (k & 1), bi.y + ((k >> 1) & 1), bi.z + (k >> 2)};
+              if (nb.x >= count.x || nb.y >= count.y || nb.z >= count.z) continue;
+              auto r = s.ReadBrick(level, method, nb);
+              ASSERT_TRUE(r.ok());
+              src[k] = *r;
+              if (src[k]) want_stored |= 1u << k;
+            }
+            if (!src[0]) {
+              EXPECT_EQ(made[i].stored & 1u, 0u) << "a blank brick was said to hold a finite voxel";
+              continue;
+            }
+            ASSERT_TRUE(made[i].begun);
+            EXPECT_EQ(made[i].stored, want_stored);
+            auto ref = detail::MakePaddedBrick(src, b);
+            ASSERT_TRUE(ref.ok());
+            ASSERT_EQ((*ref)->values.size(), made[i].values.size());
+            EXPECT_EQ(std::memcmp((*ref)->values.data(), made[i].values.data(), made[i].values.size() * 4), 0)
+                << "values differ";
+            detail::PaddedBrick ours;
+            ours.values.assign(made[i].values.begin(), made[i].values.end());
+            detail::ComputeMajorant(&ours, b);
+            ASSERT_EQ(ours.cell_max.size(), (*ref)->cell_max.size());
+            EXPECT_EQ(std::memcmp(ours.cell_max.data(), (*ref)->cell_max.data(), ours.cell_max.size() * 4), 0);
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST(PaddedBricks, when_decoded_straight_from_the_shards_then_they_equal_those_made_from_decoded_bricks) {
+  for (const auto& [brick, shard] : std::vector<std::pair<int, int>>{{8, 16}, {8, 8}, {16, 32}}) {
+    SCOPED_TRACE("brick " + std::to_string(brick) + " shard " + std::to_string(shard));
+    TempDir t;
+    const Cube c = Extremes({37, 29, 23});
+    const std::string path = testing::IngestCube(t.path(), c, "c", brick, shard);
+    ASSERT_FALSE(path.empty());
+    auto s = Store::Open(path);
+    ASSERT_TRUE(s.ok());
+    CompareAll(**s, static_cast<uint32_t>(brick * 100 + shard));
+  }
+}
+
+TEST(PaddedBricks, when_the_cube_is_one_voxel_or_one_plane_then_they_equal_those_made_from_decoded_bricks) {
+  for (const Index3 dims : {Index3{1, 1, 1}, Index3{19, 13, 1}, Index3{1, 1, 40}}) {
+    SCOPED_TRACE(dims.ToString());
+    TempDir t;
+    const std::string path = testing::IngestCube(t.path(), testing::MakeCube(dims, 3), "c");
+    ASSERT_FALSE(path.empty());
+    auto s = Store::Open(path);
+    ASSERT_TRUE(s.ok());
+    CompareAll(**s, 5);
+  }
+}
+
+TEST(PaddedBricks, when_bricks_of_two_shards_are_asked_at_once_then_it_is_refused) {
+  TempDir t;
+  const std::string path = testing::IngestCube(t.path(), testing::MakeCube({32, 16, 8}, 3), "c");
+  auto s = Store::Open(path);
+  ASSERT_TRUE(s.ok());
+  Status st = (*s)->ReadPaddedBricks(0, Method::kData, {{0, 0, 0}, {3, 0, 0}}, [](size_t) -> float* { return nullptr; },
+                                     [](size_t, uint32_t) {});
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace skybrick
