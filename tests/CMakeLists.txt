@@ -20,7 +20,7 @@ function(skybrick_test name)
 endfunction()
 
 skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp
-  store/damage_test.cpp)
+  store/damage_test.cpp store/brick_memory_test.cpp)
 skybrick_test(lod_test lod/roi_test.cpp)
 skybrick_test(ingest_test ingest/pyramid_test.cpp ingest/extremes_test.cpp ingest/fits_test.cpp
   ingest/plan_test.cpp ingest/header_bytes_test.cpp)

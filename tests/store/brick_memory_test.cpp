@@ -1,0 +1,82 @@
+// The brick memory pool: size classes, reuse of freed blocks, pages given back past the limit.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <vector>
+
+#include "skybrick/store/brick_memory.h"
+
+namespace skybrick {
+namespace {
+
+TEST(BrickMemory, when_a_block_is_freed_then_the_next_of_its_class_reuses_it_and_its_bytes_stay) {
+  const BrickMemoryStats before = GetBrickMemoryStats();
+  void* a = BrickMemoryAllocate(131072);  // a 32^3 float brick
+  std::memset(a, 0x5a, 131072);
+  BrickMemoryFree(a, 131072);
+  // 130000 rounds to the same class (8 steps per doubling: 122880 < 130000 <= 131072).
+  void* b = BrickMemoryAllocate(130000);
+  EXPECT_EQ(b, a);
+  EXPECT_EQ(static_cast<unsigned char*>(b)[129999], 0x5a) << "a reused block is not zeroed again";
+  const BrickMemoryStats mid = GetBrickMemoryStats();
+  EXPECT_EQ(mid.reused - before.reused, 1);
+  EXPECT_EQ(mid.in_use - before.in_use, 131072);
+  BrickMemoryFree(b, 130000);
+  EXPECT_EQ(GetBrickMemoryStats().in_use, before.in_use);
+}
+
+TEST(BrickMemory, when_sizes_differ_by_more_than_a_class_then_blocks_are_not_shared) {
+  void* a = BrickMemoryAllocate(143748);  // a 33^3 padded brick: class 147456
+  BrickMemoryFree(a, 143748);
+  void* b = BrickMemoryAllocate(131072);
+  EXPECT_NE(a, b);
+  void* c = BrickMemoryAllocate(147456);
+  EXPECT_EQ(c, a);
+  BrickMemoryFree(b, 131072);
+  BrickMemoryFree(c, 147456);
+}
+
+TEST(BrickMemory, when_free_blocks_pass_the_limit_then_their_pages_go_back_and_the_address_is_kept) {
+  SetBrickMemoryFreeLimit(0);
+  const BrickMemoryStats before = GetBrickMemoryStats();
+  const size_t n = size_t{3} << 20;  // 3 MiB
+  char* a = static_cast<char*>(BrickMemoryAllocate(n));
+  std::memset(a, 7, n);
+  BrickMemoryFree(a, n);
+  EXPECT_EQ(GetBrickMemoryStats().free_resident, before.free_resident) << "kept resident past the limit";
+  char* b = static_cast<char*>(BrickMemoryAllocate(n));
+  EXPECT_EQ(b, a);
+  EXPECT_EQ(b[0], 0) << "pages given back come back zeroed (MADV_DONTNEED)";
+  EXPECT_EQ(b[n - 1], 0);
+  BrickMemoryFree(b, n);
+  SetBrickMemoryFreeLimit(int64_t{256} << 20);
+}
+
+TEST(BrickMemory, when_blocks_are_small_or_large_then_they_bypass_the_classes_and_still_work) {
+  const BrickMemoryStats before = GetBrickMemoryStats();
+  for (size_t n : {size_t{1}, size_t{100}, size_t{16383}, size_t{17} << 20, size_t{40} << 20}) {
+    char* p = static_cast<char*>(BrickMemoryAllocate(n));
+    ASSERT_NE(p, nullptr);
+    EXPECT_EQ(reinterpret_cast<uintptr_t>(p) % 64, 0u);
+    p[0] = 1;
+    p[n - 1] = 2;
+    BrickMemoryFree(p, n);
+  }
+  EXPECT_EQ(GetBrickMemoryStats().in_use, before.in_use);
+  EXPECT_EQ(GetBrickMemoryStats().carved, before.carved);
+}
+
+TEST(BrickMemory, when_used_by_a_vector_then_resize_leaves_values_and_assign_fills) {
+  BrickValues v;
+  v.assign(40000, 2.5f);
+  EXPECT_EQ(v[39999], 2.5f);
+  v.resize(10);
+  v.resize(40000);  // the tail is not zeroed again: whatever was there
+  v.assign(40000, -1.f);
+  for (float x : v) ASSERT_EQ(x, -1.f);
+  BrickValues w = v;
+  EXPECT_EQ(w, v);
+}
+
+}  // namespace
+}  // namespace skybrick
