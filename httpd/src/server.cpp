@@ -29,6 +29,7 @@
 #include "skybrick/products/product.h"
 #include "transport.h"
 #include "web_assets.h"
+#include "skybrick/lod/answer_buffers.h"
 #include "skybrick/lod/roi_request.h"
 #include "skybrick/render/render_params.h"
 #include "skybrick/lod/wcs_summary.h"
@@ -775,6 +776,10 @@ class ServerImpl final : public Server {
                      req.method.c_str(), target.c_str(), res.status,
                      res.content_length_ ? res.content_length_ : res.body.size(), secs * 1e3);
       }
+      // The answer has been written (httplib logs after the body; our stream sends large bodies
+      // before write() returns): a large body's buffer goes back for the next cutout. httplib's
+      // Response is its own, not const; only the body is taken.
+      if (res.body.capacity() >= (size_t{1} << 20)) ReturnAnswerBuffer(std::move(const_cast<Res&>(res).body));
     });
     svr_.set_exception_handler([this](const Req&, Res& res, std::exception_ptr ep) {
       std::string what = "unknown exception";

@@ -1,5 +1,7 @@
 #include "skybrick/lod/roi_request.h"
 
+#include "skybrick/lod/answer_buffers.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -117,7 +119,8 @@ Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const Can
     SKYBRICK_ASSIGN_OR_RETURN(out.roi, RoiShape(store, req));
     const Index3 sh = out.roi.box_level.shape();
     const std::string head = plan.format == RoiFormat::kNpy ? NpyHeader({sh.z, sh.y, sh.x}) : std::string();
-    out.bytes.resize(head.size() + static_cast<size_t>(out.roi.box_level.Volume()) * sizeof(float));
+    // A kept answer buffer when one fits: no fresh pages to map, fault in and zero.
+    out.bytes = TakeAnswerBuffer(head.size() + static_cast<size_t>(out.roi.box_level.Volume()) * sizeof(float));
     std::memcpy(&out.bytes[0], head.data(), head.size());
     // The header is 0 or a multiple of 64 bytes, and the string's buffer comes from malloc.
     float* values = reinterpret_cast<float*>(&out.bytes[head.size()]);

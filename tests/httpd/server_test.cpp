@@ -25,6 +25,7 @@
 #include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
+#include "skybrick/lod/answer_buffers.h"
 #include "skybrick/lod/roi.h"
 #include "skybrick/lod/zfp_format.h"
 
@@ -723,6 +724,59 @@ TEST_F(ServerTest, when_slices_and_moment_maps_are_asked_then_fits_carries_a_2d_
   ExpectError(c.Get("/api/v1/cubes/synth/pv?path=1,1"), 400, "at least 2");
   ExpectError(c.Get("/api/v1/cubes/synth/pv?path=1,x;2,2"), 400, "path");
   ExpectError(c.Get("/api/v1/cubes/synth/pv"), 400, "path");
+}
+
+// Large cutouts reuse the buffers of earlier answers (TakeAnswerBuffer): their old bytes must
+// never show. Boxes of several sizes and formats, blank parts included, in an order that hands a
+// larger answer's buffer to a smaller one and back: every answer equals a direct read.
+TEST(ServerAnswers, when_cutout_buffers_are_reused_then_every_answer_equals_a_direct_read) {
+  TempDir dir;
+  testing::Cube c = testing::MakeCube({90, 70, 60}, 9, -3.f, 3.f);
+  for (int64_t z = 0; z < 60; ++z)
+    for (int64_t y = 0; y < 70; ++y)
+      for (int64_t x = 0; x < 90; ++x)
+        if ((x < 30 && y < 20) || z == 31) c.at(x, y, z) = std::nanf("");
+  std::filesystem::create_directories(dir / "stores");
+  const std::string path = testing::IngestCube(dir / "stores", c, "big");
+  ASSERT_FALSE(path.empty());
+  auto store = Store::Open(path);
+  ASSERT_TRUE(store.ok());
+  ServerOptions so;
+  so.port = 0;
+  so.access_log = false;
+  auto s = Server::Create({dir / "stores"}, so);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  std::unique_ptr<Server> server = std::move(*s);
+  ASSERT_TRUE(server->Bind().ok());
+  std::thread t([&] { server->Run(); });
+  httplib::Client cl("127.0.0.1", server->port());
+  cl.set_read_timeout(30);
+  const int64_t reused_before = GetAnswerBufferStats().reused;
+  struct Ask {
+    Box3 box;
+    const char* format;
+  };
+  const std::vector<Ask> asks = {
+      {Box3({0, 0, 0}, {90, 70, 60}), "f32"}, {Box3({0, 0, 0}, {90, 70, 50}), "npy"},
+      {Box3({5, 3, 1}, {90, 70, 60}), "f32"}, {Box3({0, 0, 0}, {90, 70, 60}), "npy"},
+      {Box3({0, 0, 10}, {90, 70, 60}), "f32"}, {Box3({0, 0, 0}, {90, 70, 60}), "f32"}};
+  for (int round = 0; round < 2; ++round)
+    for (const Ask& a : asks) {
+      SCOPED_TRACE(a.box.ToString() + " " + a.format);
+      auto r = cl.Get("/api/v1/cubes/big/roi?level=0&format=" + std::string(a.format) + "&box=" + a.box.ToString());
+      ASSERT_TRUE(r);
+      ASSERT_EQ(r->status, 200) << r->body;
+      std::vector<float> want(static_cast<size_t>(a.box.Volume()));
+      ASSERT_TRUE((*store)->ReadBox(0, Method::kData, a.box, want.data()).ok());
+      const size_t head = std::string(a.format) == "npy"
+                              ? 10 + (static_cast<unsigned char>(r->body[8]) | static_cast<unsigned char>(r->body[9]) << 8)
+                              : 0;
+      ASSERT_EQ(r->body.size(), head + want.size() * 4);
+      EXPECT_EQ(std::memcmp(r->body.data() + head, want.data(), want.size() * 4), 0);
+    }
+  EXPECT_GT(GetAnswerBufferStats().reused, reused_before) << "no buffer was reused: the test tests nothing";
+  server->Stop();
+  t.join();
 }
 
 TEST(ServerDoor, when_tokens_are_configured_then_only_bearers_of_one_get_in_and_healthz_stays_open) {

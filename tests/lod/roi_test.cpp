@@ -6,6 +6,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
+#include "skybrick/lod/answer_buffers.h"
 #include "skybrick/lod/formats.h"
 #include "skybrick/lod/roi.h"
 #include "skybrick/lod/roi_request.h"
@@ -213,6 +214,56 @@ TEST_F(RoiTest, when_f32_or_npy_is_asked_then_the_bytes_equal_the_encoded_values
       }
     }
   }
+}
+
+}  // namespace
+}  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+TEST(AnswerBuffers, when_a_large_buffer_comes_back_then_the_next_answer_of_its_size_reuses_it_without_a_fill) {
+  const AnswerBufferStats before = GetAnswerBufferStats();
+  std::string a = TakeAnswerBuffer(3 << 20);
+  ASSERT_EQ(a.size(), size_t{3} << 20);
+  a[0] = 'x';
+  a[(3 << 20) - 1] = 'y';
+  const char* data = a.data();
+  ReturnAnswerBuffer(std::move(a));
+  EXPECT_EQ(GetAnswerBufferStats().kept, before.kept + 1);
+  std::string b = TakeAnswerBuffer((3 << 20) - 100);  // smaller: the same buffer, truncated
+  EXPECT_EQ(b.data(), data);
+  EXPECT_EQ(b.size(), size_t{3 << 20} - 100);
+  EXPECT_EQ(b[0], 'x') << "kept bytes are not filled again";
+  EXPECT_EQ(GetAnswerBufferStats().reused, before.reused + 1);
+  ReturnAnswerBuffer(std::move(b));
+  // More than twice the size asked: not used for a small answer (a fresh buffer instead).
+  std::string c = TakeAnswerBuffer(1 << 20);
+  EXPECT_NE(c.data(), data);
+  EXPECT_EQ(c.size(), size_t{1} << 20);
+  // Larger than the kept one: fresh, and what it holds is zeros.
+  std::string d = TakeAnswerBuffer(4 << 20);
+  EXPECT_NE(d.data(), data);
+  EXPECT_EQ(d[(4 << 20) - 1], '\0');
+  // Small answers are never kept.
+  std::string e = TakeAnswerBuffer(1000);
+  EXPECT_EQ(e.size(), 1000u);
+  const int64_t kept = GetAnswerBufferStats().kept;
+  ReturnAnswerBuffer(std::move(e));
+  EXPECT_EQ(GetAnswerBufferStats().kept, kept);
+}
+
+TEST(AnswerBuffers, when_more_come_back_than_are_kept_then_the_smallest_go_and_the_limits_hold) {
+  std::vector<std::string> bufs;
+  for (int i = 0; i < 7; ++i) bufs.push_back(TakeAnswerBuffer(static_cast<size_t>(i + 1) << 20));
+  for (auto& b : bufs) ReturnAnswerBuffer(std::move(b));
+  const AnswerBufferStats s = GetAnswerBufferStats();
+  EXPECT_LE(s.kept, 4);
+  EXPECT_LE(s.kept_bytes, int64_t{192} << 20);
+  // The largest stayed: a 7 MiB answer finds one.
+  const int64_t reused = s.reused;
+  std::string big = TakeAnswerBuffer(7 << 20);
+  EXPECT_EQ(GetAnswerBufferStats().reused, reused + 1);
 }
 
 }  // namespace
