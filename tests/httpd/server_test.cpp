@@ -403,7 +403,7 @@ TEST_F(ServerTest, when_thousands_of_random_queries_arrive_then_each_gets_an_ans
     }
     if (rng() % 5 == 0) {  // raw random bytes, percent-encoded
       q += "&";
-      for (int k = 0; k < 12; ++k) {
+      for (int k = 0; k < 20; ++k) {
         char b[4];
         std::snprintf(b, sizeof b, "%%%02X", static_cast<unsigned>(rng() % 256));
         q += b;
@@ -1144,11 +1144,12 @@ TEST(ServerFaults, when_memory_is_tight_then_the_cache_stays_in_budget_and_overs
   ASSERT_TRUE(big);
   EXPECT_EQ(big->status, 413) << big->body;
   // ... and answers that fit alone but not two at once (a 256x256 render reserves 3 MiB) wait up
-  // to 5 s, then get 503 with Retry-After: eight slow renders cannot all get their turn in time.
+  // to 5 s, then get 503 with Retry-After: twenty slow renders (~0.47 s each alone on the project's
+  // machine, warm: ~9.4 s in all, twice the wait) cannot all get their turn in time.
   std::atomic<int> ok{0}, busy{0}, other{0};
   std::atomic<bool> retry_after{true};
   std::vector<std::thread> th;
-  for (int k = 0; k < 8; ++k)
+  for (int k = 0; k < 20; ++k)
     th.emplace_back([&] {
       httplib::Client c2("127.0.0.1", (*s)->port());
       c2.set_read_timeout(60);
