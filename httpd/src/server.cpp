@@ -294,7 +294,16 @@ class ServerImpl final : public Server {
       stopping_ = true;
     }
     stop_cv_.notify_all();
-    svr_.stop();
+    // httplib's stop() closes the listening socket only once its accept loop runs; a Stop() that
+    // comes before (right after Run() was started on a thread) did nothing, and Run() then served
+    // for ever. Then the socket is shut down instead: the loop's first accept fails and it ends
+    // (httplib closes the socket itself then; it is closed once either way).
+    if (svr_.is_running()) {
+      svr_.stop();
+    } else {
+      const int fd = listen_fd_.load();
+      if (fd >= 0) ::shutdown(fd, SHUT_RDWR);
+    }
   }
 
  private:
@@ -901,7 +910,7 @@ class ServerImpl final : public Server {
   std::atomic<int64_t> stop_at_{std::numeric_limits<int64_t>::max()};
   detail::TransportCounters transport_counters_;  // before svr_: its connections count here
   HttpServer svr_;
-  int listen_fd_ = -1;
+  std::atomic<int> listen_fd_{-1};  // Stop() reads it from another thread
   int max_connections_ = 0;
   int per_client_ = 0;
   int port_ = -1;

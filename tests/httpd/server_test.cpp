@@ -726,6 +726,40 @@ TEST_F(ServerTest, when_slices_and_moment_maps_are_asked_then_fits_carries_a_2d_
   ExpectError(c.Get("/api/v1/cubes/synth/pv"), 400, "path");
 }
 
+// Stop() right after Run() starts on its thread, before or while httplib enters its accept loop
+// (a test suite whose tests need no request tears its server down at once): Run must return. It
+// hung about once in 50 (httplib's stop() does nothing until its loop runs).
+TEST(ServerStop, when_stop_comes_before_the_accept_loop_runs_then_run_still_returns) {
+  TempDir dir;
+  std::filesystem::create_directories(dir / "stores");
+  ASSERT_FALSE(testing::IngestCube(dir / "stores", testing::MakeCube({8, 8, 8}, 1), "tiny").empty());
+  for (int i = 0; i < 150; ++i) {
+    ServerOptions so;
+    so.port = 0;
+    so.access_log = false;
+    so.rescan_seconds = 0;
+    auto s = Server::Create({dir / "stores"}, so);
+    ASSERT_TRUE(s.ok()) << s.status().message();
+    std::shared_ptr<Server> server(std::move(*s));
+    ASSERT_TRUE(server->Bind().ok());
+    auto done = std::make_shared<std::atomic<bool>>(false);
+    std::thread t([server, done] {
+      server->Run();
+      *done = true;
+    });
+    if (i % 3 == 1) std::this_thread::yield();
+    if (i % 3 == 2) std::this_thread::sleep_for(std::chrono::microseconds(50 * (i % 7)));
+    server->Stop();
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (!*done && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    if (!*done) {
+      t.detach();  // it would block the join forever
+      FAIL() << "Run() did not return within 5 s of Stop() (iteration " << i << ")";
+    }
+    t.join();
+  }
+}
+
 // Large cutouts reuse the buffers of earlier answers (TakeAnswerBuffer): their old bytes must
 // never show. Boxes of several sizes and formats, blank parts included, in an order that hands a
 // larger answer's buffer to a smaller one and back: every answer equals a direct read.
