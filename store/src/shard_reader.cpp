@@ -258,88 +258,25 @@ class NativeShard final : public VdbShard {
   }
 
   // The same brick, bit for bit, as the OpenVDB tree gave (vdb_codec.cpp): leaves transposed from
-  // z-fastest into x-fastest, tiles expanded, NaN where no active voxel is.
+  // z-fastest into x-fastest, tiles expanded, NaN where no active voxel is (DecodeBoxInto over the
+  // brick's box; beyond the level's edge, NaN). Null when it holds no finite voxel.
   std::shared_ptr<Brick> DecodeBrick(int g, const LevelGrid& grid, Index3 brick) const override {
     const NativeGrid& ng = grids_[g];
     const int b = grid.brick;
     const Box3 box = grid.BrickBox(brick);
-    const Index3 o = {brick.x * b, brick.y * b, brick.z * b};
     const Index3 lo = box.inclusive_min(), hi = box.exclusive_max();
-    struct Part {
-      const NativeGrid::Leaf* leaf;
-      float tile;
-      int kind;  // 0 blank, 1 tile, 2 full leaf, 3 partial leaf
-      int64_t x, y, z;
-    };
-    thread_local std::vector<Part> parts;
-    parts.clear();
-    bool full = box.shape() == Index3{b, b, b};
+    // Nothing stored in the brick's blocks: blank, without a fill.
     bool any = false;
-    for (int64_t z = lo.z; z < hi.z; z += kLeaf)
-      for (int64_t y = lo.y; y < hi.y; y += kLeaf)
-        for (int64_t x = lo.x; x < hi.x; x += kLeaf) {
-          Part p{nullptr, 0.f, 0, x, y, z};
-          if (sbox_.Contains(Index3{x, y, z})) {
-            const uint64_t key = Key(x, y, z);
-            int64_t ref = NativeGrid::kNone;
-            if (!ng.dense.empty()) {
-              ref = ng.dense[static_cast<size_t>(key)];
-            } else {
-              auto it = std::lower_bound(ng.index.begin(), ng.index.end(),
-                                         std::make_pair(key, std::numeric_limits<int64_t>::min()));
-              if (it != ng.index.end() && it->first == key) ref = it->second;
-            }
-            if (ref != NativeGrid::kNone) {
-              if (ref >= 0) {
-                const NativeGrid::Leaf& leaf = ng.leaves[static_cast<size_t>(ref)];
-                bool on = true, off = true;
-                for (uint64_t w : leaf.mask) {
-                  on &= w == ~uint64_t{0};
-                  off &= w == 0;
-                }
-                if (!off) p = Part{&leaf, 0.f, on ? 2 : 3, x, y, z};
-              } else {
-                p.kind = 1;
-                p.tile = ng.tiles[static_cast<size_t>(-ref - 1)];
-              }
-            }
-          }
-          full &= p.kind == 1 || p.kind == 2;
-          any |= p.kind != 0;
-          parts.push_back(p);
-        }
+    for (int64_t z = lo.z; z < hi.z && !any; z += kLeaf)
+      for (int64_t y = lo.y; y < hi.y && !any; y += kLeaf)
+        for (int64_t x = lo.x; x < hi.x && !any; x += kLeaf) any = Ref(ng, x, y, z) != NativeGrid::kNone;
     if (!any) return nullptr;
     auto out = std::make_shared<Brick>();
     const size_t n3 = static_cast<size_t>(b) * b * b;
-    if (full) out->values.resize(n3);
+    if (box.shape() == Index3{b, b, b}) out->values.resize(n3);  // every value written below
     else out->values.assign(n3, kNaN);
     float* v = out->values.data();
-    for (const Part& p : parts) {
-      if (p.kind == 0) continue;
-      float* base = v + ((p.z - o.z) * b + (p.y - o.y)) * b + (p.x - o.x);
-      if (p.kind == 1) {
-        for (int lz = 0; lz < kLeaf; ++lz)
-          for (int ly = 0; ly < kLeaf; ++ly) std::fill_n(base + (lz * b + ly) * b, kLeaf, p.tile);
-        continue;
-      }
-      const float* data = ng.values.data() + p.leaf->first;
-      if (p.kind == 2) {
-        for (int lz = 0; lz < kLeaf; ++lz)
-          for (int ly = 0; ly < kLeaf; ++ly) {
-            float* row = base + (lz * b + ly) * b;
-            for (int lx = 0; lx < kLeaf; ++lx) row[lx] = data[(lx << 6) | (ly << 3) | lz];
-          }
-        continue;
-      }
-      // Active values are packed in mask order (x slowest, z fastest).
-      size_t k = 0;
-      for (int w = 0; w < 8; ++w)
-        for (uint64_t bits = p.leaf->mask[w]; bits; bits &= bits - 1) {
-          const int i = (w << 6) | __builtin_ctzll(bits);
-          const int lx = i >> 6, ly = (i >> 3) & 7, lz = i & 7;
-          base[(lz * b + ly) * b + lx] = data[k++];
-        }
-    }
+    DecodeBoxInto(g, grid, box, v, b, int64_t{b} * b);
     float mn = std::numeric_limits<float>::infinity(), mx = -mn;
     int64_t n = 0;
     for (size_t i = 0; i < n3; ++i) {
@@ -357,6 +294,16 @@ class NativeShard final : public VdbShard {
     return out;
   }
 
+  // The entry of the 8^3 block at (x, y, z) (inside the shard's box): a leaf (>= 0), a tile
+  // (-(i + 1)) or kNone.
+  int64_t Ref(const NativeGrid& ng, int64_t x, int64_t y, int64_t z) const {
+    if (!sbox_.Contains(Index3{x, y, z})) return NativeGrid::kNone;
+    const uint64_t key = Key(x, y, z);
+    if (!ng.dense.empty()) return ng.dense[static_cast<size_t>(key)];
+    auto it = std::lower_bound(ng.index.begin(), ng.index.end(), std::make_pair(key, std::numeric_limits<int64_t>::min()));
+    return it != ng.index.end() && it->first == key ? it->second : NativeGrid::kNone;
+  }
+
   // DecodeBoxInto, leaf by leaf: each 8^3 block the box meets is written once into the caller's
   // layout (full leaves transposed straight from the file's z-fastest order, partial ones through
   // a 512-value scratch, tiles filled, absent blocks NaN).
@@ -372,17 +319,7 @@ class NativeShard final : public VdbShard {
           const int64_t x0 = std::max(lo.x, bx), x1 = std::min(hi.x, bx + kLeaf);
           const int64_t y0 = std::max(lo.y, by), y1 = std::min(hi.y, by + kLeaf);
           const int64_t z0 = std::max(lo.z, bz), z1 = std::min(hi.z, bz + kLeaf);
-          int64_t ref = NativeGrid::kNone;
-          if (sbox_.Contains(Index3{bx, by, bz})) {
-            const uint64_t key = Key(bx, by, bz);
-            if (!ng.dense.empty()) {
-              ref = ng.dense[static_cast<size_t>(key)];
-            } else {
-              auto it = std::lower_bound(ng.index.begin(), ng.index.end(),
-                                         std::make_pair(key, std::numeric_limits<int64_t>::min()));
-              if (it != ng.index.end() && it->first == key) ref = it->second;
-            }
-          }
+          const int64_t ref = Ref(ng, bx, by, bz);
           auto row = [&](int64_t y, int64_t z) { return out + (z - lo.z) * sz + (y - lo.y) * sy - lo.x; };
           if (ref == NativeGrid::kNone || ref < 0) {
             const float v = ref == NativeGrid::kNone ? kNaN : ng.tiles[static_cast<size_t>(-ref - 1)];
@@ -402,6 +339,17 @@ class NativeShard final : public VdbShard {
               for (uint64_t bits = leaf.mask[w]; bits; bits &= bits - 1)
                 scratch[(w << 6) | __builtin_ctzll(bits)] = data[k++];
             data = scratch;
+          }
+          if (x1 - x0 == kLeaf && y1 - y0 == kLeaf && z1 - z0 == kLeaf) {
+            // The whole block (the common case): fixed trip counts the compiler unrolls.
+            float* base = row(by, bz) + bx;
+            for (int lz = 0; lz < kLeaf; ++lz)
+              for (int ly = 0; ly < kLeaf; ++ly) {
+                float* r = base + lz * sz + ly * sy;
+                const float* src = data + ((ly << 3) | lz);
+                for (int lx = 0; lx < kLeaf; ++lx) r[lx] = src[lx << 6];
+              }
+            continue;
           }
           for (int64_t z = z0; z < z1; ++z)
             for (int64_t y = y0; y < y1; ++y) {
