@@ -5,7 +5,9 @@
 # opacity 0 -> 0.1, step 0.5), both modes; then warm renders of the same server. Beside it, VTK's
 # first render of the same view (vtkFixedPointVolumeRayCastMapper, bench/vtk_bench.py: its "first"
 # excludes loading the array into VTK). With DROP=1 (root) also the page cache dropped before each
-# server start, and what reading the level's shard files alone costs then (the disk).
+# server start, and what reading the level's shard files alone costs then (the disk). The server
+# touches its brick memory ahead once it listens (--prefault, default auto); PREFAULT=0 measures
+# without, IDLE=S lets the server sit S seconds before the request (default 0: at once).
 #   bench/first_render.sh [WORKDIR] [RUNS]     (WORKDIR as bench/render_compare.sh's)
 # Prints a Markdown table.
 set -euo pipefail
@@ -27,9 +29,10 @@ median() { sort -n | awk '{ a[NR] = $1 } END { print (NR % 2) ? a[(NR + 1) / 2] 
 # One fresh server: prints "render_ms total_ms warm_ms" for its first render and the median of 3 warm.
 fresh() {
   local mode=$1
-  "$bin/cmd/skybrick" serve "$store" --port "$port" --cache 4GiB >/dev/null 2>&1 &
+  "$bin/cmd/skybrick" serve "$store" --port "$port" --cache 4GiB --prefault "${PREFAULT:-auto}" >/dev/null 2>&1 &
   pid=$!
   for _ in $(seq 400); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.025; done
+  sleep "${IDLE:-0}"
   local u="http://127.0.0.1:$port/api/v1/cubes/proto/render?width=1385&height=500&vmin=0.3&vmax=2.0&opacity=0.1&step=0.5&mode=$mode&level=0"
   local h total
   h=$(mktemp)

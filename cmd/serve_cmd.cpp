@@ -1,6 +1,11 @@
 #include <pthread.h>
 #include <signal.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cstdio>
 #include <thread>
 #include <tuple>
@@ -9,6 +14,7 @@
 #include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/render/render.h"
+#include "skybrick/store/brick_memory.h"
 #include "skybrick/store/units.h"
 
 namespace skybrick::cmd {
@@ -17,7 +23,7 @@ namespace {
 struct ServeArgs {
   std::vector<std::string> paths;
   std::string bind = "127.0.0.1", cache = "1GiB", max_budget = "512MiB", max_inflight = "2GiB",
-              shard_memory = "64MiB", cors, token_file;
+              shard_memory = "64MiB", cors, token_file, prefault = "auto";
   int port = 8080, threads = 0, max_renders = 1, max_connections = 0;
   double rescan = 2;
   double request_deadline = 20, max_request_time = 60, write_deadline = 60, shutdown_grace = 5;
@@ -39,6 +45,10 @@ Runner AddServe(CLI::App& app) {
   app.add_option("--bind", a->bind, "Address to listen on")->capture_default_str();
   app.add_option("--port", a->port, "Port (0 = any free port)")->capture_default_str()->check(CLI::Range(0, 65535));
   app.add_option("--cache", a->cache, "Decoded-brick cache shared by all requests")->capture_default_str();
+  app.add_option("--prefault", a->prefault,
+                 "Brick memory to touch in the background once listening, so that the first renders\n"
+                 "do not pay for fresh memory (auto = --cache, at most 1GiB; 0 = none). Resident from then on")
+      ->capture_default_str();
   app.add_option("--threads", a->threads, "Request threads (default 4 x cores, at least 32)")->check(CLI::Range(1, 1024));
   app.add_option("--max-budget", a->max_budget, "Largest ROI budget or payload; above gets 413")->capture_default_str();
   app.add_option("--max-inflight", a->max_inflight,
@@ -119,6 +129,12 @@ Runner AddServe(CLI::App& app) {
       if (!bytes.ok()) return Fail("serve", std::string(flag) + ": " + bytes.status().message());
       *dst = *bytes;
     }
+    int64_t prefault_bytes = std::min<int64_t>(o.cache_bytes, int64_t{1} << 30);
+    if (a->prefault != "auto") {
+      auto bytes = ParseSize(a->prefault);
+      if (!bytes.ok()) return Fail("serve", std::string("--prefault: ") + bytes.status().message());
+      prefault_bytes = *bytes;
+    }
     // Signals are taken by one thread with sigwait; every other thread has them blocked.
     sigset_t set;
     sigemptyset(&set);
@@ -138,6 +154,12 @@ Runner AddServe(CLI::App& app) {
     // The image codecs (OpenImageIO, ~0.4 s to load) are loaded now, beside serving, rather than
     // by the first render or tile a viewer asks for.
     std::thread preload([] { (void)PreloadImageCodecs(); });
+    // Brick memory touched ahead, at the lowest priority: requests get the CPU first.
+    std::atomic<bool> stop_prefault{false};
+    std::thread prefault([prefault_bytes, &stop_prefault] {
+      setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 19);
+      (void)PrefaultBrickMemory(prefault_bytes, &stop_prefault);
+    });
     Server* s = server->get();
     std::thread waiter([set, s]() mutable {
       int sig = 0;
@@ -153,6 +175,8 @@ Runner AddServe(CLI::App& app) {
     // Run returned: stopped by a signal, or the listener failed. Wake the waiter if needed.
     pthread_kill(waiter.native_handle(), SIGTERM);
     waiter.join();
+    stop_prefault = true;
+    prefault.join();
     preload.join();
     return 0;
   };

@@ -42,6 +42,7 @@ struct Pool {
   std::unordered_map<size_t, std::vector<void*>> resident, released;
   char* next = nullptr;  // the current region's unused part
   size_t left = 0;
+  std::vector<char*> touched;  // regions PrefaultBrickMemory touched, not carved from yet
   int64_t free_limit = int64_t{256} << 20;
   BrickMemoryStats stats;
 };
@@ -77,11 +78,19 @@ void* BrickMemoryAllocate(size_t bytes) {
   }
   if (pool.left < size) {
     // The rest of the region (smaller than this block) stays unused: at most one block's worth.
-    void* region = MapHuge(kRegion);
-    if (!region) throw std::bad_alloc();
-    pool.next = static_cast<char*>(region);
+    // A region touched ahead first.
+    char* region = nullptr;
+    if (!pool.touched.empty()) {
+      region = pool.touched.back();
+      pool.touched.pop_back();
+      pool.stats.prefaulted -= static_cast<int64_t>(kRegion);
+    } else {
+      region = static_cast<char*>(MapHuge(kRegion));
+      if (!region) throw std::bad_alloc();
+      pool.stats.reserved += static_cast<int64_t>(kRegion);
+    }
+    pool.next = region;
     pool.left = kRegion;
-    pool.stats.reserved += static_cast<int64_t>(kRegion);
   }
   void* p = pool.next;
   pool.next += size;
@@ -125,6 +134,26 @@ BrickMemoryStats GetBrickMemoryStats() {
   Pool& pool = ThePool();
   std::lock_guard<std::mutex> lock(pool.mu);
   return pool.stats;
+}
+
+int64_t PrefaultBrickMemory(int64_t bytes, const std::atomic<bool>* stop) {
+  Pool& pool = ThePool();
+  int64_t done = 0;
+  while (done + static_cast<int64_t>(kRegion) <= bytes && !(stop && stop->load(std::memory_order_relaxed))) {
+    char* region = static_cast<char*>(MapHuge(kRegion));
+    if (!region) break;
+    // One write per 4 KiB page (per huge page where the kernel gives them): the fault and the
+    // kernel's zeroing happen now.
+    for (size_t off = 0; off < kRegion; off += 4096) region[off] = 0;
+    {
+      std::lock_guard<std::mutex> lock(pool.mu);
+      pool.touched.push_back(region);
+      pool.stats.reserved += static_cast<int64_t>(kRegion);
+      pool.stats.prefaulted += static_cast<int64_t>(kRegion);
+    }
+    done += static_cast<int64_t>(kRegion);
+  }
+  return done;
 }
 
 void SetBrickMemoryFreeLimit(int64_t bytes) {

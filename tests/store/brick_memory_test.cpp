@@ -1,6 +1,7 @@
 // The brick memory pool: size classes, reuse of freed blocks, pages given back past the limit.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cstring>
 #include <vector>
 
@@ -64,6 +65,28 @@ TEST(BrickMemory, when_blocks_are_small_or_large_then_they_bypass_the_classes_an
   }
   EXPECT_EQ(GetBrickMemoryStats().in_use, before.in_use);
   EXPECT_EQ(GetBrickMemoryStats().carved, before.carved);
+}
+
+TEST(BrickMemory, when_memory_is_prefaulted_then_new_blocks_are_carved_from_it_before_new_regions) {
+  std::atomic<bool> stop{true};
+  EXPECT_EQ(PrefaultBrickMemory(int64_t{128} << 20, &stop), 0) << "a stop before the start touches nothing";
+  const BrickMemoryStats before = GetBrickMemoryStats();
+  EXPECT_EQ(PrefaultBrickMemory((int64_t{128} << 20) + 5), int64_t{128} << 20) << "whole 64 MiB regions only";
+  const BrickMemoryStats mid = GetBrickMemoryStats();
+  EXPECT_EQ(mid.prefaulted - before.prefaulted, int64_t{128} << 20);
+  EXPECT_EQ(mid.reserved - before.reserved, int64_t{128} << 20);
+  // 2 MiB blocks of a class never used before: carved from the touched regions, no new address
+  // space until they are used up (the current region's rest first, then the two touched ones).
+  std::vector<void*> blocks;
+  const size_t n = (size_t{2} << 20) + 4096;  // its own class (2 MiB + 1/8)
+  for (int i = 0; i < 40; ++i) blocks.push_back(BrickMemoryAllocate(n));
+  const BrickMemoryStats after = GetBrickMemoryStats();
+  EXPECT_LE(after.reserved - mid.reserved, int64_t{64} << 20) << "new regions while touched ones were left";
+  EXPECT_LT(after.prefaulted, mid.prefaulted);
+  for (void* b : blocks) {
+    static_cast<char*>(b)[0] = 1;
+    BrickMemoryFree(b, n);
+  }
 }
 
 TEST(BrickMemory, when_used_by_a_vector_then_resize_leaves_values_and_assign_fills) {

@@ -12,6 +12,7 @@
 // use. Smaller and larger arrays go to operator new and mmap.
 #pragma once
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <new>
@@ -32,10 +33,18 @@ struct BrickMemoryStats {
   int64_t free_resident = 0;  // bytes of free blocks whose pages are kept for reuse
   int64_t reused = 0;         // allocations served by a freed block
   int64_t carved = 0;         // allocations served by new address space
+  int64_t prefaulted = 0;     // bytes touched ahead by PrefaultBrickMemory, not carved yet
 };
 BrickMemoryStats GetBrickMemoryStats();
 // Free blocks keep at most this many bytes resident (default 256 MiB); beyond, pages go back.
 void SetBrickMemoryFreeLimit(int64_t bytes);
+
+// Touches up to `bytes` of new regions now (64 MiB at a time) and keeps them for the blocks to
+// come: a server that does this once it listens spends its idle moments on what its first render
+// would otherwise pay (on the project's VM the first touch of fresh memory, even in huge pages,
+// was a third of a fresh server's first render). Stops early when *stop becomes true; returns
+// the bytes touched. Thread-safe; blocks are carved from these regions before any new one.
+int64_t PrefaultBrickMemory(int64_t bytes, const std::atomic<bool>* stop = nullptr);
 
 // A std::allocator for BrickMemory whose default construction leaves floats uninitialised: a
 // decoder writes every value, so zeroing first is a wasted pass over the memory.
