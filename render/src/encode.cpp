@@ -48,6 +48,10 @@ Result<std::string> EncodeImageWithOiio(const Image& img, const std::string& for
   if (!out) return Internal("OpenImageIO has no writer for " + format);
   OIIO::ImageSpec spec(img.width, img.height, channels, type);
   if (format != "exr") spec.attribute("oiio:UnassociatedAlpha", 1);
+  // OpenImageIO stamps EXR files with the time of writing (capDate) unless a DateTime is given:
+  // two servers would then send different bytes under one strong ETag (and a Range resumed on
+  // another replica would splice two files). A render is a function of its request: a fixed date.
+  if (format == "exr") spec.attribute("DateTime", "2000:01:01 00:00:00");
   if (format == "jpeg" || format == "jpg") spec.attribute("Compression", "jpeg:92");
   if (format == "png") {
     spec.attribute("png:compressionLevel", std::min(9, std::max(0, png_level)));

@@ -3,9 +3,9 @@
 namespace skybrick::detail {
 
 void ComputeMajorant(PaddedBrick* out, int brick) {
-  // Separable: maxima over [c i, c i + c] along x (row by row), then y, then z. The scratch is the
-  // thread's, kept: zero-filling two fresh scratch arrays per brick cost as much memory traffic as
-  // the brick itself.
+  // Separable, one layer of cells at a time: maxima over [c i, c i + c] along x (row by row),
+  // then y, then z, over the c + 1 planes the layer reads. The scratch is the thread's, kept, and
+  // small: (c + 1) planes of row maxima (a whole brick's worth was 50 MB per thread at brick 256).
   const int b = brick, p = b + 1;
   const int c = std::min(kCell, b), nc = b / c;
   out->cells = nc;
@@ -19,25 +19,28 @@ void ComputeMajorant(PaddedBrick* out, int brick) {
     return mx;
   };
   thread_local std::vector<float> mx, my;
-  mx.resize(static_cast<size_t>(p) * p * nc);
-  my.resize(static_cast<size_t>(p) * nc * nc);
+  mx.resize(static_cast<size_t>(c + 1) * p * nc);   // per plane of the layer: (y, cell x)
+  my.resize(static_cast<size_t>(c + 1) * nc * nc);  // per plane of the layer: (cell y, cell x)
   const float* v = out->values.data();
-  for (int z = 0; z <= b; ++z)
-    for (int y = 0; y <= b; ++y) {
-      const float* row = v + (static_cast<size_t>(z) * p + y) * p;
-      float* mrow = &mx[(static_cast<size_t>(z) * p + y) * nc];
-      for (int i = 0; i < nc; ++i) mrow[i] = window_max(row + static_cast<size_t>(i * c), 1);
-    }
-  for (int z = 0; z < p; ++z)
-    for (int j = 0; j < nc; ++j)
-      for (int i = 0; i < nc; ++i)
-        my[(static_cast<size_t>(z) * nc + j) * nc + i] = window_max(&mx[(static_cast<size_t>(z) * p + j * c) * nc + i], nc);
   out->cell_max.resize(static_cast<size_t>(nc) * nc * nc);
   float* cm = out->cell_max.data();
-  for (int k = 0; k < nc; ++k)
+  for (int k = 0; k < nc; ++k) {
+    for (int dz = 0; dz <= c; ++dz) {
+      const int z = k * c + dz;
+      float* mplane = &mx[static_cast<size_t>(dz) * p * nc];
+      for (int y = 0; y <= b; ++y) {
+        const float* row = v + (static_cast<size_t>(z) * p + y) * p;
+        float* mrow = mplane + static_cast<size_t>(y) * nc;
+        for (int i = 0; i < nc; ++i) mrow[i] = window_max(row + static_cast<size_t>(i * c), 1);
+      }
+      float* yplane = &my[static_cast<size_t>(dz) * nc * nc];
+      for (int j = 0; j < nc; ++j)
+        for (int i = 0; i < nc; ++i)
+          yplane[static_cast<size_t>(j) * nc + i] = window_max(mplane + static_cast<size_t>(j * c) * nc + i, nc);
+    }
     for (int j = 0; j < nc; ++j)
-      for (int i = 0; i < nc; ++i)
-        *cm++ = window_max(&my[(static_cast<size_t>(k * c) * nc + j) * nc + i], static_cast<size_t>(nc) * nc);
+      for (int i = 0; i < nc; ++i) *cm++ = window_max(&my[static_cast<size_t>(j) * nc + i], static_cast<size_t>(nc) * nc);
+  }
 }
 
 Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick) {

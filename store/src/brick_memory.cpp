@@ -21,8 +21,11 @@ size_t ClassSize(size_t bytes) {
   return (bytes + fine - 1) / fine * fine;
 }
 
+size_t RoundPage(size_t bytes) { return (bytes + 4095) & ~size_t{4095}; }
+
 // Address space aligned to huge pages, marked for them; null if the kernel refuses.
 void* MapHuge(size_t bytes) {
+  bytes = RoundPage(bytes);  // the tail trimmed below must start on a page
   const size_t want = bytes + kHuge;
   void* raw = mmap(nullptr, want, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
   if (raw == MAP_FAILED) return nullptr;
@@ -38,12 +41,11 @@ void* MapHuge(size_t bytes) {
 
 struct Pool {
   std::mutex mu;
-  // Free blocks by class size: pages kept (reused without a fault), pages given back.
-  std::unordered_map<size_t, std::vector<void*>> resident, released;
+  // Free blocks by class size, their pages kept (reused without a fault).
+  std::unordered_map<size_t, std::vector<void*>> resident;
   char* next = nullptr;  // the current region's unused part
   size_t left = 0;
   std::vector<char*> touched;  // regions PrefaultBrickMemory touched, not carved from yet
-  int64_t free_limit = int64_t{256} << 20;
   BrickMemoryStats stats;
 };
 
@@ -65,16 +67,13 @@ void* BrickMemoryAllocate(size_t bytes) {
   const size_t size = ClassSize(bytes);
   Pool& pool = ThePool();
   std::lock_guard<std::mutex> lock(pool.mu);
-  for (auto* lists : {&pool.resident, &pool.released}) {
-    auto it = lists->find(size);
-    if (it != lists->end() && !it->second.empty()) {
-      void* p = it->second.back();
-      it->second.pop_back();
-      if (lists == &pool.resident) pool.stats.free_resident -= static_cast<int64_t>(size);
-      pool.stats.in_use += static_cast<int64_t>(size);
-      ++pool.stats.reused;
-      return p;
-    }
+  if (auto it = pool.resident.find(size); it != pool.resident.end() && !it->second.empty()) {
+    void* p = it->second.back();
+    it->second.pop_back();
+    pool.stats.free_resident -= static_cast<int64_t>(size);
+    pool.stats.in_use += static_cast<int64_t>(size);
+    ++pool.stats.reused;
+    return p;
   }
   if (pool.left < size) {
     // The rest of the region (smaller than this block) stays unused: at most one block's worth.
@@ -108,25 +107,23 @@ void BrickMemoryFree(void* p, size_t bytes) noexcept {
     return;
   }
   if (bytes > kLarge) {
-    munmap(p, bytes);
+    munmap(p, RoundPage(bytes));
     return;
   }
   const size_t size = ClassSize(bytes);
   Pool& pool = ThePool();
   std::lock_guard<std::mutex> lock(pool.mu);
   pool.stats.in_use -= static_cast<int64_t>(size);
+  // Kept resident for the next block of its class. Not given back with MADV_DONTNEED: in a region
+  // marked for huge pages, khugepaged (max_ptes_none 511 here) collapses any 2 MiB range that
+  // still holds one live block back into a whole huge page, so released pages came back while the
+  // server was idle (RSS grew to the pool's peak anyway). The pool's resident size is the peak
+  // of brick memory in use.
   try {
-    if (pool.stats.free_resident + static_cast<int64_t>(size) > pool.free_limit) {
-      madvise(p, size, MADV_DONTNEED);  // the pages go back; the address is kept for its class
-      pool.released[size].push_back(p);
-    } else {
-      pool.resident[size].push_back(p);
-      pool.stats.free_resident += static_cast<int64_t>(size);
-    }
+    pool.resident[size].push_back(p);
+    pool.stats.free_resident += static_cast<int64_t>(size);
   } catch (...) {
-    // No memory for the list's growth: give the pages back and forget the block (its address
-    // space stays reserved).
-    madvise(p, size, MADV_DONTNEED);
+    // No memory for the list's growth: the block is forgotten (its address space stays reserved).
   }
 }
 
@@ -156,10 +153,5 @@ int64_t PrefaultBrickMemory(int64_t bytes, const std::atomic<bool>* stop) {
   return done;
 }
 
-void SetBrickMemoryFreeLimit(int64_t bytes) {
-  Pool& pool = ThePool();
-  std::lock_guard<std::mutex> lock(pool.mu);
-  pool.free_limit = bytes < 0 ? 0 : bytes;
-}
 
 }  // namespace skybrick

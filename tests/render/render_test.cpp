@@ -1,5 +1,8 @@
 // The ray caster against closed forms and edge cases.
 #include <gtest/gtest.h>
+
+#include <chrono>
+#include <thread>
 #include <tbb/task_arena.h>
 
 #include <cmath>
@@ -544,6 +547,24 @@ TEST(Render, when_encoded_then_png_jpeg_and_exr_have_their_signatures) {
   ASSERT_TRUE(exr.ok()) << exr.status().message();
   EXPECT_EQ(exr->substr(0, 4), std::string("\x76\x2f\x31\x01", 4));
   EXPECT_FALSE(EncodeImage(img, "gif").ok());
+}
+
+// Answers carry strong ETags: the same image must encode to the same bytes whenever it is encoded
+// (OpenImageIO stamped EXR files with the time of writing: two replicas sent different bytes).
+TEST(Render, when_the_same_image_is_encoded_a_second_later_then_every_format_gives_the_same_bytes) {
+  Image img;
+  img.width = 4;
+  img.height = 3;
+  img.rgba.assign(4 * 3 * 4, 0.25f);
+  img.rgba[5] = 0.9f;
+  for (const char* format : {"png", "jpeg", "exr"}) {
+    auto a = EncodeImage(img, format);
+    ASSERT_TRUE(a.ok()) << a.status().message();
+    std::this_thread::sleep_for(std::chrono::milliseconds(1100));
+    auto b = EncodeImage(img, format);
+    ASSERT_TRUE(b.ok());
+    EXPECT_EQ(*a, *b) << format;
+  }
 }
 
 }  // namespace

@@ -3,6 +3,8 @@
 
 #include <atomic>
 #include <cstring>
+#include <fstream>
+#include <string>
 #include <vector>
 
 #include "skybrick/store/brick_memory.h"
@@ -37,20 +39,27 @@ TEST(BrickMemory, when_sizes_differ_by_more_than_a_class_then_blocks_are_not_sha
   BrickMemoryFree(c, 147456);
 }
 
-TEST(BrickMemory, when_free_blocks_pass_the_limit_then_their_pages_go_back_and_the_address_is_kept) {
-  SetBrickMemoryFreeLimit(0);
-  const BrickMemoryStats before = GetBrickMemoryStats();
-  const size_t n = size_t{3} << 20;  // 3 MiB
-  char* a = static_cast<char*>(BrickMemoryAllocate(n));
-  std::memset(a, 7, n);
-  BrickMemoryFree(a, n);
-  EXPECT_EQ(GetBrickMemoryStats().free_resident, before.free_resident) << "kept resident past the limit";
-  char* b = static_cast<char*>(BrickMemoryAllocate(n));
-  EXPECT_EQ(b, a);
-  EXPECT_EQ(b[0], 0) << "pages given back come back zeroed (MADV_DONTNEED)";
-  EXPECT_EQ(b[n - 1], 0);
-  BrickMemoryFree(b, n);
-  SetBrickMemoryFreeLimit(int64_t{256} << 20);
+// VmSize of this process in kB.
+int64_t VmSizeKb() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.rfind("VmSize:", 0) == 0) return std::stoll(line.substr(7));
+  return -1;
+}
+
+TEST(BrickMemory, when_large_blocks_of_odd_sizes_come_and_go_then_no_address_space_is_left_behind) {
+  // Above 16 MiB a block is a mapping of its own; its tail used to be trimmed at an address that
+  // was not page-aligned (munmap failed: 2 MiB left mapped per block).
+  for (int i = 0; i < 3; ++i) BrickMemoryFree(BrickMemoryAllocate((size_t{17} << 20) + 3), (size_t{17} << 20) + 3);
+  const int64_t before = VmSizeKb();
+  for (int i = 0; i < 50; ++i) {
+    const size_t n = (size_t{17} << 20) + 4 * static_cast<size_t>(i) + 3;
+    char* p = static_cast<char*>(BrickMemoryAllocate(n));
+    p[n - 1] = 1;
+    BrickMemoryFree(p, n);
+  }
+  EXPECT_LE(VmSizeKb() - before, 4096) << "address space grew by " << VmSizeKb() - before << " kB over 50 blocks";
 }
 
 TEST(BrickMemory, when_blocks_are_small_or_large_then_they_bypass_the_classes_and_still_work) {

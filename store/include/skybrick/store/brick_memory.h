@@ -7,9 +7,10 @@
 // Here, blocks of 16 KiB to 16 MiB are carved from 64 MiB regions that ask the kernel for huge
 // pages (MADV_HUGEPAGE: used where transparent huge pages are "always" or "madvise"), and a freed
 // block is kept, by size class (8 per doubling: at most 12.5 % rounding), for the next array of
-// its class: memory a cache evicts is reused without a fault. Free blocks beyond a limit give their
-// pages back to the kernel (MADV_DONTNEED), so the process's resident memory follows what is in
-// use. Smaller and larger arrays go to operator new and mmap.
+// its class: memory a cache evicts is reused without a fault. Free blocks keep their pages (the
+// pool's resident size is the peak of brick memory in use: about --cache plus what running
+// requests hold), since khugepaged would fill released pages back in. Smaller and larger arrays
+// go to operator new and mmap.
 #pragma once
 
 #include <atomic>
@@ -30,15 +31,12 @@ void BrickMemoryFree(void* p, size_t bytes) noexcept;
 struct BrickMemoryStats {
   int64_t reserved = 0;       // address space taken from the kernel for size-classed blocks
   int64_t in_use = 0;         // bytes of the blocks handed out (their class sizes)
-  int64_t free_resident = 0;  // bytes of free blocks whose pages are kept for reuse
+  int64_t free_resident = 0;  // bytes of free blocks, kept for reuse
   int64_t reused = 0;         // allocations served by a freed block
   int64_t carved = 0;         // allocations served by new address space
   int64_t prefaulted = 0;     // bytes touched ahead by PrefaultBrickMemory, not carved yet
 };
 BrickMemoryStats GetBrickMemoryStats();
-// Free blocks keep at most this many bytes resident (default 256 MiB); beyond, pages go back.
-void SetBrickMemoryFreeLimit(int64_t bytes);
-
 // Touches up to `bytes` of new regions now (64 MiB at a time) and keeps them for the blocks to
 // come: a server that does this once it listens spends its idle moments on what its first render
 // would otherwise pay (on the project's VM the first touch of fresh memory, even in huge pages,
