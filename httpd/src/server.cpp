@@ -786,9 +786,9 @@ class ServerImpl final : public Server {
                      res.content_length_ ? res.content_length_ : res.body.size(), secs * 1e3);
       }
       // The answer has been written (httplib logs after the body; our stream sends large bodies
-      // before write() returns): a large body's buffer goes back for the next cutout. httplib's
-      // Response is its own, not const; only the body is taken.
-      if (res.body.capacity() >= (size_t{1} << 20)) ReturnAnswerBuffer(std::move(const_cast<Res&>(res).body));
+      // before write() returns): the body's buffer goes back for the next cutout (kept if large).
+      // httplib's Response is its own, not const; only the body is taken.
+      ReturnAnswerBuffer(std::move(const_cast<Res&>(res).body));
     });
     svr_.set_exception_handler([this](const Req&, Res& res, std::exception_ptr ep) {
       std::string what = "unknown exception";

@@ -58,7 +58,7 @@ void ReturnAnswerBuffer(std::string&& s) {
   // Kept at its length: the next answer of up to that length truncates it instead of filling.
   std::string mine = std::move(s);
   Pool& pool = ThePool();
-  std::string dropped;  // freed outside the lock (an unmap)
+  std::vector<std::string> dropped;  // freed outside the lock (unmaps)
   {
     std::lock_guard<std::mutex> lock(pool.mu);
     pool.kept.push_back(std::move(mine));
@@ -69,7 +69,7 @@ void ReturnAnswerBuffer(std::string&& s) {
       for (size_t i = 1; i < pool.kept.size(); ++i)
         if (pool.kept[i].capacity() < pool.kept[small].capacity()) small = i;
       pool.stats.kept_bytes -= static_cast<int64_t>(pool.kept[small].capacity());
-      dropped = std::move(pool.kept[small]);
+      dropped.push_back(std::move(pool.kept[small]));
       pool.kept.erase(pool.kept.begin() + static_cast<std::ptrdiff_t>(small));
     }
     pool.stats.kept = static_cast<int64_t>(pool.kept.size());

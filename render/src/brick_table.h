@@ -105,7 +105,6 @@ class BrickTable {
     pdone_ = std::vector<std::atomic<uint8_t>>(count);
     pcounted_ = std::vector<std::atomic<uint8_t>>(count);
     counted_ = std::vector<std::atomic<uint8_t>>(count);
-    used_ = std::vector<std::atomic<uint8_t>>(count);
     bound_.assign(count, kNaN);
   }
 
@@ -362,7 +361,7 @@ class BrickTable {
       if (err_.ok()) err_ = r.status();
     } else {
       bricks_[e] = *r;
-      if (bricks_[e]) Count(e), used_[e].store(1, std::memory_order_relaxed);
+      if (bricks_[e]) Count(e);
     }
     ptr_[e].store(bricks_[e].get(), std::memory_order_relaxed);
     done_[e].store(1, std::memory_order_release);
@@ -413,16 +412,6 @@ class BrickTable {
     const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
                   z = static_cast<int64_t>(e) / (n_.x * n_.y);
     return {lo_.x + x, lo_.y + y, lo_.z + z};
-  }
-  // A decoded brick just copied into a padded one goes to the cache's evict-first end (unless
-  // this render samples it directly), so that a cache too small for both keeps the padded bricks
-  // that warm renders use, rather than each render's copies evicting the next one's padded bricks.
-  void Copied(const Index3& bi) {
-    const int64_t x = bi.x - lo_.x, y = bi.y - lo_.y, z = bi.z - lo_.z;
-    if (x >= 0 && y >= 0 && z >= 0 && x < n_.x && y < n_.y && z < n_.z &&
-        used_[Index(x, y, z)].load(std::memory_order_relaxed))
-      return;
-    store_.Demote(level_, method_, bi);
   }
   // Counts entry e's (stored) brick as read, once.
   void Count(size_t e) {
@@ -539,7 +528,6 @@ class BrickTable {
   std::vector<std::atomic<uint8_t>> pcounted_;  // CountPadded has run
   std::mutex shard_mu_[kStripes];               // by shard: MakePaddedShard
   std::vector<std::atomic<uint8_t>> counted_;
-  std::vector<std::atomic<uint8_t>> used_;    // the decoded brick was sampled directly
   std::mutex load_mu_[kStripes];
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;

@@ -277,20 +277,7 @@ class NativeShard final : public VdbShard {
     else out->values.assign(n3, kNaN);
     float* v = out->values.data();
     DecodeBoxInto(g, grid, box, v, b, int64_t{b} * b);
-    float mn = std::numeric_limits<float>::infinity(), mx = -mn;
-    int64_t n = 0;
-    for (size_t i = 0; i < n3; ++i) {
-      const float x = v[i];
-      if (x == x) {
-        mn = std::min(mn, x);
-        mx = std::max(mx, x);
-        ++n;
-      }
-    }
-    if (n == 0) return nullptr;
-    out->min = mn;
-    out->max = mx;
-    out->finite_count = n;
+    if (!SetBrickRange(out.get())) return nullptr;
     return out;
   }
 

@@ -86,19 +86,20 @@ struct ShardFaces final : CacheEntry {
   static size_t Tile(int axis, int64_t lx, int64_t ly, int64_t per) {
     return static_cast<size_t>(axis == 0 ? ly : axis == 1 ? lx : ly * per + lx);
   }
-  float* At(int axis, int64_t x, int64_t y, int64_t z) {
+  // Where voxel (x, y, z) of the face on `axis` is kept in plane[axis].
+  size_t Offset(int axis, int64_t x, int64_t y, int64_t z) const {
     const Index3 lo = box.inclusive_min(), sh = box.shape();
-    if (axis == 2) return &plane[2][static_cast<size_t>((y - lo.y) * sh.x + (x - lo.x))];
-    if (axis == 1) return &plane[1][static_cast<size_t>((z - lo.z) * sh.x + (x - lo.x))];
-    return &plane[0][static_cast<size_t>((z - lo.z) * sh.y + (y - lo.y))];
+    if (axis == 2) return static_cast<size_t>((y - lo.y) * sh.x + (x - lo.x));
+    if (axis == 1) return static_cast<size_t>((z - lo.z) * sh.x + (x - lo.x));
+    return static_cast<size_t>((z - lo.z) * sh.y + (y - lo.y));
   }
   // Copies `part` (inside box, on its lower face on `axis`) into out's layout.
   void CopyInto(int axis, const Box3& part, float* out, int64_t sy, int64_t sz) const {
     const Index3 p0 = part.inclusive_min(), p1 = part.exclusive_max();
-    auto* self = const_cast<ShardFaces*>(this);  // At only reads here
+    const BrickValues& face = plane[axis];
     for (int64_t z = p0.z; z < p1.z; ++z)
       for (int64_t y = p0.y; y < p1.y; ++y)
-        for (int64_t x = p0.x; x < p1.x; ++x) out[(z - p0.z) * sz + (y - p0.y) * sy + (x - p0.x)] = *self->At(axis, x, y, z);
+        for (int64_t x = p0.x; x < p1.x; ++x) out[(z - p0.z) * sz + (y - p0.y) * sy + (x - p0.x)] = face[Offset(axis, x, y, z)];
   }
 };
 
@@ -392,6 +393,11 @@ class StoreImpl final : public Store {
       SKYBRICK_ASSIGN_OR_RETURN(parsed, GetParsed(level, s, &local));
     }
     auto face_axis = [](int k) { return (k & 4) ? 2 : (k & 2) ? 1 : 0; };
+    // Which shard brick nb lies in, as an offset from s (bit 0: +x, 1: +y, 2: +z; 0: s itself).
+    auto next_of = [&](const Index3& nb) {
+      const Index3 t = grid.ShardOfBrick(nb);
+      return static_cast<int>((t.x - s.x) | ((t.y - s.y) << 1) | ((t.z - s.z) << 2));
+    };
     std::shared_ptr<const ShardFaces> faces[8];
     std::vector<Index3> need[8];
     for (size_t i : todo)
@@ -399,9 +405,7 @@ class StoreImpl final : public Store {
         const Index3 bi = bricks[i];
         const Index3 nb{bi.x + (m & 1), bi.y + ((m >> 1) & 1), bi.z + (m >> 2)};
         if (!all.Contains(nb)) continue;
-        const Index3 t = grid.ShardOfBrick(nb);
-        const int k = static_cast<int>((t.x - s.x) | ((t.y - s.y) << 1) | ((t.z - s.z) << 2));
-        if (k != 0) need[k].push_back(nb);
+        if (const int k = next_of(nb)) need[k].push_back(nb);
       }
     for (int k = 1; k < 8; ++k) {
       if (need[k].empty()) continue;
@@ -432,8 +436,7 @@ class StoreImpl final : public Store {
           float* at = out + ((lo.z - o.z) * p + (lo.y - o.y)) * p + (lo.x - o.x);
           const Index3 nb{bi.x + d.x, bi.y + d.y, bi.z + d.z};
           if (m != 0 && stored_at(nb)) stored |= 1u << m;
-          const Index3 t = grid.ShardOfBrick(nb);
-          const int k = static_cast<int>((t.x - s.x) | ((t.y - s.y) << 1) | ((t.z - s.z) << 2));
+          const int k = next_of(nb);
           if (k == 0) {
             vdb.DecodeBoxInto(g, grid, part, at, p, p * p);
           } else if (faces[k]) {
@@ -499,11 +502,6 @@ class StoreImpl final : public Store {
     const auto& map = slots_[static_cast<size_t>(level)];
     auto it = map.find(grids_[static_cast<size_t>(level)].ShardLinear(s));
     return it == map.end() ? nullptr : it->second.get();
-  }
-
-  void Demote(int level, Method method, Index3 brick) const override {
-    if (level < 0 || level >= m_.level_count()) return;
-    opt_.cache->Demote(CacheKey(0, level, method, brick));
   }
 
   // The cache key of a brick: this store's number; the kind of entry (0: the decoded brick, k + 1:
@@ -629,7 +627,7 @@ class StoreImpl final : public Store {
       hi[axis] = lo[axis] + 1;
       const Box3 part(bb.inclusive_min(), hi);
       const Index3 p0 = part.inclusive_min();
-      float* at = f->At(axis, p0.x, p0.y, p0.z);
+      float* at = f->plane[axis].data() + f->Offset(axis, p0.x, p0.y, p0.z);
       // Strides of the plane's layout in x, y, z terms.
       const int64_t sy = axis == 0 ? 1 : axis == 1 ? 0 : sh.x;
       const int64_t sz = axis == 0 ? sh.y : axis == 1 ? sh.x : 0;

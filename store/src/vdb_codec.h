@@ -10,7 +10,9 @@
 #pragma once
 
 #include <cstdint>
+#include <algorithm>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
@@ -46,6 +48,24 @@ class VdbShard {
   virtual void DecodeBoxInto(int g, const LevelGrid& grid, const Box3& box, float* out, int64_t sy,
                              int64_t sz) const;
 };
+
+// Sets a decoded brick's min, max and finite_count from its values; false when none is finite
+// (the decoders then return null: a blank brick). Shared by the native reader and the OpenVDB one.
+inline bool SetBrickRange(Brick* brick) {
+  float mn = std::numeric_limits<float>::infinity(), mx = -mn;
+  int64_t n = 0;
+  for (const float x : brick->values)
+    if (x == x) {
+      mn = std::min(mn, x);
+      mx = std::max(mx, x);
+      ++n;
+    }
+  if (n == 0) return false;
+  brick->min = mn;
+  brick->max = mx;
+  brick->finite_count = n;
+  return true;
+}
 
 class VdbCodec {
  public:

@@ -112,10 +112,6 @@ class Store {
   virtual BrickKey DerivedKey(uint32_t kind, int level, Method method, Index3 brick) const = 0;
   virtual std::shared_ptr<const CacheEntry> FindDerived(const BrickKey& key) const = 0;
   virtual void KeepDerived(const BrickKey& key, std::shared_ptr<const CacheEntry> derived) const = 0;
-  // Marks a decoded brick, if cached, as the first to evict (BrickCache::Demote): the renderer does
-  // so for bricks it only read to make padded ones, so that a cache too small for both keeps the
-  // padded ones.
-  virtual void Demote(int level, Method method, Index3 brick) const = 0;
   // Whether the brick holds any finite voxel, from the shard topology (no voxel data is decoded).
   virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
                                      ReadStats* stats = nullptr) const = 0;
