@@ -205,34 +205,26 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
   bool finished = false;
   const Majorant m = mj;
   const bool test = m.cell_max != nullptr;
-  // Software-pipelined: the next four samples' loads are issued before this four's blends, so
-  // that they are in flight while the blends (a dependency chain through acc) run.
 #if SKYBRICK_SSE2
   if (q1 - q >= 4) {
     const float f0 = static_cast<float>(q);
     V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
-    // A group of four in hidden cells is neither sampled nor blended.
-    const Pos at0 = PosFour(bx, by, bz, sx, sy, sz, fq);
-    bool cur_hidden = test && AllHidden(m, at0);
-    V4 cur = cur_hidden ? V4{} : SampleFour(vals, row, plane, at0).v;
-    for (;;) {
-      const bool more = q + 8 <= q1;
-      V4 nxt = cur;
-      bool nxt_hidden = false;
-      if (more) {
-        const Pos at = PosFour(bx, by, bz, sx, sy, sz, fq + 4);
-        nxt_hidden = test && AllHidden(m, at);
-        if (!nxt_hidden) nxt = SampleFour(vals, row, plane, at).v;
+    const __m128 sign = _mm_setr_ps(-0.0f, 0.0f, 0.0f, 0.0f), term = _mm_set_ss(termination);
+    while (q + 4 <= q1) {
+      Pos at = PosFour(bx, by, bz, sx, sy, sz, fq);
+      // Groups of four in hidden cells are neither sampled nor blended: most groups, under a
+      // window's lower bound, so this loop is kept short.
+      if (test && AllHidden(m, at)) {
+        do {
+          q += 4;
+          skipped += 4;
+          fq += 4;
+          if (q + 4 > q1) break;
+          at = PosFour(bx, by, bz, sx, sy, sz, fq);
+        } while (AllHidden(m, at));
+        if (q + 4 > q1) break;
       }
-      if (cur_hidden) {
-        q += 4;
-        skipped += 4;
-        if (!more) break;
-        cur = nxt;
-        cur_hidden = nxt_hidden;
-        fq += 4;
-        continue;
-      }
+      V4 cur = SampleFour(vals, row, plane, at).v;
       if (__builtin_expect(BlankLanes(cur) != 0, 0)) {
         for (int k = 0; k < 4; ++k)
           if (cur[k] != cur[k]) {
@@ -247,29 +239,36 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
         const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
                                     _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
         const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
-        // Blend as one multiply-add on (T, r, g, b): += T * (-alpha, alpha r, alpha g, alpha b).
-        __m128 acc4 = _mm_setr_ps(a[3], a[0], a[1], a[2]);
-        const __m128 sign = _mm_setr_ps(-0.0f, 0.0f, 0.0f, 0.0f), term = _mm_set_ss(termination);
-        while (k < 4 && !finished) {
-          const float v = cur[k];
-          const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
-          ++k;
-          if (v == v) {
-            const V4 ev = reinterpret_cast<V4>(_mm_xor_ps(_mm_loadu_ps(e), sign));
-            const V4 tv = reinterpret_cast<V4>(_mm_shuffle_ps(acc4, acc4, 0));
-            acc4 = reinterpret_cast<__m128>(reinterpret_cast<V4>(acc4) + tv * ev);
-            finished = _mm_comilt_ss(acc4, term);
+        // The lanes that blend something: finite, their entry past the all-zero ones (blending
+        // (0, 0, 0, 0) adds exactly 0 and multiplies the transmittance by exactly 1). Under a
+        // window's lower bound most samples the majorant lets through are such: their blends, a
+        // dependency chain through the accumulator, are not done at all.
+        const __m128 curm = reinterpret_cast<__m128>(cur);
+        const int shows = _mm_movemask_ps(_mm_and_ps(
+            _mm_cmpord_ps(curm, curm),
+            _mm_castsi128_ps(_mm_cmpgt_epi32(reinterpret_cast<__m128i>(idx), _mm_set1_epi32(l.zero_upto)))));
+        if (shows == 0) {
+          k = 4;
+        } else {
+          // Blend as one multiply-add on (T, r, g, b): += T * (-alpha, alpha r, alpha g, alpha b).
+          __m128 acc4 = _mm_setr_ps(a[3], a[0], a[1], a[2]);
+          while (k < 4 && !finished) {
+            const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
+            if (shows >> k++ & 1) {
+              const V4 ev = reinterpret_cast<V4>(_mm_xor_ps(_mm_loadu_ps(e), sign));
+              const V4 tv = reinterpret_cast<V4>(_mm_shuffle_ps(acc4, acc4, 0));
+              acc4 = reinterpret_cast<__m128>(reinterpret_cast<V4>(acc4) + tv * ev);
+              finished = _mm_comilt_ss(acc4, term);
+            }
           }
+          const V4 out = reinterpret_cast<V4>(acc4);
+          a[3] = out[0], a[0] = out[1], a[1] = out[2], a[2] = out[3];
         }
-        const V4 out = reinterpret_cast<V4>(acc4);
-        a[3] = out[0], a[0] = out[1], a[1] = out[2], a[2] = out[3];
       } else {
         while (k < 4 && !finished) finished = step(cur[k++]);
       }
       q += k;  // the samples taken: all four, or up to the one that finished the ray
-      if (finished || !more) break;
-      cur = nxt;
-      cur_hidden = nxt_hidden;
+      if (finished) break;
       fq += 4;
     }
   }

@@ -50,6 +50,9 @@ struct CompositeLut {
   float vmin, scale;
   int size;
   bool nearest;  // nearest entry; else linear between entries
+  // Entries 0 .. zero_upto are all (0, 0, 0, 0) (-1: entry 0 is not): with the nearest entry, a
+  // sample whose entry is among them blends nothing, exactly, and the kernel passes it by.
+  int zero_upto = -1;
 };
 
 // The largest finite sample of the run; -infinity when none is finite or taken. With a majorant

@@ -194,7 +194,13 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const bool lut_nearest = tf.stretch == Stretch::kLinear;
   const float lut_scale_f = use_lut ? static_cast<float>(kLut / (tf.vmax - tf.vmin)) : 0.f;
   const float vmin_f = static_cast<float>(tf.vmin);
-  const detail::CompositeLut clut{lut.data(), vmin_f, lut_scale_f, kLut, lut_nearest};
+  int zero_upto = -1;
+  while (use_lut && zero_upto < kLut) {
+    const float* e = &lut[static_cast<size_t>(zero_upto + 1) * 4];
+    if (e[0] != 0 || e[1] != 0 || e[2] != 0 || e[3] != 0) break;
+    ++zero_upto;
+  }
+  const detail::CompositeLut clut{lut.data(), vmin_f, lut_scale_f, kLut, lut_nearest, zero_upto};
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
   const Vec3 scale = cam.scale();
   // Starts the ray of pixel (i, j): false when it misses the crop.
