@@ -265,6 +265,11 @@ Result<Manifest> ManifestFromJson(const std::string& text) {
     if (m.store_uuid.empty() || m.store_uuid.size() > 64) p.Fail("store_uuid", "is not a store id");
   }
   m.dims = p.Dims3(j, "dims", "");
+  // Each extent is at most 2^40; their product is held to 2^48 voxels (1 PiB of float32, far past
+  // any telescope's cube), so that no count of voxels, bricks or bytes derived from it overflows.
+  if (p.status.ok() && static_cast<double>(m.dims.x) * static_cast<double>(m.dims.y) * static_cast<double>(m.dims.z) >
+                           static_cast<double>(int64_t{1} << 48))
+    p.Fail("dims", "hold more than 2^48 voxels");
   m.brick = static_cast<int>(p.Int(j, "brick", "", 8, 256));
   m.shard_xy = static_cast<int>(p.Int(j, "shard_xy", "", 8, 65536));
   if (p.status.ok() && ((m.brick & (m.brick - 1)) != 0 || m.shard_xy % m.brick != 0))

@@ -575,7 +575,13 @@ Result<std::unique_ptr<VdbShard>> ParseShardNative(const char* data, size_t size
   }
   Meta file_meta;
   if (!ReadMeta(c, &file_meta, "file metadata")) return fail(c);
-  if (!store_uuid.empty()) {
+  if (store_uuid.empty()) {
+    // A version 1 store's shards carry no identity. One that does belongs to a store of a later
+    // version whose manifest was rewritten as version 1 (its checksum and identity gone): refused.
+    if (const std::string* u = file_meta.Str("skybrick_store"))
+      return DataLoss("store file " + rel + " carries the identity of store " + *u +
+                      ", but manifest.json names no store: the manifest was rewritten as format version 1");
+  } else {
     // Identity: a shard of another store, level or place (a swap, a copy) is refused even when
     // its bytes match a manifest entry.
     const std::string* u = file_meta.Str("skybrick_store");

@@ -150,7 +150,39 @@ class StoreImpl final : public Store {
         return DataLoss("store file " + rel + " is truncated or altered: " + std::to_string(*size) +
                         " bytes, the manifest says " + std::to_string(entry.size));
     }
-    return CheckUnlisted(/*all=*/nullptr);
+    SKYBRICK_RETURN_IF_ERROR(CheckUnlisted(/*all=*/nullptr));
+    // Each level's count of stored shards against the files listed for it (a shard deleted with its
+    // entry, the manifest re-checksummed, leaves the count behind).
+    std::vector<int64_t> listed(m_.levels.size(), 0);
+    for (size_t l = 0; l < present_.size(); ++l) listed[l] = static_cast<int64_t>(present_[l].size());
+    for (size_t l = 0; l < m_.levels.size(); ++l)
+      if (listed[l] != m_.levels[l].shards_stored)
+        return DataLoss("manifest.json lists " + std::to_string(listed[l]) + " shard files for level " +
+                        std::to_string(l) + ", but its levels entry says " +
+                        std::to_string(m_.levels[l].shards_stored) + " are stored");
+    // A version 1 manifest: one shard (the smallest) is read, verified and parsed now, so that a
+    // later store's manifest rewritten as version 1 (checksum and identity removed, which would
+    // let its metadata be edited) is damage at open, not at the first read of voxels.
+    if (m_.store_uuid.empty()) {
+      const std::pair<const std::string, FileEntry>* probe = nullptr;
+      for (const auto& f : m_.files) {
+        int level;
+        long long sz, sx, sy;
+        char tail;
+        if (std::sscanf(f.first.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) == 5 &&
+            (!probe || f.second.size < probe->second.size))
+          probe = &f;
+      }
+      if (probe) {
+        int level;
+        long long sz, sx, sy;
+        char tail;
+        std::sscanf(probe->first.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail);
+        auto r = LoadShard(level, {sx, sy, sz}, probe->second);
+        if (!r.ok()) return r.status();
+      }
+    }
+    return Status::Ok();
   }
 
   const Manifest& manifest() const override { return m_; }

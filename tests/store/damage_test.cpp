@@ -9,7 +9,12 @@
 #include <filesystem>
 #include <thread>
 
+#include <cstdio>
+
 #include "common/damage.h"
+#include "skybrick/store/manifest.h"
+#include "skybrick/store/pyramid.h"
+#include "skybrick/store/writer.h"
 #include "common/test_util.h"
 
 namespace skybrick {
@@ -173,13 +178,42 @@ TEST_F(DamageTest, when_a_store_is_damaged_then_every_read_errors_naming_the_fil
     ASSERT_TRUE(std::isnan(cube_.v[i]) ? std::isnan(ref.data[0][i]) : ref.data[0][i] == cube_.v[i]) << i;
 }
 
+// A version 1 store as its writers made it: shards without identity, a manifest without checksum
+// or store_uuid. The shards of `store` are written again from its own data without identity.
+void MakeVersion1(const std::string& store) {
+  auto src = Store::Open(store);
+  ASSERT_TRUE(src.ok()) << src.status().message();
+  Manifest m = (*src)->manifest();
+  for (auto& [rel, entry] : m.files) {
+    int level;
+    long long sz, sx, sy;
+    char tail;
+    ASSERT_EQ(std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail), 5) << rel;
+    const LevelGrid grid{m.levels[static_cast<size_t>(level)].dims, m.brick, m.shard_xy};
+    const Box3 box = grid.ShardBox({sx, sy, sz});
+    std::vector<std::vector<float>> data;
+    std::vector<std::pair<Method, DenseView>> views;
+    const std::vector<Method> methods =
+        level == 0 ? std::vector<Method>{Method::kData} : std::vector<Method>{Method::kMax, Method::kMean};
+    for (Method me : methods) {
+      data.emplace_back(static_cast<size_t>(box.Volume()));
+      ASSERT_TRUE((*src)->ReadBox(level, me, box, data.back().data(), nullptr).ok());
+    }
+    for (size_t i = 0; i < methods.size(); ++i) views.push_back({methods[i], DenseView{data[i].data(), box}});
+    auto w = WriteShard(store, level, {sx, sy, sz}, grid, views, /*store_uuid=*/"");
+    ASSERT_TRUE(w.ok()) << w.status().message();
+    ASSERT_EQ(w->relative_path, rel);
+    entry = w->entry;
+  }
+  m.format_version = 1;
+  m.store_uuid.clear();
+  testing::WriteBytes(store + "/manifest.json", ManifestToJson(m));
+}
+
 TEST_F(DamageTest, when_a_version_1_store_is_opened_then_it_reads_with_a_warning_and_still_verifies_files) {
   const std::string path = dir_ / "old.skyb";
   testing::CopyStore(healthy_, path);
-  testing::RewriteManifest(path, [](Manifest& m) {
-    m.format_version = 1;
-    m.store_uuid.clear();
-  });
+  MakeVersion1(path);
   ASSERT_EQ(testing::ReadBytes(path + "/manifest.json").find("manifest_crc32c"), std::string::npos);
   auto s = Store::Open(path);
   ASSERT_TRUE(s.ok()) << s.status().message();
@@ -198,6 +232,46 @@ TEST_F(DamageTest, when_a_version_1_store_is_opened_then_it_reads_with_a_warning
   const auto problems = (*s2)->VerifyAll();
   ASSERT_EQ(problems.size(), 1u);
   EXPECT_NE(problems[0].find(rel), std::string::npos) << problems[0];
+}
+
+// A version 2 store whose manifest is rewritten as version 1 (checksum and store_uuid removed, so
+// that its stats could be edited unseen): its shards still carry their identity, and the store is
+// damage at open, naming a shard; reading any shard of it says the same.
+TEST_F(DamageTest, when_a_manifest_is_rewritten_as_version_1_then_the_store_is_damaged_at_open) {
+  const std::string path = dir_ / "downgraded.skyb";
+  testing::CopyStore(healthy_, path);
+  testing::RewriteManifest(path, [](Manifest& m) {
+    m.format_version = 1;
+    m.store_uuid.clear();
+    m.stats.max = 99;
+  });
+  auto s = Store::Open(path);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(s.status().message().find("but manifest.json names no store: the manifest was rewritten as format version 1"),
+            std::string::npos)
+      << s.status().message();
+  EXPECT_NE(s.status().message().find("store file L"), std::string::npos) << s.status().message();
+}
+
+// A shard removed with its manifest entry, the manifest re-checksummed: the level's count of stored
+// shards no longer matches the files listed, and the store is damage at open.
+TEST_F(DamageTest, when_a_shard_and_its_entry_are_removed_consistently_then_the_count_gives_it_away) {
+  const std::string path = dir_ / "deleted.skyb";
+  testing::CopyStore(healthy_, path);
+  std::string rel;
+  testing::RewriteManifest(path, [&](Manifest& m) {
+    for (const auto& f : m.files)
+      if (f.first.rfind("L0/", 0) == 0) rel = f.first;
+    m.files.erase(rel);
+  });
+  ASSERT_FALSE(rel.empty());
+  fs::remove(path + "/" + rel);
+  auto s = Store::Open(path);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(s.status().message().find("shard files for level 0, but its levels entry says"), std::string::npos)
+      << s.status().message();
 }
 
 // A shard cut in place while a Store holds it (its parsed shards and bricks dropped by tiny limits,

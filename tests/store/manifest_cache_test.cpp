@@ -70,6 +70,25 @@ TEST(Manifest, when_fields_are_missing_or_wrong_then_the_error_names_the_field) 
   EXPECT_NE(r.status().message().find("newer"), std::string::npos);
 }
 
+// Extents of up to 2^40 each, but not more than 2^48 voxels in all (1 PiB of float32): no count of
+// voxels, bricks or bytes derived from them overflows (a manifest of [2^31, 2^31, 2^31] made one
+// spectrum request allocate until the kernel killed the server).
+TEST(Manifest, when_dims_hold_more_than_2_to_the_48_voxels_then_it_is_refused) {
+  for (auto [dims, ok] : std::vector<std::pair<Index3, bool>>{{{int64_t{1} << 16, int64_t{1} << 16, int64_t{1} << 16}, true},
+                                                              {{int64_t{1} << 16, int64_t{1} << 16, (int64_t{1} << 16) + 1}, false},
+                                                              {{int64_t{1} << 31, int64_t{1} << 31, int64_t{1} << 31}, false},
+                                                              {{int64_t{1} << 40, 1, 1}, true}}) {
+    Manifest m = Sample();
+    m.format_version = 1;
+    m.dims = dims;
+    m.levels.resize(1);
+    m.levels[0].dims = dims;
+    auto r = ManifestFromJson(ManifestToJson(m));
+    EXPECT_EQ(r.ok(), ok) << dims.ToString() << ": " << (r.ok() ? "" : r.status().message());
+    if (!ok && !r.ok()) EXPECT_EQ(r.status().message(), "manifest field 'dims' hold more than 2^48 voxels");
+  }
+}
+
 TEST(Manifest, when_any_byte_of_a_version_2_manifest_changes_then_it_is_refused) {
   Manifest m = Sample();
   m.store_uuid = "0b7e8a52-64c1-4d3e-9f00-5a1e0c0ffee0";

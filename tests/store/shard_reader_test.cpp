@@ -336,10 +336,13 @@ TEST(ShardReaderDamage, when_a_shard_is_swapped_then_the_identity_messages_are_k
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().message(), "store file " + ShardPath(0, {0, 0, 0}) + " belongs to another store (store " +
                                       m->store_uuid + ", this store is another-store)");
-  // Without identity (a version 1 store) the same bytes are refused by where their voxels are.
+  // Read as a version 1 store's (no store named), a shard that carries an identity is refused: its
+  // manifest was rewritten as version 1.
   r = detail::ParseShardNative(other.data(), other.size(), ShardPath(0, {0, 0, 0}), 0, {0, 0, 0}, "", grid);
   ASSERT_FALSE(r.ok());
-  EXPECT_EQ(r.status().message(), "store file " + ShardPath(0, {0, 0, 0}) + " holds voxels outside its shard");
+  EXPECT_EQ(r.status().message(), "store file " + ShardPath(0, {0, 0, 0}) + " carries the identity of store " +
+                                      m->store_uuid +
+                                      ", but manifest.json names no store: the manifest was rewritten as format version 1");
 }
 
 }  // namespace
