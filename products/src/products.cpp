@@ -138,6 +138,11 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
   Spectrum out;
   out.level = req.level;
   const int64_t nz = boxL.shape().z, cz0 = boxL.inclusive_min().z;
+  // Its answer holds a line per channel (value, count, world coordinates): at most kMaxSpectrumChannels.
+  if (nz > kMaxSpectrumChannels)
+    return OutOfRange("the spectrum spans " + std::to_string(nz) + " channels at level " + std::to_string(req.level) +
+                      ", more than the " + std::to_string(kMaxSpectrumChannels) +
+                      " one request may; ask for fewer with channels= or a coarser level");
   std::vector<double> acc(static_cast<size_t>(nz), req.stat == SpectrumStat::kMax ? -INFINITY : 0.0);
   out.count.assign(static_cast<size_t>(nz), 0);
   const Method method = req.level == 0 ? Method::kData : req.method;

@@ -5,6 +5,9 @@
 #include <array>
 #include <cmath>
 
+#include <filesystem>
+
+#include "common/damage.h"
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/products/product.h"
@@ -56,6 +59,52 @@ TEST(Products, when_a_point_spectrum_is_read_then_it_is_the_column_and_reads_onl
   auto blank = ReadSpectrum(*s, q);
   ASSERT_TRUE(blank.ok());
   for (size_t k = 0; k < 23; ++k) EXPECT_TRUE(std::isnan(blank->value[k]));
+}
+
+// A spectrum spans at most kMaxSpectrumChannels channels at its level: one more is OutOfRange (413)
+// before anything is allocated or read; the same cube's spectrum at level 1 (half the channels) or
+// over a channel range is answered.
+TEST(Products, when_a_spectrum_spans_more_channels_than_allowed_then_it_is_out_of_range) {
+  TempDir t;
+  // A blank store of 1 x 1 x (2^22 + 2) voxels: a small store's manifest given those dims (its
+  // shards removed: a blank store stores none).
+  Cube c;
+  c.dims = {1, 1, 8};
+  c.v.assign(8, std::nanf(""));
+  std::string path;
+  {
+    auto small = testing::IngestAndOpen(t.path(), c);
+    ASSERT_TRUE(small);
+    path = small->path();
+  }
+  for (const auto& e : std::filesystem::directory_iterator(path))
+    if (e.is_directory()) std::filesystem::remove_all(e.path());
+  testing::RewriteManifest(path, [](Manifest& m) {
+    m.dims = {1, 1, kMaxSpectrumChannels + 2};
+    m.files.clear();
+    m.levels.clear();
+    for (int l = 0; l < LevelCount(m.dims, m.brick); ++l) m.levels.push_back({l, LevelDims(m.dims, l), 0});
+  });
+  auto opened = Store::Open(path);
+  ASSERT_TRUE(opened.ok()) << opened.status().message();
+  std::shared_ptr<Store> s = std::move(*opened);
+  SpectrumRequest q;
+  auto sp = ReadSpectrum(*s, q);
+  ASSERT_FALSE(sp.ok());
+  EXPECT_EQ(sp.status().code(), StatusCode::kOutOfRange);
+  EXPECT_EQ(sp.status().message(), "the spectrum spans " + std::to_string(kMaxSpectrumChannels + 2) +
+                                       " channels at level 0, more than the " + std::to_string(kMaxSpectrumChannels) +
+                                       " one request may; ask for fewer with channels= or a coarser level");
+  q.z1 = 16;
+  sp = ReadSpectrum(*s, q);
+  ASSERT_TRUE(sp.ok()) << sp.status().message();
+  ASSERT_EQ(sp->value.size(), 16u);
+  EXPECT_TRUE(std::isnan(sp->value[7]));
+  q.z1 = -1;
+  q.level = 1;
+  sp = ReadSpectrum(*s, q);
+  ASSERT_TRUE(sp.ok()) << sp.status().message();
+  EXPECT_EQ(static_cast<int64_t>(sp->value.size()), kMaxSpectrumChannels / 2 + 1);
 }
 
 TEST(Products, when_a_box_or_circle_spectrum_is_read_then_mean_sum_and_max_match_a_direct_sum) {

@@ -30,6 +30,10 @@ ChannelBlock LevelChannelBlock(const Manifest& m, int level, int64_t k);
 enum class SpectrumStat { kMean, kSum, kMax };
 Result<SpectrumStat> ParseSpectrumStat(const std::string& s);  // mean sum max
 
+// The most channels one spectrum may span (at its level): 2^22, past any telescope's cube (MeerKAT
+// and the SKA make tens of thousands); beyond it ReadSpectrum answers OutOfRange (HTTP 413).
+constexpr int64_t kMaxSpectrumChannels = int64_t{1} << 22;
+
 struct SpectrumRequest {
   // The footprint in x-y, level-0 voxels: a point (x, y), a box, or a circle (centre, radius;
   // voxels whose centres lie within the radius).
