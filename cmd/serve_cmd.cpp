@@ -63,7 +63,7 @@ Runner AddServe(CLI::App& app) {
                  "Open connections at once, waiting ones included (default 4 x threads); more get 503")
       ->check(CLI::Range(1, 100000));
   app.add_option("--max-connections-per-client", a->max_per_client,
-                 "Open connections from one address (default half of --max-connections); beyond it, and beyond\n"
+                 "Open connections from one address (default half of --threads); beyond it, and beyond\n"
                  "--max-connections, only /healthz and /metrics are answered (a reserved lane), else 503.\n"
                  "Behind a reverse proxy every client has the proxy's address: raise it")
       ->check(CLI::Range(1, 100000));

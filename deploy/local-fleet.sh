@@ -63,7 +63,9 @@ start_replica() {
   local -a args
   mapfile -t args <"$run_dir/replica.args"
   : >"$log"
-  setsid "$bin" serve "${args[@]}" --bind 127.0.0.1 --port "$port" </dev/null >>"$log" 2>&1 &
+  # Behind HAProxy every connection comes from the balancer's address: the per-client cap (half
+  # the threads by default) would send its connections past that to the reserved lane.
+  setsid "$bin" serve --max-connections-per-client 100000 "${args[@]}" --bind 127.0.0.1 --port "$port" </dev/null >>"$log" 2>&1 &
   local pid=$!
   started+=("$pid")
   echo "$pid" >"$run_dir/replica-$i.pid"

@@ -13,6 +13,8 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <new>
+#include <stdexcept>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -674,10 +676,12 @@ class ServerImpl final : public Server {
                             : std::max(32, 4 * static_cast<int>(std::thread::hardware_concurrency()));
     // Connections beyond the threads wait for one; the cap bounds that queue.
     max_connections_ = opt_.max_connections > 0 ? opt_.max_connections : 4 * threads;
-    // One address may hold at most half the cap by default, so a flood from one client leaves the
-    // other half to everyone else. (Behind a proxy every client has the proxy's address.)
+    // One address may hold at most half the threads by default, so that slow requests from one
+    // client (a flood of unfinished bodies) leave the other half to everyone else; half the
+    // connection cap was more than all the threads. (Behind a proxy every client has the proxy's
+    // address: raise it there.)
     per_client_ = opt_.max_connections_per_client > 0 ? opt_.max_connections_per_client
-                                                      : std::max(1, max_connections_ / 2);
+                                                      : std::max(1, threads / 2);
     svr_.set_keep_alive_max_count(static_cast<size_t>(svr_.transport.keep_alive_max));
     svr_.new_task_queue = [threads] { return new detail::GuardedPool(static_cast<size_t>(threads)); };
     svr_.stopping = &stopping_;
@@ -720,6 +724,12 @@ class ServerImpl final : public Server {
         refuse = "Transfer-Encoding other than a single 'chunked' is refused";
       else if (req.get_header_value_count("Content-Length") > 1)
         refuse = "a request with more than one Content-Length is refused";
+      else if (req.has_header("Content-Length") &&
+               (req.get_header_value("Content-Length").empty() || req.get_header_value("Content-Length").size() > 18 ||
+                req.get_header_value("Content-Length").find_first_not_of("0123456789") != std::string::npos))
+        // httplib reads a length it cannot parse as 0, leaving the body on the connection to be
+        // parsed as the next request.
+        refuse = "a Content-Length that is not a decimal number of at most 18 digits is refused";
       else if (req.method != "POST" && req.method != "PUT" && req.method != "PATCH" && req.method != "DELETE" &&
                (req.has_header("Transfer-Encoding") ||
                 (req.has_header("Content-Length") && req.get_header_value("Content-Length") != "0")))
@@ -794,6 +804,15 @@ class ServerImpl final : public Server {
       std::string what = "unknown exception";
       try {
         if (ep) std::rethrow_exception(ep);
+      } catch (const std::bad_alloc&) {
+        // A request whose work would not fit in memory (an allocation refused): the server goes on.
+        Reply(res, ResourceExhausted("this request needs more memory than the server can give it; ask for "
+                                     "less (a smaller box, a coarser level, fewer channels)"));
+        return;
+      } catch (const std::length_error&) {
+        Reply(res, ResourceExhausted("this request needs a buffer larger than the server can make; ask for "
+                                     "less (a smaller box, a coarser level, fewer channels)"));
+        return;
       } catch (const std::exception& e) {
         what = e.what();
       } catch (...) {

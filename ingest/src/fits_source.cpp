@@ -346,7 +346,7 @@ class FitsSource final : public VolumeSource {
     const int64_t need = data + std::abs(bitpix) / 8 * voxels;
     if (st.st_size < need)
       return InvalidArgument(path_ + " is truncated: " + std::to_string(st.st_size) +
-                             " bytes, its header needs " + std::to_string(need));
+                             " bytes, its header and data need " + std::to_string(need));
     return Status::Ok();
   }
 

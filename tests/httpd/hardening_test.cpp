@@ -424,7 +424,10 @@ TEST_F(HardeningTest, when_a_request_has_both_content_length_and_transfer_encodi
   Running srv(Stores(), Options());
   for (const std::string framing :
        {"Content-Length: 5\r\nTransfer-Encoding: chunked\r\n", "Transfer-Encoding: chunked\r\nContent-Length: 5\r\n",
-        "Transfer-Encoding: gzip, chunked\r\n", "Content-Length: 5\r\nContent-Length: 6\r\n"}) {
+        "Transfer-Encoding: gzip, chunked\r\n", "Content-Length: 5\r\nContent-Length: 6\r\n",
+        // Lengths httplib cannot parse (it read them as 0, leaving the body as the next request).
+        "Content-Length: abc\r\n", "Content-Length: -1\r\n", "Content-Length: +5\r\n",
+        "Content-Length: 18446744073709551615\r\n"}) {
     SCOPED_TRACE(framing);
     const int fd = Connect(srv.port());
     ASSERT_GE(fd, 0);
@@ -537,6 +540,38 @@ TEST_F(HardeningTest, when_one_address_floods_the_connection_cap_then_healthz_an
   EXPECT_EQ(more.rfind("HTTP/1.1 503", 0), 0u) << more;
   EXPECT_LT(Since(t), 2.0);
   for (int fd : flood) close(fd);
+}
+
+// The default per-address cap is half the threads: 60 unfinished requests from one address (more
+// than the 8 threads, under the connection cap of 4 x threads) hold 4 threads, and a request from
+// another address is answered at once (with half the connection cap, one address took every thread
+// and the other waited for the read timeout).
+TEST_F(HardeningTest, when_one_address_sends_more_slow_requests_than_threads_then_another_is_served_at_once) {
+  ServerOptions o = Options();
+  o.threads = 8;
+  Running srv(Stores(), o);
+  std::vector<int> flood;
+  for (int i = 0; i < 60; ++i) {
+    const int fd = Connect(srv.port(), "127.0.0.1");
+    ASSERT_GE(fd, 0);
+    SendAll(fd, "POST /api/v1/cubes/l1448/roi HTTP/1.1\r\nHost: x\r\nContent-Length: 2000000\r\n\r\n{");
+    flood.push_back(fd);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto t = Clock::now();
+  const int fd = Connect(srv.port(), "127.0.0.2");
+  ASSERT_GE(fd, 0);
+  SendAll(fd, "GET /api/v1/cubes HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  const std::string other = ReadAll(fd, 5);
+  close(fd);
+  EXPECT_EQ(other.rfind("HTTP/1.1 200", 0), 0u) << other.substr(0, 200);
+  EXPECT_LT(Since(t), 1.0);
+  const int mfd = Connect(srv.port(), "127.0.0.2");
+  SendAll(mfd, "GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  const std::string metrics = ReadAll(mfd, 2);
+  close(mfd);
+  EXPECT_EQ(Metric(metrics, "skybrick_connections_per_client_max"), 4);
+  for (int f : flood) close(f);
 }
 
 // The interposed accept(2) takes effect: every connection is seen by the guard (if httplib

@@ -61,6 +61,7 @@ class ServerTest : public ::testing::Test {
     so.port = 0;
     so.access_log = false;
     so.max_budget = 4 << 20;
+    so.max_connections_per_client = 64;  // the 32 clients of one test share an address
     auto s = Server::Create({*dir_ / "stores"}, so);
     ASSERT_TRUE(s.ok()) << s.status().message();
     server_ = s->release();
@@ -974,6 +975,7 @@ TEST(ServerDoor, when_clients_trickle_their_headers_then_they_are_cut_off_at_the
   ServerOptions so;
   so.threads = 4;
   so.request_deadline_ms = 1000;
+  so.max_connections_per_client = 100;  // the deadline under test, not the per-address cap
   SmallServer srv(so);
   const int port = srv.port();
   ASSERT_GT(port, 0);
