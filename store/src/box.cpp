@@ -63,7 +63,7 @@ bool ParseBound(const std::string& s, int64_t* out) {
 
 Result<Box3> Box3::Parse(const std::string& text) {
   Index3 lo, hi;
-  std::string bad = "box '" + text + "' is not x0:x1,y0:y1,z0:z1 with integer bounds";
+  std::string bad = "box '" + text + "' is not x0:x1,y0:y1,z0:z1 with integer bounds (each within +-2^50)";
   size_t pos = 0;
   for (int a = 0; a < 3; ++a) {
     size_t comma = text.find(',', pos);
