@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Startup cost of commands that write no image (issue #14): `skybrick --help`, `info` and a
-# one-spectrum `roi` of the l1448 sample cube (53 values, level 0), each run 10 times; per command
+# Startup cost of commands that write no image (issue #14): `skybrick --help`, `info`, a
+# one-spectrum `roi` of the l1448 sample cube (53 values, level 0), and `ingest`: its start (an
+# input that does not exist: arguments parsed, the input looked up, a one-line error) and a whole
+# ingest of a 16^3 raw cube (writing loads OpenVDB, 35 ms of it), each run 10 times; per command
 # the median wall time, user+system CPU time and peak RSS (ru_maxrss, which counts the pages of
 # shared libraries the process touched), the shared objects it loaded (LD_DEBUG=files) and whether
 # OpenImageIO and OpenVDB were among them.
@@ -14,20 +16,25 @@ old=${2:-}
 work=$(mktemp -d /tmp/skybrick-startup.XXXXXX)
 trap 'rm -rf "$work"' EXIT
 "$new" ingest "$here/../data-samples/l1448_13co.fits" "$work/l1448.skyb" >/dev/null 2>&1
+python3 -c "import random, struct, sys; random.seed(1); sys.stdout.buffer.write(struct.pack('<4096f', *[random.random() for _ in range(4096)]))" >"$work/t16.raw"
 python3 - "$work" "$new" ${old:+"$old"} <<'PY'
 import os, statistics, subprocess, sys, time, glob
 work, bins = sys.argv[1], sys.argv[2:]
 store = os.path.join(work, "l1448.skyb")
 cmds = [("--help", ["--help"]), ("info", ["info", store]),
         ("roi, one spectrum", ["roi", store, "--box", "52:53,52:53,0:53", "--level", "0",
-                               "--format", "f32", "-o", os.path.join(work, "spec.f32")])]
+                               "--format", "f32", "-o", os.path.join(work, "spec.f32")]),
+        ("ingest, its start (missing input)", ["ingest", os.path.join(work, "missing.raw"), os.path.join(work, "m.skyb"),
+                                               "--dims", "16,16,16"]),
+        ("ingest, 16^3 raw cube", ["ingest", os.path.join(work, "t16.raw"), os.path.join(work, "t16.skyb"),
+                                   "--dims", "16,16,16", "--force"])]
 
 def run(argv, env=None):
     t0 = time.perf_counter()
     p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     _, status, ru = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t0
-    assert os.waitstatus_to_exitcode(status) == 0, argv
+    assert os.waitstatus_to_exitcode(status) == (1 if "missing.raw" in " ".join(argv) else 0), argv
     return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
 
 def objects(argv):
