@@ -224,52 +224,79 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
         } while (AllHidden(m, at));
         if (q + 4 > q1) break;
       }
+      // A run of groups not hidden, software-pipelined: the next group's loads are issued before
+      // this group's blends (a dependency chain through acc) run; a hidden group ends it.
       V4 cur = SampleFour(vals, row, plane, at).v;
-      if (__builtin_expect(BlankLanes(cur) != 0, 0)) {
-        for (int k = 0; k < 4; ++k)
-          if (cur[k] != cur[k]) {
-            const float f = fq[k];
-            cur[k] = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
-          }
-      }
-      int k = 0;
-      if (l.nearest) {
-        // The four table entries at once (a blank lane's is never read).
-        const V4 u = (cur - l.vmin) * l.scale;
-        const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
-                                    _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
-        const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
-        // The lanes that blend something: finite, their entry past the all-zero ones (blending
-        // (0, 0, 0, 0) adds exactly 0 and multiplies the transmittance by exactly 1). Under a
-        // window's lower bound most samples the majorant lets through are such: their blends, a
-        // dependency chain through the accumulator, are not done at all.
-        const __m128 curm = reinterpret_cast<__m128>(cur);
-        const int shows = _mm_movemask_ps(_mm_and_ps(
-            _mm_cmpord_ps(curm, curm),
-            _mm_castsi128_ps(_mm_cmpgt_epi32(reinterpret_cast<__m128i>(idx), _mm_set1_epi32(l.zero_upto)))));
-        if (shows == 0) {
-          k = 4;
-        } else {
-          // Blend as one multiply-add on (T, r, g, b): += T * (-alpha, alpha r, alpha g, alpha b).
-          __m128 acc4 = _mm_setr_ps(a[3], a[0], a[1], a[2]);
-          while (k < 4 && !finished) {
-            const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
-            if (shows >> k++ & 1) {
-              const V4 ev = reinterpret_cast<V4>(_mm_xor_ps(_mm_loadu_ps(e), sign));
-              const V4 tv = reinterpret_cast<V4>(_mm_shuffle_ps(acc4, acc4, 0));
-              acc4 = reinterpret_cast<__m128>(reinterpret_cast<V4>(acc4) + tv * ev);
-              finished = _mm_comilt_ss(acc4, term);
-            }
-          }
-          const V4 out = reinterpret_cast<V4>(acc4);
-          a[3] = out[0], a[0] = out[1], a[1] = out[2], a[2] = out[3];
+      for (;;) {
+        const bool more = q + 8 <= q1;
+        bool next_shown = false;
+        V4 nxt = cur;
+        if (more) {
+          const Pos an = PosFour(bx, by, bz, sx, sy, sz, fq + 4);
+          next_shown = !(test && AllHidden(m, an));
+          if (next_shown) nxt = SampleFour(vals, row, plane, an).v;
         }
-      } else {
-        while (k < 4 && !finished) finished = step(cur[k++]);
+        if (__builtin_expect(BlankLanes(cur) != 0, 0)) {
+          for (int k = 0; k < 4; ++k)
+            if (cur[k] != cur[k]) {
+              const float f = fq[k];
+              cur[k] = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
+            }
+        }
+        int k = 0;
+        if (l.nearest) {
+          // The four table entries at once (a blank lane's is never read).
+          const V4 u = (cur - l.vmin) * l.scale;
+          const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
+                                      _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
+          const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
+          // Whether some lane blends something: finite, its entry past the all-zero ones (blending
+          // (0, 0, 0, 0) adds exactly 0 and multiplies the transmittance by exactly 1). Under a
+          // window's lower bound most groups the majorant lets through blend nothing: their four
+          // blends, a dependency chain through the accumulator, are not done at all.
+          const __m128 curm = reinterpret_cast<__m128>(cur);
+          const int shows = _mm_movemask_ps(
+              _mm_and_ps(_mm_cmpord_ps(curm, curm),
+                         _mm_castsi128_ps(_mm_cmpgt_epi32(reinterpret_cast<__m128i>(idx),
+                                                          _mm_set1_epi32(l.zero_upto)))));
+          if (shows == 0) {
+            k = 4;
+          } else {
+            // Blend as one multiply-add on (T, r, g, b): += T * (-alpha, alpha r, alpha g, alpha
+            // b).
+            __m128 acc4 = _mm_setr_ps(a[3], a[0], a[1], a[2]);
+            // Every lane of such a group blends (an all-zero entry exactly as none): a branch per
+            // lane on its entry would be unpredictable.
+            while (k < 4 && !finished) {
+              const float v = cur[k];
+              const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
+              ++k;
+              if (v == v) {
+                const V4 ev = reinterpret_cast<V4>(_mm_xor_ps(_mm_loadu_ps(e), sign));
+                const V4 tv = reinterpret_cast<V4>(_mm_shuffle_ps(acc4, acc4, 0));
+                acc4 = reinterpret_cast<__m128>(reinterpret_cast<V4>(acc4) + tv * ev);
+                finished = _mm_comilt_ss(acc4, term);
+              }
+            }
+            const V4 out = reinterpret_cast<V4>(acc4);
+            a[3] = out[0], a[0] = out[1], a[1] = out[2], a[2] = out[3];
+          }
+        } else {
+          while (k < 4 && !finished) finished = step(cur[k++]);
+        }
+        q += k;  // the samples taken: all four, or up to the one that finished the ray
+        if (finished) break;
+        fq += 4;
+        if (!more) break;
+        if (!next_shown) {  // the next group is hidden: passed by, and back to the loop above
+          q += 4;
+          skipped += 4;
+          fq += 4;
+          break;
+        }
+        cur = nxt;
       }
-      q += k;  // the samples taken: all four, or up to the one that finished the ray
       if (finished) break;
-      fq += 4;
     }
   }
 #endif
