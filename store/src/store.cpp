@@ -164,21 +164,22 @@ class StoreImpl final : public Store {
     // later store's manifest rewritten as version 1 (checksum and identity removed, which would
     // let its metadata be edited) is damage at open, not at the first read of voxels.
     if (m_.store_uuid.empty()) {
-      const std::pair<const std::string, FileEntry>* probe = nullptr;
-      for (const auto& f : m_.files) {
+      const FileEntry* probe = nullptr;
+      int probe_level = 0;
+      Index3 probe_shard;
+      for (const auto& [rel, entry] : m_.files) {
         int level;
         long long sz, sx, sy;
         char tail;
-        if (std::sscanf(f.first.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) == 5 &&
-            (!probe || f.second.size < probe->second.size))
-          probe = &f;
+        if (std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) == 5 &&
+            (!probe || entry.size < probe->size)) {
+          probe = &entry;
+          probe_level = level;
+          probe_shard = {sx, sy, sz};
+        }
       }
       if (probe) {
-        int level;
-        long long sz, sx, sy;
-        char tail;
-        std::sscanf(probe->first.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail);
-        auto r = LoadShard(level, {sx, sy, sz}, probe->second);
+        auto r = LoadShard(probe_level, probe_shard, *probe);
         if (!r.ok()) return r.status();
       }
     }
