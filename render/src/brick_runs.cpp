@@ -17,6 +17,7 @@ RunSamples::RunSamples(BrickTable& table, const LevelRay& ray, const BrickRun& r
   const bool padded = table.PaddedInteriorAt(run.c);
   pb_ = padded ? table.GetPadded(e) : nullptr;
   pvals_ = pb_ ? pb_->values.data() : nullptr;
+  vis_ = pb_ && kernels ? table.GetVisible(e, *pb_) : nullptr;
   const Brick* brick = pvals_ ? nullptr : table.Get(e);
   vals_ = brick ? brick->values.data() : nullptr;
   nb_[0] = brick;

@@ -116,6 +116,16 @@ class RunSamples {
   }
   // The padded brick's majorant grid hiding cells at or below up_to; none (every sample taken)
   // without a padded brick or without `test`.
+  // The same with the run's visible voxel cells (composite, at the table's threshold, which
+  // up_to must be).
+  Majorant VisibleCellsOf(bool test, float up_to) const {
+    Majorant m = Cells(test, up_to);
+    if (test && vis_) {
+      m.vis = vis_;
+      m.vis_shift = Log2(table_.brick());
+    }
+    return m;
+  }
   Majorant Cells(bool test, float up_to) const {
     return pb_ && test ? Majorant{pb_->cell_max.data(), pb_->cells, Log2(pb_->cells), 1.f / kCell, up_to} : Majorant{};
   }
@@ -132,6 +142,7 @@ class RunSamples {
   const float* pvals_ = nullptr;  // the padded brick's values
   const float* vals_ = nullptr;   // the decoded brick's values (when not padded)
   const float* kv_ = nullptr;     // what the fast samples read
+  const uint32_t* vis_ = nullptr;  // the padded brick's visible cells (BrickTable::GetVisible)
   const Brick* nb_[8] = {};
   unsigned nb_known_ = 1;
   bool inside_crop_ = false;

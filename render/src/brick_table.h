@@ -44,6 +44,25 @@ struct PaddedBrick final : CacheEntry {
   }
 };
 
+// Which voxel cells of a padded brick a composite render at one transparency threshold can see: bit
+// i of word (k b + j) is set when some corner of cell (i, j, k) (voxels i..i+1, j..j+1, k..k+1 of
+// the padded brick: all a sample whose lower trilinear neighbour is voxel (i, j, k) reads) is above
+// `clear`. A sample in a cell whose bit is clear reads only values at or below `clear` (or blank)
+// and is transparent: the kernels pass it by. Finer than the majorant cells (kCell^3 voxels, 27
+// voxels read) and 32 times smaller than they are in floats, but made per threshold: kept in the
+// store's cache (one threshold per brick: the last), made again when a render's window moves.
+// For bricks of at most 32 voxels (one 32-bit word per row).
+struct VisibleCells final : CacheEntry {
+  float clear = 0;
+  int brick = 0;
+  std::vector<uint32_t> words;  // brick^2
+  size_t Bytes() const override { return words.size() * sizeof(uint32_t) + sizeof(VisibleCells); }
+};
+constexpr uint32_t kVisibleKind = 3;
+constexpr int kMaxVisibleBrick = 32;
+// Makes the visible cells of padded brick pb (brick b <= kMaxVisibleBrick) at threshold clear.
+std::shared_ptr<const VisibleCells> MakeVisibleCells(const PaddedBrick& pb, int brick, float clear);
+
 // The bound of every brick of one level (x fastest): the largest value its samples can read.
 struct LevelBounds final : CacheEntry {
   std::vector<float> bound;
@@ -217,6 +236,14 @@ class BrickTable {
   // Composite: bricks whose bound is at or below clear_up_to are invisible (MIP: -inf, none).
   // Also what the store decodes beside a brick it decodes: only the visible bricks.
   void SetClear(float clear_up_to) {
+    // Visible cells for composite renders that skip (a finite threshold) on bricks of up to 32.
+    vis_on_ = clear_up_to > -INFINITY && clear_up_to == clear_up_to && grid_.brick <= kMaxVisibleBrick;
+    vis_clear_ = clear_up_to;
+    if (vis_on_) {
+      vis_.resize(bound_.size());
+      vptr_ = std::vector<std::atomic<const uint32_t*>>(bound_.size());
+      vdone_ = std::vector<std::atomic<uint8_t>>(bound_.size());
+    }
     clear_.resize(bound_.size());
     for (size_t e = 0; e < bound_.size(); ++e) clear_[e] = bound_[e] == bound_[e] && bound_[e] <= clear_up_to;
     wanted_ = [this](Index3 bi) {
@@ -331,6 +358,28 @@ class BrickTable {
     }
     CountPadded(e);
     return pptr_[e].load(std::memory_order_relaxed);
+  }
+
+  // The visible cells of entry e (whose padded brick is pb) at SetClear's threshold; null when
+  // they are not used (MIP, no skipping, bricks over 32). Made once per render and brick, from the
+  // store's cache when it holds them for this threshold.
+  const uint32_t* GetVisible(size_t e, const PaddedBrick& pb) {
+    if (!vis_on_) return nullptr;
+    if (vdone_[e].load(std::memory_order_acquire)) return vptr_[e].load(std::memory_order_relaxed);
+    const Index3 bi = BrickOf(e);
+    std::lock_guard<std::mutex> lock(vis_mu_[e % kStripes]);
+    if (!vdone_[e].load(std::memory_order_relaxed)) {
+      const BrickKey key = store_.DerivedKey(kVisibleKind, level_, method_, bi);
+      auto have = std::static_pointer_cast<const VisibleCells>(store_.FindDerived(key));  // only ours
+      if (!have || !(have->clear == vis_clear_) || have->brick != grid_.brick) {
+        have = MakeVisibleCells(pb, grid_.brick, vis_clear_);
+        store_.KeepDerived(key, have);
+      }
+      vptr_[e].store(have->words.data(), std::memory_order_relaxed);
+      vis_[e] = std::move(have);
+      vdone_[e].store(1, std::memory_order_release);
+    }
+    return vptr_[e].load(std::memory_order_relaxed);
   }
 
   int64_t loaded() const { return loaded_.load(); }
@@ -532,6 +581,12 @@ class BrickTable {
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;
   std::function<bool(Index3)> wanted_;  // see SetClear
+  bool vis_on_ = false;  // see SetClear, GetVisible
+  float vis_clear_ = 0;
+  std::vector<std::shared_ptr<const VisibleCells>> vis_;
+  std::vector<std::atomic<const uint32_t*>> vptr_;
+  std::vector<std::atomic<uint8_t>> vdone_;
+  std::mutex vis_mu_[kStripes];
   std::atomic<int64_t> loaded_{0};
   std::atomic<int64_t> decoded_{0}, padded_made_{0};
   std::mutex err_mu_;

@@ -32,7 +32,7 @@ bool CompositeIntegrator::Integrate(RunSamples& samples, const BrickRun& run, co
         got += core_b - core_a;  // a blank brick: its samples away from its faces are all blank
       } else {
         // Cells whose majorant is transparent are not sampled.
-        got += CompositeRun(samples.KernelRun(), s_.lut, s_.termination, acc_, samples.Cells(s_.skip, s_.clear));
+        got += CompositeRun(samples.KernelRun(), s_.lut, s_.termination, acc_, samples.VisibleCellsOf(s_.skip, s_.clear));
         finished = acc_[3] < s_.termination;
       }
       k = core_b - 1;

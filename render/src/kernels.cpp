@@ -108,6 +108,22 @@ inline __attribute__((always_inline)) bool AllHidden(const Majorant& m, const Po
   return AllHidden(m, at, m.hidden_up_to);
 }
 
+// Whether all four samples at `at` lie in voxel cells that show nothing (m.vis set): a sample's
+// cell is its lower trilinear neighbour, found by truncating its (non-negative) coordinates as the
+// sampler does, so the test is exact.
+inline __attribute__((always_inline)) bool AllInvisible(const Majorant& m, const Pos& at) {
+  const I4 i0 = __builtin_convertvector(at.ux, I4), j0 = __builtin_convertvector(at.uy, I4),
+           k0 = __builtin_convertvector(at.uz, I4);
+  const I4 w = (k0 << m.vis_shift) | j0;
+  const uint32_t* v = m.vis;
+  return (((v[w[0]] >> i0[0]) | (v[w[1]] >> i0[1]) | (v[w[2]] >> i0[2]) | (v[w[3]] >> i0[3])) & 1) == 0;
+}
+
+// Composite's test: the visible cells when the run has them, else the majorant cells.
+inline __attribute__((always_inline)) bool GroupHidden(const Majorant& m, const Pos& at) {
+  return m.vis ? AllInvisible(m, at) : AllHidden(m, at);
+}
+
 // The largest of v's four lanes (none NaN).
 inline float MaxLane(V4 v) {
   const __m128 x = reinterpret_cast<__m128>(v);
@@ -214,14 +230,14 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
       Pos at = PosFour(bx, by, bz, sx, sy, sz, fq);
       // Groups of four in hidden cells are neither sampled nor blended: most groups, under a
       // window's lower bound, so this loop is kept short.
-      if (test && AllHidden(m, at)) {
+      if (test && GroupHidden(m, at)) {
         do {
           q += 4;
           skipped += 4;
           fq += 4;
           if (q + 4 > q1) break;
           at = PosFour(bx, by, bz, sx, sy, sz, fq);
-        } while (AllHidden(m, at));
+        } while (GroupHidden(m, at));
         if (q + 4 > q1) break;
       }
       // A run of groups not hidden, software-pipelined: the next group's loads are issued before
@@ -233,7 +249,7 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
         V4 nxt = cur;
         if (more) {
           const Pos an = PosFour(bx, by, bz, sx, sy, sz, fq + 4);
-          next_shown = !(test && AllHidden(m, an));
+          next_shown = !(test && GroupHidden(m, an));
           if (next_shown) nxt = SampleFour(vals, row, plane, an).v;
         }
         if (__builtin_expect(BlankLanes(cur) != 0, 0)) {

@@ -34,6 +34,10 @@ struct Majorant {
   int shift = 0;       // log2(cells)
   float inv_edge = 0;  // 1 / edge, a power of two
   float hidden_up_to = -INFINITY;
+  // Composite only (hidden_up_to fixed for the render): the run's visible voxel cells
+  // (VisibleCells' words, rows of 1 << vis_shift cells), tested instead of cell_max when set.
+  const uint32_t* vis = nullptr;
+  int vis_shift = 0;
   // Whether the cell of local coordinates u (all >= 0) is at or below up_to (hidden_up_to: hidden).
   bool Hidden(float ux, float uy, float uz, float up_to) const {
     const int cx = static_cast<int>(ux * inv_edge), cy = static_cast<int>(uy * inv_edge),

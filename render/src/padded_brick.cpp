@@ -43,6 +43,33 @@ void ComputeMajorant(PaddedBrick* out, int brick) {
   }
 }
 
+std::shared_ptr<const VisibleCells> MakeVisibleCells(const PaddedBrick& pb, int brick, float clear) {
+  const int b = brick, p = b + 1;
+  auto out = std::make_shared<VisibleCells>();
+  out->clear = clear;
+  out->brick = b;
+  out->words.assign(static_cast<size_t>(b) * b, 0u);
+  // Per row (y, z) of the padded brick: bit i set when voxel i or i + 1 is above clear (b + 1
+  // values, so bits 0 .. b - 1); then a cell row ORs the rows (j, k), (j + 1, k), (j, k + 1) and
+  // (j + 1, k + 1). NaN compares false: blank voxels show nothing.
+  std::vector<uint32_t> rows(static_cast<size_t>(p) * p);
+  const float* v = pb.values.data();
+  for (int z = 0; z <= b; ++z)
+    for (int y = 0; y <= b; ++y) {
+      const float* r = v + (static_cast<size_t>(z) * p + y) * p;
+      uint64_t above = 0;
+      for (int i = 0; i <= b; ++i) above |= static_cast<uint64_t>(r[i] > clear) << i;
+      rows[static_cast<size_t>(z) * p + y] = static_cast<uint32_t>((above | (above >> 1)) & ((uint64_t{1} << b) - 1));
+    }
+  for (int k = 0; k < b; ++k)
+    for (int j = 0; j < b; ++j) {
+      const uint32_t* r0 = &rows[static_cast<size_t>(k) * p + j];
+      const uint32_t* r1 = r0 + p;
+      out->words[static_cast<size_t>(k) * b + j] = r0[0] | r0[1] | r1[0] | r1[1];
+    }
+  return out;
+}
+
 Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick) {
   const int b = brick;
   const size_t want = static_cast<size_t>(b) * b * b;

@@ -160,3 +160,47 @@ TEST(PaddedBricks, when_bricks_of_two_shards_are_asked_at_once_then_it_is_refuse
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+// The visible voxel cells of a padded brick against their definition, cell by cell: bit i of word
+// (k b + j) is set iff some corner (i..i+1, j..j+1, k..k+1) is above the threshold; NaN is never
+// above. Bricks of 8, 16 and 32 with blanks, extremes and values at the threshold itself.
+TEST(VisibleCells, when_made_then_each_bit_says_whether_some_corner_of_its_cell_is_above_the_threshold) {
+  std::mt19937 rng(7);
+  for (int b : {8, 16, 32}) {
+    const int p = b + 1;
+    detail::PaddedBrick pb;
+    pb.values.resize(static_cast<size_t>(p) * p * p);
+    std::uniform_real_distribution<float> u(-1.f, 1.f);
+    std::uniform_int_distribution<int> pick(0, 99);
+    for (auto& v : pb.values) {
+      const int r = pick(rng);
+      v = r < 5 ? std::nanf("") : r < 7 ? FLT_MAX : r < 9 ? -FLT_MAX : r < 11 ? 0.25f : r < 12 ? FLT_TRUE_MIN : u(rng);
+    }
+    for (float clear : {0.25f, -2.f, 0.99f, FLT_MAX, -FLT_MAX, 0.f}) {
+      auto vis = detail::MakeVisibleCells(pb, b, clear);
+      ASSERT_EQ(vis->words.size(), static_cast<size_t>(b) * b);
+      EXPECT_EQ(vis->clear, clear);
+      int64_t shown = 0;
+      for (int k = 0; k < b; ++k)
+        for (int j = 0; j < b; ++j)
+          for (int i = 0; i < b; ++i) {
+            bool above = false;
+            for (int m = 0; m < 8; ++m) {
+              const float v = pb.values[(static_cast<size_t>(k + (m >> 2)) * p + j + ((m >> 1) & 1)) * p + i + (m & 1)];
+              above |= v > clear;
+            }
+            const bool bit = (vis->words[static_cast<size_t>(k) * b + j] >> i) & 1;
+            ASSERT_EQ(bit, above) << "b " << b << " clear " << clear << " cell " << i << "," << j << "," << k;
+            shown += bit;
+          }
+      if (clear == FLT_MAX) EXPECT_EQ(shown, 0);
+      if (clear == 0.25f) EXPECT_GT(shown, 0);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace skybrick

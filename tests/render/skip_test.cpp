@@ -386,3 +386,46 @@ TEST(RenderTransfer, when_asked_for_the_bounds_of_t_0_and_t_1_then_they_are_the_
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+// Composite renders keep each padded brick's visible voxel cells for their threshold in the
+// store's cache. Moving the window back and forth between renders of one store must give, bit for
+// bit, the image a store opened afresh gives for that window (no cell kept for another threshold
+// is ever used), and what is kept is one entry per brick and threshold kind.
+TEST(RenderSkip, when_the_window_moves_between_renders_then_each_image_equals_a_fresh_stores) {
+  TempDir t;
+  Cube c = testing::MakeCube({48, 40, 36}, 11);
+  for (int z = 8; z < 20; ++z)
+    for (int y = 10; y < 30; ++y)
+      for (int x = 5; x < 22; ++x) c.at(x, y, z) += 3.f;
+  auto s = testing::IngestAndOpen(t.path(), c);
+  ASSERT_TRUE(s);
+  auto request = [](double vmin) {
+    RenderRequest r;
+    r.camera.width = 64;
+    r.camera.height = 40;
+    r.step = 0.5;
+    r.tf.vmin = vmin;
+    r.tf.vmax = 4;
+    r.tf.opacity = {{0, 0}, {1, 0.2}};
+    return r;
+  };
+  int differing_pairs = 0;
+  Image previous;
+  for (double vmin : {0.9, 0.2, 0.9, 2.5, -0.5, 0.2}) {
+    auto a = Render(*s, request(vmin), nullptr);
+    auto fresh = Store::Open(s->path());
+    ASSERT_TRUE(a.ok() && fresh.ok());
+    auto b = Render(**fresh, request(vmin), nullptr);
+    ASSERT_TRUE(b.ok());
+    EXPECT_TRUE(a->rgba == b->rgba) << "vmin " << vmin;
+    differing_pairs += !previous.rgba.empty() && previous.rgba != a->rgba;
+    previous = *a;
+  }
+  EXPECT_EQ(differing_pairs, 5);  // every move of the window changes the image
+}
+
+}  // namespace
+}  // namespace skybrick
