@@ -47,6 +47,9 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+// The largest request body (a POST's JSON): 1 MiB.
+constexpr uint64_t kMaxRequestBody = 1 << 20;
+
 
 using detail::Cube;
 
@@ -689,7 +692,7 @@ class ServerImpl final : public Server {
     svr_.transport.keep_alive_ms = 5000;
     svr_.transport.write_deadline_ms = std::max(1, opt_.write_deadline_ms);
     svr_.transport.counters = &transport_counters_;
-    svr_.set_payload_max_length(1 << 20);
+    svr_.set_payload_max_length(kMaxRequestBody);
     svr_.set_tcp_nodelay(true);
     svr_.set_pre_routing_handler([this](const Req& req, Res& res) {
       start_ = std::chrono::steady_clock::now();
@@ -740,6 +743,14 @@ class ServerImpl final : public Server {
       if (!refuse.empty()) {
         conn.close_after = true;
         Reply(res, InvalidArgument(refuse));
+        return httplib::Server::HandlerResponse::Handled;
+      }
+      // A body larger than the server takes is refused at once (httplib would first wait for it,
+      // holding a thread for its read timeout).
+      if (req.has_header("Content-Length") && std::stoull(req.get_header_value("Content-Length")) > kMaxRequestBody) {
+        conn.close_after = true;
+        Reply(res, OutOfRange("the request body is larger than this server accepts (" + std::to_string(kMaxRequestBody) +
+                              " bytes)"));
         return httplib::Server::HandlerResponse::Handled;
       }
       if (!opt_.cors_origin.empty()) {

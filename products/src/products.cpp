@@ -406,6 +406,10 @@ Result<Plane> ReadPlane(const Store& store, int axis, int64_t index, int level, 
   }
   const Box3 box0(lo, hi);
   const Box3 boxL = LevelBoxFromLevel0(box0, level);
+  if (boxL.Volume() > kMaxMapVoxels)
+    return OutOfRange("the plane holds " + std::to_string(boxL.shape()[ua]) + " x " + std::to_string(boxL.shape()[va]) +
+                      " voxels at level " + std::to_string(level) + ", more than the " + std::to_string(kMaxMapVoxels) +
+                      " one request may; choose a coarser level or a smaller rect");
   Plane p;
   p.level = level;
   p.axis = axis;
@@ -438,6 +442,10 @@ Result<MomentMap> ReadMoment(const Store& store, const MomentRequest& req) {
   const Box3 box0({xy.inclusive_min().x, xy.inclusive_min().y, z0}, {xy.exclusive_max().x, xy.exclusive_max().y, z1});
   const Box3 boxL = LevelBoxFromLevel0(box0, req.level);
   const Index3 sh = boxL.shape(), lo = boxL.inclusive_min();
+  if (sh.x * sh.y > kMaxMapVoxels)
+    return OutOfRange("the moment map holds " + std::to_string(sh.x) + " x " + std::to_string(sh.y) + " pixels at level " +
+                      std::to_string(req.level) + ", more than the " + std::to_string(kMaxMapVoxels) +
+                      " one request may; choose a coarser level or a smaller box");
   // Spectral coordinate of each level channel (at the map's centre) and its width, shifted by
   // the middle one so that the second moment does not cancel catastrophically. A level channel
   // stands for the level-0 channels of its block clipped at the cube's edge (LevelChannelBlock):
@@ -593,6 +601,10 @@ Result<PvSlice> ReadPv(const Store& store, const PvRequest& req) {
   const int64_t ix1 = std::min<int64_t>(dl.x, static_cast<int64_t>(std::floor(bx1 - 0.5)) + 2);
   const int64_t iy1 = std::min<int64_t>(dl.y, static_cast<int64_t>(std::floor(by1 - 0.5)) + 2);
   const Box3 zL = LevelBoxFromLevel0(Box3({0, 0, z0}, {1, 1, z1}), req.level);
+  if (static_cast<int64_t>(pos.size()) * zL.shape().z > kMaxMapVoxels)
+    return OutOfRange("the PV slice holds " + std::to_string(pos.size()) + " x " + std::to_string(zL.shape().z) +
+                      " pixels at level " + std::to_string(req.level) + ", more than the " +
+                      std::to_string(kMaxMapVoxels) + " one request may; choose a coarser level or fewer channels");
   PvSlice out;
   out.level = req.level;
   out.width = static_cast<int>(pos.size());

@@ -1,5 +1,6 @@
 #include "image_codecs.h"
 
+#include <algorithm>
 #include <mutex>
 #include <string>
 
@@ -43,6 +44,15 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format, int
   // Bad formats are answered without loading anything.
   if (format != "png" && format != "jpeg" && format != "jpg" && format != "exr")
     return InvalidArgument("format '" + format + "' is not one of png jpeg exr");
+  // What the encoders can hold (libpng's default limit, JPEG's 16-bit sizes): refused before any
+  // work, as a request the server cannot answer in that format.
+  const int64_t side = std::max<int64_t>(img.width, img.height);
+  if (format == "png" && side > 1000000)
+    return OutOfRange("a PNG may be at most 1000000 pixels on a side; this image is " + std::to_string(img.width) + " x " +
+                      std::to_string(img.height) + ": ask for fits or npy, or a smaller region");
+  if ((format == "jpeg" || format == "jpg") && side > 65535)
+    return OutOfRange("a JPEG may be at most 65535 pixels on a side; this image is " + std::to_string(img.width) + " x " +
+                      std::to_string(img.height));
   const Codecs& codecs = LoadCodecs();
   if (!codecs.encode) return Internal(codecs.error);
   // PNG's alpha is straight, EXR's premultiplied; JPEG shows the colour over the background.

@@ -444,6 +444,26 @@ TEST_F(HardeningTest, when_a_request_has_both_content_length_and_transfer_encodi
   }
 }
 
+// A declared body over 1 MiB is refused at once with 413 and the connection closed (httplib first
+// waited its 10 s read timeout for it, holding a thread).
+TEST_F(HardeningTest, when_a_body_over_the_limit_is_declared_then_413_at_once_and_close) {
+  Running srv(Stores(), Options());
+  for (const char* length : {"1048577", "999999999999999999", "1099511627776"}) {
+    SCOPED_TRACE(length);
+    const int fd = Connect(srv.port());
+    ASSERT_GE(fd, 0);
+    const auto t = Clock::now();
+    SendAll(fd, std::string("POST /api/v1/cubes/l1448/roi HTTP/1.1\r\nHost: x\r\nContent-Length: ") + length +
+                    "\r\n\r\n{");
+    bool closed = false;
+    const std::string out = ReadAll(fd, 5, &closed);
+    close(fd);
+    EXPECT_EQ(out.rfind("HTTP/1.1 413", 0), 0u) << out;
+    EXPECT_TRUE(closed);
+    EXPECT_LT(Since(t), 2.0);
+  }
+}
+
 // A GET (or HEAD, OPTIONS) with a body: httplib reads no body for these methods, so its bytes
 // would be parsed as the next request on the connection; behind HAProxy, which reuses the
 // connection for other clients, another client got that answer (hostile test, session 6: 16 of

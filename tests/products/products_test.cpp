@@ -13,6 +13,7 @@
 #include "skybrick/products/product.h"
 #include "skybrick/products/products.h"
 #include "skybrick/lod/world.h"
+#include "skybrick/render/render.h"
 #include "skybrick/store/pyramid.h"
 
 namespace skybrick {
@@ -61,33 +62,82 @@ TEST(Products, when_a_point_spectrum_is_read_then_it_is_the_column_and_reads_onl
   for (size_t k = 0; k < 23; ++k) EXPECT_TRUE(std::isnan(blank->value[k]));
 }
 
-// A spectrum spans at most kMaxSpectrumChannels channels at its level: one more is OutOfRange (413)
-// before anything is allocated or read; the same cube's spectrum at level 1 (half the channels) or
-// over a channel range is answered.
-TEST(Products, when_a_spectrum_spans_more_channels_than_allowed_then_it_is_out_of_range) {
-  TempDir t;
-  // A blank store of 1 x 1 x (2^22 + 2) voxels: a small store's manifest given those dims (its
-  // shards removed: a blank store stores none).
+// A blank store of the given dims: a small store's manifest given them (its shards removed: a blank
+// store stores none). Large dims cost nothing to make.
+std::shared_ptr<Store> BlankStore(const std::string& dir, Index3 dims) {
   Cube c;
   c.dims = {1, 1, 8};
   c.v.assign(8, std::nanf(""));
   std::string path;
   {
-    auto small = testing::IngestAndOpen(t.path(), c);
-    ASSERT_TRUE(small);
+    auto small = testing::IngestAndOpen(dir, c);
+    if (!small) return nullptr;
     path = small->path();
   }
   for (const auto& e : std::filesystem::directory_iterator(path))
     if (e.is_directory()) std::filesystem::remove_all(e.path());
-  testing::RewriteManifest(path, [](Manifest& m) {
-    m.dims = {1, 1, kMaxSpectrumChannels + 2};
+  testing::RewriteManifest(path, [&](Manifest& m) {
+    m.dims = dims;
     m.files.clear();
     m.levels.clear();
     for (int l = 0; l < LevelCount(m.dims, m.brick); ++l) m.levels.push_back({l, LevelDims(m.dims, l), 0});
   });
   auto opened = Store::Open(path);
-  ASSERT_TRUE(opened.ok()) << opened.status().message();
-  std::shared_ptr<Store> s = std::move(*opened);
+  EXPECT_TRUE(opened.ok()) << opened.status().message();
+  return opened.ok() ? std::shared_ptr<Store>(std::move(*opened)) : nullptr;
+}
+
+// 2-D products hold at most kMaxMapVoxels at their level: a plane, a moment map or a PV slice past
+// it is OutOfRange (413) before anything is allocated; a coarser level of the same cube is answered.
+TEST(Products, when_a_map_would_hold_more_than_allowed_then_it_is_out_of_range) {
+  TempDir t;
+  std::shared_ptr<Store> s = BlankStore(t.path(), {8193, 8192, 4});
+  ASSERT_TRUE(s);
+  auto pl = ReadPlane(*s, 2, 0, 0, Method::kMean, std::nullopt);
+  ASSERT_FALSE(pl.ok());
+  EXPECT_EQ(pl.status().code(), StatusCode::kOutOfRange);
+  EXPECT_EQ(pl.status().message(), "the plane holds 8193 x 8192 voxels at level 0, more than the 67108864 one request "
+                                   "may; choose a coarser level or a smaller rect");
+  pl = ReadPlane(*s, 2, 0, 1, Method::kMean, std::nullopt);
+  ASSERT_TRUE(pl.ok()) << pl.status().message();
+  EXPECT_EQ(pl->width, 4097);
+  MomentRequest mq;
+  auto mm = ReadMoment(*s, mq);
+  ASSERT_FALSE(mm.ok());
+  EXPECT_EQ(mm.status().code(), StatusCode::kOutOfRange);
+}
+
+// A render walks at most kMaxRenderBricks bricks of its crop: a forced level 0 of a cube past it is
+// OutOfRange (413) before its tables are made; the level the server picks itself is answered.
+TEST(Products, when_a_render_would_walk_more_bricks_than_allowed_then_it_is_out_of_range) {
+  TempDir t;
+  std::shared_ptr<Store> s = BlankStore(t.path(), {8192, 8192, 2048 + 32});  // more than 2^22 bricks of 32 or less
+  ASSERT_TRUE(s);
+  RenderRequest r;
+  r.camera.width = 32;
+  r.camera.height = 32;
+  r.level = 0;
+  auto img = Render(*s, r, nullptr);
+  ASSERT_FALSE(img.ok());
+  EXPECT_EQ(img.status().code(), StatusCode::kOutOfRange);
+  const int64_t b = s->manifest().brick;
+  const int64_t bricks = (8192 / b) * (8192 / b) * ((2048 + 32 + b - 1) / b);
+  EXPECT_NE(img.status().message().find("the crop spans " + std::to_string(bricks) +
+                                        " bricks at level 0, more than the 4194304"),
+            std::string::npos)
+      << img.status().message();
+  r.level = -1;
+  img = Render(*s, r, nullptr);
+  EXPECT_TRUE(img.ok()) << img.status().message();
+}
+
+// A spectrum spans at most kMaxSpectrumChannels channels at its level: one more is OutOfRange (413)
+// before anything is allocated or read; the same cube's spectrum at level 1 (half the channels) or
+// over a channel range is answered.
+TEST(Products, when_a_spectrum_spans_more_channels_than_allowed_then_it_is_out_of_range) {
+  TempDir t;
+  std::shared_ptr<Store> s = BlankStore(t.path(), {1, 1, kMaxSpectrumChannels + 2});
+  ASSERT_TRUE(s);
   SpectrumRequest q;
   auto sp = ReadSpectrum(*s, q);
   ASSERT_FALSE(sp.ok());

@@ -569,3 +569,29 @@ TEST(Render, when_the_same_image_is_encoded_a_second_later_then_every_format_giv
 
 }  // namespace
 }  // namespace skybrick
+
+namespace skybrick {
+namespace {
+
+// What the encoders cannot hold is refused before any work: a PNG over 1000000 pixels on a side
+// (libpng's limit: OpenImageIO failed with "Invalid IHDR data", a 500), a JPEG over 65535.
+TEST(RenderEncode, when_an_image_is_wider_than_its_format_allows_then_it_is_out_of_range) {
+  Image img;
+  img.width = 1000001;
+  img.height = 1;
+  img.rgba.assign(static_cast<size_t>(img.width) * 4, 0.5f);
+  auto png = EncodeImage(img, "png");
+  ASSERT_FALSE(png.ok());
+  EXPECT_EQ(png.status().code(), StatusCode::kOutOfRange);
+  EXPECT_EQ(png.status().message(), "a PNG may be at most 1000000 pixels on a side; this image is 1000001 x 1: ask for "
+                                    "fits or npy, or a smaller region");
+  img.width = 65536;
+  img.rgba.resize(static_cast<size_t>(img.width) * 4);
+  auto jpg = EncodeImage(img, "jpeg");
+  ASSERT_FALSE(jpg.ok());
+  EXPECT_EQ(jpg.status().code(), StatusCode::kOutOfRange);
+  EXPECT_TRUE(EncodeImage(img, "png").ok());
+}
+
+}  // namespace
+}  // namespace skybrick

@@ -30,9 +30,12 @@ ChannelBlock LevelChannelBlock(const Manifest& m, int level, int64_t k);
 enum class SpectrumStat { kMean, kSum, kMax };
 Result<SpectrumStat> ParseSpectrumStat(const std::string& s);  // mean sum max
 
-// The most channels one spectrum may span (at its level): 2^22, past any telescope's cube (MeerKAT
+// The most channels one spectrum may span (at its level): 2^20, past any telescope's cube (MeerKAT
 // and the SKA make tens of thousands); beyond it ReadSpectrum answers OutOfRange (HTTP 413).
-constexpr int64_t kMaxSpectrumChannels = int64_t{1} << 22;
+constexpr int64_t kMaxSpectrumChannels = int64_t{1} << 20;
+// The most voxels one 2-D product (a slice's plane, a moment map, a PV slice) may hold at its
+// level: 2^26 (an 8192 x 8192 plane, 256 MiB of floats); beyond it OutOfRange (HTTP 413).
+constexpr int64_t kMaxMapVoxels = int64_t{1} << 26;
 
 struct SpectrumRequest {
   // The footprint in x-y, level-0 voxels: a point (x, y), a box, or a circle (centre, radius;

@@ -15,6 +15,11 @@
 
 namespace skybrick {
 
+// The most bricks of its crop a render walks at its level (2^22: 128 Gi voxels at bricks of 32, a
+// level of half a terabyte); beyond it Render answers OutOfRange (HTTP 413).
+constexpr int64_t kMaxRenderBricks = int64_t{1} << 22;
+
+
 
 constexpr int kMaxImageSide = 8192;
 constexpr int64_t kMaxImagePixels = int64_t{4096} * 4096;
