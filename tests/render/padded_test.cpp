@@ -158,11 +158,6 @@ TEST(PaddedBricks, when_bricks_of_two_shards_are_asked_at_once_then_it_is_refuse
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
 }
 
-}  // namespace
-}  // namespace skybrick
-
-namespace skybrick {
-namespace {
 
 // The visible voxel cells of a padded brick against their definition, cell by cell: bit i of word
 // (k b + j) is set iff some corner (i..i+1, j..j+1, k..k+1) is above the threshold; NaN is never

@@ -567,11 +567,6 @@ TEST(Render, when_the_same_image_is_encoded_a_second_later_then_every_format_giv
   }
 }
 
-}  // namespace
-}  // namespace skybrick
-
-namespace skybrick {
-namespace {
 
 // What the encoders cannot hold is refused before any work: a PNG over 1000000 pixels on a side
 // (libpng's limit: OpenImageIO failed with "Invalid IHDR data", a 500), a JPEG over 65535.

@@ -262,11 +262,6 @@ TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
   EXPECT_EQ(s->cache_stats().entries, before.entries) << "nothing new decoded or derived";
 }
 
-}  // namespace
-}  // namespace skybrick
-
-namespace skybrick {
-namespace {
 
 TEST(RenderAlpha, when_a_composite_is_made_straight_then_colour_is_divided_by_alpha_and_shows_the_same) {
   Image img;
@@ -315,11 +310,6 @@ TEST(RenderAlpha, when_a_translucent_white_box_is_composited_then_straight_rgb_i
   EXPECT_NEAR(st.rgba[3], a, 1e-6f);
 }
 
-}  // namespace
-}  // namespace skybrick
-
-namespace skybrick {
-namespace {
 
 TEST(RenderCostModel, when_one_model_observes_then_only_it_moves_and_inside_the_dead_band_nothing_does) {
   RenderCostModels models;
@@ -355,11 +345,6 @@ TEST(RenderCostModel, when_renders_run_without_a_model_then_later_predictions_do
   EXPECT_EQ(PredictRenderMs(*s, r, 0, 0.5, 2)->ms, before);
 }
 
-}  // namespace
-}  // namespace skybrick
-
-namespace skybrick {
-namespace {
 
 TEST(RenderTransfer, when_asked_for_the_bounds_of_t_0_and_t_1_then_they_are_the_last_and_first_values_there) {
   const double inf = std::numeric_limits<double>::infinity();
@@ -384,11 +369,6 @@ TEST(RenderTransfer, when_asked_for_the_bounds_of_t_0_and_t_1_then_they_are_the_
   EXPECT_EQ(odd.ZeroUpTo(), -inf) << "no value is known to map to 0";
 }
 
-}  // namespace
-}  // namespace skybrick
-
-namespace skybrick {
-namespace {
 
 // Composite renders keep each padded brick's visible voxel cells for their threshold in the
 // store's cache. Moving the window back and forth between renders of one store must give, bit for
