@@ -50,7 +50,6 @@ namespace {
 // The largest request body (a POST's JSON): 1 MiB.
 constexpr uint64_t kMaxRequestBody = 1 << 20;
 
-
 using detail::Cube;
 
 json Dims(Index3 d) { return json::array({d.x, d.y, d.z}); }
@@ -715,7 +714,9 @@ class ServerImpl final : public Server {
           return n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR);
         }, std::chrono::milliseconds(50));
       }
-      const bool has_body = req.has_header("Content-Length") || req.has_header("Transfer-Encoding");
+      const bool has_length = req.has_header("Content-Length");
+      const std::string length = has_length ? req.get_header_value("Content-Length") : std::string();
+      const bool has_body = has_length || req.has_header("Transfer-Encoding");
       // Request smuggling's ingredients (RFC 9112 6.1, 6.3): both framings, a coding other than
       // chunked, or two lengths. Refused, and the connection closed: its framing is unknown.
       std::string refuse;
@@ -727,9 +728,7 @@ class ServerImpl final : public Server {
         refuse = "Transfer-Encoding other than a single 'chunked' is refused";
       else if (req.get_header_value_count("Content-Length") > 1)
         refuse = "a request with more than one Content-Length is refused";
-      else if (req.has_header("Content-Length") &&
-               (req.get_header_value("Content-Length").empty() || req.get_header_value("Content-Length").size() > 18 ||
-                req.get_header_value("Content-Length").find_first_not_of("0123456789") != std::string::npos))
+      else if (has_length && (length.empty() || length.size() > 18 || length.find_first_not_of("0123456789") != std::string::npos))
         // httplib reads a length it cannot parse as 0, leaving the body on the connection to be
         // parsed as the next request.
         refuse = "a Content-Length that is not a decimal number of at most 18 digits is refused";
@@ -747,7 +746,7 @@ class ServerImpl final : public Server {
       }
       // A body larger than the server takes is refused at once (httplib would first wait for it,
       // holding a thread for its read timeout).
-      if (req.has_header("Content-Length") && std::stoull(req.get_header_value("Content-Length")) > kMaxRequestBody) {
+      if (has_length && std::stoull(length) > kMaxRequestBody) {  // a decimal of at most 18 digits
         conn.close_after = true;
         Reply(res, OutOfRange("the request body is larger than this server accepts (" + std::to_string(kMaxRequestBody) +
                               " bytes)"));
@@ -813,22 +812,24 @@ class ServerImpl final : public Server {
     });
     svr_.set_exception_handler([this](const Req&, Res& res, std::exception_ptr ep) {
       std::string what = "unknown exception";
+      // A request whose work would not fit in memory (an allocation refused, or a buffer longer
+      // than a container can be) is told to ask for less; the server goes on.
+      const char* needs = nullptr;
       try {
         if (ep) std::rethrow_exception(ep);
       } catch (const std::bad_alloc&) {
-        // A request whose work would not fit in memory (an allocation refused): the server goes on.
-        Reply(res, ResourceExhausted("this request needs more memory than the server can give it; ask for "
-                                     "less (a smaller box, a coarser level, fewer channels)"));
-        return;
+        needs = "more memory than the server can give it";
       } catch (const std::length_error&) {
-        Reply(res, ResourceExhausted("this request needs a buffer larger than the server can make; ask for "
-                                     "less (a smaller box, a coarser level, fewer channels)"));
-        return;
+        needs = "a buffer larger than the server can make";
       } catch (const std::exception& e) {
         what = e.what();
       } catch (...) {
       }
-      Reply(res, Internal("internal error: " + what));
+      if (needs)
+        Reply(res, ResourceExhausted(std::string("this request needs ") + needs +
+                                     "; ask for less (a smaller box, a coarser level, fewer channels)"));
+      else
+        Reply(res, Internal("internal error: " + what));
     });
     svr_.set_error_handler([this](const Req& req, Res& res) {
       // httplib refuses some Range headers itself (416) before any route: never let it apply them.

@@ -43,6 +43,16 @@ std::atomic<uint64_t> g_store_counter{1};
 
 int GridIndex(Method m) { return m == Method::kData ? 0 : (m == Method::kMax ? 1 : 2); }
 
+// A store-relative path of the shard form (L<level>/z<z>/x<x>_y<y>.vd?) as its level and shard
+// index; false for any other file (the manifest's other entries). Not checked against the grid.
+bool ParseShardRel(const std::string& rel, int* level, Index3* shard) {
+  long long sz, sx, sy;
+  char tail;
+  if (std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", level, &sz, &sx, &sy, &tail) != 5) return false;
+  *shard = {sx, sy, sz};
+  return true;
+}
+
 std::string Hex32(uint32_t v) {
   char buf[16];
   std::snprintf(buf, sizeof buf, "%08x", v);
@@ -126,18 +136,21 @@ class StoreImpl final : public Store {
     if (m_.format_version >= 2 && m_.store_uuid.empty())
       return DataLoss("manifest.json of format version " + std::to_string(m_.format_version) +
                       " has no store_uuid");
+    // A version 1 manifest has its smallest shard probed below.
+    const FileEntry* probe = nullptr;
+    int probe_level = 0;
+    Index3 probe_shard;
     for (const auto& [rel, entry] : m_.files) {
       int level;
-      long long sz, sx, sy;
-      char tail;
-      if (std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) != 5)
-        continue;
-      if (level < 0 || level >= m_.level_count() || ShardPath(level, {sx, sy, sz}) != rel ||
-          !Box3::FromDims(grids_[static_cast<size_t>(level)].ShardCount()).Contains(Index3{sx, sy, sz}))
+      Index3 s;
+      if (!ParseShardRel(rel, &level, &s)) continue;
+      if (level < 0 || level >= m_.level_count() || ShardPath(level, s) != rel ||
+          !Box3::FromDims(grids_[static_cast<size_t>(level)].ShardCount()).Contains(s))
         return DataLoss("manifest lists an unexpected file " + rel);
-      const int64_t linear = grids_[static_cast<size_t>(level)].ShardLinear({sx, sy, sz});
+      const int64_t linear = grids_[static_cast<size_t>(level)].ShardLinear(s);
       present_[static_cast<size_t>(level)][linear] = &entry;
       slots_[static_cast<size_t>(level)][linear] = std::make_unique<ShardSlot>();
+      if (!probe || entry.size < probe->size) probe = &entry, probe_level = level, probe_shard = s;
     }
     for (const auto& [rel, entry] : m_.files) {
       auto size = opt_.source->Size(rel);
@@ -153,35 +166,17 @@ class StoreImpl final : public Store {
     SKYBRICK_RETURN_IF_ERROR(CheckUnlisted(/*all=*/nullptr));
     // Each level's count of stored shards against the files listed for it (a shard deleted with its
     // entry, the manifest re-checksummed, leaves the count behind).
-    std::vector<int64_t> listed(m_.levels.size(), 0);
-    for (size_t l = 0; l < present_.size(); ++l) listed[l] = static_cast<int64_t>(present_[l].size());
     for (size_t l = 0; l < m_.levels.size(); ++l)
-      if (listed[l] != m_.levels[l].shards_stored)
-        return DataLoss("manifest.json lists " + std::to_string(listed[l]) + " shard files for level " +
+      if (static_cast<int64_t>(present_[l].size()) != m_.levels[l].shards_stored)
+        return DataLoss("manifest.json lists " + std::to_string(present_[l].size()) + " shard files for level " +
                         std::to_string(l) + ", but its levels entry says " +
                         std::to_string(m_.levels[l].shards_stored) + " are stored");
     // A version 1 manifest: one shard (the smallest) is read, verified and parsed now, so that a
     // later store's manifest rewritten as version 1 (checksum and identity removed, which would
     // let its metadata be edited) is damage at open, not at the first read of voxels.
-    if (m_.store_uuid.empty()) {
-      const FileEntry* probe = nullptr;
-      int probe_level = 0;
-      Index3 probe_shard;
-      for (const auto& [rel, entry] : m_.files) {
-        int level;
-        long long sz, sx, sy;
-        char tail;
-        if (std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) == 5 &&
-            (!probe || entry.size < probe->size)) {
-          probe = &entry;
-          probe_level = level;
-          probe_shard = {sx, sy, sz};
-        }
-      }
-      if (probe) {
-        auto r = LoadShard(probe_level, probe_shard, *probe);
-        if (!r.ok()) return r.status();
-      }
+    if (m_.store_uuid.empty() && probe) {
+      auto r = LoadShard(probe_level, probe_shard, *probe);
+      if (!r.ok()) return r.status();
     }
     return Status::Ok();
   }
@@ -228,11 +223,10 @@ class StoreImpl final : public Store {
     std::vector<std::string> found(files.size());
     tbb::parallel_for(size_t{0}, files.size(), [&](size_t i) {
       int level;
-      long long sz, sx, sy;
-      char tail;
+      Index3 s;
       const std::string& rel = files[i].first;
-      if (std::sscanf(rel.c_str(), "L%d/z%lld/x%lld_y%lld.vd%c", &level, &sz, &sx, &sy, &tail) == 5) {
-        auto r = LoadShard(level, {sx, sy, sz}, *files[i].second);  // size, CRC, parse, identity
+      if (ParseShardRel(rel, &level, &s)) {
+        auto r = LoadShard(level, s, *files[i].second);  // size, CRC, parse, identity
         if (!r.ok()) found[i] = r.status().message();
       } else {
         ByteBuffer buf;
