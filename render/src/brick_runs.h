@@ -116,18 +116,18 @@ class RunSamples {
   }
   // The padded brick's majorant grid hiding cells at or below up_to; none (every sample taken)
   // without a padded brick or without `test`.
+  Majorant Cells(bool test, float up_to) const {
+    return pb_ && test ? Majorant{pb_->cell_max.data(), pb_->cells, Log2(pb_->cells), 1.f / kCell, up_to} : Majorant{};
+  }
   // The same with the run's visible voxel cells (composite, at the table's threshold, which
   // up_to must be).
   Majorant VisibleCellsOf(bool test, float up_to) const {
     Majorant m = Cells(test, up_to);
     if (test && vis_) {
       m.vis = vis_;
-      m.vis_shift = Log2(table_.brick());
+      m.vis_shift = table_.shift();
     }
     return m;
-  }
-  Majorant Cells(bool test, float up_to) const {
-    return pb_ && test ? Majorant{pb_->cell_max.data(), pb_->cells, Log2(pb_->cells), 1.f / kCell, up_to} : Majorant{};
   }
   // Sample k of the run outside the core, not the ray's last: its value (NaN: blank, nothing to
   // take). *counted is false when it was not taken: with `test`, its cell's majorant is at or

@@ -54,7 +54,6 @@ struct PaddedBrick final : CacheEntry {
 // For bricks of at most 32 voxels (one 32-bit word per row).
 struct VisibleCells final : CacheEntry {
   float clear = 0;
-  int brick = 0;
   std::vector<uint32_t> words;  // brick^2
   size_t Bytes() const override { return words.size() * sizeof(uint32_t) + sizeof(VisibleCells); }
 };
@@ -103,6 +102,19 @@ inline int Log2(int v) {
 // share one table.
 class BrickTable {
  public:
+  // The bricks (of edge b) a level box touches: [lo, hi) in brick indices.
+  static void BrickSpan(const Box3& crop_level, int64_t b, Index3* lo, Index3* hi) {
+    *lo = {crop_level.inclusive_min().x / b, crop_level.inclusive_min().y / b, crop_level.inclusive_min().z / b};
+    *hi = {(crop_level.exclusive_max().x - 1) / b + 1, (crop_level.exclusive_max().y - 1) / b + 1,
+           (crop_level.exclusive_max().z - 1) / b + 1};
+  }
+  // How many entries a table of that crop holds.
+  static int64_t BrickCount(const Box3& crop_level, int64_t b) {
+    Index3 lo, hi;
+    BrickSpan(crop_level, b, &lo, &hi);
+    return (hi.x - lo.x) * (hi.y - lo.y) * (hi.z - lo.z);
+  }
+
   BrickTable(const Store& store, int level, Method method, const Box3& crop_level)
       : store_(store), level_(level), method_(method) {
     const Manifest& m = store.manifest();
@@ -111,9 +123,7 @@ class BrickTable {
     const int b = m.brick;
     shift_ = Log2(b);  // bricks are powers of two (checked at ingest and in the manifest)
     mask_ = b - 1;
-    lo_ = {crop_level.inclusive_min().x / b, crop_level.inclusive_min().y / b, crop_level.inclusive_min().z / b};
-    hi_ = {(crop_level.exclusive_max().x - 1) / b + 1, (crop_level.exclusive_max().y - 1) / b + 1,
-           (crop_level.exclusive_max().z - 1) / b + 1};
+    BrickSpan(crop_level, b, &lo_, &hi_);
     n_ = {hi_.x - lo_.x, hi_.y - lo_.y, hi_.z - lo_.z};
     const size_t count = static_cast<size_t>(n_.Volume());
     bricks_.resize(count);
@@ -242,7 +252,6 @@ class BrickTable {
     if (vis_on_) {
       vis_.resize(bound_.size());
       vptr_ = std::vector<std::atomic<const uint32_t*>>(bound_.size());
-      vdone_ = std::vector<std::atomic<uint8_t>>(bound_.size());
     }
     clear_.resize(bound_.size());
     for (size_t e = 0; e < bound_.size(); ++e) clear_[e] = bound_[e] == bound_[e] && bound_[e] <= clear_up_to;
@@ -365,19 +374,17 @@ class BrickTable {
   // store's cache when it holds them for this threshold.
   const uint32_t* GetVisible(size_t e, const PaddedBrick& pb) {
     if (!vis_on_) return nullptr;
-    if (vdone_[e].load(std::memory_order_acquire)) return vptr_[e].load(std::memory_order_relaxed);
-    const Index3 bi = BrickOf(e);
+    if (const uint32_t* w = vptr_[e].load(std::memory_order_acquire)) return w;  // never null once made
     std::lock_guard<std::mutex> lock(vis_mu_[e % kStripes]);
-    if (!vdone_[e].load(std::memory_order_relaxed)) {
-      const BrickKey key = store_.DerivedKey(kVisibleKind, level_, method_, bi);
+    if (!vptr_[e].load(std::memory_order_relaxed)) {
+      const BrickKey key = store_.DerivedKey(kVisibleKind, level_, method_, BrickOf(e));
       auto have = std::static_pointer_cast<const VisibleCells>(store_.FindDerived(key));  // only ours
-      if (!have || !(have->clear == vis_clear_) || have->brick != grid_.brick) {
+      if (!have || !(have->clear == vis_clear_)) {
         have = MakeVisibleCells(pb, grid_.brick, vis_clear_);
         store_.KeepDerived(key, have);
       }
-      vptr_[e].store(have->words.data(), std::memory_order_relaxed);
       vis_[e] = std::move(have);
-      vdone_[e].store(1, std::memory_order_release);
+      vptr_[e].store(vis_[e]->words.data(), std::memory_order_release);
     }
     return vptr_[e].load(std::memory_order_relaxed);
   }
@@ -584,8 +591,7 @@ class BrickTable {
   bool vis_on_ = false;  // see SetClear, GetVisible
   float vis_clear_ = 0;
   std::vector<std::shared_ptr<const VisibleCells>> vis_;
-  std::vector<std::atomic<const uint32_t*>> vptr_;
-  std::vector<std::atomic<uint8_t>> vdone_;
+  std::vector<std::atomic<const uint32_t*>> vptr_;  // vis_[e]'s words; null until made
   std::mutex vis_mu_[kStripes];
   std::atomic<int64_t> loaded_{0};
   std::atomic<int64_t> decoded_{0}, padded_made_{0};

@@ -124,6 +124,52 @@ inline __attribute__((always_inline)) bool GroupHidden(const Majorant& m, const 
   return m.vis ? AllInvisible(m, at) : AllHidden(m, at);
 }
 
+// Blends the four samples `cur` (blank lanes NaN) front to back into a (r, g, b, transmittance)
+// through the table; returns the samples taken: four, or up to the one whose blend finished the ray
+// (*finished). `step` blends one sample where the table is not the nearest entry's.
+template <class Step>
+inline __attribute__((always_inline)) int BlendFour(V4 cur, const CompositeLut& l, float termination, float a[4],
+                                                   bool* finished, Step& step) {
+  int k = 0;
+  if (!l.nearest) {
+    while (k < 4 && !*finished) *finished = step(cur[k++]);
+    return k;
+  }
+  // The four table entries at once (a blank lane's is never read).
+  const V4 u = (cur - l.vmin) * l.scale;
+  const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
+                              _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
+  const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
+  // Whether some lane blends something: finite, its entry past the all-zero ones (blending
+  // (0, 0, 0, 0) adds exactly 0 and multiplies the transmittance by exactly 1). Under a window's
+  // lower bound most groups the majorant lets through blend nothing: their four blends, a
+  // dependency chain through the accumulator, are not done at all.
+  const __m128 curm = reinterpret_cast<__m128>(cur);
+  const int shows = _mm_movemask_ps(_mm_and_ps(
+      _mm_cmpord_ps(curm, curm),
+      _mm_castsi128_ps(_mm_cmpgt_epi32(reinterpret_cast<__m128i>(idx), _mm_set1_epi32(l.zero_upto)))));
+  if (shows == 0) return 4;
+  // Blend as one multiply-add on (T, r, g, b): += T * (-alpha, alpha r, alpha g, alpha b). Every
+  // lane blends (an all-zero entry exactly as none): a branch per lane on its entry would be
+  // unpredictable.
+  const __m128 sign = _mm_setr_ps(-0.0f, 0.0f, 0.0f, 0.0f), term = _mm_set_ss(termination);
+  __m128 acc4 = _mm_setr_ps(a[3], a[0], a[1], a[2]);
+  while (k < 4 && !*finished) {
+    const float v = cur[k];
+    const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
+    ++k;
+    if (v == v) {
+      const V4 ev = reinterpret_cast<V4>(_mm_xor_ps(_mm_loadu_ps(e), sign));
+      const V4 tv = reinterpret_cast<V4>(_mm_shuffle_ps(acc4, acc4, 0));
+      acc4 = reinterpret_cast<__m128>(reinterpret_cast<V4>(acc4) + tv * ev);
+      *finished = _mm_comilt_ss(acc4, term);
+    }
+  }
+  const V4 out = reinterpret_cast<V4>(acc4);
+  a[3] = out[0], a[0] = out[1], a[1] = out[2], a[2] = out[3];
+  return k;
+}
+
 // The largest of v's four lanes (none NaN).
 inline float MaxLane(V4 v) {
   const __m128 x = reinterpret_cast<__m128>(v);
@@ -225,7 +271,6 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
   if (q1 - q >= 4) {
     const float f0 = static_cast<float>(q);
     V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
-    const __m128 sign = _mm_setr_ps(-0.0f, 0.0f, 0.0f, 0.0f), term = _mm_set_ss(termination);
     while (q + 4 <= q1) {
       Pos at = PosFour(bx, by, bz, sx, sy, sz, fq);
       // Groups of four in hidden cells are neither sampled nor blended: most groups, under a
@@ -259,47 +304,7 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
               cur[k] = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
             }
         }
-        int k = 0;
-        if (l.nearest) {
-          // The four table entries at once (a blank lane's is never read).
-          const V4 u = (cur - l.vmin) * l.scale;
-          const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
-                                      _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
-          const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
-          // Whether some lane blends something: finite, its entry past the all-zero ones (blending
-          // (0, 0, 0, 0) adds exactly 0 and multiplies the transmittance by exactly 1). Under a
-          // window's lower bound most groups the majorant lets through blend nothing: their four
-          // blends, a dependency chain through the accumulator, are not done at all.
-          const __m128 curm = reinterpret_cast<__m128>(cur);
-          const int shows = _mm_movemask_ps(
-              _mm_and_ps(_mm_cmpord_ps(curm, curm),
-                         _mm_castsi128_ps(_mm_cmpgt_epi32(reinterpret_cast<__m128i>(idx),
-                                                          _mm_set1_epi32(l.zero_upto)))));
-          if (shows == 0) {
-            k = 4;
-          } else {
-            // Blend as one multiply-add on (T, r, g, b): += T * (-alpha, alpha r, alpha g, alpha
-            // b).
-            __m128 acc4 = _mm_setr_ps(a[3], a[0], a[1], a[2]);
-            // Every lane of such a group blends (an all-zero entry exactly as none): a branch per
-            // lane on its entry would be unpredictable.
-            while (k < 4 && !finished) {
-              const float v = cur[k];
-              const float* e = l.entries + static_cast<size_t>(idx[k]) * 4;
-              ++k;
-              if (v == v) {
-                const V4 ev = reinterpret_cast<V4>(_mm_xor_ps(_mm_loadu_ps(e), sign));
-                const V4 tv = reinterpret_cast<V4>(_mm_shuffle_ps(acc4, acc4, 0));
-                acc4 = reinterpret_cast<__m128>(reinterpret_cast<V4>(acc4) + tv * ev);
-                finished = _mm_comilt_ss(acc4, term);
-              }
-            }
-            const V4 out = reinterpret_cast<V4>(acc4);
-            a[3] = out[0], a[0] = out[1], a[1] = out[2], a[2] = out[3];
-          }
-        } else {
-          while (k < 4 && !finished) finished = step(cur[k++]);
-        }
+        const int k = BlendFour(cur, l, termination, a, &finished, step);
         q += k;  // the samples taken: all four, or up to the one that finished the ray
         if (finished) break;
         fq += 4;

@@ -47,7 +47,6 @@ std::shared_ptr<const VisibleCells> MakeVisibleCells(const PaddedBrick& pb, int 
   const int b = brick, p = b + 1;
   auto out = std::make_shared<VisibleCells>();
   out->clear = clear;
-  out->brick = b;
   out->words.assign(static_cast<size_t>(b) * b, 0u);
   // Per row (y, z) of the padded brick: bit i set when voxel i or i + 1 is above clear (b + 1
   // values, so bits 0 .. b - 1); then a cell row ORs the rows (j, k), (j + 1, k), (j, k + 1) and

@@ -141,17 +141,12 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const Method method = level == 0 ? Method::kData : req.method;
   const double f = std::ldexp(1.0, level);
   const Box3 crop_level = LevelBoxFromLevel0(crop, level);
-  {
-    // A render keeps a few dozen bytes per brick of its crop at its level: bounded, so that a
-    // forced fine level of a huge cube is refused, not allocated.
-    const int64_t b = m.brick;
-    const Index3 lo = crop_level.inclusive_min(), hi = crop_level.exclusive_max();
-    const int64_t bricks = ((hi.x - 1) / b - lo.x / b + 1) * ((hi.y - 1) / b - lo.y / b + 1) * ((hi.z - 1) / b - lo.z / b + 1);
-    if (bricks > kMaxRenderBricks)
-      return OutOfRange("the crop spans " + std::to_string(bricks) + " bricks at level " + std::to_string(level) +
-                        ", more than the " + std::to_string(kMaxRenderBricks) +
-                        " a render walks; choose a coarser level (or none: the server picks one) or a smaller crop");
-  }
+  // A render keeps a few dozen bytes per brick of its crop at its level: bounded, so that a forced
+  // fine level of a huge cube is refused, not allocated.
+  if (const int64_t bricks = BrickTable::BrickCount(crop_level, m.brick); bricks > kMaxRenderBricks)
+    return OutOfRange("the crop spans " + std::to_string(bricks) + " bricks at level " + std::to_string(level) +
+                      ", more than the " + std::to_string(kMaxRenderBricks) +
+                      " a render walks; choose a coarser level (or none: the server picks one) or a smaller crop");
   BrickTable table(store, level, method, crop_level);
   SKYBRICK_RETURN_IF_ERROR(table.LoadBounds());
   const TransferFunction& tf = req.tf;

@@ -19,8 +19,6 @@ namespace skybrick {
 // level of half a terabyte); beyond it Render answers OutOfRange (HTTP 413).
 constexpr int64_t kMaxRenderBricks = int64_t{1} << 22;
 
-
-
 constexpr int kMaxImageSide = 8192;
 constexpr int64_t kMaxImagePixels = int64_t{4096} * 4096;
 
