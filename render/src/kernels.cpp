@@ -324,7 +324,7 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
   while (!finished && q < q1) {
     const float f = static_cast<float>(q++);
     const float ux = bx + f * sx, uy = by + f * sy, uz = bz + f * sz;
-    if (test && m.Hidden(ux, uy, uz)) {
+    if (test && m.CellHidden(ux, uy, uz)) {
       ++skipped;
       continue;
     }

@@ -45,6 +45,15 @@ struct Majorant {
     return cell_max[(static_cast<size_t>(cz) * cells + cy) * cells + cx] <= up_to;
   }
   bool Hidden(float ux, float uy, float uz) const { return Hidden(ux, uy, uz, hidden_up_to); }
+  // Composite's one-sample test: the visible voxel cells when set (the cell is the sample's lower
+  // trilinear neighbour, truncated as the sampler truncates), else the majorant cells. The cells'
+  // words are what the four-sample test just read (in cache); the majorant grid, four times
+  // larger and read nowhere else, missed the cache on most runs' last samples.
+  bool CellHidden(float ux, float uy, float uz) const {
+    if (!vis) return Hidden(ux, uy, uz);
+    const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
+    return ((vis[(k0 << vis_shift) | j0] >> i0) & 1) == 0;
+  }
 };
 
 // The composite lookup table (see render.cpp): entry i = (alpha, alpha r, alpha g, alpha b) at
