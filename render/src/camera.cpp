@@ -1,5 +1,6 @@
 #include "skybrick/render/camera.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "skybrick/store/units.h"
@@ -91,6 +92,33 @@ void Camera::Ray(int i, int j, Vec3* origin, Vec3* direction) const {
     *origin = eye_;
     *direction = Normalize(forward_ + (right_ * u + true_up_ * v) * tan_half_);
   }
+}
+
+void Camera::PixelBounds(const Vec3& lo, const Vec3& hi, int* i0, int* i1, int* j0, int* j1) const {
+  *i0 = 0, *i1 = width_, *j0 = 0, *j1 = height_;
+  double pi_lo = INFINITY, pi_hi = -INFINITY, pj_lo = INFINITY, pj_hi = -INFINITY;
+  for (int m = 0; m < 8; ++m) {
+    const Vec3 x{(m & 1) ? hi.x : lo.x, (m & 2) ? hi.y : lo.y, (m & 4) ? hi.z : lo.z};
+    const Vec3 f = x - eye_;
+    double u, v;
+    if (ortho_ > 0) {
+      u = Dot(f, right_) / (0.5 * ortho_);
+      v = Dot(f, true_up_) / (0.5 * ortho_);
+    } else {
+      const double z = Dot(f, forward_);
+      if (!(z > 0)) return;  // behind the eye, or on its plane
+      u = Dot(f, right_) / (z * tan_half_);
+      v = Dot(f, true_up_) / (z * tan_half_);
+    }
+    // Ray's inverse: pixel i's centre has u = (2 (i + 0.5) / width - 1) aspect.
+    const double pi = (u / aspect_ + 1) * 0.5 * width_ - 0.5, pj = (1 - v) * 0.5 * height_ - 0.5;
+    if (!std::isfinite(pi) || !std::isfinite(pj)) return;
+    pi_lo = std::min(pi_lo, pi), pi_hi = std::max(pi_hi, pi);
+    pj_lo = std::min(pj_lo, pj), pj_hi = std::max(pj_hi, pj);
+  }
+  const auto clamp = [](double p, int n) { return static_cast<int>(std::min<double>(n, std::max(0.0, p))); };
+  *i0 = clamp(std::floor(pi_lo) - 1, width_), *i1 = clamp(std::ceil(pi_hi) + 2, width_);
+  *j0 = clamp(std::floor(pj_lo) - 1, height_), *j1 = clamp(std::ceil(pj_hi) + 2, height_);
 }
 
 double Camera::PixelSize(double distance) const {

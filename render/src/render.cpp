@@ -241,6 +241,14 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   mip_setup.skip = skip;
   mip_setup.saturated = mip_saturated;
   mip_setup.floor = skip ? FloatAtOrBelow(tf.ZeroUpTo()) : -INFINITY;
+  // Pixels whose rays cannot meet the crop are not started (they show the background).
+  int pi0, pi1, pj0, pj1;
+  const Index3 clo = crop.inclusive_min(), chi = crop.exclusive_max();
+  cam.PixelBounds(Vec3{static_cast<double>(clo.x) * scale.x, static_cast<double>(clo.y) * scale.y,
+                       static_cast<double>(clo.z) * scale.z},
+                  Vec3{static_cast<double>(chi.x) * scale.x, static_cast<double>(chi.y) * scale.y,
+                       static_cast<double>(chi.z) * scale.z},
+                  &pi0, &pi1, &pj0, &pj1);
   auto tiles = [&](auto make_integrator) {
     tbb::parallel_for(
         tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {
@@ -250,7 +258,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
             for (int i = r.cols().begin(); i != r.cols().end(); ++i) {
               auto integrator = make_integrator();
               detail::LevelRay ray;
-              if (start_ray(i, j, ray)) local_samples += detail::March(table, ray, integrator, skipped);
+              if (i >= pi0 && i < pi1 && j >= pj0 && j < pj1 && start_ray(i, j, ray)) local_samples += detail::March(table, ray, integrator, skipped);
               integrator.Finish(&img.rgba[(static_cast<size_t>(j) * img.width + i) * 4]);
             }
           }

@@ -10,6 +10,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
+#include "clip.h"  // render/src: the renderer's slab test
 #include "skybrick/render/camera.h"
 #include "skybrick/render/render.h"
 #include "skybrick/render/render_params.h"
@@ -190,6 +191,57 @@ TEST(Render, when_rays_cross_brick_faces_then_mip_equals_the_plain_trilinear_of_
         EXPECT_EQ(p[3], 1.f);
       }
     EXPECT_GT(hit, 300);
+  }
+}
+
+// The rectangle the renderer starts rays in: every pixel outside it misses the box (the slab
+// test on its ray), every pixel whose ray meets the box is inside it, and it is at most a few
+// pixels wider than those; the whole image when the eye is inside the box.
+TEST(Camera, when_a_box_is_projected_then_pixels_outside_its_bounds_miss_it_and_the_bounds_are_tight) {
+  const Box3 frame = Box3::FromDims({40, 30, 20});
+  const double lo[3] = {0, 0, 0}, hi[3] = {40, 30, 20};
+  struct View {
+    std::optional<Vec3> eye;
+    std::optional<double> ortho;
+    bool inside;
+  };
+  for (const View& v : {View{std::nullopt, std::nullopt, false}, View{Vec3{90, -70, 60}, std::nullopt, false},
+                        View{std::nullopt, 80.0, false}, View{Vec3{20, 15, 10}, std::nullopt, true}}) {
+    CameraParams p;
+    p.width = 97, p.height = 61;
+    p.eye = v.eye;
+    p.ortho = v.ortho;
+    if (v.inside) p.center = Vec3{30, 20, 12};
+    auto cam = Camera::Make(p, frame);
+    ASSERT_TRUE(cam.ok()) << cam.status().message();
+    int i0, i1, j0, j1;
+    cam->PixelBounds(Vec3{0, 0, 0}, Vec3{40, 30, 20}, &i0, &i1, &j0, &j1);
+    if (v.inside) {
+      EXPECT_EQ(i0, 0);
+      EXPECT_EQ(i1, 97);
+      EXPECT_EQ(j0, 0);
+      EXPECT_EQ(j1, 61);
+      continue;
+    }
+    int hit_i0 = 97, hit_i1 = 0, hit_j0 = 61, hit_j1 = 0;
+    for (int j = 0; j < 61; ++j)
+      for (int i = 0; i < 97; ++i) {
+        Vec3 o, d;
+        cam->Ray(i, j, &o, &d);
+        const double od[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z};
+        double t0, t1;
+        const bool hit = detail::Clip(od, dd, lo, hi, &t0, &t1);
+        if (!hit) continue;
+        EXPECT_TRUE(i >= i0 && i < i1 && j >= j0 && j < j1) << i << "," << j;
+        hit_i0 = std::min(hit_i0, i), hit_i1 = std::max(hit_i1, i + 1);
+        hit_j0 = std::min(hit_j0, j), hit_j1 = std::max(hit_j1, j + 1);
+      }
+    ASSERT_LT(hit_i0, hit_i1);
+    EXPECT_LE(hit_i0 - i0, 3);
+    EXPECT_LE(i1 - hit_i1, 3);
+    EXPECT_LE(hit_j0 - j0, 3);
+    EXPECT_LE(j1 - hit_j1, 3);
+    EXPECT_LT(i1 - i0, 97);  // the box does not fill the image: some pixels are not started
   }
 }
 

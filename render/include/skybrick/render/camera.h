@@ -57,6 +57,11 @@ class Camera {
   void Ray(int i, int j, Vec3* origin, Vec3* direction) const;
   // The size of one pixel's footprint at `distance` from the eye, in display units.
   double PixelSize(double distance) const;
+  // The pixels [*i0, *i1) x [*j0, *j1) outside which no ray meets the box [lo, hi] (display
+  // space): the box's corners projected, their bounding rectangle and a pixel more each side for
+  // rounding (a box is convex: its image is the hull of its corners' images). The whole image
+  // when a corner is not in front of the eye (perspective) or a value is not finite.
+  void PixelBounds(const Vec3& lo, const Vec3& hi, int* i0, int* i1, int* j0, int* j1) const;
 
   int width() const { return width_; }
   int height() const { return height_; }
