@@ -41,9 +41,23 @@ RunSamples::RunSamples(BrickTable& table, const LevelRay& ray, const BrickRun& r
   // the tight kernels.
   core_a_ = core_b_ = run.k1;
   if (!inside_crop_ || !kernels) return;
+  constexpr double kMargin = 1e-3;
+  // Most runs: both ends (so every sample: the coordinates are monotonic in q) inside the array,
+  // by the margin, which also covers the kernels' own rounding of the same coordinates.
+  {
+    const float n1 = static_cast<float>(run.k1 - 1 - kfirst_), lo = static_cast<float>(kMargin),
+                hi = static_cast<float>(fast_hi_ - kMargin);
+    const auto inside = [&](float a0, float s) {
+      const float a1 = a0 + n1 * s;
+      return std::min(a0, a1) >= lo && std::max(a0, a1) <= hi;
+    };
+    if (inside(bx_, sx_) && inside(by_, sy_) && inside(bz_, sz_)) {
+      core_a_ = kfirst_;
+      return;
+    }
+  }
   double lo_q = 0, hi_q = static_cast<double>(run.k1 - kfirst_);
   const float base[3] = {bx_, by_, bz_}, inc[3] = {sx_, sy_, sz_};
-  constexpr double kMargin = 1e-3;
   for (int a = 0; a < 3 && lo_q < hi_q; ++a) {
     const double lim_lo = kMargin, lim_hi = fast_hi_ - kMargin;
     if (inc[a] == 0) {
