@@ -82,13 +82,17 @@ float RunSamples::Sample(int64_t k, bool test, float hidden_up_to, bool* counted
   const float ux = bx_ + q * sx_, uy = by_ + q * sy_, uz = bz_ + q * sz_;
   if (inside_crop_ && ux >= 0 && uy >= 0 && uz >= 0 && ux < fast_hi_ && uy < fast_hi_ && uz < fast_hi_) {
     if (!kv_) return kNaN;  // a blank brick away from its faces
-    if (vis_ && test) {  // composite: the visible cells, at the table's threshold (= hidden_up_to)
+    // The visible cells when hidden_up_to is at or above their threshold (in cache; composite's
+    // is its threshold); then the majorant cells, when hidden_up_to is higher still (MIP).
+    const bool by_vis = vis_ && test && hidden_up_to >= table_.visible_threshold();
+    if (by_vis) {
       const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
       if (((vis_[(k0 << table_.shift()) | j0] >> i0) & 1) == 0) {
         *counted = false;
         return kNaN;
       }
-    } else if (pb_ && test) {
+    }
+    if (pb_ && test && !(by_vis && hidden_up_to == table_.visible_threshold())) {
       const int cx = static_cast<int>(ux) / kCell, cy = static_cast<int>(uy) / kCell, cz = static_cast<int>(uz) / kCell;
       if (pb_->cell_max[(static_cast<size_t>(cz) * pb_->cells + cy) * pb_->cells + cx] <= hidden_up_to) {
         *counted = false;

@@ -119,13 +119,14 @@ class RunSamples {
   Majorant Cells(bool test, float up_to) const {
     return pb_ && test ? Majorant{pb_->cell_max.data(), pb_->cells, Log2(pb_->cells), 1.f / kCell, up_to} : Majorant{};
   }
-  // The same with the run's visible voxel cells (composite, at the table's threshold, which
-  // up_to must be).
+  // The same with the run's visible voxel cells at the table's threshold (composite: up_to must
+  // be it; MIP: its floor).
   Majorant VisibleCellsOf(bool test, float up_to) const {
     Majorant m = Cells(test, up_to);
     if (test && vis_) {
       m.vis = vis_;
       m.vis_shift = table_.shift();
+      m.vis_up_to = table_.visible_threshold();
     }
     return m;
   }

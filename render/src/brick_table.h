@@ -55,6 +55,7 @@ struct PaddedBrick final : CacheEntry {
 struct VisibleCells final : CacheEntry {
   float clear = 0;
   std::vector<uint32_t> words;  // brick^2
+  bool sparse = false;          // at most half the cells are visible
   size_t Bytes() const override { return words.size() * sizeof(uint32_t) + sizeof(VisibleCells); }
 };
 constexpr uint32_t kVisibleKind = 3;
@@ -246,13 +247,6 @@ class BrickTable {
   // Composite: bricks whose bound is at or below clear_up_to are invisible (MIP: -inf, none).
   // Also what the store decodes beside a brick it decodes: only the visible bricks.
   void SetClear(float clear_up_to) {
-    // Visible cells for composite renders that skip (a finite threshold) on bricks of up to 32.
-    vis_on_ = clear_up_to > -INFINITY && clear_up_to == clear_up_to && grid_.brick <= kMaxVisibleBrick;
-    vis_clear_ = clear_up_to;
-    if (vis_on_) {
-      vis_.resize(bound_.size());
-      vptr_ = std::vector<std::atomic<const uint32_t*>>(bound_.size());
-    }
     clear_.resize(bound_.size());
     for (size_t e = 0; e < bound_.size(); ++e) clear_[e] = bound_[e] == bound_[e] && bound_[e] <= clear_up_to;
     wanted_ = [this](Index3 bi) {
@@ -263,6 +257,22 @@ class BrickTable {
     };
   }
   int brick() const { return grid_.brick; }
+  // Visible voxel cells (GetVisible) at `threshold`, for renders that skip (a finite threshold)
+  // on bricks of up to 32: composite's transparent bound, MIP's floor; with only_sparse, only
+  // for bricks where at most half the cells are visible (MIP tests them before its majorant
+  // cells: in a dense window a test that seldom hides anything). Call before rendering.
+  void UseVisibleCells(float threshold, bool only_sparse = false) {
+    vis_on_ = threshold > -INFINITY && threshold == threshold && grid_.brick <= kMaxVisibleBrick;
+    vis_clear_ = threshold;
+    vis_only_sparse_ = only_sparse;
+    if (vis_on_) {
+      vis_.resize(bound_.size());
+      vsparse_.assign(bound_.size(), 0);
+      vptr_ = std::vector<std::atomic<const uint32_t*>>(bound_.size());
+    }
+  }
+  // The threshold of the visible cells (UseVisibleCells).
+  float visible_threshold() const { return vis_clear_; }
 
   // The brick whose samples include continuous level point p, as table coordinates c (false
   // outside the table). Samples belong to the brick holding their lower trilinear neighbour
@@ -369,12 +379,19 @@ class BrickTable {
     return pptr_[e].load(std::memory_order_relaxed);
   }
 
-  // The visible cells of entry e (whose padded brick is pb) at SetClear's threshold; null when
-  // they are not used (MIP, no skipping, bricks over 32). Made once per render and brick, from the
-  // store's cache when it holds them for this threshold.
+  // The visible cells of entry e (whose padded brick is pb) at UseVisibleCells' threshold; null
+  // when they are not used (no skipping, bricks over 32, a dense brick with only_sparse). Made
+  // once per render and brick, from the store's cache when it holds them for this threshold.
   const uint32_t* GetVisible(size_t e, const PaddedBrick& pb) {
     if (!vis_on_) return nullptr;
-    if (const uint32_t* w = vptr_[e].load(std::memory_order_acquire)) return w;  // never null once made
+    const uint32_t* w = vptr_[e].load(std::memory_order_acquire);  // never null once made
+    if (!w) w = MakeVisible(e, pb);
+    return vis_only_sparse_ && !vsparse_[e] ? nullptr : w;
+  }
+
+ private:
+  // GetVisible's first call for entry e: the store's cells for this threshold, or new ones.
+  const uint32_t* MakeVisible(size_t e, const PaddedBrick& pb) {
     std::lock_guard<std::mutex> lock(vis_mu_[e % kStripes]);
     if (!vptr_[e].load(std::memory_order_relaxed)) {
       const BrickKey key = store_.DerivedKey(kVisibleKind, level_, method_, BrickOf(e));
@@ -383,12 +400,14 @@ class BrickTable {
         have = MakeVisibleCells(pb, grid_.brick, vis_clear_);
         store_.KeepDerived(key, have);
       }
+      vsparse_[e] = have->sparse;
       vis_[e] = std::move(have);
       vptr_[e].store(vis_[e]->words.data(), std::memory_order_release);
     }
     return vptr_[e].load(std::memory_order_relaxed);
   }
 
+ public:
   int64_t loaded() const { return loaded_.load(); }
   // Bricks decoded from the shards by this render (as padded bricks or as decoded ones).
   int64_t decoded() const { return decoded_.load(); }
@@ -588,9 +607,11 @@ class BrickTable {
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;
   std::function<bool(Index3)> wanted_;  // see SetClear
-  bool vis_on_ = false;  // see SetClear, GetVisible
+  bool vis_on_ = false;  // see UseVisibleCells, GetVisible
+  bool vis_only_sparse_ = false;
   float vis_clear_ = 0;
   std::vector<std::shared_ptr<const VisibleCells>> vis_;
+  std::vector<uint8_t> vsparse_;  // vis_[e]->sparse, beside the pointers (written before vptr_[e])
   std::vector<std::atomic<const uint32_t*>> vptr_;  // vis_[e]'s words; null until made
   std::mutex vis_mu_[kStripes];
   std::atomic<int64_t> loaded_{0};

@@ -77,7 +77,7 @@ bool MipIntegrator::Integrate(RunSamples& samples, const BrickRun& run, const Le
       } else {
         // Cells whose majorant cannot change the pixel are not sampled.
         int64_t n = 0;
-        const float m = MipRun(samples.KernelRun(), samples.Cells(s_.skip, HiddenUpTo()), &n, s_.floor);
+        const float m = MipRun(samples.KernelRun(), samples.VisibleCellsOf(s_.skip, HiddenUpTo()), &n, s_.floor);
         got += n;
         done = m != -INFINITY && Take(m);
       }

@@ -195,6 +195,7 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* t
   int64_t q = r.q0, skipped = 0;
   const Majorant m = mj;
   const bool test = m.cell_max != nullptr;
+  const bool vis = test && m.vis != nullptr;
   // The threshold rises with the run's own maximum: a cell at or below max(maximum, floor) cannot
   // change the pixel either (exact: every skipped sample is at or below a sample taken, or at or
   // below the floor once a finite sample is held).
@@ -206,7 +207,9 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* t
     V4 fq = {f0, f0 + 1, f0 + 2, f0 + 3};
     for (; q + 4 <= q1; q += 4, fq += 4) {
       const Pos at = PosFour(bx, by, bz, sx, sy, sz, fq);
-      if (test && AllHidden(m, at, up_to)) {
+      // The visible cells first (one bit a sample, in cache), valid once the threshold is at or
+      // above theirs; then the majorant cells at the threshold, which rises above it.
+      if (test && ((vis && up_to >= m.vis_up_to && AllInvisible(m, at)) || AllHidden(m, at, up_to))) {
         skipped += 4;
         continue;
       }
@@ -230,7 +233,7 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* t
   for (; q < q1; ++q) {
     const float f = static_cast<float>(q);
     const float ux = bx + f * sx, uy = by + f * sy, uz = bz + f * sz;
-    if (test && m.Hidden(ux, uy, uz, up_to)) {
+    if (test && ((vis && up_to >= m.vis_up_to && m.Invisible(ux, uy, uz)) || m.Hidden(ux, uy, uz, up_to))) {
       ++skipped;
       continue;
     }

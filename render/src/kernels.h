@@ -34,10 +34,13 @@ struct Majorant {
   int shift = 0;       // log2(cells)
   float inv_edge = 0;  // 1 / edge, a power of two
   float hidden_up_to = -INFINITY;
-  // Composite only (hidden_up_to fixed for the render): the run's visible voxel cells
-  // (VisibleCells' words, rows of 1 << vis_shift cells), tested instead of cell_max when set.
+  // The run's visible voxel cells (VisibleCells' words, rows of 1 << vis_shift cells) at
+  // threshold vis_up_to: a sample whose cell has no voxel above it reads nothing above it.
+  // Composite (vis_up_to = hidden_up_to, fixed for the render) tests them instead of cell_max;
+  // MIP tests them first once its threshold is at or above vis_up_to (its floor), then cell_max.
   const uint32_t* vis = nullptr;
   int vis_shift = 0;
+  float vis_up_to = INFINITY;
   // Whether the cell of local coordinates u (all >= 0) is at or below up_to (hidden_up_to: hidden).
   bool Hidden(float ux, float uy, float uz, float up_to) const {
     const int cx = static_cast<int>(ux * inv_edge), cy = static_cast<int>(uy * inv_edge),
@@ -51,6 +54,10 @@ struct Majorant {
   // larger and read nowhere else, missed the cache on most runs' last samples.
   bool CellHidden(float ux, float uy, float uz) const {
     if (!vis) return Hidden(ux, uy, uz);
+    return Invisible(ux, uy, uz);
+  }
+  // Whether the sample's cell has no voxel above vis_up_to (vis set).
+  bool Invisible(float ux, float uy, float uz) const {
     const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
     return ((vis[(k0 << vis_shift) | j0] >> i0) & 1) == 0;
   }

@@ -66,6 +66,9 @@ std::shared_ptr<const VisibleCells> MakeVisibleCells(const PaddedBrick& pb, int 
       const uint32_t* r1 = r0 + p;
       out->words[static_cast<size_t>(k) * b + j] = r0[0] | r0[1] | r1[0] | r1[1];
     }
+  int64_t shown = 0;
+  for (const uint32_t w : out->words) shown += __builtin_popcount(w);
+  out->sparse = shown * 2 <= static_cast<int64_t>(b) * b * b;
   return out;
 }
 

@@ -159,6 +159,10 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   const float mip_saturated = skip ? -FloatAtOrBelow(-tf.SaturatedFrom()) : INFINITY;
   if (!skip) table.ReadEverything();
   table.SetClear(mip ? -INFINITY : clear_f);
+  // MIP's floor: a cell whose voxels are all at or below it cannot raise a ray that holds a
+  // finite maximum (MipRun). With a linear ramp from vmin both are vmin: the same cells.
+  const float mip_floor = skip ? FloatAtOrBelow(tf.ZeroUpTo()) : -INFINITY;
+  table.UseVisibleCells(mip ? mip_floor : clear_f, mip);
   // The crop in level coordinates, exact (not rounded to level voxels).
   double blo[3], bhi[3];
   for (int a = 0; a < 3; ++a) {
@@ -240,7 +244,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   mip_setup.tf = &tf;
   mip_setup.skip = skip;
   mip_setup.saturated = mip_saturated;
-  mip_setup.floor = skip ? FloatAtOrBelow(tf.ZeroUpTo()) : -INFINITY;
+  mip_setup.floor = mip_floor;
   // Pixels whose rays cannot meet the crop are not started (they show the background).
   int pi0, pi1, pj0, pj1;
   const Index3 clo = crop.inclusive_min(), chi = crop.exclusive_max();

@@ -151,7 +151,7 @@ TEST(RenderSkip, when_mip_majorants_are_at_or_below_vmin_then_they_are_skipped_a
   EXPECT_EQ(nothing.without.samples, everything.without.samples);
   EXPECT_LT(nothing.with.samples, nothing.without.samples);
   EXPECT_LT(sparse.with.samples * 2, nothing.with.samples);
-  EXPECT_LT(everything.with.samples * 5, sparse.with.samples);
+  EXPECT_LT(everything.with.samples * 3, sparse.with.samples);
   // With everything at or below vmin a ray samples until its first finite value, then skips every
   // run after it: the bricks behind the cube's near faces are never read.
   EXPECT_LT(everything.with.samples, everything.without.samples / 20);
@@ -161,13 +161,19 @@ TEST(RenderSkip, when_mip_majorants_are_at_or_below_vmin_then_they_are_skipped_a
 }
 
 TEST(RenderSkip, when_a_mip_ray_meets_only_values_below_vmin_behind_blanks_then_it_shows_the_bottom_colour_not_the_background) {
+  // Zeros behind a blank front (x < 24, seen along +x), and a blank strip (y < 4) all through; then
+  // the zeros between blanks inside bricks (20 <= x < 28 in 8^3 bricks), so that a ray's last
+  // sample is blank too and only the kernels meet its finite values: until a ray holds one, no
+  // cell may be passed by, not even one whose voxels are all at or below the floor (the visible
+  // cells at vmin).
+  for (const bool between : {false, true}) {
+  SCOPED_TRACE(between ? "zeros between blanks" : "zeros behind blanks");
   TempDir t;
-  // Zeros behind a blank front half (x < 24, seen along +x), and a blank strip (y < 4) all through.
   Cube c{{48, 24, 24}, std::vector<float>(48 * 24 * 24, 0.f)};
   for (int z = 0; z < 24; ++z)
     for (int y = 0; y < 24; ++y)
       for (int x = 0; x < 48; ++x)
-        if (x < 24 || y < 4) c.at(x, y, z) = std::nanf("");
+        if ((between ? x < 20 || x >= 28 : x < 24) || y < 4) c.at(x, y, z) = std::nanf("");
   auto s = testing::IngestAndOpen(t.path(), c);
   ASSERT_TRUE(s);
   RenderRequest r;
@@ -209,6 +215,7 @@ TEST(RenderSkip, when_a_mip_ray_meets_only_values_below_vmin_behind_blanks_then_
   EXPECT_EQ(background, 4 * 24);
   EXPECT_EQ(shown, 20 * 24);
   EXPECT_LT(with.samples, without.samples);
+  }
 }
 
 TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
