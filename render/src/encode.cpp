@@ -11,7 +11,8 @@
 namespace skybrick {
 
 namespace {
-Result<std::string> EncodeImageWithOiio(const Image& img, const std::string& format, int png_level) {
+Result<std::string> EncodeImageWithOiio(const Image& img, const unsigned char* pixels8, const std::string& format,
+                                        int png_level) {
   std::string name;
   int channels = 4;
   OIIO::TypeDesc type = OIIO::TypeDesc::UINT8;
@@ -26,22 +27,10 @@ Result<std::string> EncodeImageWithOiio(const Image& img, const std::string& for
   } else {
     return InvalidArgument("format '" + format + "' is not one of png jpeg exr");
   }
-  // 8-bit formats are quantised here (round to nearest), so OpenImageIO only compresses.
-  const size_t n = static_cast<size_t>(img.width) * img.height;
-  std::vector<float> pixels;
-  std::vector<unsigned char> pixels8;
-  if (type == OIIO::TypeDesc::FLOAT) {
-    pixels.resize(n * channels);
-    for (size_t i = 0; i < n; ++i)
-      for (int c = 0; c < channels; ++c) pixels[i * channels + c] = img.rgba[i * 4 + c];
-  } else {
-    pixels8.resize(n * channels);
-    for (size_t i = 0; i < n; ++i)
-      for (int c = 0; c < channels; ++c) {
-        const float v = std::min(1.f, std::max(0.f, img.rgba[i * 4 + c]));
-        pixels8[i * channels + c] = static_cast<unsigned char>(v * 255.f + 0.5f);
-      }
-  }
+  // 8-bit formats come quantised (EncodeImage's Quantise8), so OpenImageIO only compresses; EXR
+  // takes the image's floats as they are.
+  if ((type == OIIO::TypeDesc::UINT8) != (pixels8 != nullptr))
+    return Internal("the image codecs module was handed the wrong pixels for " + format);
   std::vector<unsigned char> bytes;
   OIIO::Filesystem::IOVecOutput proxy(bytes);
   auto out = OIIO::ImageOutput::create(name);
@@ -55,13 +44,18 @@ Result<std::string> EncodeImageWithOiio(const Image& img, const std::string& for
   if (format == "jpeg" || format == "jpg") spec.attribute("Compression", "jpeg:92");
   if (format == "png") {
     spec.attribute("png:compressionLevel", std::min(9, std::max(0, png_level)));
-    // Fast encodes skip libpng's per-row filter search (PNG_FILTER_NONE = 0x08): measured on
-    // noise and on the real l1448 cube, unfiltered rows were also the smaller ones.
-    if (png_level <= 1) spec.attribute("png:filter", 0x08);
+    // One filter for every row, not libpng's per-row search over all five, which took half the
+    // encode (bench/RESULTS.md, session 9): fast encodes (products) none (PNG_FILTER_NONE = 0x08:
+    // measured on noise and on the real l1448 cube, unfiltered rows were also the smaller ones);
+    // renders the average of left and above (PNG_FILTER_AVG = 0x40): at level 6 a 1385 x 500
+    // render encodes in 10-28 ms instead of 20-41, within 0.5 % of the search's bytes for a dense
+    // window and 13-17 % more for a sparse one (14-20 kB).
+    spec.attribute("png:filter", png_level <= 1 ? 0x08 : 0x40);
   }
+  // The float image's rgba is 4 floats a pixel, as EXR's 4 channels.
   if (!out->set_ioproxy(&proxy) || !out->open(name, spec) ||
-      !(type == OIIO::TypeDesc::FLOAT ? out->write_image(OIIO::TypeDesc::FLOAT, pixels.data())
-                                      : out->write_image(OIIO::TypeDesc::UINT8, pixels8.data())) ||
+      !(pixels8 ? out->write_image(OIIO::TypeDesc::UINT8, pixels8)
+                : out->write_image(OIIO::TypeDesc::FLOAT, img.rgba.data())) ||
       !out->close())
     return Internal("OpenImageIO could not encode " + format + ": " + out->geterror());
   return std::string(bytes.begin(), bytes.end());
@@ -71,9 +65,14 @@ Result<std::string> EncodeImageWithOiio(const Image& img, const std::string& for
 }  // namespace skybrick
 
 extern "C" __attribute__((visibility("default"))) int SKYBRICK_IMAGE_CODECS_ENTRY(
-    const skybrick::Image* image, const char* format, int png_level, std::string* out, std::string* error) {
+    const skybrick::Image* image, const unsigned char* pixels8, int channels, const char* format, int png_level,
+    std::string* out, std::string* error) {
   try {
-    auto r = skybrick::EncodeImageWithOiio(*image, format, png_level);
+    if (pixels8 && channels != (std::string(format) == "png" ? 4 : 3)) {
+      *error = "the image codecs module was handed " + std::to_string(channels) + " channels for " + format;
+      return static_cast<int>(skybrick::StatusCode::kInternal);
+    }
+    auto r = skybrick::EncodeImageWithOiio(*image, pixels8, format, png_level);
     if (!r.ok()) {
       *error = r.status().message();
       return static_cast<int>(r.status().code());

@@ -1,5 +1,8 @@
 #include "image_codecs.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <mutex>
 #include <string>
@@ -40,6 +43,30 @@ const Codecs& LoadCodecs() {
 
 bool PreloadImageCodecs() { return LoadCodecs().encode != nullptr; }
 
+namespace detail {
+std::vector<unsigned char> Quantise8(const Image& img, bool png) {
+  const int channels = png ? 4 : 3;
+  const size_t n = static_cast<size_t>(img.width) * img.height;
+  std::vector<unsigned char> out(n * channels);
+  const bool straight = png && img.premultiplied;
+  // Rows in parallel: a 1385 x 500 render is 0.7 M pixels, a few ms on one core.
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, static_cast<size_t>(img.height), 16), [&](const auto& rows) {
+    for (size_t i = rows.begin() * img.width; i < rows.end() * img.width; ++i) {
+      const float* px = &img.rgba[i * 4];
+      unsigned char* o = &out[i * channels];
+      if (straight) {
+        float c[3];
+        StraightColour(px, img.background, c);
+        o[0] = To8(c[0]), o[1] = To8(c[1]), o[2] = To8(c[2]), o[3] = To8(px[3]);
+      } else {
+        for (int q = 0; q < channels; ++q) o[q] = To8(px[q]);
+      }
+    }
+  });
+  return out;
+}
+}  // namespace detail
+
 Result<std::string> EncodeImage(const Image& img, const std::string& format, int png_level) {
   // Bad formats are answered without loading anything.
   if (format != "png" && format != "jpeg" && format != "jpg" && format != "exr")
@@ -56,12 +83,16 @@ Result<std::string> EncodeImage(const Image& img, const std::string& format, int
   const Codecs& codecs = LoadCodecs();
   if (!codecs.encode) return Internal(codecs.error);
   // PNG's alpha is straight, EXR's premultiplied; JPEG shows the colour over the background.
-  Image converted;
-  if (format == "png" && img.premultiplied) converted = ToStraightAlpha(img);
-  else if (format == "exr") converted = ToPremultipliedAlpha(img);
-  const Image& src = converted.rgba.empty() ? img : converted;
   std::string out, error;
-  const int code = codecs.encode(&src, format.c_str(), png_level, &out, &error);
+  int code;
+  if (format == "exr") {
+    const Image converted = ToPremultipliedAlpha(img);
+    code = codecs.encode(&converted, nullptr, 4, format.c_str(), png_level, &out, &error);
+  } else {
+    const bool png = format == "png";
+    const std::vector<unsigned char> pixels = detail::Quantise8(img, png);
+    code = codecs.encode(&img, pixels.data(), png ? 4 : 3, format.c_str(), png_level, &out, &error);
+  }
   if (code != 0) return Status(static_cast<StatusCode>(code), error);
   return out;
 }

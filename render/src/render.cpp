@@ -12,6 +12,7 @@
 
 #include "brick_table.h"
 #include "clip.h"
+#include "image_codecs.h"
 #include "integrators.h"
 #include "skybrick/store/pyramid.h"
 
@@ -35,14 +36,7 @@ Image ToStraightAlpha(const Image& image) {
   Image out = image;
   out.premultiplied = false;
   if (!image.premultiplied) return out;
-  for (size_t i = 0; i + 3 < out.rgba.size(); i += 4) {
-    float* px = &out.rgba[i];
-    const float a = px[3];
-    for (int q = 0; q < 3; ++q) {
-      const float c = px[q] - (1 - a) * image.background[q];  // the premultiplied colour
-      px[q] = a > 0 ? std::min(1.f, std::max(0.f, c / a)) : image.background[q];
-    }
-  }
+  for (size_t i = 0; i + 3 < out.rgba.size(); i += 4) detail::StraightColour(&image.rgba[i], image.background, &out.rgba[i]);
   return out;
 }
 
@@ -172,7 +166,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   Image img;
   img.width = cam.width();
   img.height = cam.height();
-  img.rgba.assign(static_cast<size_t>(img.width) * img.height * 4, 0.f);
+  img.rgba.resize(static_cast<size_t>(img.width) * img.height * 4);  // every pixel is written below
   img.premultiplied = !mip;
   for (int q = 0; q < 3; ++q) img.background[q] = tf.background[q];
   std::atomic<int64_t> samples{0};

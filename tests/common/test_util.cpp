@@ -74,6 +74,69 @@ std::string IngestCube(const std::string& dir, const Cube& c, const std::string&
   return o.output;
 }
 
+std::vector<unsigned char> DecodePng8(const std::string& png, int* width, int* height, int* channels) {
+  const auto u32 = [&](size_t at) {
+    return (uint32_t{static_cast<unsigned char>(png[at])} << 24) | (uint32_t{static_cast<unsigned char>(png[at + 1])} << 16) |
+           (uint32_t{static_cast<unsigned char>(png[at + 2])} << 8) | uint32_t{static_cast<unsigned char>(png[at + 3])};
+  };
+  if (png.size() < 33 || png.compare(0, 8, "\x89PNG\r\n\x1a\n") != 0) {
+    ADD_FAILURE() << "not a PNG";
+    return {};
+  }
+  std::string idat;
+  int depth = 0, colour = -1, interlace = 0;
+  for (size_t at = 8; at + 12 <= png.size();) {
+    const uint32_t len = u32(at);
+    const std::string type = png.substr(at + 4, 4);
+    if (at + 12 + len > png.size()) break;
+    if (type == "IHDR") {
+      *width = static_cast<int>(u32(at + 8)), *height = static_cast<int>(u32(at + 12));
+      depth = static_cast<unsigned char>(png[at + 16]), colour = static_cast<unsigned char>(png[at + 17]);
+      interlace = static_cast<unsigned char>(png[at + 20]);
+    } else if (type == "IDAT") {
+      idat += png.substr(at + 8, len);
+    }
+    at += 12 + len;
+  }
+  *channels = colour == 0 ? 1 : colour == 2 ? 3 : colour == 6 ? 4 : 0;
+  if (depth != 8 || *channels == 0 || interlace != 0) {
+    ADD_FAILURE() << "PNG of depth " << depth << ", colour type " << colour << ", interlace " << interlace;
+    return {};
+  }
+  const size_t stride = static_cast<size_t>(*width) * *channels;
+  std::vector<unsigned char> raw((stride + 1) * *height);
+  uLongf got = raw.size();
+  if (uncompress(raw.data(), &got, reinterpret_cast<const Bytef*>(idat.data()), idat.size()) != Z_OK || got != raw.size()) {
+    ADD_FAILURE() << "PNG data does not inflate to its rows";
+    return {};
+  }
+  std::vector<unsigned char> out(stride * *height);
+  const int bpp = *channels;
+  for (int y = 0; y < *height; ++y) {
+    const unsigned char filter = raw[y * (stride + 1)];
+    const unsigned char* in = &raw[y * (stride + 1) + 1];
+    unsigned char* row = &out[y * stride];
+    const unsigned char* up = y > 0 ? &out[(y - 1) * stride] : nullptr;
+    for (size_t i = 0; i < stride; ++i) {
+      const int a = i >= static_cast<size_t>(bpp) ? row[i - bpp] : 0, b = up ? up[i] : 0,
+                c = up && i >= static_cast<size_t>(bpp) ? up[i - bpp] : 0;
+      int pred = 0;
+      if (filter == 1) pred = a;
+      else if (filter == 2) pred = b;
+      else if (filter == 3) pred = (a + b) / 2;
+      else if (filter == 4) {
+        const int p = a + b - c, pa = std::abs(p - a), pb = std::abs(p - b), pc = std::abs(p - c);
+        pred = pa <= pb && pa <= pc ? a : (pb <= pc ? b : c);
+      } else if (filter != 0) {
+        ADD_FAILURE() << "PNG row " << y << " has filter " << int{filter};
+        return {};
+      }
+      row[i] = static_cast<unsigned char>(in[i] + pred);
+    }
+  }
+  return out;
+}
+
 std::shared_ptr<Store> IngestAndOpen(const std::string& dir, const Cube& c) {
   auto s = Store::Open(IngestCube(dir, c));
   EXPECT_TRUE(s.ok()) << s.status().message();

@@ -49,6 +49,9 @@ std::string IngestCube(const std::string& dir, const Cube& c, const std::string&
 // IngestCube, then opens the store (null, with a test failure, when either fails).
 std::shared_ptr<Store> IngestAndOpen(const std::string& dir, const Cube& c);
 void WriteBytes(const std::string& path, const std::string& bytes);
+// The pixels of an 8-bit, non-interlaced PNG (grey, RGB or RGBA; every filter type), row-major
+// from the top, *channels a pixel; empty (and a test failure) when it is not one.
+std::vector<unsigned char> DecodePng8(const std::string& png, int* width, int* height, int* channels);
 std::string ReadBytes(const std::string& path);
 
 struct FitsSpec {

@@ -10,7 +10,8 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
-#include "clip.h"  // render/src: the renderer's slab test
+#include "clip.h"          // render/src: the renderer's slab test
+#include "image_codecs.h"  // render/src: Quantise8
 #include "skybrick/render/camera.h"
 #include "skybrick/render/render.h"
 #include "skybrick/render/render_params.h"
@@ -363,7 +364,7 @@ TEST(Render, when_the_cache_fits_the_padded_bricks_only_then_warm_renders_miss_n
   RenderRequest r = Basic(96, 96);
   r.mode = RenderMode::kMip;
   r.level = 0;
-  std::vector<float> first;
+  PixelVector first;
   int64_t misses_before = 0;
   for (int k = 0; k < 4; ++k) {
     misses_before = (*s)->cache_stats().misses;
@@ -380,11 +381,11 @@ TEST(Render, when_the_thread_count_changes_then_the_image_is_identical) {
   TempDir t;
   Cube c = testing::MakeCube({40, 36, 28}, 5, -0.2f, 1.f);
   auto s = Make(t, c);
-  std::vector<std::vector<float>> images;
+  std::vector<PixelVector> images;
   for (int threads : {1, 2, 8}) {
     for (RenderMode mode : {RenderMode::kComposite, RenderMode::kMip}) {
       tbb::task_arena arena(threads);
-      std::vector<float> px;
+      PixelVector px;
       arena.execute([&] {
         RenderRequest r = Basic(96, 64);
         r.mode = mode;
@@ -599,6 +600,42 @@ TEST(Render, when_encoded_then_png_jpeg_and_exr_have_their_signatures) {
   ASSERT_TRUE(exr.ok()) << exr.status().message();
   EXPECT_EQ(exr->substr(0, 4), std::string("\x76\x2f\x31\x01", 4));
   EXPECT_FALSE(EncodeImage(img, "gif").ok());
+}
+
+// The pixels a PNG and a JPEG are made of: a composite's straight colour and its alpha (PNG),
+// its colour over the background (JPEG), each rounded to 8 bits; and the PNG holds exactly those
+// (decoded here, whatever filter the encoder chose). Values outside [0, 1], alpha 0 and 1.
+TEST(RenderEncode, when_a_composite_is_encoded_then_the_png_holds_its_straight_colour_rounded_to_8_bits) {
+  Image img;
+  img.width = 37;
+  img.height = 23;
+  img.premultiplied = true;
+  img.background[0] = 0.1f, img.background[1] = 0.5f, img.background[2] = 0.9f;
+  uint32_t seed = 7;
+  auto next = [&] { return (seed = seed * 1664525u + 1013904223u) / 4294967296.f; };
+  img.rgba.resize(static_cast<size_t>(img.width) * img.height * 4);
+  for (size_t i = 0; i < img.rgba.size(); i += 4) {
+    const float a = i % 20 == 0 ? 0.f : i % 28 == 0 ? 1.f : next();
+    for (int q = 0; q < 3; ++q) img.rgba[i + q] = next() * a * 1.1f - 0.02f + (1 - a) * img.background[q];
+    img.rgba[i + 3] = a;
+  }
+  const Image straight = ToStraightAlpha(img);
+  auto to8 = [](float v) { return static_cast<unsigned char>(std::min(1.f, std::max(0.f, v)) * 255.f + 0.5f); };
+  for (const int level : {1, 6}) {
+    auto png = EncodeImage(img, "png", level);
+    ASSERT_TRUE(png.ok()) << png.status().message();
+    int w = 0, h = 0, ch = 0;
+    const std::vector<unsigned char> px = testing::DecodePng8(*png, &w, &h, &ch);
+    ASSERT_EQ(w, 37);
+    ASSERT_EQ(h, 23);
+    ASSERT_EQ(ch, 4);
+    for (size_t i = 0; i < px.size(); ++i) ASSERT_EQ(px[i], to8(straight.rgba[i])) << "level " << level << " byte " << i;
+  }
+  // The JPEG's input (lossy, so not decoded here): the colour over the background as it is.
+  const std::vector<unsigned char> j = detail::Quantise8(img, false);
+  ASSERT_EQ(j.size(), static_cast<size_t>(37 * 23 * 3));
+  for (size_t p = 0; p < 37 * 23; ++p)
+    for (int q = 0; q < 3; ++q) ASSERT_EQ(j[p * 3 + q], to8(img.rgba[p * 4 + q])) << p;
 }
 
 // Answers carry strong ETags: the same image must encode to the same bytes whenever it is encoded

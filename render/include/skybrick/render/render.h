@@ -5,6 +5,9 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <memory>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "skybrick/render/camera.h"
@@ -64,9 +67,31 @@ struct RenderStats {
   double ms = 0;
 };
 
+// std::allocator, except that resize() leaves new elements uninitialised (default-initialised):
+// a render writes every pixel, so the 11 MB of a 1385 x 500 image are not zeroed first.
+template <class T>
+struct DefaultInitAllocator : std::allocator<T> {
+  template <class U>
+  struct rebind {
+    using other = DefaultInitAllocator<U>;
+  };
+  DefaultInitAllocator() = default;
+  template <class U>
+  DefaultInitAllocator(const DefaultInitAllocator<U>&) noexcept {}
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible<U>::value) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+using PixelVector = std::vector<float, DefaultInitAllocator<float>>;
+
 struct Image {
   int width = 0, height = 0;
-  std::vector<float> rgba;  // row-major from the top, 4 floats a pixel, linear [0, 1]
+  PixelVector rgba;  // row-major from the top, 4 floats a pixel, linear [0, 1]
   // Composite renders: rgb is the colour premultiplied by alpha, composited over `background`
   // (rgb = C + (1 - alpha) background, C the premultiplied colour), so that it shows as intended
   // where alpha is ignored (JPEG). Otherwise rgb is the colour itself (straight alpha).
