@@ -11,7 +11,9 @@ for line in open(sys.argv[1]):
     if len(parts) < 7 or not parts[6].startswith('{'):
         continue
     w, h, mode, _level, _step, view = parts[:6]
-    rows.append((int(w) * int(h), mode, view, json.loads(parts[6])))
+    r = json.loads(parts[6])
+    # Pixels whose rays are started (render_bench's est_pixels; older runs: the whole image).
+    rows.append((r.get('est_pixels', int(w) * int(h)), mode, view, r))
 threads = 2
 for mode in ['composite', 'mip']:
     runs = [r for r in rows if r[1] == mode]

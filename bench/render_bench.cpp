@@ -76,11 +76,11 @@ int main(int argc, char** argv) {
   auto cost = PredictRenderMs(**store, parsed->request, first.level, first.step, tbb::this_task_arena::max_concurrency());
   if (!cost.ok()) return std::fprintf(stderr, "%s\n", cost.status().message().c_str()), 1;
   std::printf("{\"level\":%d,\"step\":%g,\"first_ms\":%.1f,\"warm_ms\":%.1f,\"predicted_ms\":%.1f,"
-              "\"est_rays\":%.0f,\"est_samples\":%.0f,\"est_runs\":%.0f,\"bricks_read\":%lld,\"skipped\":%lld,"
+              "\"est_rays\":%.0f,\"est_samples\":%.0f,\"est_runs\":%.0f,\"est_pixels\":%.0f,\"bricks_read\":%lld,\"skipped\":%lld,"
               "\"samples\":%lld,\"ns_per_sample\":%.1f,\"first_cpu_ms\":%.1f,\"warm_cpu_ms\":%.1f,"
               "\"warm_min_ms\":%.1f,\"warm_cpu_min_ms\":%.1f}\n",
               first.level, first.step, first.ms, warm.empty() ? 0 : warm[warm.size() / 2], cost->ms, cost->rays,
-              cost->samples, cost->runs,
+              cost->samples, cost->runs, cost->pixels,
               (long long)first.bricks_read, (long long)first.bricks_skipped, (long long)first.samples,
               warm.empty() ? 0 : warm[warm.size() / 2] * 1e6 / std::max<int64_t>(1, first.samples) * 2, first_cpu,
               warm_cpu.empty() ? 0 : warm_cpu[warm_cpu.size() / 2], warm.empty() ? 0 : warm.front(),

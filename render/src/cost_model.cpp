@@ -15,7 +15,7 @@ namespace {
 // (bench/render_cost.sh, 2026-12-13: a first-generation 2.0 GHz EPYC; median error 6-8 % over 90
 // renders): per image pixel (ray set-up, misses included), per brick run and per sample
 // (composite, MIP). The rays that meet the volume are counted too, but the fit gives them no cost
-// beyond their runs.
+// beyond their runs. Pixels: those whose rays are started (the crop's projected rectangle).
 constexpr double kNsPerPixel = 62, kNsPerRun = 166;
 constexpr double kNsPerSample[2] = {5.5, 5.65};  // composite, MIP
 
@@ -90,7 +90,16 @@ Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req,
     }
   const double pixels = static_cast<double>(cam.width()) * cam.height(), per = pixels / (gx * gy);
   c.rays *= per, c.samples *= per, c.runs *= per;
-  c.ms = model.Ms(c, req.mode, pixels, threads);
+  // The renderer starts rays only inside the crop's projected rectangle (the others cost nothing
+  // to speak of); the grid's rays are counted over the whole image.
+  const Vec3 clo{static_cast<double>(crop.inclusive_min().x) * sc.x, static_cast<double>(crop.inclusive_min().y) * sc.y,
+                 static_cast<double>(crop.inclusive_min().z) * sc.z};
+  const Vec3 chi{static_cast<double>(crop.exclusive_max().x) * sc.x, static_cast<double>(crop.exclusive_max().y) * sc.y,
+                 static_cast<double>(crop.exclusive_max().z) * sc.z};
+  int i0, i1, j0, j1;
+  cam.PixelBounds(clo, chi, &i0, &i1, &j0, &j1);
+  c.pixels = static_cast<double>(std::max(0, i1 - i0)) * std::max(0, j1 - j0);
+  c.ms = model.Ms(c, req.mode, c.pixels, threads);
   return c;
 }
 

@@ -110,14 +110,13 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
       // (the coarsest level, its longest step) when none does. A level is counted once: a longer
       // step divides its samples.
       const double base = step, longest = std::min(64.0, std::max(2.0, base));
-      const double pixels = static_cast<double>(cam.width()) * cam.height();
       bool fits = false;
       for (int l = level; l < m.level_count() && !fits; ++l) {
         SKYBRICK_ASSIGN_OR_RETURN(RenderCost at, PredictRenderMs(store, req, l, base, threads));
         for (double s = base; s <= 4 * base && s <= longest; s *= 2) {
           RenderCost c = at;
           c.samples = at.samples * base / s;
-          c.ms = model.Ms(c, req.mode, pixels, threads);
+          c.ms = model.Ms(c, req.mode, c.pixels, threads);
           level = l, step = s, cost = c;
           if (c.ms <= kBudgetFill * req.budget_ms) {
             fits = true;

@@ -17,6 +17,7 @@ constexpr double kBudgetFill = 0.9;
 
 struct RenderCost {
   double rays = 0, samples = 0, runs = 0;  // rays that meet the volume; samples; brick runs
+  double pixels = 0;                       // pixels whose rays are started (Camera::PixelBounds)
   double ms = 0;
 };
 
