@@ -96,19 +96,27 @@ void Camera::Ray(int i, int j, Vec3* origin, Vec3* direction) const {
 
 void Camera::PixelBounds(const Vec3& lo, const Vec3& hi, int* i0, int* i1, int* j0, int* j1) const {
   *i0 = 0, *i1 = width_, *j0 = 0, *j1 = height_;
+  // Ray's inverse. A ray leaves along forward + tan (u right + v up) (perspective) or from
+  // eye + ortho/2 (u right + v up) along forward: a point's (u, v) come from its coordinates in
+  // the basis (forward, right, up), solved exactly (Cramer), since with an `up` close to the view
+  // direction right_ is not quite orthogonal to forward_ and the dot products would be off by
+  // more than the margin.
+  const Vec3 rxu = Cross(right_, true_up_), uxf = Cross(true_up_, forward_), fxr = Cross(forward_, right_);
+  const double det = Dot(forward_, rxu);
+  if (!(std::fabs(det) > 1e-3)) return;  // a degenerate basis: every pixel
   double pi_lo = INFINITY, pi_hi = -INFINITY, pj_lo = INFINITY, pj_hi = -INFINITY;
   for (int m = 0; m < 8; ++m) {
     const Vec3 x{(m & 1) ? hi.x : lo.x, (m & 2) ? hi.y : lo.y, (m & 4) ? hi.z : lo.z};
     const Vec3 f = x - eye_;
+    const double a = Dot(f, rxu) / det, b = Dot(f, uxf) / det, c = Dot(f, fxr) / det;  // f = a F + b R + c U
     double u, v;
     if (ortho_ > 0) {
-      u = Dot(f, right_) / (0.5 * ortho_);
-      v = Dot(f, true_up_) / (0.5 * ortho_);
+      u = b / (0.5 * ortho_);
+      v = c / (0.5 * ortho_);
     } else {
-      const double z = Dot(f, forward_);
-      if (!(z > 0)) return;  // behind the eye, or on its plane
-      u = Dot(f, right_) / (z * tan_half_);
-      v = Dot(f, true_up_) / (z * tan_half_);
+      if (!(a > 0)) return;  // behind the eye, or on its plane
+      u = b / (a * tan_half_);
+      v = c / (a * tan_half_);
     }
     // Ray's inverse: pixel i's centre has u = (2 (i + 0.5) / width - 1) aspect.
     const double pi = (u / aspect_ + 1) * 0.5 * width_ - 0.5, pj = (1 - v) * 0.5 * height_ - 0.5;

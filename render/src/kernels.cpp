@@ -17,12 +17,15 @@
 namespace skybrick::detail {
 
 float RenormalisedCorners(const float c[8], float fx, float fy, float fz) {
-  float sum = 0, wsum = 0;
+  float sum = 0, wsum = 0, lo = INFINITY, hi = -INFINITY;
   for (int m = 0; m < 8; ++m) {
     const float w = ((m & 1) ? fx : 1 - fx) * ((m & 2) ? fy : 1 - fy) * ((m & 4) ? fz : 1 - fz);
-    if (c[m] == c[m] && w > 0) sum += w * c[m], wsum += w;
+    if (c[m] == c[m] && w > 0) sum += w * c[m], wsum += w, lo = std::min(lo, c[m]), hi = std::max(hi, c[m]);
   }
-  return wsum > 0 ? sum / wsum : NAN;
+  // A weighted mean of the corners it weighs, so within their range; the rounding of the sums can
+  // put it an ulp outside, which the skipping may not allow: a cell whose voxels are all at or
+  // below a threshold must give samples at or below it (visible cells, majorants).
+  return wsum > 0 ? std::min(hi, std::max(lo, sum / wsum)) : NAN;
 }
 
 float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz) {

@@ -63,19 +63,22 @@ struct Expected {
   uint64_t hash;
 };
 
-// Made by this test on main at f133c68 (before the split), release build, AMD EPYC 7551 (FMA).
+// Made by this test on main at f133c68 (before the split), release build, AMD EPYC 7551 (FMA);
+// the seven noise8 lines again in session 9, when the trilinear renormalised over a cell's finite
+// corners was clamped to their range (its sums' rounding had put it an ulp outside: on the cubes
+// compared, floats at most 1e-6 apart and no 8-bit pixel changed; sky16's blanks met no such case).
 constexpr Expected kExpected[] = {
-    {"noise8", "composite", "robust", 0x2d4fb50eb513eb75ull},
+    {"noise8", "composite", "robust", 0x70b2c54c687c489dull},
     {"noise8", "composite", "sparse", 0x7143e1e1a3d4f649ull},
-    {"noise8", "composite", "sqrt", 0xc520d6781156e4e5ull},
+    {"noise8", "composite", "sqrt", 0xd695c3bf9c25bf69ull},
     {"noise8", "composite", "hides everything", 0x03f9cb059659f325ull},
-    {"noise8", "composite", "hides nothing", 0x82bb1566739b0fe1ull},
+    {"noise8", "composite", "hides nothing", 0xdea51b0f31fcd689ull},
     {"noise8", "composite", "vmin = vmax", 0x8b07e5c8a4096459ull},
-    {"noise8", "mip", "robust", 0xde6a77f88d0dd175ull},
-    {"noise8", "mip", "sparse", 0xccc4b2c747a02ee5ull},
-    {"noise8", "mip", "sqrt", 0x46397a2ed9e40741ull},
+    {"noise8", "mip", "robust", 0x839453242f8bfc21ull},
+    {"noise8", "mip", "sparse", 0xdeb04987436fa851ull},
+    {"noise8", "mip", "sqrt", 0xddcc8afce24c36e9ull},
     {"noise8", "mip", "hides everything", 0x9e7897c2ea0271f5ull},
-    {"noise8", "mip", "hides nothing", 0x3b840b3d0da54bfdull},
+    {"noise8", "mip", "hides nothing", 0xd48859772b8e396dull},
     {"noise8", "mip", "vmin = vmax", 0x8d1bbe0e1a951535ull},
     {"sky16", "composite", "robust", 0x165de1d6f8462f65ull},
     {"sky16", "composite", "sparse", 0xe718c7d2f71c2619ull},

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "brick_table.h"
+#include "kernels.h"
 #include "common/test_util.h"
 
 namespace skybrick {
@@ -195,6 +196,40 @@ TEST(VisibleCells, when_made_then_each_bit_says_whether_some_corner_of_its_cell_
       if (clear == 0.25f) EXPECT_GT(shown, 0);
     }
   }
+}
+
+// The trilinear renormalised over a cell's finite corners is a weighted mean of them, so it lies
+// in their range; in floats the sums' rounding put it an ulp above their largest (or below their
+// smallest) in about one cell in ten with equal or near-equal corners, and the skipping, which
+// passes by a cell whose voxels are all at or below a threshold, then hid a sample an ulp above
+// it (a MIP at a window a few ulps wide showed a different colour). Clamped to the range.
+TEST(Sampler, when_corners_are_blank_then_the_renormalised_trilinear_lies_within_the_finite_corners) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> frac(0.f, 1.f);
+  const float levels[3] = {5.f, std::nextafter(5.f, 0.f), 0.1f};
+  int outside_before = 0;
+  for (int n = 0; n < 200000; ++n) {
+    float c[8];
+    for (int m = 0; m < 8; ++m) c[m] = levels[rng() % 3];
+    const int blanks = 1 + static_cast<int>(rng() % 6);
+    for (int b = 0; b < blanks; ++b) c[rng() % 8] = std::nanf("");
+    const float fx = frac(rng), fy = frac(rng), fz = frac(rng);
+    float lo = INFINITY, hi = -INFINITY, sum = 0, wsum = 0;
+    for (int m = 0; m < 8; ++m) {
+      const float w = ((m & 1) ? fx : 1 - fx) * ((m & 2) ? fy : 1 - fy) * ((m & 4) ? fz : 1 - fz);
+      if (c[m] == c[m] && w > 0) lo = std::min(lo, c[m]), hi = std::max(hi, c[m]), sum += w * c[m], wsum += w;
+    }
+    const float v = detail::RenormalisedCorners(c, fx, fy, fz);
+    if (!(wsum > 0)) {
+      ASSERT_TRUE(v != v) << n;
+      continue;
+    }
+    outside_before += sum / wsum > hi || sum / wsum < lo;
+    ASSERT_GE(v, lo) << n;
+    ASSERT_LE(v, hi) << n;
+    ASSERT_LE(std::abs(v - sum / wsum), 4 * std::numeric_limits<float>::epsilon() * hi) << n;
+  }
+  EXPECT_GT(outside_before, 100) << "the unclamped mean leaves the range often enough to matter";
 }
 
 }  // namespace

@@ -200,49 +200,66 @@ TEST(Render, when_rays_cross_brick_faces_then_mip_equals_the_plain_trilinear_of_
 // pixels wider than those; the whole image when the eye is inside the box.
 TEST(Camera, when_a_box_is_projected_then_pixels_outside_its_bounds_miss_it_and_the_bounds_are_tight) {
   const Box3 frame = Box3::FromDims({40, 30, 20});
-  const double lo[3] = {0, 0, 0}, hi[3] = {40, 30, 20};
   struct View {
     std::optional<Vec3> eye;
     std::optional<double> ortho;
     bool inside;
+    std::optional<Vec3> up, center;
+    double fov = 30;
+    Vec3 lo{0, 0, 0}, hi{40, 30, 20};  // the box projected
+    int width = 97, height = 61;
   };
+  // The last two: an `up` almost along the view, so that right is not quite orthogonal to forward
+  // (dot products alone put the bounds pixels off at 512 x 512 and a narrow field, so that pixels
+  // meeting the box showed the background; hostile test, session 9), a small box seen from afar.
+  const Vec3 near_eye{2276.3440581246223, -4416.688116249245, 3378.5160871869334};
+  const Vec3 near_up{-0.37139067635522666, 0.742781352707612, -0.5570860145312009};
+  const Vec3 small_lo{46, 38, 34}, small_hi{50, 42, 38}, small_mid{48, 40, 36};  // up is -(mid - eye)
   for (const View& v : {View{std::nullopt, std::nullopt, false}, View{Vec3{90, -70, 60}, std::nullopt, false},
-                        View{std::nullopt, 80.0, false}, View{Vec3{20, 15, 10}, std::nullopt, true}}) {
+                        View{std::nullopt, 80.0, false}, View{Vec3{20, 15, 10}, std::nullopt, true},
+                        View{near_eye, std::nullopt, false, near_up, small_mid, 0.1, small_lo, small_hi, 512, 512},
+                        View{near_eye, 8.0, false, near_up, small_mid, 30, small_lo, small_hi, 512, 512}}) {
     CameraParams p;
-    p.width = 97, p.height = 61;
+    p.width = v.width, p.height = v.height;
     p.eye = v.eye;
     p.ortho = v.ortho;
+    p.up = v.up;
+    p.center = v.center;
+    p.fov_deg = v.fov;
     if (v.inside) p.center = Vec3{30, 20, 12};
     auto cam = Camera::Make(p, frame);
     ASSERT_TRUE(cam.ok()) << cam.status().message();
     int i0, i1, j0, j1;
-    cam->PixelBounds(Vec3{0, 0, 0}, Vec3{40, 30, 20}, &i0, &i1, &j0, &j1);
+    cam->PixelBounds(v.lo, v.hi, &i0, &i1, &j0, &j1);
     if (v.inside) {
       EXPECT_EQ(i0, 0);
-      EXPECT_EQ(i1, 97);
+      EXPECT_EQ(i1, v.width);
       EXPECT_EQ(j0, 0);
-      EXPECT_EQ(j1, 61);
+      EXPECT_EQ(j1, v.height);
       continue;
     }
-    int hit_i0 = 97, hit_i1 = 0, hit_j0 = 61, hit_j1 = 0;
-    for (int j = 0; j < 61; ++j)
-      for (int i = 0; i < 97; ++i) {
+    const double lo[3] = {v.lo.x, v.lo.y, v.lo.z}, hi[3] = {v.hi.x, v.hi.y, v.hi.z};
+    int hit_i0 = v.width, hit_i1 = 0, hit_j0 = v.height, hit_j1 = 0, missed = 0;
+    for (int j = 0; j < v.height; ++j)
+      for (int i = 0; i < v.width; ++i) {
         Vec3 o, d;
         cam->Ray(i, j, &o, &d);
         const double od[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z};
         double t0, t1;
         const bool hit = detail::Clip(od, dd, lo, hi, &t0, &t1);
         if (!hit) continue;
-        EXPECT_TRUE(i >= i0 && i < i1 && j >= j0 && j < j1) << i << "," << j;
+        missed += !(i >= i0 && i < i1 && j >= j0 && j < j1);
         hit_i0 = std::min(hit_i0, i), hit_i1 = std::max(hit_i1, i + 1);
         hit_j0 = std::min(hit_j0, j), hit_j1 = std::max(hit_j1, j + 1);
       }
+    EXPECT_EQ(missed, 0) << "pixels whose rays meet the box, outside the bounds";
     ASSERT_LT(hit_i0, hit_i1);
     EXPECT_LE(hit_i0 - i0, 3);
     EXPECT_LE(i1 - hit_i1, 3);
     EXPECT_LE(hit_j0 - j0, 3);
     EXPECT_LE(j1 - hit_j1, 3);
-    EXPECT_LT(i1 - i0, 97);  // the box does not fill the image: some pixels are not started
+    // The box does not fill the image: some pixels are not started.
+    EXPECT_LT((i1 - i0) * (j1 - j0), v.width * v.height);
   }
 }
 

@@ -2,6 +2,8 @@
 // what is skipped is never decoded.
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include <cmath>
 #include <limits>
 #include <string>
@@ -216,6 +218,44 @@ TEST(RenderSkip, when_a_mip_ray_meets_only_values_below_vmin_behind_blanks_then_
   EXPECT_EQ(shown, 20 * 24);
   EXPECT_LT(with.samples, without.samples);
   }
+}
+
+// Values an ulp either side of vmin (= the floor MIP's visible cells are made at) with the cube's
+// far faces blank beyond the level (the padded bricks' apron): the cells whose voxels are all at or
+// below vmin are passed by, and no sample there may be above it (the renormalised trilinear once
+// rounded an ulp above its corners). A window a few ulps wide makes an ulp a colour: the image
+// with skipping equals the one that samples everything, bit for bit (hostile test, session 9).
+TEST(RenderSkip, when_values_are_an_ulp_from_vmin_then_mip_skipping_changes_no_bit) {
+  TempDir t;
+  Cube c{{64, 64, 64}, std::vector<float>(64 * 64 * 64, 5.f)};
+  std::mt19937 rng(9);
+  for (float& v : c.v) {
+    const unsigned r = rng() % 100;
+    if (r < 3) v = std::nextafter(5.f, 9.f);
+    else if (r < 23) v = std::nextafter(5.f, 0.f);
+  }
+  const std::string path = testing::IngestCube(t.path(), c, "ulp", 16, 32);
+  auto s = Store::Open(path);
+  ASSERT_TRUE(s.ok());
+  int differing = 0;
+  for (const Vec3& eye : {Vec3{61.9544, 92.8646, 114.702}, Vec3{-40, 30, 90}, Vec3{120, 10, -30}}) {
+    RenderRequest r;
+    r.mode = RenderMode::kMip;
+    r.camera.width = 200;
+    r.camera.height = 150;
+    r.camera.eye = eye;
+    r.level = 0;
+    r.tf.vmin = 5;
+    r.tf.vmax = 5.000002;
+    RenderStats with, without;
+    auto a = Render(**s, r, &with);
+    r.skip_invisible = false;
+    auto b = Render(**s, r, &without);
+    ASSERT_TRUE(a.ok() && b.ok());
+    for (size_t i = 0; i < a->rgba.size(); ++i) differing += a->rgba[i] != b->rgba[i];
+    EXPECT_LT(with.samples, without.samples);
+  }
+  EXPECT_EQ(differing, 0);
 }
 
 TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
