@@ -12,12 +12,14 @@ namespace skybrick {
 namespace {
 
 // The cost model's coefficients, in nanoseconds of one core, fitted on the project's machine
-// (bench/render_cost.sh, 2026-12-13: a first-generation 2.0 GHz EPYC; median error 6-8 % over 90
-// renders): per image pixel (ray set-up, misses included), per brick run and per sample
-// (composite, MIP). The rays that meet the volume are counted too, but the fit gives them no cost
-// beyond their runs. Pixels: those whose rays are started (the crop's projected rectangle).
-constexpr double kNsPerPixel = 62, kNsPerRun = 166;
-constexpr double kNsPerSample[2] = {5.5, 5.65};  // composite, MIP
+// (bench/render_cost.sh, 2026-12-22 session 9: a first-generation 2.0 GHz EPYC; median error 13 %
+// composite, 11 % MIP over 45 renders each, from -37 % to +42 %: the skipping and early termination
+// it does not foresee vary with the view), per mode (composite, MIP): per started pixel (ray set-up,
+// misses inside the crop's projected rectangle included), per brick run and per sample. The rays
+// that meet the volume are counted too, but the fit gives them no cost beyond their runs.
+constexpr double kNsPerPixel[2] = {14.3, 7.4};
+constexpr double kNsPerRun[2] = {117.2, 112.5};
+constexpr double kNsPerSample[2] = {2.88, 4.24};
 
 int ModeIndex(RenderMode m) { return m == RenderMode::kMip ? 1 : 0; }
 
@@ -30,7 +32,7 @@ double RenderCostModel::Ms(const RenderCost& c, RenderMode mode, double pixels, 
     std::lock_guard<std::mutex> lock(mu_);
     ratio = ratio_[mi];
   }
-  return ratio * 1e-6 * (kNsPerPixel * pixels + kNsPerRun * c.runs + kNsPerSample[mi] * c.samples) /
+  return ratio * 1e-6 * (kNsPerPixel[mi] * pixels + kNsPerRun[mi] * c.runs + kNsPerSample[mi] * c.samples) /
          std::max(1, threads);
 }
 

@@ -11,8 +11,9 @@ namespace skybrick {
 
 enum class RenderMode { kComposite, kMip };
 
-// A budget's rung fits when its predicted time is at most this share of the budget: the model's
-// median error is 6-8 %, so most renders then land within the budget.
+// A budget's rung fits when its predicted time is at most this share of the budget: the fitted
+// model's median error is 11-13 % (up to 40 % for views unlike the fit's), and a cube's running
+// correction (RenderCostModel) takes up most of the rest after a few renders.
 constexpr double kBudgetFill = 0.9;
 
 struct RenderCost {
