@@ -73,6 +73,9 @@ Result<Camera> Camera::Make(const CameraParams& p, const Box3& frame0) {
     c.eye_ = c.center_ + dir * dist;
   }
   const Vec3 f = c.center_ - c.eye_;
+  if (!std::isfinite(Length(f)))
+    return InvalidArgument("the eye is too far from the center to compute (a field of view too narrow, or a scale or "
+                           "eye too large)");
   if (!(Length(f) > 0)) return InvalidArgument("eye and center are the same point");
   c.forward_ = Normalize(f);
   const Vec3 r = Cross(c.forward_, up);

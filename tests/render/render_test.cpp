@@ -263,6 +263,35 @@ TEST(Camera, when_a_box_is_projected_then_pixels_outside_its_bounds_miss_it_and_
   }
 }
 
+// Views that cannot be computed are refused with what is wrong: eye on the center, up along the
+// view, and a field of view so narrow (or a scale so large) that the eye's distance overflows
+// (hostile test, session 9: answered "up is parallel to the view direction" before).
+TEST(Camera, when_a_view_cannot_be_computed_then_the_error_says_why) {
+  const Box3 frame = Box3::FromDims({40, 30, 20});
+  auto error = [&](const CameraParams& p) {
+    auto cam = Camera::Make(p, frame);
+    EXPECT_FALSE(cam.ok());
+    return cam.ok() ? std::string() : cam.status().message();
+  };
+  CameraParams p;
+  p.eye = Vec3{20, 15, 10};
+  p.center = Vec3{20, 15, 10};
+  EXPECT_EQ(error(p), "eye and center are the same point");
+  p = CameraParams{};
+  p.eye = Vec3{20, 15, 100};
+  p.center = Vec3{20, 15, 10};
+  EXPECT_EQ(error(p), "up is parallel to the view direction");
+  p = CameraParams{};
+  p.fov_deg = 1e-300;
+  EXPECT_NE(error(p).find("too far from the center"), std::string::npos);
+  p = CameraParams{};
+  p.scale = Vec3{1e300, 1, 1};
+  EXPECT_NE(error(p).find("too far from the center"), std::string::npos);
+  p = CameraParams{};
+  p.fov_deg = 1e-6;  // narrow, but computable
+  EXPECT_TRUE(Camera::Make(p, frame).ok());
+}
+
 TEST(Render, when_the_view_is_unusual_then_there_is_no_nan_and_pixels_are_as_expected) {
   TempDir t;
   Cube c = testing::MakeCube({24, 20, 16}, 3, 0.f, 1.f);
