@@ -5,9 +5,6 @@
 #include <cstdint>
 #include <optional>
 #include <string>
-#include <memory>
-#include <type_traits>
-#include <utility>
 #include <vector>
 
 #include "skybrick/render/camera.h"
@@ -15,6 +12,7 @@
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/cancel.h"
 #include "skybrick/store/store.h"
+#include "skybrick/store/uninit_allocator.h"
 
 namespace skybrick {
 
@@ -67,27 +65,8 @@ struct RenderStats {
   double ms = 0;
 };
 
-// std::allocator, except that resize() leaves new elements uninitialised (default-initialised):
-// a render writes every pixel, so the 11 MB of a 1385 x 500 image are not zeroed first.
-template <class T>
-struct DefaultInitAllocator : std::allocator<T> {
-  template <class U>
-  struct rebind {
-    using other = DefaultInitAllocator<U>;
-  };
-  DefaultInitAllocator() = default;
-  template <class U>
-  DefaultInitAllocator(const DefaultInitAllocator<U>&) noexcept {}
-  template <class U>
-  void construct(U* p) noexcept(std::is_nothrow_default_constructible<U>::value) {
-    ::new (static_cast<void*>(p)) U;
-  }
-  template <class U, class... Args>
-  void construct(U* p, Args&&... args) {
-    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
-  }
-};
-using PixelVector = std::vector<float, DefaultInitAllocator<float>>;
+// A render writes every pixel: its image is not zeroed first (UninitAllocator).
+using PixelVector = std::vector<float, UninitAllocator<float>>;
 
 struct Image {
   int width = 0, height = 0;

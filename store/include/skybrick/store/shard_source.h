@@ -11,29 +11,10 @@
 #include <vector>
 
 #include "skybrick/store/status.h"
+#include "skybrick/store/uninit_allocator.h"
 
 namespace skybrick {
 
-// An allocator whose resize() leaves new bytes uninitialised: a buffer about to be overwritten by a
-// read need not be zeroed first (8 MiB of memset per shard otherwise).
-template <typename T>
-struct UninitAllocator : std::allocator<T> {
-  template <typename U>
-  struct rebind {
-    using other = UninitAllocator<U>;
-  };
-  UninitAllocator() = default;
-  template <typename U>
-  UninitAllocator(const UninitAllocator<U>&) {}
-  template <typename U>
-  void construct(U* p) noexcept {
-    ::new (static_cast<void*>(p)) U;  // default-initialised: left as is for char
-  }
-  template <typename U, typename... Args>
-  void construct(U* p, Args&&... args) {
-    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
-  }
-};
 using ByteBuffer = std::vector<char, UninitAllocator<char>>;
 
 class ShardSource {
