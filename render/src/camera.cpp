@@ -35,9 +35,11 @@ Result<Camera> Camera::Make(const CameraParams& p, const Box3& frame0) {
   if (p.width < 1 || p.height < 1 || p.width > 8192 || p.height > 8192)
     return InvalidArgument("image size " + std::to_string(p.width) + "x" + std::to_string(p.height) +
                            " must be 1..8192 on each side");
+  // Beyond these the doubles of the ray set-up lose the voxels (a 1e-12 scale or a 1e-14 degree
+  // field rendered partly blank, hostile test, session 9).
   for (int a = 0; a < 3; ++a)
-    if (!(p.scale[a] > 0) || !std::isfinite(p.scale[a]))
-      return InvalidArgument("scale must be positive on every axis");
+    if (!(p.scale[a] >= 1e-6 && p.scale[a] <= 1e6))
+      return InvalidArgument("scale must be in [1e-6, 1e6] on every axis");
   Camera c;
   c.width_ = p.width;
   c.height_ = p.height;
@@ -54,11 +56,13 @@ Result<Camera> Camera::Make(const CameraParams& p, const Box3& frame0) {
     if (!(*p.ortho > 0) || !std::isfinite(*p.ortho)) return InvalidArgument("ortho must be a positive height");
     c.ortho_ = *p.ortho;
   } else {
-    if (!(p.fov_deg > 0 && p.fov_deg < 180)) return InvalidArgument("fov must be in (0, 180) degrees");
+    if (!(p.fov_deg >= 1e-6 && p.fov_deg < 180)) return InvalidArgument("fov must be in [1e-6, 180) degrees");
     c.tan_half_ = std::tan(p.fov_deg * M_PI / 360.0);
   }
   c.center_ = p.center.value_or(mid);
   Vec3 up = p.up.value_or(Vec3{0, 0, 1});
+  if (!(Length(up) > 0 && std::isfinite(Length(up))))
+    return InvalidArgument("up must be a non-zero vector of finite length");
   if (p.eye) {
     c.eye_ = *p.eye;
   } else {

@@ -22,10 +22,21 @@ float RenormalisedCorners(const float c[8], float fx, float fy, float fz) {
     const float w = ((m & 1) ? fx : 1 - fx) * ((m & 2) ? fy : 1 - fy) * ((m & 4) ? fz : 1 - fz);
     if (c[m] == c[m] && w > 0) sum += w * c[m], wsum += w, lo = std::min(lo, c[m]), hi = std::max(hi, c[m]);
   }
+  if (!(wsum > 0)) return NAN;
+  float v = sum / wsum;
+  if (!Finite(v)) {
+    // The float sums overflowed (corners near FLT_MAX of both signs): in double, where they cannot.
+    double dsum = 0, dwsum = 0;
+    for (int m = 0; m < 8; ++m) {
+      const double w = ((m & 1) ? fx : 1.0 - fx) * ((m & 2) ? fy : 1.0 - fy) * ((m & 4) ? fz : 1.0 - fz);
+      if (c[m] == c[m] && w > 0) dsum += w * c[m], dwsum += w;
+    }
+    v = static_cast<float>(dsum / dwsum);
+  }
   // A weighted mean of the corners it weighs, so within their range; the rounding of the sums can
   // put it an ulp outside, which the skipping may not allow: a cell whose voxels are all at or
   // below a threshold must give samples at or below it (visible cells, majorants).
-  return wsum > 0 ? std::min(hi, std::max(lo, sum / wsum)) : NAN;
+  return std::min(hi, std::max(lo, v));
 }
 
 float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz) {
@@ -140,8 +151,10 @@ inline __attribute__((always_inline)) int BlendFour(V4 cur, const CompositeLut& 
   }
   // The four table entries at once (a blank lane's is never read).
   const V4 u = (cur - l.vmin) * l.scale;
+  // u NaN (a blank lane) gives 0 here (maxps returns its second operand when either is NaN), so
+  // no index can fall outside the table.
   const __m128 c = _mm_min_ps(_mm_set1_ps(static_cast<float>(l.size)),
-                              _mm_max_ps(_mm_setzero_ps(), reinterpret_cast<__m128>(u)));
+                              _mm_max_ps(reinterpret_cast<__m128>(u), _mm_setzero_ps()));
   const I4 idx = __builtin_convertvector(reinterpret_cast<V4>(c) + 0.5f, I4);
   // Whether some lane blends something: finite, its entry past the all-zero ones (blending
   // (0, 0, 0, 0) adds exactly 0 and multiplies the transmittance by exactly 1). Under a window's
@@ -180,9 +193,12 @@ inline float MaxLane(V4 v) {
   return _mm_cvtss_f32(_mm_max_ss(h, _mm_shuffle_ps(h, h, 1)));
 }
 
+// The lanes that are not finite: NaN (a blank corner) or infinite (the lerps overflowed), redone
+// by SampleInBrick.
 inline int BlankLanes(V4 v) {
   const __m128 x = reinterpret_cast<__m128>(v);
-  return _mm_movemask_ps(_mm_cmpunord_ps(x, x));
+  const __m128 d = _mm_sub_ps(x, x);  // NaN exactly where x is not finite
+  return _mm_movemask_ps(_mm_cmpunord_ps(d, d));
 }
 
 }  // namespace
@@ -219,7 +235,7 @@ SKYBRICK_KERNEL_CLONES float MipRun(const Run& r, const Majorant& mj, int64_t* t
       Four s = SampleFour(vals, row, plane, at);
       if (__builtin_expect(BlankLanes(s.v) != 0, 0)) {
         for (int l = 0; l < 4; ++l)
-          if (s.v[l] != s.v[l]) {
+          if (!Finite(s.v[l])) {
             const float x = SampleInBrick(vals, row, plane, s.ux[l], s.uy[l], s.uz[l]);
             s.v[l] = x == x ? x : -INFINITY;
           }
@@ -305,7 +321,7 @@ SKYBRICK_KERNEL_CLONES int64_t CompositeRun(const Run& r, const CompositeLut& lu
         }
         if (__builtin_expect(BlankLanes(cur) != 0, 0)) {
           for (int k = 0; k < 4; ++k)
-            if (cur[k] != cur[k]) {
+            if (!Finite(cur[k])) {
               const float f = fq[k];
               cur[k] = SampleInBrick(vals, row, plane, bx + f * sx, by + f * sy, bz + f * sz);
             }

@@ -129,20 +129,24 @@ inline bool CompositeStep(float v, const CompositeLut& lut, float termination, f
 
 
 // Trilinear over the finite corners c[m] (at offset (m & 1, m >> 1 & 1, m >> 2)), renormalised;
-// NaN when all are blank. Out of line: only cells touching a blank come here, and the common path
-// keeps its registers.
+// NaN when all are blank; within the finite corners' range. Also where the plain lerps overflowed
+// (corners near FLT_MAX of both signs: a difference past FLT_MAX). Out of line: only cells touching
+// a blank, or such extremes, come here, and the common path keeps its registers.
 __attribute__((noinline)) float RenormalisedCorners(const float c[8], float fx, float fy, float fz);
 // The same for the cell at p in a brick (rows b apart, planes bb apart).
 __attribute__((noinline)) float Renormalised(const float* p, int b, int bb, float fx, float fy, float fz);
 
-// Trilinear over corners c[m] as above: the plain interpolation when all eight are finite, else
-// RenormalisedCorners. Every sampler ends here, so brick faces show no seam.
+// Whether v is finite (v - v is NaN for infinities and NaN), without a library call.
+inline bool Finite(float v) { return v - v == 0; }
+
+// Trilinear over corners c[m] as above: the plain interpolation when all eight are finite (and it
+// did not overflow), else RenormalisedCorners. Every sampler ends here, so brick faces show no seam.
 inline __attribute__((always_inline)) float TrilinearCorners(const float c[8], float fx, float fy, float fz) {
   const float x00 = c[0] + (c[1] - c[0]) * fx, x10 = c[2] + (c[3] - c[2]) * fx;
   const float x01 = c[4] + (c[5] - c[4]) * fx, x11 = c[6] + (c[7] - c[6]) * fx;
   const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
   const float v = y0 + (y1 - y0) * fz;
-  return v == v ? v : RenormalisedCorners(c, fx, fy, fz);  // NaN iff some corner is blank
+  return Finite(v) ? v : RenormalisedCorners(c, fx, fy, fz);  // NaN: a blank corner; inf: overflow
 }
 
 // Trilinear interpolation at local coordinates (ux, uy, uz) whose eight neighbours lie in the array
@@ -158,7 +162,7 @@ inline __attribute__((always_inline)) float SampleInBrick(const float* vals, int
   const float x01 = p[bb] + (p[bb + 1] - p[bb]) * fx, x11 = p[bb + b] + (p[bb + b + 1] - p[bb + b]) * fx;
   const float y0 = x00 + (x10 - x00) * fy, y1 = x01 + (x11 - x01) * fy;
   const float v = y0 + (y1 - y0) * fz;
-  return v == v ? v : Renormalised(p, b, bb, fx, fy, fz);
+  return Finite(v) ? v : Renormalised(p, b, bb, fx, fy, fz);
 }
 
 // Trilinear for a cell whose upper corners on `axis` lie in the next brick along it: local

@@ -176,7 +176,16 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   // stretches are steep near vmin, so they interpolate between entries. The last, shorter segment
   // of a ray uses the exact formula.
   constexpr int kLut = 4096;
-  const bool use_lut = !mip && tf.vmax > tf.vmin;
+  // The table's index is computed in floats: (v - vmin) * scale. Where the window is not a finite
+  // float interval whose scale is a finite, positive float (narrower than 4096 / FLT_MAX, about
+  // 1.2e-35, or reaching beyond FLT_MAX) it would be NaN or clamp wrongly, so every sample then
+  // takes the exact formula. Within it (v - vmin) overflows only for values past vmax or below
+  // vmin, which clamp to the right end.
+  const float lut_lo = static_cast<float>(tf.vmin), lut_hi = static_cast<float>(tf.vmax);
+  const float lut_scale_try = static_cast<float>(kLut / (static_cast<double>(lut_hi) - lut_lo));
+  const bool use_lut = !mip && tf.vmax > tf.vmin && std::isfinite(lut_lo) && std::isfinite(lut_hi) &&
+                       std::isfinite(lut_hi - lut_lo) && lut_hi > lut_lo && std::isfinite(lut_scale_try) &&
+                       lut_scale_try > 0 && std::isfinite(kLut / (tf.vmax - tf.vmin));
   const double full_len = step * f;  // a whole segment in level-0 voxels
   // Entries are premultiplied: (alpha, alpha r, alpha g, alpha b).
   std::vector<float> lut(use_lut ? (kLut + 2) * 4 : 0);

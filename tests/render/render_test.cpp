@@ -283,13 +283,113 @@ TEST(Camera, when_a_view_cannot_be_computed_then_the_error_says_why) {
   EXPECT_EQ(error(p), "up is parallel to the view direction");
   p = CameraParams{};
   p.fov_deg = 1e-300;
-  EXPECT_NE(error(p).find("too far from the center"), std::string::npos);
+  EXPECT_EQ(error(p), "fov must be in [1e-6, 180) degrees");
   p = CameraParams{};
   p.scale = Vec3{1e300, 1, 1};
+  EXPECT_EQ(error(p), "scale must be in [1e-6, 1e6] on every axis");
+  p.scale = Vec3{1, 1e-12, 1};
+  EXPECT_EQ(error(p), "scale must be in [1e-6, 1e6] on every axis");
+  for (const Vec3 up : {Vec3{0, 0, 1e160}, Vec3{1e-300, 0, 0}, Vec3{0, 0, 0}}) {
+    p = CameraParams{};
+    p.up = up;
+    EXPECT_EQ(error(p), "up must be a non-zero vector of finite length");
+  }
+  // A far eye whose distance overflows.
+  p = CameraParams{};
+  p.eye = Vec3{1e300, 1e300, 1e300};
   EXPECT_NE(error(p).find("too far from the center"), std::string::npos);
   p = CameraParams{};
   p.fov_deg = 1e-6;  // narrow, but computable
   EXPECT_TRUE(Camera::Make(p, frame).ok());
+}
+
+// The composite table indexes in floats, (v - vmin) * 4096 / (vmax - vmin): a window narrower
+// than 4096 / FLT_MAX made the scale infinite and a sample at vmin a NaN index, read outside the
+// table (a crafted /render killed the server: hostile test, session 9); a window wider than a
+// float holds overflowed it. Such windows take the exact formula for every sample.
+TEST(Render, when_the_window_is_narrower_or_wider_than_floats_hold_then_composite_is_exact_and_alive) {
+  TempDir t;
+  Cube z{{8, 8, 8}, std::vector<float>(512, 0.f)};
+  z.at(4, 4, 4) = 1.f;
+  auto sz = Make(t, z);
+  ASSERT_TRUE(sz);
+  for (const double vmax : {1e-36, 1e-38, 1e-45}) {
+    RenderRequest r = Basic(16, 16);
+    r.level = 0;
+    r.tf.vmin = 0;
+    r.tf.vmax = vmax;
+    RenderStats with, without;
+    auto a = Render(*sz, r, &with);
+    r.skip_invisible = false;
+    auto b = Render(*sz, r, &without);
+    ASSERT_TRUE(a.ok() && b.ok()) << vmax;
+    float most = 0;
+    for (size_t i = 0; i < a->rgba.size(); ++i) {
+      ASSERT_TRUE(std::isfinite(a->rgba[i])) << vmax;
+      EXPECT_NEAR(a->rgba[i], b->rgba[i], 1.f / 255) << vmax << " at " << i;
+      if (i % 4 == 3) most = std::max(most, a->rgba[i]);
+    }
+    // Zeros sit at vmin (transparent); the samples near the bright voxel are above vmax: opaque-ish.
+    EXPECT_GT(most, 0.2f) << vmax;
+  }
+  // A constant 1e38 in a window of -3e38 .. 3e38: t = 2/3 everywhere, so the straight grey is 2/3.
+  TempDir t2;
+  Cube big{{8, 8, 8}, std::vector<float>(512, 1e38f)};
+  auto sb = Make(t2, big);
+  ASSERT_TRUE(sb);
+  RenderRequest r = Basic(16, 16);
+  r.level = 0;
+  r.tf.vmin = -3e38;
+  r.tf.vmax = 3e38;
+  r.tf.opacity = {{0, 0}, {1, 1}};
+  auto img = Render(*sb, r, nullptr);
+  ASSERT_TRUE(img.ok());
+  const Image st = ToStraightAlpha(*img);
+  int shown = 0;
+  for (size_t i = 0; i < st.rgba.size(); i += 4)
+    if (st.rgba[i + 3] > 0.5f) {
+      ++shown;
+      ASSERT_NEAR(st.rgba[i], 2.f / 3, 1e-3f) << i;
+    }
+  EXPECT_GT(shown, 20);
+}
+
+// Corners near FLT_MAX of both signs: a lerp's difference passes FLT_MAX and the plain trilinear
+// was infinite (MIP showed the top colour, past every voxel; skipping changed pixels). Such
+// samples are taken in double: within the corners' range.
+TEST(Render, when_neighbours_are_near_flt_max_of_both_signs_then_samples_stay_within_them) {
+  TempDir t;
+  Cube c{{8, 8, 8}, std::vector<float>(512)};
+  for (int z = 0; z < 8; ++z)
+    for (int y = 0; y < 8; ++y)
+      for (int x = 0; x < 8; ++x) c.at(x, y, z) = z % 2 ? 1.5e38f : -3e38f;
+  auto s = Make(t, c);
+  ASSERT_TRUE(s);
+  for (const RenderMode mode : {RenderMode::kMip, RenderMode::kComposite}) {
+    RenderRequest r = Basic(32, 32);
+    r.mode = mode;
+    r.level = 0;
+    r.tf.vmin = 0;
+    r.tf.vmax = 2e38;
+    auto a = Render(*s, r, nullptr);
+    r.skip_invisible = false;
+    auto b = Render(*s, r, nullptr);
+    ASSERT_TRUE(a.ok() && b.ok());
+    int shown = 0;
+    for (size_t i = 0; i < a->rgba.size(); i += 4) {
+      for (int q = 0; q < 4; ++q) ASSERT_TRUE(std::isfinite(a->rgba[i + q])) << i;
+      if (mode == RenderMode::kMip) {
+        EXPECT_EQ(a->rgba[i], b->rgba[i]) << "MIP skipping changes no bit, at " << i;
+        if (a->rgba[i + 3] == 1.f) {
+          ++shown;
+          EXPECT_LE(a->rgba[i], 0.75f + 1e-6f) << "the cube's largest is 1.5e38 = t 0.75";
+        }
+      } else {
+        EXPECT_NEAR(a->rgba[i], b->rgba[i], 1.f / 255) << i;
+      }
+    }
+    if (mode == RenderMode::kMip) EXPECT_GT(shown, 100);
+  }
 }
 
 TEST(Render, when_the_view_is_unusual_then_there_is_no_nan_and_pixels_are_as_expected) {
