@@ -85,12 +85,9 @@ float RunSamples::Sample(int64_t k, bool test, float hidden_up_to, bool* counted
     // The visible cells when hidden_up_to is at or above their threshold (in cache; composite's
     // is its threshold); then the majorant cells, when hidden_up_to is higher still (MIP).
     const bool by_vis = vis_ && test && hidden_up_to >= table_.visible_threshold();
-    if (by_vis) {
-      const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
-      if (((vis_[(k0 << table_.shift()) | j0] >> i0) & 1) == 0) {
-        *counted = false;
-        return kNaN;
-      }
+    if (by_vis && CellInvisible(vis_, table_.shift(), ux, uy, uz)) {
+      *counted = false;
+      return kNaN;
     }
     if (pb_ && test && !(by_vis && hidden_up_to == table_.visible_threshold())) {
       const int cx = static_cast<int>(ux) / kCell, cy = static_cast<int>(uy) / kCell, cz = static_cast<int>(uz) / kCell;

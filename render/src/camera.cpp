@@ -136,6 +136,15 @@ void Camera::PixelBounds(const Vec3& lo, const Vec3& hi, int* i0, int* i1, int* 
   *j0 = clamp(std::floor(pj_lo) - 1, height_), *j1 = clamp(std::ceil(pj_hi) + 2, height_);
 }
 
+void Camera::PixelBounds(const Box3& box0, int* i0, int* i1, int* j0, int* j1) const {
+  const Index3 lo = box0.inclusive_min(), hi = box0.exclusive_max();
+  PixelBounds(Vec3{static_cast<double>(lo.x) * scale_.x, static_cast<double>(lo.y) * scale_.y,
+                   static_cast<double>(lo.z) * scale_.z},
+              Vec3{static_cast<double>(hi.x) * scale_.x, static_cast<double>(hi.y) * scale_.y,
+                   static_cast<double>(hi.z) * scale_.z},
+              i0, i1, j0, j1);
+}
+
 double Camera::PixelSize(double distance) const {
   if (ortho_ > 0) return ortho_ / height_;
   return 2.0 * distance * tan_half_ / height_;

@@ -94,12 +94,8 @@ Result<RenderCost> PredictRenderMs(const Store& store, const RenderRequest& req,
   c.rays *= per, c.samples *= per, c.runs *= per;
   // The renderer starts rays only inside the crop's projected rectangle (the others cost nothing
   // to speak of); the grid's rays are counted over the whole image.
-  const Vec3 clo{static_cast<double>(crop.inclusive_min().x) * sc.x, static_cast<double>(crop.inclusive_min().y) * sc.y,
-                 static_cast<double>(crop.inclusive_min().z) * sc.z};
-  const Vec3 chi{static_cast<double>(crop.exclusive_max().x) * sc.x, static_cast<double>(crop.exclusive_max().y) * sc.y,
-                 static_cast<double>(crop.exclusive_max().z) * sc.z};
   int i0, i1, j0, j1;
-  cam.PixelBounds(clo, chi, &i0, &i1, &j0, &j1);
+  cam.PixelBounds(crop, &i0, &i1, &j0, &j1);
   c.pixels = static_cast<double>(std::max(0, i1 - i0)) * std::max(0, j1 - j0);
   c.ms = model.Ms(c, req.mode, c.pixels, threads);
   return c;

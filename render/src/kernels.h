@@ -23,6 +23,14 @@ struct Run {
   int64_t q0, q1;
 };
 
+// Whether visible-cell words `vis` (rows of 1 << shift cells; VisibleCells) have the cell of local
+// coordinates u (all >= 0: the sample's lower trilinear neighbour, truncated as the sampler does)
+// clear: no voxel of it above their threshold.
+inline bool CellInvisible(const uint32_t* vis, int shift, float ux, float uy, float uz) {
+  const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
+  return ((vis[(k0 << shift) | j0] >> i0) & 1) == 0;
+}
+
 // A majorant grid over a run's array: cell (i, j, k) of `edge`^3 voxels holds the largest value any
 // sample whose lower trilinear neighbour lies in the cell can read (-inf: none finite). Samples in
 // a cell whose majorant is at or below `hidden_up_to` are not taken: the kernels test four
@@ -57,10 +65,7 @@ struct Majorant {
     return Invisible(ux, uy, uz);
   }
   // Whether the sample's cell has no voxel above vis_up_to (vis set).
-  bool Invisible(float ux, float uy, float uz) const {
-    const int i0 = static_cast<int>(ux), j0 = static_cast<int>(uy), k0 = static_cast<int>(uz);
-    return ((vis[(k0 << vis_shift) | j0] >> i0) & 1) == 0;
-  }
+  bool Invisible(float ux, float uy, float uz) const { return CellInvisible(vis, vis_shift, ux, uy, uz); }
 };
 
 // The composite lookup table (see render.cpp): entry i = (alpha, alpha r, alpha g, alpha b) at

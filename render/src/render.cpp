@@ -181,11 +181,10 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   // 1.2e-35, or reaching beyond FLT_MAX) it would be NaN or clamp wrongly, so every sample then
   // takes the exact formula. Within it (v - vmin) overflows only for values past vmax or below
   // vmin, which clamp to the right end.
-  const float lut_lo = static_cast<float>(tf.vmin), lut_hi = static_cast<float>(tf.vmax);
-  const float lut_scale_try = static_cast<float>(kLut / (static_cast<double>(lut_hi) - lut_lo));
-  const bool use_lut = !mip && tf.vmax > tf.vmin && std::isfinite(lut_lo) && std::isfinite(lut_hi) &&
-                       std::isfinite(lut_hi - lut_lo) && lut_hi > lut_lo && std::isfinite(lut_scale_try) &&
-                       lut_scale_try > 0 && std::isfinite(kLut / (tf.vmax - tf.vmin));
+  const float vmin_f = static_cast<float>(tf.vmin), vmax_f = static_cast<float>(tf.vmax);
+  const float scale_f = static_cast<float>(kLut / (tf.vmax - tf.vmin));
+  const bool use_lut = !mip && tf.vmax > tf.vmin && vmax_f > vmin_f && std::isfinite(vmin_f) &&
+                       std::isfinite(vmax_f - vmin_f) && std::isfinite(scale_f) && scale_f > 0;
   const double full_len = step * f;  // a whole segment in level-0 voxels
   // Entries are premultiplied: (alpha, alpha r, alpha g, alpha b).
   std::vector<float> lut(use_lut ? (kLut + 2) * 4 : 0);
@@ -204,8 +203,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   }
   const float termination = static_cast<float>(req.termination);
   const bool lut_nearest = tf.stretch == Stretch::kLinear;
-  const float lut_scale_f = use_lut ? static_cast<float>(kLut / (tf.vmax - tf.vmin)) : 0.f;
-  const float vmin_f = static_cast<float>(tf.vmin);
+  const float lut_scale_f = use_lut ? scale_f : 0.f;
   int zero_upto = -1;
   while (use_lut && zero_upto < kLut) {
     const float* e = &lut[static_cast<size_t>(zero_upto + 1) * 4];
@@ -249,12 +247,7 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   mip_setup.floor = mip_floor;
   // Pixels whose rays cannot meet the crop are not started (they show the background).
   int pi0, pi1, pj0, pj1;
-  const Index3 clo = crop.inclusive_min(), chi = crop.exclusive_max();
-  cam.PixelBounds(Vec3{static_cast<double>(clo.x) * scale.x, static_cast<double>(clo.y) * scale.y,
-                       static_cast<double>(clo.z) * scale.z},
-                  Vec3{static_cast<double>(chi.x) * scale.x, static_cast<double>(chi.y) * scale.y,
-                       static_cast<double>(chi.z) * scale.z},
-                  &pi0, &pi1, &pj0, &pj1);
+  cam.PixelBounds(crop, &pi0, &pi1, &pj0, &pj1);
   auto tiles = [&](auto make_integrator) {
     tbb::parallel_for(
         tbb::blocked_range2d<int>(0, img.height, kTile, 0, img.width, kTile), [&](const auto& r) {

@@ -62,6 +62,8 @@ class Camera {
   // rounding (a box is convex: its image is the hull of its corners' images). The whole image
   // when a corner is not in front of the eye (perspective) or a value is not finite.
   void PixelBounds(const Vec3& lo, const Vec3& hi, int* i0, int* i1, int* j0, int* j1) const;
+  // The same for a box of level-0 voxels (display space: times scale()).
+  void PixelBounds(const Box3& box0, int* i0, int* i1, int* j0, int* j1) const;
 
   int width() const { return width_; }
   int height() const { return height_; }
