@@ -1,5 +1,4 @@
-add_executable(skybrick main.cpp common.cpp ingest_cmd.cpp info_cmd.cpp roi_cmd.cpp serve_cmd.cpp render_cmd.cpp
-  product_cmd.cpp)
+add_executable(skybrick main.cpp common.cpp ingest_cmd.cpp info_cmd.cpp serve_cmd.cpp endpoint_cmd.cpp)
 target_compile_definitions(skybrick PRIVATE SKYBRICK_VERSION="${PROJECT_VERSION}")
-target_link_libraries(skybrick PRIVATE skybrick::products skybrick::accept_guard skybrick::httpd skybrick::render skybrick::ingest skybrick::lod skybrick::store CLI11::CLI11
+target_link_libraries(skybrick PRIVATE skybrick::api skybrick::products skybrick::accept_guard skybrick::httpd skybrick::render skybrick::ingest skybrick::lod skybrick::store CLI11::CLI11
   skybrick::warnings)

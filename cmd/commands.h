@@ -15,12 +15,10 @@ using Runner = std::function<int()>;
 
 Runner AddIngest(CLI::App& app);
 Runner AddInfo(CLI::App& app);
-Runner AddRoi(CLI::App& app);
 Runner AddServe(CLI::App& app);
-Runner AddRender(CLI::App& app);
-// The product commands (value, spectrum, stats, histogram, slice, moment, pv): one per
-// ProductSpec, named after it, with its parameters as --name options.
-void AddProducts(CLI::App& app, std::map<CLI::App*, Runner>* runners);
+// The cube commands (roi, render and every product): one per entry of the endpoint table (api/),
+// named after it, with its parameters as --name options.
+void AddEndpoints(CLI::App& app, std::map<CLI::App*, Runner>* runners);
 
 // "skybrick <cmd>: error: <message>" on stderr; returns 1.
 int Fail(const std::string& command, const std::string& message);

@@ -46,10 +46,8 @@ int main(int argc, char** argv) {
   };
   add(skybrick::cmd::AddIngest, "ingest", "Convert a raw or FITS cube into a skybrick store");
   add(skybrick::cmd::AddInfo, "info", "Describe a store");
-  add(skybrick::cmd::AddRoi, "roi", "Read a box of a store at a level (ROI-LOD)");
-  add(skybrick::cmd::AddRender, "render", "Render an image with the CPU ray caster");
   add(skybrick::cmd::AddServe, "serve", "Serve stores over HTTP");
-  skybrick::cmd::AddProducts(app, &runners);
+  skybrick::cmd::AddEndpoints(app, &runners);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

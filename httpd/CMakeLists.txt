@@ -13,7 +13,7 @@ add_library(skybrick::httpd ALIAS skybrick_httpd)
 target_include_directories(skybrick_httpd PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(skybrick_httpd
-  PUBLIC skybrick::products skybrick::render skybrick::lod skybrick::store
+  PUBLIC skybrick::api skybrick::products skybrick::render skybrick::lod skybrick::store
   PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json skybrick::warnings ${CMAKE_DL_LIBS})
 # cpp-httplib listens with a backlog of 5: under a burst of new connections the kernel drops SYNs
 # (TcpExtListenOverflows) and those clients wait a full 1 s retransmit (the soak's 1.02 s maxima).

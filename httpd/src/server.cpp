@@ -28,13 +28,11 @@
 #include "http_status.h"
 #include "metrics.h"
 #include "openapi.h"
-#include "skybrick/products/product.h"
+#include "skybrick/api/describe.h"
+#include "skybrick/api/endpoint.h"
 #include "transport.h"
 #include "web_assets.h"
 #include "skybrick/lod/answer_buffers.h"
-#include "skybrick/lod/roi_request.h"
-#include "skybrick/render/render_params.h"
-#include "skybrick/lod/wcs_summary.h"
 #include "skybrick/lod/world.h"
 #include "skybrick/store/cancel.h"
 #include "skybrick/store/checksum.h"
@@ -53,37 +51,6 @@ constexpr uint64_t kMaxRequestBody = 1 << 20;
 using detail::Cube;
 
 json Dims(Index3 d) { return json::array({d.x, d.y, d.z}); }
-json Num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
-
-std::string Describe(const Store& s, const std::string& id) {
-  const Manifest& m = s.manifest();
-  json j;
-  j["id"] = id;
-  j["dims"] = Dims(m.dims);
-  j["brick"] = m.brick;
-  j["source_type"] = m.source_type;
-  json levels = json::array();
-  for (const auto& l : m.levels) levels.push_back({{"level", l.level}, {"dims", Dims(l.dims)}});
-  j["levels"] = levels;
-  j["stats"] = {{"min", Num(m.stats.min)}, {"max", Num(m.stats.max)}, {"mean", Num(m.stats.mean)},
-                {"std", Num(m.stats.std)}, {"sum", Num(m.stats.sum)}, {"finite", m.stats.finite},
-                {"blank", m.stats.blank}};
-  j["robust_range"] = json::array({Num(m.robust_min), Num(m.robust_max)});
-  j["header"] = m.header_cards;
-  const WcsSummary w = SummariseWcs(m);
-  if (w.valid) {
-    json axes = json::array();
-    for (const auto& a : w.axes)
-      axes.push_back({{"ctype", a.ctype}, {"cunit", a.cunit}, {"crval", a.crval},
-                      {"cdelt", a.cdelt}, {"crpix", a.crpix}});
-    j["wcs"] = {{"axes", axes}, {"celestial", w.celestial}, {"specsys", w.specsys.empty() ? json(nullptr) : json(w.specsys)},
-                {"restfrq", w.restfrq > 0 ? json(w.restfrq) : json(nullptr)}};
-  } else {
-    j["wcs"] = nullptr;
-    j["wcs_message"] = w.message;
-  }
-  return j.dump(-1, ' ', false, json::error_handler_t::replace);
-}
 
 std::string Hex64(uint64_t v) {
   char b[17];
@@ -171,12 +138,6 @@ Result<std::map<std::string, std::string>> Params(const httplib::Request& req,
   return out;
 }
 
-std::optional<std::string> Opt(const std::map<std::string, std::string>& p, const char* k) {
-  auto it = p.find(k);
-  if (it == p.end()) return std::nullopt;
-  return it->second;
-}
-
 // httplib's server with its per-connection loop replaced (see transport.h): pipelining, the
 // write deadline, closing after refused requests. process_and_close_socket is virtual in 0.11.4.
 class HttpServer final : public httplib::Server {
@@ -218,6 +179,8 @@ class ServerImpl final : public Server {
     // threshold gives every large buffer back to the system when it is freed.
     mallopt(M_MMAP_THRESHOLD, 1 << 20);
     if (opt_.cors_origin.empty() && IsLoopback(opt_.bind)) opt_.cors_origin = "*";
+    limits_.max_budget = opt_.max_budget;
+    limits_.max_render_work = kMaxRenderWork;
   }
 
   // A healthy cube from a store folder (the registry lists the ones this fails for as damaged).
@@ -230,7 +193,7 @@ class ServerImpl final : public Server {
     auto c = std::make_shared<Cube>();
     c->store = store;
     c->fingerprint = Fingerprint(*store);
-    c->description = Describe(*store, id);
+    c->description = DescribeCube(*store, id);
     c->world = std::make_shared<WorldCoordinates>(store->manifest());
     return c;
   }
@@ -419,149 +382,71 @@ class ServerImpl final : public Server {
     return ok != 0;
   }
 
+  // The metrics label of a request: its endpoint's (in the table's order), else its fixed path.
   static std::string RouteOf(const Req& req) {
     const std::string& p = req.path;
     if (p.rfind("/api/v1/cubes/", 0) == 0) {
-      if (p.size() > 4 && p.compare(p.size() - 4, 4, "/roi") == 0) return "/api/v1/cubes/{id}/roi";
-      if (p.size() > 7 && p.compare(p.size() - 7, 7, "/render") == 0) return "/api/v1/cubes/{id}/render";
-      for (const ProductSpec& r : ProductSpecs()) {
-        const std::string tail = std::string("/") + r.name;
-        if (p.size() > tail.size() && p.compare(p.size() - tail.size(), tail.size(), tail) == 0)
-          return "/api/v1/cubes/{id}" + tail;
+      for (const Endpoint& e : Endpoints()) {
+        const std::string tail = "/" + e.name;
+        const bool hit = e.path_params.empty()
+                             ? p.size() > tail.size() && p.compare(p.size() - tail.size(), tail.size(), tail) == 0
+                             : p.find(tail + "/") != std::string::npos;
+        if (hit) return e.MetricsLabel();
       }
-      if (p.find("/tiles/") != std::string::npos) return "/api/v1/cubes/{id}/tiles";
       return "/api/v1/cubes/{id}";
     }
     if (p == "/healthz" || p == "/metrics" || p == "/api/v1/cubes" || p == "/api/v1/openapi.json") return p;
     return "other";
   }
 
-  void HandleRoi(const Req& req, Res& res) {
+  // Every endpoint's route (roi, render, the products): the parameters checked against the
+  // endpoint's table, its plan, the conditional request, the in-flight budget and render slots its
+  // plan asks for, its run, and the answer with its headers. No endpoint's own logic is here.
+  void HandleEndpoint(const Endpoint& e, const Req& req, Res& res) {
+    if (req.method == "POST") detail::ConnectionGuard::Busy(true);  // its body has been read
     const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
     if (!cube) return;
-    auto params = Params(req, {"box", "budget", "level", "method", "format", "tolerance", "vmin",
-                               "vmax", "clip"});
+    auto params = Params(req, e.QueryNames());
     if (!params.ok()) return Reply(res, params.status());
-    RoiParams q;
-    q.box = Opt(*params, "box");
-    q.budget = Opt(*params, "budget");
-    q.level = Opt(*params, "level");
-    q.method = Opt(*params, "method");
-    q.format = Opt(*params, "format");
-    q.tolerance = Opt(*params, "tolerance");
-    q.vmin = Opt(*params, "vmin");
-    q.vmax = Opt(*params, "vmax");
-    q.clip = Opt(*params, "clip");
-    RoiLimits limits;
-    limits.max_budget = opt_.max_budget;
+    for (size_t i = 0; i < e.path_params.size(); ++i) (*params)[e.path_params[i].name] = req.matches[i + 2];
     const Store& store = *cube->store;
-    auto plan = PlanRoi(store.manifest(), q, limits);
+    const EndpointCube ref{store, *cube->world, cube->id, req.path, endpoint_state_.get()};
+    auto plan = e.plan(ref, *params, limits_);
     if (!plan.ok()) return Reply(res, plan.status());
-    const std::string key = RoiPlanKey(*plan);
-    const std::string etag =
-        "\"" + cube->fingerprint + "-" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
-    const Box3 box_level = LevelBoxFromLevel0(plan->box0, plan->level);
-    const Box3 covered = Level0BoxFromLevel(box_level, plan->level, store.manifest().dims);
-    res.set_header("X-Skybrick-Level", std::to_string(plan->level));
-    res.set_header("X-Skybrick-Shape", box_level.shape().ToString());
-    res.set_header("X-Skybrick-Box", covered.ToString());
-    res.set_header("X-Skybrick-Method", MethodName(plan->method));
-    if (NotModified(req, res, etag)) return;
-    // Peak memory while encoding: the values plus the encoded bytes, plus the format's own copies.
-    const int64_t factor = plan->format == RoiFormat::kZfp ? 4 : plan->format == RoiFormat::kFits ? 3 : 2;
-    const int64_t need = plan->payload_bytes * factor + (64 << 10);
-    if (need > inflight_bytes_.capacity())
-      return Reply(res, OutOfRange("this answer needs " + std::to_string(need) +
-                                   " bytes while it is built, above this server's in-flight limit of " +
-                                   std::to_string(inflight_bytes_.capacity())));
-    if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
-      return Reply(res, ResourceExhausted("the server is busy with other large answers; retry shortly"));
-    // Held until the answer's last byte is written (the provider owns it), so that clients that
-    // read slowly cannot hold payloads beyond --max-inflight.
-    auto hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
-    auto payload = ExecuteRoi(store, *plan, tls_cancel.get());
-    if (!payload.ok()) return ReplyRead(res, cube, payload.status());
-    metrics_.AddBricks(payload->roi.stats.bricks_touched, payload->roi.stats.bricks_loaded);
-    res.set_header("X-Skybrick-Bricks-Read", std::to_string(payload->roi.stats.bricks_touched));
-    res.set_header("X-Skybrick-Bricks-Decoded", std::to_string(payload->roi.stats.bricks_loaded));
-    res.set_header("Content-Disposition", "attachment; filename=\"" + cube->id + "_L" +
-                                              std::to_string(plan->level) + "." +
-                                              RoiFormatName(plan->format) + "\"");
-    SendHeld(res, std::move(payload->bytes), RoiContentType(plan->format), std::move(hold));
-  }
-
-  // The product routes: small answers (bounded by their regions), each with an ETag.
-  void HandleProduct(const Req& req, Res& res, const std::vector<std::string>& names,
-                     const std::function<Result<Answer>(const Cube&, const ParamMap&)>& make) {
-    const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
-    if (!cube) return;
-    auto params = Params(req, names);
-    if (!params.ok()) return Reply(res, params.status());
-    std::string key = req.path + "?";
-    for (const auto& [k, v] : *params) key += k + "=" + v + "&";
-    const std::string etag = "\"" + cube->fingerprint + "-p" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
-    auto answer = make(*cube, *params);
-    if (!answer.ok()) return ReplyRead(res, cube, answer.status());
-    if (NotModified(req, res, etag)) return;
-    for (const auto& [k, v] : answer->headers) res.set_header(k, v);
-    res.set_content(answer->body, answer->type);
-  }
-
-  void HandleRender(const Req& req, Res& res) {
-    const std::shared_ptr<const Cube> cube = FindCube(req.matches[1], res);
-    if (!cube) return;
-    auto params = Params(req, RenderParamNames());
-    if (!params.ok()) return Reply(res, params.status());
-    const Store& store = *cube->store;
-    auto parsed = ParseRenderParams(store.manifest(), *params);
-    if (!parsed.ok()) return Reply(res, parsed.status());
-    std::string key;
-    for (const auto& [k, v] : *params) key += k + "=" + v + "&";
-    const std::string etag =
-        "\"" + cube->fingerprint + "-r" + Hex64(Crc32c(0, key.data(), key.size())) + "\"";
-    // A budget's choice of level and step follows the machine and its load: no ETag, no caching.
-    if (parsed->request.budget_ms > 0) res.set_header("Cache-Control", "no-store");
-    else if (NotModified(req, res, etag)) return;
-    const int64_t pixels = int64_t{parsed->request.camera.width} * parsed->request.camera.height;
-    // The work grows as pixels over step; the renderer's own checks bound each alone.
-    if (parsed->request.step > 0 && static_cast<double>(pixels) / parsed->request.step > kMaxRenderWork) {
-      char limit[96];
-      std::snprintf(limit, sizeof limit, "%.0f", kMaxRenderWork);
-      return Reply(res, OutOfRange("width x height / step is " + std::to_string(static_cast<int64_t>(static_cast<double>(pixels) / parsed->request.step)) +
-                                   ", above this server's render work limit of " + limit +
-                                   " (use a smaller image or a longer step)"));
+    for (const auto& [k, v] : plan->headers) res.set_header(k, v);
+    std::string etag;
+    if (plan->cacheable)
+      etag = "\"" + cube->fingerprint + "-" + plan->etag_tag +
+             Hex64(Crc32c(0, plan->etag_key.data(), plan->etag_key.size())) + "\"";
+    else
+      res.set_header("Cache-Control", "no-store");
+    if (!etag.empty() && !plan->run_before_conditional && NotModified(req, res, etag)) return;
+    std::shared_ptr<detail::Reservation> hold;
+    if (plan->peak_bytes > 0) {
+      const int64_t need = plan->peak_bytes;
+      if (need > inflight_bytes_.capacity())
+        return Reply(res, OutOfRange("this " + plan->what + " needs " + std::to_string(need) +
+                                     " bytes while it is built, above this server's in-flight limit of " +
+                                     std::to_string(inflight_bytes_.capacity())));
+      if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5))) return Reply(res, ResourceExhausted(plan->busy));
+      // Held until the answer's last byte is written, so that clients that read slowly cannot
+      // hold answers beyond --max-inflight.
+      hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
     }
-    const int64_t need = pixels * 16 * 2 + (1 << 20);
-    if (need > inflight_bytes_.capacity())
-      return Reply(res, OutOfRange("this image needs " + std::to_string(need) +
-                                   " bytes while it is built, above this server's in-flight limit"));
-    if (!inflight_bytes_.Acquire(need, std::chrono::seconds(5)))
-      return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
-    auto hold = std::make_shared<detail::Reservation>(&inflight_bytes_, need);
-    if (!renders_.Acquire(1, std::chrono::seconds(10)))
-      return Reply(res, ResourceExhausted("the server is busy rendering; retry shortly"));
-    detail::Reservation render_slot(&renders_, 1);
-    RenderStats stats;
-    parsed->request.cost_model = cost_models_.For(store.path());  // one per cube: no cross-talk
-    parsed->request.cancel = tls_cancel.get();
-    auto image = Render(store, parsed->request, &stats);
-    if (!image.ok()) return ReplyRead(res, cube, image.status());
-    auto bytes = EncodeImage(*image, parsed->format);
-    if (!bytes.ok()) return Reply(res, bytes.status());
-    metrics_.AddBricks(stats.bricks_read, 0);
-    res.set_header("X-Skybrick-Level", std::to_string(stats.level));
-    res.set_header("X-Skybrick-Bricks-Read", std::to_string(stats.bricks_read));
-    res.set_header("X-Skybrick-Bricks-Skipped", std::to_string(stats.bricks_skipped));
-    char ms[32];
-    std::snprintf(ms, sizeof ms, "%.1f", stats.ms);
-    res.set_header("X-Skybrick-Render-Ms", ms);
-    std::snprintf(ms, sizeof ms, "%.1f", stats.predicted_ms);
-    res.set_header("X-Skybrick-Predicted-Ms", ms);
-    std::snprintf(ms, sizeof ms, "%g", stats.step);
-    res.set_header("X-Skybrick-Step", ms);
-    res.set_header("X-Skybrick-Coarsened", stats.coarsened ? "1" : "0");
-    const char* type = parsed->format == "png" ? "image/png" : parsed->format == "jpeg" ? "image/jpeg" : "image/x-exr";
-    SendHeld(res, std::move(*bytes), type, std::move(hold));
+    std::optional<detail::Reservation> render_slot;
+    if (plan->needs_render_slot) {
+      if (!renders_.Acquire(1, std::chrono::seconds(10))) return Reply(res, ResourceExhausted(plan->busy));
+      render_slot.emplace(&renders_, 1);
+    }
+    auto answer = plan->run(tls_cancel.get());
+    if (!answer.ok()) return ReplyRead(res, cube, answer.status());
+    if (!etag.empty() && plan->run_before_conditional && NotModified(req, res, etag)) return;
+    if (answer->counts_bricks) metrics_.AddBricks(answer->bricks_read, answer->bricks_decoded);
+    for (const auto& [k, v] : answer->answer.headers) res.set_header(k, v);
+    if (hold)
+      SendHeld(res, std::move(answer->answer.body), answer->answer.type, std::move(hold));
+    else
+      res.set_content(answer->answer.body, answer->answer.type);
   }
 
   // The reserved lane's answers (see connection_guard.h): /healthz, and /metrics to a bearer of a
@@ -905,35 +790,19 @@ class ServerImpl final : public Server {
       if (NotModified(req, res, "\"" + cube->fingerprint + "\"")) return;
       Json(res, cube->description);
     });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) { HandleRoi(req, res); });
-    svr_.Post(R"(/api/v1/cubes/([^/]+)/roi)", [this](const Req& req, Res& res) {
-      detail::ConnectionGuard::Busy(true);
-      HandleRoi(req, res);
-    });
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) { HandleRender(req, res); });
-    // The 2-D and 1-D products: transport only; parsing, reading and encoding are products/.
-    for (const ProductSpec& r : ProductSpecs()) {
-      const std::string kind = r.name;
-      svr_.Get("/api/v1/cubes/([^/]+)/" + kind, [this, kind, names = ParamNames(r.params)](const Req& req, Res& res) {
-        HandleProduct(req, res, names,
-                      [&kind](const Cube& c, const ParamMap& p) { return RunProduct(kind, *c.store, *c.world, p, tls_cancel.get()); });
-      });
+    // roi, render and the products: one route each from the endpoint table.
+    for (const Endpoint& e : Endpoints()) {
+      std::string route = "/api/v1/cubes/([^/]+)/" + e.name;
+      for (size_t i = 0; i < e.path_params.size(); ++i) route += "/([^/]+)";
+      svr_.Get(route, [this, &e](const Req& req, Res& res) { HandleEndpoint(e, req, res); });
+      if (e.post) svr_.Post(route, [this, &e](const Req& req, Res& res) { HandleEndpoint(e, req, res); });
     }
-    svr_.Get(R"(/api/v1/cubes/([^/]+)/tiles/([^/]+)/([^/]+)/([^/]+)/([^/]+)/([^/]+))", [this](const Req& req, Res& res) {
-      const std::vector<std::string> m(req.matches.begin() + 2, req.matches.end());
-      HandleProduct(req, res, ParamNames(TileParams()), [m](const Cube& c, const ParamMap& p) {
-        return TileAnswer(*c.store, m[0], m[1], m[2], m[3], m[4], p);
-      });
-    });
-    svr_.Post(R"(/api/v1/cubes/([^/]+)/render)", [this](const Req& req, Res& res) {
-      detail::ConnectionGuard::Busy(true);
-      HandleRender(req, res);
-    });
   }
 
   ServerOptions opt_;
   std::shared_ptr<BrickCache> cache_;
-  RenderCostModels cost_models_;  // budget renders' models, one per cube (by store path)
+  std::unique_ptr<EndpointState> endpoint_state_ = MakeEndpointState();  // e.g. budget renders' cost models
+  EndpointLimits limits_;
   std::unique_ptr<detail::CubeRegistry> registry_;
   std::mutex stop_mu_;
   std::condition_variable stop_cv_;

@@ -507,10 +507,14 @@ TEST_F(AstroTest, when_a_product_is_asked_by_cli_and_http_then_the_bytes_are_ide
   }
   // The OpenAPI document lists each product's parameters from the table that parses them.
   const json api = json::parse(Body("/api/v1/openapi.json"));
-  for (const ProductSpec& spec : ProductSpecs()) {
-    const json& params = api["paths"]["/api/v1/cubes/{id}/" + std::string(spec.name)]["get"]["parameters"];
-    ASSERT_EQ(params.size(), spec.params.size() + 1) << spec.name;  // + the path's id
-    for (size_t i = 0; i < spec.params.size(); ++i) EXPECT_EQ(params[i + 1]["name"], spec.params[i].name);
+  for (const ProductSpec* spec : Products()) {
+    std::string route = "/api/v1/cubes/{id}/" + std::string(spec->name);
+    for (const ParamSpec& p : spec->path_params) route += std::string("/{") + p.name + "}";
+    const json& params = api["paths"][route]["get"]["parameters"];
+    const size_t path = spec->path_params.size() + 1;  // the cube's id and the path parameters
+    ASSERT_EQ(params.size(), spec->params.size() + path) << spec->name;
+    for (size_t i = 0; i < spec->path_params.size(); ++i) EXPECT_EQ(params[i + 1]["name"], spec->path_params[i].name);
+    for (size_t i = 0; i < spec->params.size(); ++i) EXPECT_EQ(params[i + path]["name"], spec->params[i].name);
   }
   // Bad input: one line on stderr, exit 1 (a bad value) or 2 (a bad option).
   std::string err;

@@ -1,8 +1,10 @@
-// The products as requests: each kind is a parameter table, a Parse<Kind>Request that turns a
-// parameter map into a checked request, and an Execute<Kind> that reads the store and encodes the
-// answer (JSON, CSV, FITS, PNG, npy, f32, zfp). HTTP (`GET /api/v1/cubes/{id}/<kind>`) and the CLI
-// (`skybrick <kind> STORE --name value`) both go through here, so their bytes are the same; the
-// OpenAPI document is generated from the same tables.
+// The products as requests: each kind is a ProductSpec (its parameter table and a run function) in
+// its own file under products/src, registered in products/src/registry.cpp. Most also expose a
+// Parse<Kind>Request that turns a parameter map into a checked request and an Execute<Kind> that
+// reads the store and encodes the answer (JSON, CSV, FITS, PNG, npy, f32, zfp). HTTP
+// (`GET /api/v1/cubes/{id}/<kind>`) and the CLI (`skybrick <kind> STORE --name value`) both reach
+// them through api/'s endpoint table, so their bytes are the same; the OpenAPI document is
+// generated from the same tables.
 #pragma once
 
 #include <cstdint>
@@ -29,23 +31,42 @@ struct Answer {
   std::vector<std::pair<std::string, std::string>> headers;
 };
 
-// One parameter of a product: its name (query key and --name), JSON-schema type and a sentence.
+// One parameter of a product: its name (query key and --name), JSON-schema type ("integer",
+// "number", "string", "boolean": a boolean is a flag on the command line) and a sentence.
 struct ParamSpec {
   const char* name;
-  const char* type;  // "integer", "number", "string"
+  const char* type;
   const char* description;
 };
+
+// What a product reads: the cube's store and its own WCS (built once per cube), and the request's
+// cancel token (may be null), checked once per chunk by the products that read many.
+struct ProductContext {
+  const Store& store;
+  const WorldCoordinates& world;
+  const CancelToken* cancel = nullptr;
+};
+
+// A product: one file in products/src (its spec, parse, read and encode together) and one line in
+// products/src/registry.cpp. The HTTP route (GET /api/v1/cubes/{id}/<name>[/{path params}...]), the
+// CLI command (`skybrick <name> STORE --param value`), its --help and the OpenAPI entry are all made
+// from this declaration (api/), so they cannot drift.
 struct ProductSpec {
   const char* name;     // the route's and the command's name
   const char* summary;  // one line
   const char* output;   // what comes back
-  std::vector<ParamSpec> params;
+  const char* example;  // the command line's example, after `skybrick <name> cube.skyb`
+  std::vector<ParamSpec> params;       // query parameters (and --options)
+  std::vector<ParamSpec> path_params;  // the route's path segments after its name, in order (tiles)
+  // Parses `p` (query and path parameters by name) against the cube, reads and encodes. Errors:
+  // InvalidArgument quoting the bad parameter; others as the store's reads (DataLoss names a file).
+  Result<Answer> (*run)(const ProductContext& ctx, const ParamMap& p);
 };
-// value, spectrum, stats, histogram, slice, moment, pv (the tiles route has its path parameters and
-// TileParams). Never fails; the same object for the life of the process.
-const std::vector<ProductSpec>& ProductSpecs();
-const ProductSpec* FindProductSpec(const std::string& name);
-const std::vector<ParamSpec>& TileParams();
+// Every product, in the order of products/src/registry.cpp. Never fails; the same objects for the
+// life of the process.
+const std::vector<const ProductSpec*>& Products();
+// The product named `name`, or null.
+const ProductSpec* FindProduct(const std::string& name);
 // The names of a spec's parameters (what a request may carry).
 std::vector<std::string> ParamNames(const std::vector<ParamSpec>& params);
 
@@ -131,14 +152,9 @@ Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q);
 Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& q, const CancelToken* cancel = nullptr);
 Result<Answer> ExecutePv(const Store& s, const PvQuery& q, const CancelToken* cancel = nullptr);
 
-// Parse then execute the product `kind` (a ProductSpecs() name). Errors: InvalidArgument for a
-// bad parameter or an unknown kind, as Parse/Execute.
+// Parse then execute the product `kind` (a Products() name). Errors: InvalidArgument for a bad
+// parameter or an unknown kind, as the product's run.
 Result<Answer> RunProduct(const std::string& kind, const Store& s, const WorldCoordinates& w, const ParamMap& p,
                           const CancelToken* cancel = nullptr);
-
-// axis, index, level, tu, tv come from the path /tiles/{axis}/{index}/{level}/{tu}/{tv}. Errors:
-// InvalidArgument quoting the bad parameter; NotFound for a tile outside its plane.
-Result<Answer> TileAnswer(const Store& s, const std::string& axis, const std::string& index, const std::string& level,
-                          const std::string& tu, const std::string& tv, const ParamMap& p);
 
 }  // namespace skybrick
