@@ -7,8 +7,13 @@ add_custom_command(OUTPUT "${SKYBRICK_WEB_CPP}"
           -P ${PROJECT_SOURCE_DIR}/cmake/embed_web.cmake
   DEPENDS ${SKYBRICK_WEB_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_web.cmake
   COMMENT "Embedding the viewer (web/)")
-add_library(skybrick_httpd src/server.cpp src/metrics.cpp src/http_status.cpp src/openapi.cpp
-  src/connection_guard.cpp src/cube_registry.cpp src/transport.cpp "${SKYBRICK_WEB_CPP}")
+# One concept a file (src/server_impl.h lists them): lifecycle, request hooks, routes, metrics text,
+# the reserved lane, and the guards, parameters, auth, CORS, conditional requests and access log
+# they call; transport.cpp and connection_guard.cpp hold all of the coupling to httplib's loop.
+add_library(skybrick_httpd SHARED src/server.cpp src/request_hooks.cpp src/routes.cpp src/metrics_text.cpp
+  src/reserved_lane.cpp src/request_guard.cpp src/request_params.cpp src/auth.cpp src/cors.cpp src/conditional.cpp
+  src/access_log.cpp src/metrics.cpp src/http_status.cpp src/openapi.cpp src/connection_guard.cpp
+  src/cube_registry.cpp src/transport.cpp "${SKYBRICK_WEB_CPP}")
 add_library(skybrick::httpd ALIAS skybrick_httpd)
 target_include_directories(skybrick_httpd PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
