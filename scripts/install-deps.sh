@@ -22,8 +22,8 @@ packages=(
   fitsverify wrk
   # The viewer's tests: Debian's chromium (headless, WebGL2 through SwiftShader).
   chromium
-  # bench/render_compare.sh: VTK's CPU ray caster in the same run, off screen; bench/render_cost.sh
-  # fits the render cost model with scipy's non-negative least squares.
+  # bench/render/render_compare.sh: VTK's CPU ray caster in the same run, off screen;
+  # bench/render/render_cost.sh fits the render cost model with scipy's non-negative least squares.
   python3-vtk9 xvfb python3-scipy
   # The fuzz smoke run (tests/fuzz/run.sh): clang with libFuzzer and the sanitizers' runtime.
   clang libclang-rt-14-dev

@@ -8,7 +8,7 @@
 # "first" is the first render of a fresh process (empty brick cache, page cache warm: a fresh
 # server's first render); VTK's "first" excludes loading the array into VTK (its setup).
 # Then how skybrick's cost grows with the visible share of voxels (lower bound 0..5 sigma).
-#   bench/render_compare.sh [WORKDIR]
+#   bench/render/render_compare.sh [WORKDIR]
 # Needs python3-vtk9 and xvfb (scripts/install-deps.sh). Prints Markdown tables.
 set -euo pipefail
 # render_bench runs as `skybrick serve` and `skybrick render` do (they exec themselves with this
@@ -16,10 +16,10 @@ set -euo pipefail
 # runs as it is. THP=glibc.malloc.hugetlb=0 measures ours without.
 thp=${THP:-glibc.malloc.hugetlb=1}
 here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$here/../common/env.sh"
 work=${1:-/tmp/skybrick-render-compare}
-mkdir -p "$work" "$here/out"
-out="$here/out/render-compare-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work" "$out_dir"
+out="$out_dir/render-compare-$(date +%Y%m%d-%H%M).md"
 raw="$work/proto.raw"
 store="$work/proto.skyb"
 sigma=0.1

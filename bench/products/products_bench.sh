@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # The 2-D / 1-D products, in process and over HTTP: a generated 256x256x4096 float32 cube (1 GiB)
-# is ingested, then bench/products_bench times each product (first call after dropping the page
-# cache, then warm), and curl times the same requests through `skybrick serve` (median of 20 warm).
-#   bench/products_bench.sh [WORKDIR]
+# is ingested, then products_bench (products_bench.cpp) times each product (first call after
+# dropping the page cache, then warm), and curl times the same requests through `skybrick serve`
+# (median of 20 warm).
+#   bench/products/products_bench.sh [WORKDIR]
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 work=${1:-/tmp/skybrick-products-bench}
-mkdir -p "$work" "$here/out"
-out="$here/out/products-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work" "$out_dir"
+out="$out_dir/products-$(date +%Y%m%d-%H%M).md"
 store="$work/spec.skyb"
 if [ ! -d "$store" ]; then
   "$bin/bench/gen_cube" 256 256 4096 "$work/spec.raw" >/dev/null

@@ -3,16 +3,16 @@
 # moment before (--cache 4GiB, empty brick cache), then one curl of the 1385x500 view of the
 # 565 MB cube (853x384x431, gen_cube's noise sigma 0.1) at the sparse window (3 to 20 sigma,
 # opacity 0 -> 0.1, step 0.5), both modes; then warm renders of the same server. Beside it, VTK's
-# first render of the same view (vtkFixedPointVolumeRayCastMapper, bench/vtk_bench.py: its "first"
+# first render of the same view (vtkFixedPointVolumeRayCastMapper, vtk_bench.py: its "first"
 # excludes loading the array into VTK). With DROP=1 (root) also the page cache dropped before each
 # server start, and what reading the level's shard files alone costs then (the disk). The server
 # touches its brick memory ahead once it listens (--prefault, default auto); PREFAULT=0 measures
 # without, IDLE=S lets the server sit S seconds before the request (default 0: at once).
-#   bench/first_render.sh [WORKDIR] [RUNS]     (WORKDIR as bench/render_compare.sh's)
+#   bench/render/first_render.sh [WORKDIR] [RUNS]     (WORKDIR as bench/render/render_compare.sh's)
 # Prints a Markdown table.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$here/../common/env.sh"
 work=${1:-/tmp/skybrick-render-compare}
 runs=${2:-5}
 raw="$work/proto.raw"

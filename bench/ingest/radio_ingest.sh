@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # Ingest speed and peak memory of the radio formats against FITS, on one generated cube:
-#   bash bench/radio_ingest.sh [NX NY NZ] [MEMORY_LIMIT]   (default 512 512 256, 128MiB)
+#   bash bench/ingest/radio_ingest.sh [NX NY NZ] [MEMORY_LIMIT]   (default 512 512 256, 128MiB)
 # Makes cube.fits with numpy (written plane by plane), its CASA image (python3-casacore saveas)
 # and an IDIA-schema HDF5 copy (h5py, chunks 1x512x512 as fits2idia writes), then ingests each
 # with --memory-limit and reports wall seconds and peak RSS (/usr/bin/time). Warm cache: each input
 # is read once before it is timed.
 set -euo pipefail
+. "$(dirname "$0")/../common/env.sh"
+skybrick=$bin/cmd/skybrick
 nx=${1:-512}; ny=${2:-512}; nz=${3:-256}; mem=${4:-128MiB}
-root=$(cd "$(dirname "$0")/.." && pwd)
-bin=$root/build/release/cmd/skybrick
 py=/usr/bin/python3
 work=$(mktemp -d "${TMPDIR:-/tmp}/radio-bench-XXXXXX")
 trap 'rm -rf "$work"' EXIT
@@ -50,7 +50,7 @@ echo "| input | ingest s | MB/s | peak RSS MiB |"
 echo "|---|---|---|---|"
 for input in cube.fits cube.image cube.h5; do
   cat "$work/$input" >/dev/null 2>&1 || find "$work/$input" -type f -exec cat {} + >/dev/null
-  /usr/bin/time -f "%e %M" -o "$work/time" "$bin" ingest "$work/$input" "$work/out.skyb" --force -q --memory-limit "$mem"
+  /usr/bin/time -f "%e %M" -o "$work/time" "$skybrick" ingest "$work/$input" "$work/out.skyb" --force -q --memory-limit "$mem"
   read -r secs kib < "$work/time"
   mbs=$(awk -v s="$secs" -v b=$(( nx * ny * nz * 4 )) 'BEGIN { printf "%.0f", b / 1e6 / s }')
   echo "| $input | $secs | $mbs | $(( kib / 1024 )) |"

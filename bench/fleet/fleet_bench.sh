@@ -1,18 +1,17 @@
 #!/usr/bin/env bash
-# The fleet benchmark: the soak mix (bench/soak.cpp, 16 clients) for SECONDS against one
+# The fleet benchmark: the soak mix (bench/http/soak.cpp, 16 clients) for SECONDS against one
 # `skybrick serve` directly, then through HAProxy (deploy/local-fleet.sh) with 1, 2 and 3 replicas,
 # on the soak's 512^3 cube with a 256 MiB brick cache per replica; and what the balancer adds to a
 # request: wrk on one connection and on 16, /healthz and the cube's metadata, direct and through
 # the balancer. Prints Markdown to stdout and bench/out/.
-#   bench/fleet_bench.sh [SECONDS=30] [WORKDIR]
+#   bench/fleet/fleet_bench.sh [SECONDS=30] [WORKDIR]
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 secs=${1:-30}
 work=${2:-/tmp/skybrick-soak}
-fleet="$here/../deploy/local-fleet.sh"
-mkdir -p "$work/stores" "$here/out"
-out="$here/out/fleet-$(date +%Y%m%d-%H%M).md"
+fleet="$root/deploy/local-fleet.sh"
+mkdir -p "$work/stores" "$out_dir"
+out="$out_dir/fleet-$(date +%Y%m%d-%H%M).md"
 if [ ! -d "$work/stores/soak.skyb" ]; then
   "$bin/bench/gen_cube" 512 512 512 "$work/soak.raw" >/dev/null
   "$bin/cmd/skybrick" ingest "$work/soak.raw" "$work/stores/soak.skyb" --dims 512,512,512 -q

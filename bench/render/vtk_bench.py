@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """VTK's CPU ray caster (vtkFixedPointVolumeRayCastMapper) on a raw float32 cube, with skybrick's
-default view and transfer function, for bench/render_compare.sh.
+default view and transfer function, for bench/render/render_compare.sh.
 
-    xvfb-run -a python3 bench/vtk_bench.py [--opacity A] CUBE.raw NX NY NZ VMIN VMAX MODE [WIDTH HEIGHT] [OUT.png]
+    xvfb-run -a python3 bench/render/vtk_bench.py [--opacity A] CUBE.raw NX NY NZ VMIN VMAX MODE [WIDTH HEIGHT] [OUT.png]
 
 MODE is composite or mip. The camera is skybrick's default (docs/rendering.md): centre = the cube's
 centre, eye along (1, -2, 1.5) at the distance where the bounding sphere fits the smaller field of

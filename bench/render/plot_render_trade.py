@@ -2,7 +2,7 @@
 """Plots the render speed/accuracy trade measured by render_trade into docs/img/render-trade.png.
 
     build/release/bench/render_trade STORE > render-trade.md
-    python3 bench/plot_render_trade.py render-trade.md docs/img
+    python3 bench/render/plot_render_trade.py render-trade.md docs/img
 Needs matplotlib (Debian: python3-matplotlib); only for the docs, never for the build or tests.
 """
 import math

@@ -2,7 +2,7 @@
 """Plots render cost against the visible share of voxels (the second table render_compare.sh
 prints) as an SVG, without third-party modules.
 
-    python3 bench/plot_visible_share.py bench/out/render-compare-*.md docs/img/render-visible-share.svg
+    python3 bench/render/plot_visible_share.py bench/out/render-compare-*.md docs/img/render-visible-share.svg
 """
 import sys
 

@@ -2,7 +2,7 @@
 """Plots the speed/accuracy trade measured by trade_bench into docs/img/*.png.
 
     build/release/bench/trade_bench STORE > trade.md
-    python3 bench/plot_trade.py trade.md docs/img
+    python3 bench/roi/plot_trade.py trade.md docs/img
 Needs matplotlib (Debian: python3-matplotlib); only for the docs, never for the build or tests.
 """
 import sys

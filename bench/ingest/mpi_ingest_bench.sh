@@ -5,15 +5,14 @@
 # parallel efficiency (the 1-thread serial time / (cores used x time), cores used = min(ranks x
 # threads, cores)), and the peak RSS of every rank (GNU time inside mpirun). Each figure is the median of RUNS
 # (default 3). Checks each parallel store's shards against the serial one's (cmp).
-#   [RUNS=3] [KINDS="raw fits"] bench/mpi_ingest_bench.sh [WORKDIR] [NX NY NZ]
+#   [RUNS=3] [KINDS="raw fits"] bench/ingest/mpi_ingest_bench.sh [WORKDIR] [NX NY NZ]
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 work=${1:-/tmp/skybrick-mpi-bench}
 nx=${2:-1024} ny=${3:-1024} nz=${4:-128}
 runs=${RUNS:-3}
-mkdir -p "$work" "$here/out"
-out="$here/out/mpi-ingest-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work" "$out_dir"
+out="$out_dir/mpi-ingest-$(date +%Y%m%d-%H%M).md"
 mpirun=(mpirun --allow-run-as-root --oversubscribe --mca btl self,vader)
 
 median() { sort -n | awk '{v[NR]=$1} END {print v[int((NR+1)/2)]}'; }

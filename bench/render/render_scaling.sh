@@ -1,20 +1,19 @@
 #!/usr/bin/env bash
 # How render cost grows with the cube: the same default view (the whole cube framed, 1385x500,
 # auto level) of generated float32 cubes of 0.5, 4 and 16 GiB, composite and MIP.
-#   bench/render_scaling.sh [WORKDIR] [SIZES...]     sizes: 0.5 4 16 (GiB), default all
-# Each cube is generated, ingested, its raw file deleted, rendered with bench/render_bench (first
+#   bench/render/render_scaling.sh [WORKDIR] [SIZES...]     sizes: 0.5 4 16 (GiB), default all
+# Each cube is generated, ingested, its raw file deleted, rendered with render_bench (first
 # render = bricks decoded from disk into an empty cache; warm = median of 3 with the bricks
 # cached), then deleted. Needs about 2.4 x the largest size free in WORKDIR. Prints a Markdown
 # table to stdout and bench/out/.
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 work=${1:-/tmp/skybrick-render-scaling}
 shift || true
 sizes=("$@")
 [ ${#sizes[@]} -gt 0 ] || sizes=(0.5 4 16)
-mkdir -p "$work" "$here/out"
-out="$here/out/render-scaling-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work" "$out_dir"
+out="$out_dir/render-scaling-$(date +%Y%m%d-%H%M).md"
 
 dims_for() {
   case "$1" in

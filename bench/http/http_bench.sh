@@ -2,13 +2,12 @@
 # ROI-LOD over HTTP: latency for 1, 10 and 100 MB budgets on 0.5 and 4 GiB cubes, cold (page cache
 # dropped, server just started) and warm (median of 10); throughput with 32 concurrent clients
 # (wrk, loopback); server RSS under sustained random requests against its cache budget.
-#   bench/http_bench.sh [WORKDIR]          needs root for the cold runs, and wrk
+#   bench/http/http_bench.sh [WORKDIR]          needs root for the cold runs, and wrk
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 work=${1:-/tmp/skybrick-http}
-mkdir -p "$work/stores" "$here/out"
-out="$here/out/http-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work/stores" "$out_dir"
+out="$out_dir/http-$(date +%Y%m%d-%H%M).md"
 port=18431
 base="http://127.0.0.1:$port/api/v1/cubes"
 drop() { sync; echo 3 > /proc/sys/vm/drop_caches; }

@@ -2,17 +2,16 @@
 # Ingest benchmark: generated float32 cubes of 0.5, 2 and 8 GiB, raw and FITS, page cache warm and
 # cold; ingest MB/s, peak RSS, store size against input size, beside `cat` of the same file.
 # Each figure is the median of 3 runs (1 for 8 GiB), every run after `sync`.
-#   [KINDS="raw fits"] bench/ingest_bench.sh [WORKDIR] [SIZES...]   sizes: 0.5 2 8 (GiB), default all
+#   [KINDS="raw fits"] bench/ingest/ingest_bench.sh [WORKDIR] [SIZES...]   sizes: 0.5 2 8 (GiB), default all
 # Needs root for the cold runs (drop_caches); prints a Markdown table to stdout and bench/out/.
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 work=${1:-/tmp/skybrick-bench}
 shift || true
 sizes=("$@")
 [ ${#sizes[@]} -gt 0 ] || sizes=(0.5 2 8)
-mkdir -p "$work" "$here/out"
-out="$here/out/ingest-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work" "$out_dir"
+out="$out_dir/ingest-$(date +%Y%m%d-%H%M).md"
 
 can_drop() { [ -w /proc/sys/vm/drop_caches ]; }
 drop() { sync; echo 3 > /proc/sys/vm/drop_caches; }

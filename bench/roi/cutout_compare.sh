@@ -1,20 +1,19 @@
 #!/usr/bin/env bash
 # Level-0 cutouts over HTTP (/roi?level=0, f32 and npy) against astropy memmap slicing and cfitsio
 # (python3-fitsio) reads of the same FITS file, same run: an 8 MiB box, a 64 MiB box, one plane and
-# one spectrum of the 853x384x431 float32 cube (565 MB; bench/gen_cube makes it as FITS, ingested
-# from that file). Warm: median of 5 after a first read (server and Python process kept, so both
+# one spectrum of the 853x384x431 float32 cube (565 MB; gen_cube makes it as FITS, ingested from
+# that file). Warm: median of 5 after a first read (server and Python process kept, so both
 # page cache and brick cache are warm). Cold: page cache dropped (`echo 3 > drop_caches`, root) and
 # a fresh server / a fresh file open, one read. "astropy open+slice" is astropy warm as a script
 # or notebook cell that opens the file for its cutout meets it (open, slice, copy, close; page
 # cache warm), beside the kept open memmap. Python timings exclude the interpreter's start (the
 # file open is included); ours are curl's time_total (request to last byte on loopback).
-#   bench/cutout_compare.sh [WORKDIR]        needs root for the cold runs
+#   bench/roi/cutout_compare.sh [WORKDIR]        needs root for the cold runs
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 work=${1:-/tmp/skybrick-cutout}
-mkdir -p "$work/stores" "$here/out"
-out="$here/out/cutout-compare-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work/stores" "$out_dir"
+out="$out_dir/cutout-compare-$(date +%Y%m%d-%H%M).md"
 fits="$work/proto.fits"
 store="$work/stores/proto.skyb"
 py=/usr/bin/python3  # Debian's python3-astropy and python3-fitsio

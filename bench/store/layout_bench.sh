@@ -1,13 +1,12 @@
 #!/usr/bin/env bash
 # Brick and shard sizes, measured: for each (brick, shard) pair, ingest a 0.5 GiB cube and time
 # typical reads cold (page cache dropped, store just opened) and warm (decoded bricks cached).
-#   bench/layout_bench.sh [WORKDIR]
+#   bench/store/layout_bench.sh [WORKDIR]
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-bin="$here/../build/release"
+. "$(dirname "$0")/../common/env.sh"
 work=${1:-/tmp/skybrick-layout}
-mkdir -p "$work" "$here/out"
-out="$here/out/layout-$(date +%Y%m%d-%H%M).md"
+mkdir -p "$work" "$out_dir"
+out="$out_dir/layout-$(date +%Y%m%d-%H%M).md"
 in="$work/c512.raw"
 [ -f "$in" ] || "$bin/bench/gen_cube" 512 512 512 "$in"
 drop() { sync; echo 3 > /proc/sys/vm/drop_caches; }

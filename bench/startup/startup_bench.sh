@@ -7,15 +7,15 @@
 # shared libraries the process touched), the shared objects it loaded (LD_DEBUG=files) and whether
 # OpenImageIO and OpenVDB were among them.
 # The same for an older build when given, side by side in one run.
-#   bench/startup_bench.sh [SKYBRICK] [OLD_SKYBRICK]
+#   bench/startup/startup_bench.sh [SKYBRICK] [OLD_SKYBRICK]
 # Prints a Markdown table; needs python3.
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-new=${1:-$here/../build/release/cmd/skybrick}
+. "$(dirname "$0")/../common/env.sh"
+new=${1:-$bin/cmd/skybrick}
 old=${2:-}
 work=$(mktemp -d /tmp/skybrick-startup.XXXXXX)
 trap 'rm -rf "$work"' EXIT
-"$new" ingest "$here/../data-samples/l1448_13co.fits" "$work/l1448.skyb" >/dev/null 2>&1
+"$new" ingest "$root/data-samples/l1448_13co.fits" "$work/l1448.skyb" >/dev/null 2>&1
 python3 -c "import random, struct, sys; random.seed(1); sys.stdout.buffer.write(struct.pack('<4096f', *[random.random() for _ in range(4096)]))" >"$work/t16.raw"
 python3 - "$work" "$new" ${old:+"$old"} <<'PY'
 import os, statistics, subprocess, sys, time, glob

@@ -1,4 +1,4 @@
-"""Fits render/src/render.cpp's cost model to bench/render_cost.sh's runs (see that script)."""
+"""Fits render/src/render.cpp's cost model to the runs of render_cost.sh (beside this file)."""
 import json
 import sys
 
