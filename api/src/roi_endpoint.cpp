@@ -14,11 +14,8 @@ namespace skybrick {
 namespace {
 
 // The most memory an answer of `plan` takes while it is built: the values plus the encoded bytes,
-// plus the format's own copies.
-int64_t PeakBytes(const RoiPlan& plan) {
-  const int64_t factor = plan.format == RoiFormat::kZfp ? 4 : plan.format == RoiFormat::kFits ? 3 : 2;
-  return plan.payload_bytes * factor + (64 << 10);
-}
+// plus the format's own copies (its encoder's peak factor).
+int64_t PeakBytes(const RoiPlan& plan) { return plan.payload_bytes * plan.format->peak_factor + (64 << 10); }
 
 Result<EndpointPlan> Plan(const EndpointCube& cube, const ParamMap& p, const EndpointLimits& limits) {
   RoiParams q;
@@ -58,14 +55,14 @@ Result<EndpointPlan> Plan(const EndpointCube& cube, const ParamMap& p, const End
     a.answer.headers = {{"X-Skybrick-Bricks-Read", std::to_string(roi.stats.bricks_touched)},
                         {"X-Skybrick-Bricks-Decoded", std::to_string(roi.stats.bricks_loaded)},
                         {"Content-Disposition", "attachment; filename=\"" + id + "_L" + std::to_string(plan.level) +
-                                                    "." + RoiFormatName(plan.format) + "\""}};
+                                                    "." + plan.format->name + "\""}};
     char line[512];
     std::snprintf(line, sizeof line, "level %d (%s), shape %s, level-0 box %s, %lld bricks read, %s", roi.level,
                   MethodName(roi.method), roi.box_level.shape().ToString().c_str(), roi.box0.ToString().c_str(),
                   static_cast<long long>(roi.stats.bricks_touched),
                   FormatBytes(static_cast<double>(payload.bytes.size())).c_str());
     a.summary = line;
-    a.answer.type = RoiContentType(plan.format);
+    a.answer.type = plan.format->content_type;
     a.answer.body = std::move(payload.bytes);
     return a;
   };

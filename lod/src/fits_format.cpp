@@ -279,7 +279,7 @@ std::string EdgeBlockNote(const Manifest& m, int cube_axis, int fits_axis, doubl
   return buf;
 }
 
-Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
+FitsImage FitsImageOfRoi(const Roi& roi, const Manifest& m) {
   const Index3 shape = roi.box_level.shape();
   // Bin factor and level-0 start per axis. An axis of length 1 is never binned.
   double bin[3], start[3];
@@ -298,8 +298,10 @@ Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) {
   img.extra = {{"SKYLEVEL", std::to_string(roi.level), "skybrick pyramid level (0 = data)", false},
                {"SKYMETH", MethodName(roi.method), "skybrick pyramid: data, max or mean", true},
                {"SKYBOX", roi.box0.ToString(), "level-0 voxels covered, 0-based half-open", true}};
-  return WriteFitsImage(img);
+  return img;
 }
+
+Result<std::string> EncodeFits(const Roi& roi, const Manifest& m) { return WriteFitsImage(FitsImageOfRoi(roi, m)); }
 
 Result<std::string> WriteFitsImage(const FitsImage& img) {
   MemFile mem;

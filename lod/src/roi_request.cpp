@@ -14,42 +14,9 @@
 
 namespace skybrick {
 
-Result<RoiFormat> ParseRoiFormat(const std::string& s) {
-  if (s == "npy") return RoiFormat::kNpy;
-  if (s == "fits") return RoiFormat::kFits;
-  if (s == "f32") return RoiFormat::kF32;
-  if (s == "u8") return RoiFormat::kU8;
-  if (s == "zfp") return RoiFormat::kZfp;
-  return InvalidArgument("format '" + s + "' is not one of npy fits f32 u8 zfp");
-}
-
-const char* RoiFormatName(RoiFormat f) {
-  switch (f) {
-    case RoiFormat::kNpy: return "npy";
-    case RoiFormat::kFits: return "fits";
-    case RoiFormat::kF32: return "f32";
-    case RoiFormat::kU8: return "u8";
-    case RoiFormat::kZfp: return "zfp";
-  }
-  return "?";
-}
-
-const char* RoiContentType(RoiFormat f) {
-  switch (f) {
-    case RoiFormat::kNpy: return "application/x-npy";
-    case RoiFormat::kFits: return "application/fits";
-    case RoiFormat::kZfp: return "application/x-skybrick-zfp";
-    default: return "application/octet-stream";
-  }
-}
-
-int BytesPerVoxel(RoiFormat f) { return f == RoiFormat::kU8 ? 1 : 4; }
-
 Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& q, const RoiLimits& limits) {
   RoiPlan p;
-  if (q.format) {
-    SKYBRICK_ASSIGN_OR_RETURN(p.format, ParseRoiFormat(*q.format));
-  }
+  SKYBRICK_ASSIGN_OR_RETURN(p.format, FindEncoder(q.format.value_or("npy"), kRegionAnswers));
   if (q.method) {
     SKYBRICK_ASSIGN_OR_RETURN(p.method, ParseMethod(*q.method));
   }
@@ -64,7 +31,7 @@ Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& q, const RoiLimits& 
     SKYBRICK_ASSIGN_OR_RETURN(box, Box3::Parse(*q.box));
   }
   SKYBRICK_ASSIGN_OR_RETURN(p.box0, CheckBox(box, m.dims, clip));
-  const int bpv = BytesPerVoxel(p.format);
+  const int bpv = p.format->bytes_per_value;
   if (q.level && q.budget) return InvalidArgument("give budget or level, not both");
   if (q.level) {
     SKYBRICK_ASSIGN_OR_RETURN(int64_t level, ParseInt(*q.level, "level"));
@@ -90,7 +57,7 @@ Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& q, const RoiLimits& 
                       std::to_string(p.payload_bytes) + " bytes, above this server's limit of " +
                       std::to_string(limits.max_budget) + "; ask for a coarser level or a smaller box");
   if (q.tolerance) {
-    if (p.format != RoiFormat::kZfp) return InvalidArgument("tolerance is for format=zfp");
+    if (std::string(p.format->name) != "zfp") return InvalidArgument("tolerance is for format=zfp");
     SKYBRICK_ASSIGN_OR_RETURN(p.tolerance, ParseDouble(*q.tolerance, "tolerance"));
     if (p.tolerance < 0) return InvalidArgument("tolerance '" + *q.tolerance + "' must be >= 0");
   }
@@ -102,7 +69,7 @@ Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& q, const RoiLimits& 
   if (q.vmax) {
     SKYBRICK_ASSIGN_OR_RETURN(p.vmax, ParseDouble(*q.vmax, "vmax"));
   }
-  if ((q.vmin || q.vmax) && p.format != RoiFormat::kU8)
+  if ((q.vmin || q.vmax) && std::string(p.format->name) != "u8")
     return InvalidArgument("vmin and vmax are for format=u8");
   if (p.vmin > p.vmax) return InvalidArgument("vmin is above vmax");
   if (p.level == 0) p.method = Method::kData;
@@ -113,12 +80,12 @@ Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const Can
   RoiPayload out;
   out.format = plan.format;
   const RoiRequest req{plan.box0, plan.level, plan.method, cancel};
-  if (plan.format == RoiFormat::kF32 || plan.format == RoiFormat::kNpy) {
+  if (plan.format->raw_header) {
     // Read straight into the answer: its header, then the floats (little-endian, as in memory
     // on x86-64 and aarch64), with no vector in between to fill, fault in and copy.
     SKYBRICK_ASSIGN_OR_RETURN(out.roi, RoiShape(store, req));
     const Index3 sh = out.roi.box_level.shape();
-    const std::string head = plan.format == RoiFormat::kNpy ? NpyHeader({sh.z, sh.y, sh.x}) : std::string();
+    const std::string head = plan.format->raw_header({sh.z, sh.y, sh.x});
     // A kept answer buffer when one fits: no fresh pages to map, fault in and zero.
     out.bytes = TakeAnswerBuffer(head.size() + static_cast<size_t>(out.roi.box_level.Volume()) * sizeof(float));
     std::memcpy(&out.bytes[0], head.data(), head.size());
@@ -128,20 +95,18 @@ Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const Can
     return out;
   }
   SKYBRICK_ASSIGN_OR_RETURN(out.roi, ReadRoi(store, req));
-  const Index3 shape = out.roi.box_level.shape();
-  switch (plan.format) {
-    case RoiFormat::kNpy: out.bytes = EncodeNpy(out.roi.values, shape); break;
-    case RoiFormat::kF32: out.bytes = EncodeF32(out.roi.values); break;
-    case RoiFormat::kU8: out.bytes = EncodeU8(out.roi.values, plan.vmin, plan.vmax); break;
-    case RoiFormat::kFits: {
-      SKYBRICK_ASSIGN_OR_RETURN(out.bytes, EncodeFits(out.roi, store.manifest()));
-      break;
-    }
-    case RoiFormat::kZfp: {
-      SKYBRICK_ASSIGN_OR_RETURN(out.bytes, EncodeZfp(out.roi.values, shape, plan.tolerance));
-      break;
-    }
+  RasterInput in;
+  in.values = &out.roi.values;
+  in.shape = out.roi.box_level.shape();
+  in.tolerance = plan.tolerance;
+  in.vmin = plan.vmin;
+  in.vmax = plan.vmax;
+  FitsImage fits;
+  if (plan.format->needs_header) {
+    fits = FitsImageOfRoi(out.roi, store.manifest());
+    in.fits = &fits;
   }
+  SKYBRICK_ASSIGN_OR_RETURN(out.bytes, plan.format->encode(in));
   std::vector<float>().swap(out.roi.values);
   return out;
 }
@@ -149,7 +114,7 @@ Result<RoiPayload> ExecuteRoi(const Store& store, const RoiPlan& plan, const Can
 std::string RoiPlanKey(const RoiPlan& p) {
   char buf[256];
   std::snprintf(buf, sizeof buf, "%s|%d|%s|%s|%.17g|%.17g|%.17g", p.box0.ToString().c_str(), p.level,
-                MethodName(p.method), RoiFormatName(p.format), p.tolerance, p.vmin, p.vmax);
+                MethodName(p.method), p.format->name, p.tolerance, p.vmin, p.vmax);
   return buf;
 }
 

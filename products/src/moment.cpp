@@ -231,10 +231,9 @@ Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query, const Can
       img.extra.push_back({"SKYCLIP", std::string(buf) + (std::string(buf).find_first_of(".eE") == std::string::npos ? ".0" : ""),
                            "only voxels above this value", false});
     }
-    SKYBRICK_ASSIGN_OR_RETURN(a.body, WriteFitsImage(img));
-    a.type = "application/fits";
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, mm.values, mm.width, mm.height, kPlaneAnswers, &img, 0, &a));
   } else {
-    SetPlaneBody(format, mm.values, mm.width, mm.height, &a);
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, mm.values, mm.width, mm.height, kPlaneAnswers, nullptr, 0, &a));
   }
   return a;
 }

@@ -164,16 +164,34 @@ std::vector<ParamSpec> WithColour(std::vector<ParamSpec> p) {
   p.insert(p.end(), kColour.begin(), kColour.end());
   return p;
 }
-Result<std::string> FormatParam(const ParamMap& p, const char* def) {
+std::string FormatList(EncoderUse use) {
+  std::vector<std::string> names = {"png"};
+  for (const Encoder* e : Encoders())
+    if (e->uses & use) names.push_back(e->name);
+  std::string out;
+  for (size_t i = 0; i < names.size(); ++i)
+    out += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + names[i];
+  return out;
+}
+
+Result<std::string> FormatParam(const ParamMap& p, const char* def, EncoderUse use) {
   const std::string f = Get(p, "format").value_or(def);
-  if (f != "png" && f != "fits" && f != "npy" && f != "f32")
-    return InvalidArgument("format '" + f + "' is not png, fits, npy or f32");
+  if (f != "png" && !FindEncoder(f, use).ok()) return InvalidArgument("format '" + f + "' is not " + FormatList(use));
   return f;
 }
 
-void SetPlaneBody(const std::string& format, const std::vector<float>& values, int w, int h, Answer* a) {
-  a->type = "application/octet-stream";
-  a->body = format == "npy" ? EncodeNpyShape(values, {h, w}) : EncodeF32(values);
+Status EncodePlane(const std::string& format, const std::vector<float>& values, int w, int h, EncoderUse use,
+                   const FitsImage* fits, double tolerance, Answer* a) {
+  SKYBRICK_ASSIGN_OR_RETURN(const Encoder* e, FindEncoder(format, use));
+  RasterInput in;
+  in.values = &values;
+  in.shape = Index3{w, h, 1};
+  in.rank = 2;
+  in.fits = fits;
+  in.tolerance = tolerance;
+  SKYBRICK_ASSIGN_OR_RETURN(a->body, e->encode(in));
+  a->type = e->content_type;
+  return Status::Ok();
 }
 namespace {
 constexpr int64_t kChunkVoxels = int64_t{8} << 20;  // 32 MiB of floats per read

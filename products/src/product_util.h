@@ -12,6 +12,7 @@
 #include <vector>
 #include <nlohmann/json.hpp>
 
+#include "skybrick/lod/encoder.h"
 #include "skybrick/lod/world.h"
 #include "skybrick/products/product.h"
 #include "skybrick/render/transfer.h"
@@ -55,10 +56,14 @@ Status ParseColour(const ParamMap& p, double default_vmin, double default_vmax, 
 Result<std::string> ColourPng(const std::vector<float>& values, int width, int height, const TransferFunction& tf);
 
 // ---- Plane answers --------------------------------------------------------------------------
-// format= among png, fits, npy, f32 (`def` when absent).
-Result<std::string> FormatParam(const ParamMap& p, const char* def);
-// The plane's values as npy (shape h, w) or raw float32, into a's body and type.
-void SetPlaneBody(const std::string& format, const std::vector<float>& values, int w, int h, Answer* a);
+// "png, npy, fits or f32": png (a colour image) and the raster formats for `use`.
+std::string FormatList(EncoderUse use);
+// format= among png and the raster formats for `use` (`def` when absent).
+Result<std::string> FormatParam(const ParamMap& p, const char* def, EncoderUse use = kPlaneAnswers);
+// The plane (u fastest, w x h) in a raster format of lod/encoder.h, into a's body and type; `fits`
+// is the header a FITS answer carries (may be null for the others).
+Status EncodePlane(const std::string& format, const std::vector<float>& values, int w, int h, EncoderUse use,
+                   const FitsImage* fits, double tolerance, Answer* a);
 
 // ---- Reading --------------------------------------------------------------------------------
 Status CheckLevel(const Manifest& m, int level);

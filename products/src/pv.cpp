@@ -272,10 +272,9 @@ Result<Answer> ExecutePv(const Store& s, const PvQuery& query, const CancelToken
                  {"SKYPATH", pts.substr(0, 60), "PV path, level-0 x,y points (0-based)", true}};
     std::snprintf(buf, sizeof buf, "%.9g", q.width);
     img.history.push_back(std::string("skybrick PV slice: width ") + buf + " level-0 voxels, path " + pts.substr(0, 40));
-    SKYBRICK_ASSIGN_OR_RETURN(a.body, WriteFitsImage(img));
-    a.type = "application/fits";
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pv.values, pv.width, pv.height, kPlaneAnswers, &img, 0, &a));
   } else {
-    SetPlaneBody(format, pv.values, pv.width, pv.height, &a);
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pv.values, pv.width, pv.height, kPlaneAnswers, nullptr, 0, &a));
   }
   return a;
 }

@@ -133,10 +133,9 @@ Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q) {
                  {"SKYMETH", level == 0 ? "data" : MethodName(method), "skybrick pyramid: data, max or mean", true},
                  {"SKYBOX", pl.box0.ToString(), "level-0 voxels covered, 0-based half-open", true},
                  {"SKYPLANE", std::string(1, "xyz"[axis]) + "=" + std::to_string(index), "the plane's normal axis and level-0 index", true}};
-    SKYBRICK_ASSIGN_OR_RETURN(a.body, WriteFitsImage(img));
-    a.type = "application/fits";
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pl.values, pl.width, pl.height, kPlaneAnswers, &img, 0, &a));
   } else {
-    SetPlaneBody(format, pl.values, pl.width, pl.height, &a);
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pl.values, pl.width, pl.height, kPlaneAnswers, nullptr, 0, &a));
   }
   return a;
 }

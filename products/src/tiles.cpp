@@ -69,9 +69,7 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
   SKYBRICK_ASSIGN_OR_RETURN(int64_t tv, ParseInt(tv_text, "tile v"));
   SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, m.level_count()));
   SKYBRICK_ASSIGN_OR_RETURN(Method method, MethodParam(p, Method::kMean));
-  const std::string format = Get(p, "format").value_or("png");
-  if (format != "png" && format != "f32" && format != "npy" && format != "zfp")
-    return InvalidArgument("format '" + format + "' is not png, f32, npy or zfp");
+  SKYBRICK_ASSIGN_OR_RETURN(const std::string format, FormatParam(p, "png", kTileAnswers));
   double tolerance = 0;
   if (auto t = Get(p, "tolerance")) {
     if (format != "zfp") return InvalidArgument("tolerance is only for format=zfp");
@@ -86,19 +84,8 @@ Result<Answer> TileAnswer(const Store& s, const std::string& axis_text, const st
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(t.bricks_read)});
   a.headers.push_back({"X-Skybrick-Shape", std::to_string(t.width) + "," + std::to_string(t.height)});
   a.headers.push_back({"X-Skybrick-Box", t.box0.ToString()});
-  if (format == "f32") {
-    a.type = "application/octet-stream";
-    a.body = EncodeF32(t.values);
-    return a;
-  }
-  if (format == "npy") {
-    a.type = "application/octet-stream";
-    a.body = EncodeNpyShape(t.values, {t.height, t.width});
-    return a;
-  }
-  if (format == "zfp") {  // the container of docs/zfp-container.md, shape (width, height, 1)
-    a.type = "application/x-skybrick-zfp";
-    SKYBRICK_ASSIGN_OR_RETURN(a.body, EncodeZfp(t.values, {t.width, t.height, 1}, tolerance));
+  if (format != "png") {  // a raster format; zfp's container has the shape (width, height, 1)
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, t.values, t.width, t.height, kTileAnswers, nullptr, tolerance, &a));
     return a;
   }
   SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(t.values, t.width, t.height, tf));

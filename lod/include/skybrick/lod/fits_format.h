@@ -39,6 +39,9 @@ struct FitsImage {
   double restfreq = 0;
 };
 Result<std::string> WriteFitsImage(const FitsImage& image);
+// EncodeFits's image before it is written: the header of `roi` (its values point into roi, which
+// must outlive it).
+FitsImage FitsImageOfRoi(const Roi& roi, const Manifest& manifest);
 
 // The source header split as EncodeFits does, with a WCS for the cube axes `keep` (0 = x, 1 = y,
 // 2 = z, in output order) corrected for the binning 2^level and the level-0 start `start0`.

@@ -6,16 +6,11 @@
 #include <optional>
 #include <string>
 
+#include "skybrick/lod/encoder.h"
 #include "skybrick/lod/roi.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {
-
-enum class RoiFormat { kNpy, kFits, kF32, kU8, kZfp };
-Result<RoiFormat> ParseRoiFormat(const std::string& s);  // npy fits f32 u8 zfp
-const char* RoiFormatName(RoiFormat f);
-const char* RoiContentType(RoiFormat f);
-int BytesPerVoxel(RoiFormat f);  // 1 for u8, else 4
 
 // Parameters exactly as given (unset = absent). Names follow the HTTP query.
 struct RoiParams {
@@ -31,7 +26,7 @@ struct RoiPlan {
   Box3 box0;  // validated (and clipped when clip=true)
   int level = 0;
   Method method = Method::kMax;
-  RoiFormat format = RoiFormat::kNpy;
+  const Encoder* format = nullptr;  // one of Encoders() for region answers (npy by default)
   double tolerance = 0;
   double vmin = 0, vmax = 0;
   int64_t payload_bytes = 0;  // voxels at the level times bytes per voxel
@@ -44,7 +39,7 @@ Result<RoiPlan> PlanRoi(const Manifest& m, const RoiParams& params, const RoiLim
 struct RoiPayload {
   std::string bytes;
   Roi roi;  // its values are moved out into bytes; level, boxes and stats remain
-  RoiFormat format = RoiFormat::kNpy;
+  const Encoder* format = nullptr;
 };
 // Reads and encodes. Errors: from the store (DataLoss names the file) or the encoder;
 // ResourceExhausted with the token's reason when `cancel` (may be null) says stop mid-read.
