@@ -7,7 +7,7 @@
 
 #include "commands.h"
 #include "skybrick/api/endpoint.h"
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick::cmd {

@@ -5,7 +5,7 @@
 
 #include "commands.h"
 #include "skybrick/store/store.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick::cmd {
 

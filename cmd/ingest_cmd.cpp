@@ -7,7 +7,7 @@
 
 #include "commands.h"
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick::cmd {
 

@@ -15,7 +15,7 @@
 #include "skybrick/httpd/server.h"
 #include "skybrick/render/render.h"
 #include "skybrick/store/brick_memory.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick::cmd {
 

@@ -12,7 +12,7 @@ target_link_libraries(skybrick_render PUBLIC skybrick::store TBB::tbb
 # executable or in ../lib/skybrick/.
 add_library(skybrick_image_codecs MODULE src/encode.cpp)
 target_include_directories(skybrick_image_codecs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include
-  ${PROJECT_SOURCE_DIR}/store/include)
+  ${PROJECT_SOURCE_DIR}/store/include ${PROJECT_SOURCE_DIR}/core/include)
 target_link_libraries(skybrick_image_codecs PRIVATE PkgConfig::OIIO skybrick::warnings)
 set_target_properties(skybrick_image_codecs PROPERTIES PREFIX "lib" CXX_VISIBILITY_PRESET hidden)
 add_dependencies(skybrick_render skybrick_image_codecs)

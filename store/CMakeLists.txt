@@ -1,10 +1,10 @@
 add_library(skybrick_store
-  src/box.cpp src/pyramid.cpp src/units.cpp src/manifest.cpp src/brick_cache.cpp
-  src/writer.cpp src/store.cpp src/shard_reader.cpp src/checksum.cpp src/shard_source.cpp src/vdb_codec_loader.cpp src/module.cpp src/brick_memory.cpp)
+  src/box.cpp src/pyramid.cpp src/manifest.cpp src/brick_cache.cpp
+  src/writer.cpp src/store.cpp src/shard_reader.cpp src/shard_source.cpp src/vdb_codec_loader.cpp src/brick_memory.cpp)
 add_library(skybrick::store ALIAS skybrick_store)
 target_include_directories(skybrick_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(skybrick_store
-  PUBLIC TBB::tbb
+  PUBLIC skybrick::core TBB::tbb
   PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB skybrick::warnings ${CMAKE_DL_LIBS})
 # The shard codec (OpenVDB and its libraries: boost, Imath, blosc, log4cplus...) lives in a module
 # that the store loads with dlopen on the first shard it parses or writes (src/vdb_codec_loader.cpp),
@@ -14,7 +14,8 @@ target_link_libraries(skybrick_store
 # beside libskybrick_store (found there first); installs put it beside the executable or in
 # ../lib/skybrick/.
 add_library(skybrick_vdb_codec MODULE src/vdb_codec.cpp)
-target_include_directories(skybrick_vdb_codec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(skybrick_vdb_codec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include
+  $<TARGET_PROPERTY:skybrick_core,INTERFACE_INCLUDE_DIRECTORIES>)
 target_link_libraries(skybrick_vdb_codec PRIVATE OpenVDB::openvdb TBB::tbb skybrick::warnings)
 # Default visibility: the OpenVDB templates it instantiates (a tree's static type name, which
 # openvdb::initialize() fills) must bind to libopenvdb's own objects; hidden copies crash there.

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "skybrick/lod/wcs_summary.h"
+#include "skybrick/wcs/wcs_summary.h"
 
 namespace skybrick {
 

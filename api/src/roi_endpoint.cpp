@@ -5,9 +5,9 @@
 
 #include "skybrick/api/endpoint.h"
 #include "skybrick/lod/roi_request.h"
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

@@ -2,7 +2,7 @@
 
 #include <cstdio>
 
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 
 namespace skybrick::detail {
 

@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "skybrick/lod/world.h"
-#include "skybrick/store/status.h"
+#include "skybrick/wcs/world.h"
+#include "skybrick/core/status.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick::detail {

@@ -3,7 +3,7 @@
 
 #include <string>
 
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick::detail {
 

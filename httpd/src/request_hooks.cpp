@@ -15,7 +15,7 @@
 #include "http_status.h"
 #include "request_guard.h"
 #include "server_impl.h"
-#include "skybrick/lod/answer_buffers.h"
+#include "skybrick/core/answer_buffers.h"
 
 namespace skybrick::detail {
 

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick::detail {
 

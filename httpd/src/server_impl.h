@@ -30,7 +30,7 @@
 #include "skybrick/api/endpoint.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/store/brick_cache.h"
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 #include "transport.h"
 
 namespace skybrick::detail {

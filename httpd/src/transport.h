@@ -23,7 +23,7 @@
 #include <string>
 #include <vector>
 
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 
 namespace skybrick::detail {
 

@@ -24,7 +24,7 @@
 #include "skybrick/ingest/progress.h"
 #include "skybrick/lod/pyramid_builder.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 #include "skybrick/store/writer.h"
 #include "comm.h"
 #include "scratch.h"

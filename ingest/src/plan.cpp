@@ -2,7 +2,7 @@
 
 #include "skybrick/lod/pyramid_builder.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

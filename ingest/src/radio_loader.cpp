@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "radio_module.h"
-#include "skybrick/store/module.h"
+#include "skybrick/core/module.h"
 
 namespace skybrick {
 

@@ -11,7 +11,7 @@
 #include <functional>
 #include <set>
 
-#include "wcs_fix.h"
+#include "skybrick/wcs/wcs_fix.h"
 
 namespace skybrick {
 

@@ -1,6 +1,6 @@
 #include "skybrick/lod/roi_request.h"
 
-#include "skybrick/lod/answer_buffers.h"
+#include "skybrick/core/answer_buffers.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +10,7 @@
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/lod/formats.h"
 #include "skybrick/lod/zfp_format.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

@@ -9,7 +9,7 @@
 
 #include <zfp.h>
 
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick::detail {
 

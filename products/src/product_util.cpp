@@ -7,7 +7,7 @@
 #include "skybrick/lod/formats.h"
 #include "skybrick/render/render.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick::products_detail {
 

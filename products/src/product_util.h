@@ -13,11 +13,11 @@
 #include <nlohmann/json.hpp>
 
 #include "skybrick/lod/encoder.h"
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 #include "skybrick/products/product.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/box.h"
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick::products_detail {

@@ -12,7 +12,7 @@
 #include "skybrick/lod/fits_format.h"
 #include "skybrick/products/products.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

@@ -16,7 +16,8 @@
   X(Slice)                   \
   X(Moment)                  \
   X(Pv)                      \
-  X(Tiles)
+  X(Tiles)                   \
+  /* a new one: a line above this one */
 
 namespace skybrick {
 

@@ -11,7 +11,7 @@
 #include "product_util.h"
 #include "skybrick/products/products.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

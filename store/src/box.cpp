@@ -5,7 +5,7 @@
 #include <limits>
 #include <sstream>
 
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

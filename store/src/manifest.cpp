@@ -7,7 +7,7 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 #include "skybrick/store/pyramid.h"
 
 namespace skybrick {

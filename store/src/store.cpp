@@ -20,7 +20,7 @@
 #include <sstream>
 #include <unordered_map>
 
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 #include "skybrick/store/shard_source.h"
 #include "skybrick/store/writer.h"
 #include "shard_reader.h"

@@ -20,7 +20,7 @@
 
 #include "skybrick/store/brick_cache.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 #include "skybrick/store/writer.h"
 
 #define SKYBRICK_VDB_CODEC_ENTRY skybrick_vdb_codec_v1

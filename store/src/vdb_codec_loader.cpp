@@ -1,7 +1,7 @@
 #include <mutex>
 #include <string>
 
-#include "skybrick/store/module.h"
+#include "skybrick/core/module.h"
 #include "vdb_codec.h"
 
 namespace skybrick::detail {

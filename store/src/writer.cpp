@@ -16,7 +16,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 #include "vdb_codec.h"
 
 namespace skybrick {

@@ -25,7 +25,7 @@
 #include <vector>
 
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 #include "skybrick/store/store.h"
 
 namespace {

@@ -3,7 +3,7 @@
 #include "skybrick/render/camera.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/box.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace skybrick;

@@ -25,7 +25,7 @@
 #include "skybrick/httpd/accept_guard.h"
 #include "skybrick/httpd/server.h"
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/lod/answer_buffers.h"
+#include "skybrick/core/answer_buffers.h"
 #include "skybrick/lod/roi.h"
 #include "skybrick/lod/zfp_format.h"
 

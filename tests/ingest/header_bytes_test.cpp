@@ -5,7 +5,7 @@
 
 #include <cstdio>
 
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 
 #include <cstring>
 #include <nlohmann/json.hpp>

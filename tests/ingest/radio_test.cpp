@@ -18,7 +18,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 
 namespace skybrick {
 namespace {

@@ -6,7 +6,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/lod/answer_buffers.h"
+#include "skybrick/core/answer_buffers.h"
 #include "skybrick/lod/formats.h"
 #include "skybrick/lod/roi.h"
 #include "skybrick/lod/roi_request.h"

@@ -12,7 +12,7 @@
 #include "skybrick/ingest/ingest.h"
 #include "skybrick/products/product.h"
 #include "skybrick/products/products.h"
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 #include "skybrick/render/render.h"
 #include "skybrick/store/pyramid.h"
 

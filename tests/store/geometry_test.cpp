@@ -4,7 +4,7 @@
 
 #include "skybrick/store/box.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 namespace {

@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "skybrick/store/brick_cache.h"
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 
 #include <string>
 #include "skybrick/store/manifest.h"

@@ -20,7 +20,7 @@
 #include "common/test_util.h"
 #include "shard_reader.h"
 #include "skybrick/ingest/ingest.h"
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 #include "skybrick/store/manifest.h"
 #include "skybrick/store/store.h"
 #include "vdb_codec.h"

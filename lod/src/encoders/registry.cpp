@@ -11,7 +11,8 @@
   X(Fits)                    \
   X(F32)                     \
   X(U8)                      \
-  X(Zfp)
+  X(Zfp)                     \
+  /* a new one: a line above this one */
 
 namespace skybrick {
 

@@ -14,9 +14,9 @@
 #include <utility>
 #include <vector>
 
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 #include "skybrick/products/product.h"
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {

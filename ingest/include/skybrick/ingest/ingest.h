@@ -9,7 +9,7 @@
 #include "skybrick/ingest/plan.h"
 #include "skybrick/ingest/source.h"
 #include "skybrick/store/manifest.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "skybrick/store/box.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

@@ -14,7 +14,7 @@
 
 #include "skybrick/lod/reduce.h"
 #include "skybrick/store/box.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "skybrick/store/box.h"
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/store.h"
 

@@ -18,7 +18,7 @@
 #include <vector>
 
 #include "skybrick/store/box.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

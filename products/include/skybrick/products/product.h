@@ -14,10 +14,10 @@
 #include <utility>
 #include <vector>
 
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 #include "skybrick/products/products.h"
 #include "skybrick/products/spectral.h"
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {

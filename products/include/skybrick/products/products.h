@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 #include "skybrick/store/box.h"
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick {

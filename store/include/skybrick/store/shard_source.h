@@ -10,8 +10,8 @@
 #include <utility>
 #include <vector>
 
-#include "skybrick/store/status.h"
-#include "skybrick/store/uninit_allocator.h"
+#include "skybrick/core/status.h"
+#include "skybrick/core/uninit_allocator.h"
 
 namespace skybrick {
 

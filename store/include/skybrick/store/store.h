@@ -12,7 +12,7 @@
 #include "skybrick/store/manifest.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/shard_source.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

@@ -11,7 +11,7 @@
 #include "skybrick/store/box.h"
 #include "skybrick/store/manifest.h"
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

@@ -1,4 +1,4 @@
-#include "skybrick/lod/answer_buffers.h"
+#include "skybrick/core/answer_buffers.h"
 
 #include <mutex>
 #include <utility>

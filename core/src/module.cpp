@@ -1,4 +1,4 @@
-#include "skybrick/store/module.h"
+#include "skybrick/core/module.h"
 
 #include <dlfcn.h>
 #include <unistd.h>

@@ -1,4 +1,4 @@
-#include "skybrick/lod/world.h"
+#include "skybrick/wcs/world.h"
 
 #include <wcslib/wcs.h>
 
@@ -6,7 +6,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "wcs_fix.h"
+#include "skybrick/wcs/wcs_fix.h"
 
 namespace skybrick {
 

@@ -1,4 +1,4 @@
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 
 #include <array>
 #include <cstring>

@@ -4,7 +4,7 @@
 
 #include <string>
 
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

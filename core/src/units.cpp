@@ -1,4 +1,4 @@
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 #include <cerrno>
 #include <cmath>

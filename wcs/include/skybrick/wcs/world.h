@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "skybrick/store/manifest.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

@@ -1,9 +1,9 @@
-#include "skybrick/lod/wcs_summary.h"
+#include "skybrick/wcs/wcs_summary.h"
 
 #include <wcslib/wcs.h>
 
 
-#include "wcs_fix.h"
+#include "skybrick/wcs/wcs_fix.h"
 
 namespace skybrick {
 

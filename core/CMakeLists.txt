@@ -1,0 +1,6 @@
+# What every module uses: Status and Result (and SKYBRICK_CHECK), cancel tokens, units and number
+# parsing, CRC-32C, the module loader, the uninitialised allocator and the answer buffers.
+add_library(skybrick_core SHARED src/units.cpp src/checksum.cpp src/module.cpp src/answer_buffers.cpp)
+add_library(skybrick::core ALIAS skybrick_core)
+target_include_directories(skybrick_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(skybrick_core PRIVATE skybrick::warnings ${CMAKE_DL_LIBS})
