@@ -10,7 +10,7 @@
 
 #include "skybrick/lod/roi.h"
 #include "skybrick/store/store.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 using namespace skybrick;
 

@@ -6,7 +6,7 @@
 #include <cstdlib>
 #include <vector>
 
-#include "skybrick/store/checksum.h"
+#include "skybrick/core/checksum.h"
 
 int main(int argc, char** argv) {
   const size_t mib = argc > 1 ? static_cast<size_t>(std::atol(argv[1])) : 256;

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

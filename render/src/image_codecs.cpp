@@ -7,7 +7,7 @@
 #include <mutex>
 #include <string>
 
-#include "skybrick/store/module.h"
+#include "skybrick/core/module.h"
 
 namespace skybrick {
 

@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "skybrick/store/pyramid.h"
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <limits>
 
-#include "skybrick/store/units.h"
+#include "skybrick/core/units.h"
 
 namespace skybrick {
 

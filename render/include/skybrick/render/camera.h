@@ -21,7 +21,7 @@
 #include <optional>
 
 #include "skybrick/store/box.h"
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 

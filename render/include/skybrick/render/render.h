@@ -10,9 +10,9 @@
 #include "skybrick/render/camera.h"
 #include "skybrick/render/cost_model.h"
 #include "skybrick/render/transfer.h"
-#include "skybrick/store/cancel.h"
+#include "skybrick/core/cancel.h"
 #include "skybrick/store/store.h"
-#include "skybrick/store/uninit_allocator.h"
+#include "skybrick/core/uninit_allocator.h"
 
 namespace skybrick {
 

@@ -5,7 +5,7 @@
 #include <utility>
 #include <vector>
 
-#include "skybrick/store/status.h"
+#include "skybrick/core/status.h"
 
 namespace skybrick {
 
