@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 
 #include "clip.h"
+#include "integrators.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/render/render.h"
 
@@ -11,19 +13,15 @@ namespace skybrick {
 
 namespace {
 
-// The cost model's coefficients, in nanoseconds of one core, fitted on the project's machine
-// (bench/render_cost.sh, 2026-12-22 session 9: a first-generation 2.0 GHz EPYC; median error 13 %
-// composite, 11 % MIP over 45 renders each, from -37 % to +42 %: the skipping and early termination
-// it does not foresee vary with the view), per mode (composite, MIP): per started pixel (ray set-up,
-// misses inside the crop's projected rectangle included), per brick run and per sample. The rays
-// that meet the volume are counted too, but the fit gives them no cost beyond their runs.
-constexpr double kNsPerPixel[2] = {14.3, 7.4};
-constexpr double kNsPerRun[2] = {117.2, 112.5};
-constexpr double kNsPerSample[2] = {2.88, 4.24};
-
-int ModeIndex(RenderMode m) { return m == RenderMode::kMip ? 1 : 0; }
+// The mode's entry of the per-mode arrays; a value outside the enum is the first mode's.
+int ModeIndex(RenderMode m) {
+  const int i = static_cast<int>(m);
+  return i >= 0 && i < kRenderModeCount ? i : 0;
+}
 
 }  // namespace
+
+RenderCostModel::RenderCostModel() { std::fill(std::begin(ratio_), std::end(ratio_), 1.0); }
 
 double RenderCostModel::Ms(const RenderCost& c, RenderMode mode, double pixels, int threads) const {
   const int mi = ModeIndex(mode);
@@ -32,7 +30,10 @@ double RenderCostModel::Ms(const RenderCost& c, RenderMode mode, double pixels, 
     std::lock_guard<std::mutex> lock(mu_);
     ratio = ratio_[mi];
   }
-  return ratio * 1e-6 * (kNsPerPixel[mi] * pixels + kNsPerRun[mi] * c.runs + kNsPerSample[mi] * c.samples) /
+  // The coefficients of the mode's integrator (fitted by bench/render_cost.sh; median error 11-13 %,
+  // from -37 % to +42 %: the skipping and early termination they do not foresee vary with the view).
+  const detail::CostCoefficients& k = detail::ModeCost(mode);
+  return ratio * 1e-6 * (k.ns_per_pixel * pixels + k.ns_per_run * c.runs + k.ns_per_sample * c.samples) /
          std::max(1, threads);
 }
 

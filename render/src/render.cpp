@@ -23,12 +23,6 @@ namespace {
 using detail::BrickTable;
 using detail::Clip;
 
-// The largest float at or below v.
-float FloatAtOrBelow(double v) {
-  float f = static_cast<float>(v);
-  if (static_cast<double>(f) > v) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
-  return f;
-}
 constexpr int kTile = 16;
 }  // namespace
 
@@ -82,6 +76,9 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
                            std::to_string(req.camera.height) + " has more than " +
                            std::to_string(kMaxImagePixels) + " pixels");
   if (!(req.step >= 0.01 && req.step <= 64)) return InvalidArgument("step must be in [0.01, 64] voxels");
+  // Every mode in the enum has its integrator (integrators.h checks it at compile time).
+  if (static_cast<int>(req.mode) < 0 || static_cast<int>(req.mode) >= kRenderModeCount)
+    return InvalidArgument("render mode " + std::to_string(static_cast<int>(req.mode)) + " does not exist");
   if (!(req.termination >= 0 && req.termination < 1)) return InvalidArgument("termination must be in [0, 1)");
   Box3 crop = Box3::FromDims(m.dims);
   if (req.crop) {
@@ -143,19 +140,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   BrickTable table(store, level, method, crop_level);
   SKYBRICK_RETURN_IF_ERROR(table.LoadBounds());
   const TransferFunction& tf = req.tf;
-  const bool mip = req.mode == RenderMode::kMip;
-  // Composite: values at or below clear_f are transparent. MIP: a ray whose maximum reaches
-  // mip_saturated has its pixel's colour (the top of the colour map): it is finished.
   const bool skip = req.skip_invisible;
-  const float clear_f = skip ? FloatAtOrBelow(tf.TransparentUpTo()) : -INFINITY;
-  // Rounded up: from it on a float value is at or above the double.
-  const float mip_saturated = skip ? -FloatAtOrBelow(-tf.SaturatedFrom()) : INFINITY;
   if (!skip) table.ReadEverything();
-  table.SetClear(mip ? -INFINITY : clear_f);
-  // MIP's floor: a cell whose voxels are all at or below it cannot raise a ray that holds a
-  // finite maximum (MipRun). With a linear ramp from vmin both are vmin: the same cells.
-  const float mip_floor = skip ? FloatAtOrBelow(tf.ZeroUpTo()) : -INFINITY;
-  table.UseVisibleCells(mip ? mip_floor : clear_f, mip);
   // The crop in level coordinates, exact (not rounded to level voxels).
   double blo[3], bhi[3];
   for (int a = 0; a < 3; ++a) {
@@ -166,51 +152,8 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
   img.width = cam.width();
   img.height = cam.height();
   img.rgba.resize(static_cast<size_t>(img.width) * img.height * 4);  // every pixel is written below
-  img.premultiplied = !mip;
   for (int q = 0; q < 3; ++q) img.background[q] = tf.background[q];
   std::atomic<int64_t> samples{0};
-  // Composite lookup table over the linear normalised value u = (v - vmin) / (vmax - vmin) in 4096
-  // steps: the opacity of a whole segment of `step` voxels and the colour premultiplied by it,
-  // stretch included. With the linear stretch the nearest entry is used (at most 1/8192 of the
-  // range away; it is measured against the exact formula in bench/render_trade); the other
-  // stretches are steep near vmin, so they interpolate between entries. The last, shorter segment
-  // of a ray uses the exact formula.
-  constexpr int kLut = 4096;
-  // The table's index is computed in floats: (v - vmin) * scale. Where the window is not a finite
-  // float interval whose scale is a finite, positive float (narrower than 4096 / FLT_MAX, about
-  // 1.2e-35, or reaching beyond FLT_MAX) it would be NaN or clamp wrongly, so every sample then
-  // takes the exact formula. Within it (v - vmin) overflows only for values past vmax or below
-  // vmin, which clamp to the right end.
-  const float vmin_f = static_cast<float>(tf.vmin), vmax_f = static_cast<float>(tf.vmax);
-  const float scale_f = static_cast<float>(kLut / (tf.vmax - tf.vmin));
-  const bool use_lut = !mip && tf.vmax > tf.vmin && vmax_f > vmin_f && std::isfinite(vmin_f) &&
-                       std::isfinite(vmax_f - vmin_f) && std::isfinite(scale_f) && scale_f > 0;
-  const double full_len = step * f;  // a whole segment in level-0 voxels
-  // Entries are premultiplied: (alpha, alpha r, alpha g, alpha b).
-  std::vector<float> lut(use_lut ? (kLut + 2) * 4 : 0);
-  if (use_lut) {
-    for (int q = 0; q <= kLut; ++q) {
-      const double v = tf.vmin + (tf.vmax - tf.vmin) * q / kLut;
-      const double t = tf.Normalize(v);
-      float c[3];
-      tf.Color(t, c);
-      const double a_unit = tf.Opacity(t);
-      const double a = a_unit >= 1 ? 1.0 : 1.0 - std::pow(1.0 - a_unit, full_len);
-      float* e = &lut[static_cast<size_t>(q) * 4];
-      e[0] = static_cast<float>(a);
-      for (int z = 0; z < 3; ++z) e[z + 1] = static_cast<float>(a * c[z]);
-    }
-  }
-  const float termination = static_cast<float>(req.termination);
-  const bool lut_nearest = tf.stretch == Stretch::kLinear;
-  const float lut_scale_f = use_lut ? scale_f : 0.f;
-  int zero_upto = -1;
-  while (use_lut && zero_upto < kLut) {
-    const float* e = &lut[static_cast<size_t>(zero_upto + 1) * 4];
-    if (e[0] != 0 || e[1] != 0 || e[2] != 0 || e[3] != 0) break;
-    ++zero_upto;
-  }
-  const detail::CompositeLut clut{lut.data(), vmin_f, lut_scale_f, kLut, lut_nearest, zero_upto};
   std::vector<std::atomic<uint8_t>> skipped(static_cast<size_t>(table.size()));
   const Vec3 scale = cam.scale();
   // Starts the ray of pixel (i, j): false when it misses the crop.
@@ -232,19 +175,6 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
     for (int a = 0; a < 3; ++a) ray.inv_d[a] = ray.d[a] != 0 ? 1 / ray.d[a] : 0;
     return ray.n > 0;
   };
-  // One integrator per mode, one per ray; the tile loop is the same for both.
-  detail::CompositeIntegrator::Setup composite;
-  composite.tf = &tf;
-  composite.skip = skip;
-  composite.lut = clut;
-  composite.use_lut = use_lut;
-  composite.termination = termination;
-  composite.clear = clear_f;
-  detail::MipIntegrator::Setup mip_setup;
-  mip_setup.tf = &tf;
-  mip_setup.skip = skip;
-  mip_setup.saturated = mip_saturated;
-  mip_setup.floor = mip_floor;
   // Pixels whose rays cannot meet the crop are not started (they show the background).
   int pi0, pi1, pj0, pj1;
   cam.PixelBounds(crop, &pi0, &pi1, &pj0, &pj1);
@@ -264,8 +194,15 @@ Result<Image> Render(const Store& store, const RenderRequest& req, RenderStats* 
           samples += local_samples;
         });
   };
-  if (mip) tiles([&] { return detail::MipIntegrator(mip_setup); });
-  else tiles([&] { return detail::CompositeIntegrator(composite); });
+  // The mode's integrator: its setup (its thresholds, what it lets the table skip) made once, one
+  // integrator per ray; the tile loop is the same for every mode.
+  const detail::ModeInputs inputs{&tf, skip, step, f, static_cast<float>(req.termination)};
+  detail::WithIntegrator(req.mode, [&](auto tag) {
+    using Integrator = typename decltype(tag)::type;
+    const typename Integrator::Setup setup = Integrator::Make(inputs, table);
+    img.premultiplied = Integrator::kPremultiplied;
+    tiles([&] { return Integrator(setup); });
+  });
   if (IsCancelled(req.cancel)) return ResourceExhausted(req.cancel->Reason());
   SKYBRICK_RETURN_IF_ERROR(table.error());
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();

@@ -51,12 +51,8 @@ Result<ParsedRender> ParseRenderParams(const Manifest& m, const std::map<std::st
   if (const std::string* v = get("scale")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.scale, ParseVec3(*v, "scale")); }
   if (const std::string* v = get("fov")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.fov_deg, ParseDouble(*v, "fov")); }
   if (const std::string* v = get("ortho")) { SKYBRICK_ASSIGN_OR_RETURN(r.camera.ortho, ParseDouble(*v, "ortho")); }
-  if (const std::string* v = get("mode")) {
-    if (*v == "composite") r.mode = RenderMode::kComposite;
-    else if (*v == "mip") r.mode = RenderMode::kMip;
-    else return InvalidArgument("mode '" + *v + "' is not composite or mip");
-  }
-  r.method = r.mode == RenderMode::kMip ? Method::kMax : Method::kMean;
+  if (const std::string* v = get("mode")) { SKYBRICK_ASSIGN_OR_RETURN(r.mode, ParseRenderMode(*v)); }
+  r.method = RenderModeOf(r.mode).default_method;
   if (const std::string* v = get("method")) { SKYBRICK_ASSIGN_OR_RETURN(r.method, ParseMethod(*v)); }
   if (const std::string* v = get("colormap")) { SKYBRICK_ASSIGN_OR_RETURN(r.tf.colormap, ParseColormap(*v)); }
   if (const std::string* v = get("stretch")) { SKYBRICK_ASSIGN_OR_RETURN(r.tf.stretch, ParseStretch(*v)); }

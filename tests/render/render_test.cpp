@@ -730,6 +730,35 @@ TEST(RenderParams, when_parameters_are_bad_then_the_error_quotes_them) {
   EXPECT_EQ(ok->request.tf.opacity.size(), 3u);
 }
 
+TEST(RenderModes, when_listed_then_each_mode_has_its_name_and_pyramid_and_parses_back) {
+  const std::vector<RenderModeInfo>& modes = RenderModes();
+  ASSERT_EQ(modes.size(), static_cast<size_t>(kRenderModeCount));
+  EXPECT_EQ(modes[0].mode, RenderMode::kComposite);
+  EXPECT_STREQ(modes[0].name, "composite");
+  EXPECT_EQ(modes[0].default_method, Method::kMean);
+  EXPECT_EQ(modes[1].mode, RenderMode::kMip);
+  EXPECT_STREQ(modes[1].name, "mip");
+  EXPECT_EQ(modes[1].default_method, Method::kMax);
+  for (const RenderModeInfo& info : modes) {
+    auto parsed = ParseRenderMode(info.name);
+    ASSERT_TRUE(parsed.ok()) << info.name;
+    EXPECT_EQ(*parsed, info.mode);
+    EXPECT_EQ(&RenderModeOf(info.mode), &info);
+  }
+  auto bad = ParseRenderMode("xray");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().message(), "mode 'xray' is not composite or mip");
+  // A value outside the enum is refused by Render, not rendered as some mode.
+  RenderRequest r;
+  r.mode = static_cast<RenderMode>(kRenderModeCount);
+  TempDir t;
+  auto s = testing::IngestAndOpen(t.path(), testing::MakeCube({8, 8, 8}, 1));
+  ASSERT_TRUE(s);
+  auto img = Render(*s, r, nullptr);
+  ASSERT_FALSE(img.ok());
+  EXPECT_EQ(img.status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(Render, when_encoded_then_png_jpeg_and_exr_have_their_signatures) {
   Image img;
   img.width = 3;

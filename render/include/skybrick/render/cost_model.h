@@ -7,9 +7,9 @@
 #include <mutex>
 #include <string>
 
-namespace skybrick {
+#include "skybrick/render/render_mode.h"
 
-enum class RenderMode { kComposite, kMip };
+namespace skybrick {
 
 // A budget's rung fits when its predicted time is at most this share of the budget: the fitted
 // model's median error is 11-13 % (up to 40 % for views unlike the fit's), and a cube's running
@@ -22,13 +22,15 @@ struct RenderCost {
   double ms = 0;
 };
 
-// Coefficients fitted on the project's machine (per pixel, brick run and sample, per mode), times a
+// Coefficients fitted on the project's machine (per pixel, brick run and sample; each mode's
+// integrator owns its own, render/src/integrators.h), times a
 // correction per mode: a running mean of measured / predicted over the warm renders observed, each
 // observation clamped to [0.5, 2] and ignored within 15 % of the prediction (the model's own error
 // from one rung to the next, so that a budget near a boundary does not alternate), the correction
 // kept in [1/8, 8]. Thread-safe; O(1).
 class RenderCostModel {
  public:
+  RenderCostModel();
   // The predicted milliseconds for counted rays, samples and runs (c.ms is ignored).
   double Ms(const RenderCost& c, RenderMode mode, double pixels, int threads) const;
   // A warm render of `mode` (no brick decoded, no padded brick made) predicted at predicted_ms
@@ -38,7 +40,7 @@ class RenderCostModel {
 
  private:
   mutable std::mutex mu_;
-  double ratio_[2] = {1.0, 1.0};
+  double ratio_[kRenderModeCount];  // per mode, all 1 at first
 };
 
 // Cost models by key (a server keys them by cube). Thread-safe; the model of a key lives as long as

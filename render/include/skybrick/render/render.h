@@ -9,6 +9,7 @@
 
 #include "skybrick/render/camera.h"
 #include "skybrick/render/cost_model.h"
+#include "skybrick/render/render_mode.h"
 #include "skybrick/render/transfer.h"
 #include "skybrick/store/cancel.h"
 #include "skybrick/store/store.h"
