@@ -2,7 +2,7 @@
 pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
 add_library(skybrick_render src/camera.cpp src/transfer.cpp src/render.cpp src/image_codecs.cpp
   src/render_params.cpp src/kernels.cpp src/padded_brick.cpp src/brick_runs.cpp src/integrators.cpp src/cost_model.cpp
-  src/render_modes.cpp)
+  src/render_modes.cpp src/padded_reader.cpp)
 add_library(skybrick::render ALIAS skybrick_render)
 target_include_directories(skybrick_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(skybrick_render PUBLIC skybrick::store TBB::tbb

@@ -13,76 +13,12 @@
 #include <vector>
 
 #include "kernels.h"
+#include "padded_reader.h"
+#include "render_cache_entries.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/store.h"
 
 namespace skybrick::detail {
-
-constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
-
-// The renderer's kind of derived entry in the store's cache (Store::DerivedKey).
-constexpr uint32_t kPaddedKind = 1;
-// The edge of a majorant cell in voxels: a padded brick keeps, per cell, the largest value its
-// samples can read, so rays skip a cell's samples when that value is transparent (composite) or
-// cannot beat the ray's maximum (MIP). Smaller cells skip more of a noisy cube (a cell's samples
-// read (kCell + 1)^3 voxels: at 3 sigma of white noise 27 voxels hold one above it 4 % of the
-// time, 125 voxels 16 %) but cost more cell steps; bench/RESULTS.md.
-constexpr int kCell = 2;
-
-// A brick with one more layer on each axis's upper side (see BrickTable::GetPadded) and its
-// majorant grid.
-struct PaddedBrick final : CacheEntry {
-  BrickValues values;    // (b + 1)^3, rows b + 1 apart
-  BrickValues cell_max;  // cells^3, x fastest: per cell of kCell^3 voxels, the largest
-                                // finite value among the cell's voxels and the layer above it on
-                                // each axis (all a sample whose lower trilinear neighbour lies in
-                                // the cell reads); -inf when none is finite
-  int cells = 0;                // per axis: b / kCell
-  uint32_t stored = 0;          // bit m: the neighbour at offset (m & 1, m >> 1 & 1, m >> 2) is stored
-  size_t Bytes() const override {
-    return (values.size() + cell_max.size()) * sizeof(float) + sizeof(PaddedBrick);
-  }
-};
-
-// Which voxel cells of a padded brick a composite render at one transparency threshold can see: bit
-// i of word (k b + j) is set when some corner of cell (i, j, k) (voxels i..i+1, j..j+1, k..k+1 of
-// the padded brick: all a sample whose lower trilinear neighbour is voxel (i, j, k) reads) is above
-// `clear`. A sample in a cell whose bit is clear reads only values at or below `clear` (or blank)
-// and is transparent: the kernels pass it by. Finer than the majorant cells (kCell^3 voxels, 27
-// voxels read) and 32 times smaller than they are in floats, but made per threshold: kept in the
-// store's cache (one threshold per brick: the last), made again when a render's window moves.
-// For bricks of at most 32 voxels (one 32-bit word per row).
-struct VisibleCells final : CacheEntry {
-  float clear = 0;
-  std::vector<uint32_t> words;  // brick^2
-  bool sparse = false;          // at most half the cells are visible
-  size_t Bytes() const override { return words.size() * sizeof(uint32_t) + sizeof(VisibleCells); }
-};
-constexpr uint32_t kVisibleKind = 3;
-constexpr int kMaxVisibleBrick = 32;
-// Makes the visible cells of padded brick pb (brick b <= kMaxVisibleBrick) at threshold clear.
-std::shared_ptr<const VisibleCells> MakeVisibleCells(const PaddedBrick& pb, int brick, float clear);
-
-// The bound of every brick of one level (x fastest): the largest value its samples can read.
-struct LevelBounds final : CacheEntry {
-  std::vector<float> bound;
-  size_t Bytes() const override { return bound.size() * sizeof(float) + sizeof(LevelBounds); }
-};
-constexpr uint32_t kBoundsKind = 2;
-
-// The padded brick of a brick from it and its seven upper neighbours src[m] (at offset (m & 1,
-// m >> 1 & 1, m >> 2); null where blank or beyond the level), `brick` voxels on a side: the
-// values written once, row by row (no fill before the copy: filling every padded brick with NaN
-// first cost a sixth of a first render), and the majorant grid computed separably. `stored` is
-// left 0 for the caller. Errors: InvalidArgument without src[0], Internal for a brick of another
-// size. O(brick^3).
-// The padded brick of a brick from the eight decoded bricks it draws on (src[m]: the brick at offset
-// (m & 1, m >> 1 & 1, m >> 2); null: blank or beyond the level), with its majorant grid. The
-// renderer has the store decode padded bricks straight (BrickTable::MakePaddedShard); this is the
-// reference its tests compare them with.
-Result<std::shared_ptr<PaddedBrick>> MakePaddedBrick(const std::shared_ptr<const Brick> src[8], int brick);
-// Fills out->cell_max (and cells) from its (b + 1)^3 values.
-void ComputeMajorant(PaddedBrick* out, int brick);
 
 // floor(x) as an integer, for |x| < 2^62, without a libm call.
 inline int64_t FloorInt(double x) {
@@ -99,7 +35,7 @@ inline int Log2(int v) {
 // The bricks of one level that the crop box touches, decoded on first use by whichever tile needs
 // them, with a conservative value bound per brick (the largest value its samples can read, from
 // the max pyramid) so that whole bricks can be skipped without being decoded, and their padded
-// bricks (MakePaddedBrick), made on first use and kept in the store's cache. Thread-safe: tiles
+// bricks (ReadPaddedBricks), made on first use and kept in the store's cache. Thread-safe: tiles
 // share one table.
 class BrickTable {
  public:
@@ -136,6 +72,11 @@ class BrickTable {
     pcounted_ = std::vector<std::atomic<uint8_t>>(count);
     counted_ = std::vector<std::atomic<uint8_t>>(count);
     bound_.assign(count, kNaN);
+    slo_ = grid_.ShardOfBrick(lo_);
+    const Index3 shi = grid_.ShardOfBrick({hi_.x - 1, hi_.y - 1, hi_.z - 1});
+    sn_ = {shi.x - slo_.x + 1, shi.y - slo_.y + 1, shi.z - slo_.z + 1};
+    views_.resize(static_cast<size_t>(sn_.Volume()));
+    vptr_shard_ = std::vector<std::atomic<const ShardView*>>(views_.size());
   }
 
   // Reads the max pyramid where its voxels are a quarter of a brick on a side (8^3 blocks of this
@@ -145,11 +86,10 @@ class BrickTable {
   // the store.
   Status LoadBounds() {
     // The bounds of every brick of the level, kept in the store's cache: warm renders read nothing.
-    const BrickKey key = store_.DerivedKey(kBoundsKind, level_, method_, {0, 0, 0});
-    auto all = std::static_pointer_cast<const LevelBounds>(store_.FindDerived(key));  // only ours
+    auto all = store_.FindDerived(kBoundsKind, level_, method_, {0, 0, 0});
     if (!all) {
       SKYBRICK_ASSIGN_OR_RETURN(all, ComputeLevelBounds());
-      store_.KeepDerived(key, all);
+      store_.KeepDerived(kBoundsKind, level_, method_, {0, 0, 0}, all);
     }
     const Index3 count = grid_.BrickCount();
     for (int64_t z = 0; z < n_.z; ++z)
@@ -394,11 +334,10 @@ class BrickTable {
   const uint32_t* MakeVisible(size_t e, const PaddedBrick& pb) {
     std::lock_guard<std::mutex> lock(vis_mu_[e % kStripes]);
     if (!vptr_[e].load(std::memory_order_relaxed)) {
-      const BrickKey key = store_.DerivedKey(kVisibleKind, level_, method_, BrickOf(e));
-      auto have = std::static_pointer_cast<const VisibleCells>(store_.FindDerived(key));  // only ours
+      auto have = store_.FindDerived(kVisibleKind, level_, method_, BrickOf(e));
       if (!have || !(have->clear == vis_clear_)) {
         have = MakeVisibleCells(pb, grid_.brick, vis_clear_);
-        store_.KeepDerived(key, have);
+        store_.KeepDerived(kVisibleKind, level_, method_, BrickOf(e), have);
       }
       vsparse_[e] = have->sparse;
       vis_[e] = std::move(have);
@@ -428,15 +367,12 @@ class BrickTable {
     if (done_[e].load(std::memory_order_acquire)) return ptr_[e].load(std::memory_order_relaxed);
     std::lock_guard<std::mutex> lock(load_mu_[e % kStripes]);
     if (done_[e].load(std::memory_order_relaxed)) return ptr_[e].load(std::memory_order_relaxed);
-    ReadStats rs;
-    auto r = store_.ReadBrickWith(level_, method_, BrickOf(e), wanted_, &rs);
-    decoded_ += rs.bricks_loaded;
-    if (!r.ok()) {
+    Status st = ReadBrick(e);
+    if (!st.ok()) {
       std::lock_guard<std::mutex> elock(err_mu_);
-      if (err_.ok()) err_ = r.status();
-    } else {
-      bricks_[e] = *r;
-      if (bricks_[e]) Count(e);
+      if (err_.ok()) err_ = st;
+    } else if (bricks_[e]) {
+      Count(e);
     }
     ptr_[e].store(bricks_[e].get(), std::memory_order_relaxed);
     done_[e].store(1, std::memory_order_release);
@@ -482,6 +418,41 @@ class BrickTable {
     }
     return std::shared_ptr<const LevelBounds>(std::move(out));
   }
+  // Get's read of entry e's brick into bricks_[e], through its shard's view: from the cache, or
+  // decoded with the bricks of its shard row this render wants (SetClear), so that nothing else
+  // is decoded.
+  Status ReadBrick(size_t e) {
+    const Index3 bi = BrickOf(e);
+    SKYBRICK_ASSIGN_OR_RETURN(const ShardView* view, View(grid_.ShardOfBrick(bi)));
+    if (auto hit = view->CachedBrick(bi)) {
+      bricks_[e] = std::move(hit);
+      return Status::Ok();
+    }
+    std::vector<Index3> with;
+    const Box3 sb = view->box();
+    for (int64_t y = sb.inclusive_min().y / grid_.brick; y <= (sb.exclusive_max().y - 1) / grid_.brick; ++y)
+      for (int64_t x = sb.inclusive_min().x / grid_.brick; x <= (sb.exclusive_max().x - 1) / grid_.brick; ++x)
+        if (!wanted_ || wanted_({x, y, bi.z}) || Index3{x, y, bi.z} == bi) with.push_back({x, y, bi.z});
+    ReadStats rs;
+    auto r = view->ReadBrick(bi, with, &rs);
+    decoded_ += rs.bricks_loaded;
+    SKYBRICK_RETURN_IF_ERROR(r.status());
+    bricks_[e] = std::move(r).value();
+    return Status::Ok();
+  }
+  // The view of shard s (of the table's span), made on first use and kept: a brick's read asks
+  // the store for it once per shard, not per brick.
+  Result<const ShardView*> View(Index3 s) {
+    const size_t i = static_cast<size_t>(((s.z - slo_.z) * sn_.y + (s.y - slo_.y)) * sn_.x + (s.x - slo_.x));
+    if (const ShardView* v = vptr_shard_[i].load(std::memory_order_acquire)) return v;
+    std::lock_guard<std::mutex> lock(views_mu_);
+    if (!views_[i]) {
+      SKYBRICK_ASSIGN_OR_RETURN(ShardView v, store_.Shard(level_, method_, s));
+      views_[i] = std::make_unique<const ShardView>(std::move(v));
+      vptr_shard_[i].store(views_[i].get(), std::memory_order_release);
+    }
+    return views_[i].get();
+  }
   // Entry e's brick, in level brick coordinates.
   Index3 BrickOf(size_t e) const {
     const int64_t x = static_cast<int64_t>(e) % n_.x, y = (static_cast<int64_t>(e) / n_.x) % n_.y,
@@ -520,7 +491,7 @@ class BrickTable {
   }
   // Makes the padded brick of entry e and of every entry of the same shard that this render may
   // sample through one (visible, its padding inside the crop, not made yet): from the cache, or
-  // decoded by the store straight into padded bricks (Store::ReadPaddedBricks: no decoded brick is
+  // decoded straight from the shards into padded bricks (ReadPaddedBricks: no decoded brick is
   // made or kept), kept in the cache. Called with the shard's lock held.
   void MakePaddedShard(size_t e) {
     const Index3 bi = BrickOf(e);
@@ -538,9 +509,7 @@ class BrickTable {
           if (!PaddedInteriorAt(c) || bound_[f] != bound_[f]) continue;
           if (wanted_ && !wanted_(nb)) continue;
         }
-        const BrickKey key = store_.DerivedKey(kPaddedKind, level_, method_, nb);
-        // Only this file keeps entries of kPaddedKind: the entry is a PaddedBrick.
-        if (auto hit = std::static_pointer_cast<const PaddedBrick>(store_.FindDerived(key))) {
+        if (auto hit = store_.FindDerived(kPaddedKind, level_, method_, nb)) {
           SetPadded(f, std::move(hit));
           continue;
         }
@@ -548,26 +517,9 @@ class BrickTable {
         bricks.push_back(nb);
       }
     if (batch.empty()) return;
-    const int b = grid_.brick;
-    const size_t p3 = static_cast<size_t>(b + 1) * (b + 1) * (b + 1);
-    std::vector<std::shared_ptr<PaddedBrick>> made(batch.size());
+    std::vector<std::shared_ptr<PaddedBrick>> made;
     ReadStats rs;
-    Status st = store_.ReadPaddedBricks(
-        level_, method_, bricks,
-        [&](size_t i) {
-          made[i] = std::make_shared<PaddedBrick>();
-          made[i]->values.resize(p3);  // not zeroed: every value is written
-          return made[i]->values.data();
-        },
-        [&](size_t i, uint32_t stored) {
-          if (!(stored & 1u)) {
-            made[i].reset();
-            return;
-          }
-          made[i]->stored = stored & ~1u;
-          ComputeMajorant(made[i].get(), b);
-        },
-        &rs);
+    Status st = ReadPaddedBricks(store_, level_, method_, bricks, &made, &rs);
     decoded_ += rs.bricks_loaded;
     if (!st.ok()) {
       {
@@ -580,7 +532,7 @@ class BrickTable {
     for (size_t i = 0; i < batch.size(); ++i) {
       if (made[i]) {
         ++padded_made_;
-        store_.KeepDerived(store_.DerivedKey(kPaddedKind, level_, method_, bricks[i]), made[i]);
+        store_.KeepDerived(kPaddedKind, level_, method_, bricks[i], std::shared_ptr<const PaddedBrick>(made[i]));
       }
       SetPadded(batch[i], std::move(made[i]));
     }
@@ -604,6 +556,10 @@ class BrickTable {
   std::mutex shard_mu_[kStripes];               // by shard: MakePaddedShard
   std::vector<std::atomic<uint8_t>> counted_;
   std::mutex load_mu_[kStripes];
+  Index3 slo_, sn_;  // the shards of the table's bricks: first, and how many per axis
+  std::vector<std::unique_ptr<const ShardView>> views_;  // see View
+  std::vector<std::atomic<const ShardView*>> vptr_shard_;
+  std::mutex views_mu_;
   std::vector<float> bound_;
   std::vector<uint8_t> clear_;
   std::function<bool(Index3)> wanted_;  // see SetClear

@@ -1,6 +1,12 @@
-#include "brick_table.h"
+#include "render_cache_entries.h"
+
+#include <algorithm>
 
 namespace skybrick::detail {
+
+const DerivedKind<PaddedBrick> kPaddedKind;
+const DerivedKind<VisibleCells> kVisibleKind;
+const DerivedKind<LevelBounds> kBoundsKind;
 
 void ComputeMajorant(PaddedBrick* out, int brick) {
   // Separable, one layer of cells at a time: maxima over [c i, c i + c] along x (row by row),

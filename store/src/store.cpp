@@ -36,6 +36,37 @@ std::string StoreIdFromPath(const std::string& path) {
   return fs::path(p).stem().string();
 }
 
+uint32_t NewDerivedKindId() {
+  static std::atomic<uint32_t> next{1};  // 0 is the decoded bricks'
+  return next.fetch_add(1);
+}
+
+namespace detail {
+// How a store fills in the views it makes (ShardView's fields are private).
+struct ShardViewAccess {
+  template <class Slot>
+  static ShardView Make(const Store* store, const LevelGrid* grid, int level, Method method, Index3 shard,
+                        const Slot* slot, int g) {
+    ShardView v;
+    v.store_ = store;
+    v.grid_ = grid;
+    v.level_ = level;
+    v.method_ = method;
+    v.index_ = shard;
+    if (slot) {
+      v.known_ = &slot->occupancy_known;
+      v.occupied_ = &slot->occupied[g];
+    }
+    return v;
+  }
+  static void SetParsed(ShardView* v, std::shared_ptr<const void> parsed, const VdbShard* vdb) {
+    v->parsed_ = std::move(parsed);
+    v->vdb_ = vdb;
+  }
+  static const Store* Owner(const ShardView& v) { return v.store_; }
+};
+}  // namespace detail
+
 namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
@@ -76,41 +107,6 @@ struct ShardSlot {
   std::weak_ptr<const ParsedShard> parsed;
   std::atomic<bool> occupancy_known{false};
   std::vector<uint8_t> occupied[3];
-};
-
-// Parts of the lower faces of one shard's grid (its planes at the shard's first x, y and z),
-// decoded for the aprons of the padded bricks of the shards below it (Store::ReadPaddedBricks)
-// and cached. Filled brick by brick: a brick's part of a plane (its first layer on that axis) is
-// decoded only once a padded brick's apron reaches it, so a brick that no visible brick touches is
-// never decoded, not even its first layer.
-struct ShardFaces final : CacheEntry {
-  Box3 box;              // the shard's box, clipped to the level
-  int64_t per = 1;       // brick columns per shard axis (x and y)
-  BrickValues plane[3];  // 0: {x0} x Y x Z (y fastest); 1: X x {y0} x Z; 2: X x Y x {z0}
-  std::vector<uint8_t> filled[3];  // per brick of the plane: 0: by y; 1: by x; 2: by (y, x)
-  size_t Bytes() const override {
-    return (plane[0].size() + plane[1].size() + plane[2].size()) * sizeof(float) + filled[2].size() * 3 +
-           sizeof(ShardFaces);
-  }
-  // The tile (brick of the plane) of brick nb (local column lx, ly).
-  static size_t Tile(int axis, int64_t lx, int64_t ly, int64_t per) {
-    return static_cast<size_t>(axis == 0 ? ly : axis == 1 ? lx : ly * per + lx);
-  }
-  // Where voxel (x, y, z) of the face on `axis` is kept in plane[axis].
-  size_t Offset(int axis, int64_t x, int64_t y, int64_t z) const {
-    const Index3 lo = box.inclusive_min(), sh = box.shape();
-    if (axis == 2) return static_cast<size_t>((y - lo.y) * sh.x + (x - lo.x));
-    if (axis == 1) return static_cast<size_t>((z - lo.z) * sh.x + (x - lo.x));
-    return static_cast<size_t>((z - lo.z) * sh.y + (y - lo.y));
-  }
-  // Copies `part` (inside box, on its lower face on `axis`) into out's layout.
-  void CopyInto(int axis, const Box3& part, float* out, int64_t sy, int64_t sz) const {
-    const Index3 p0 = part.inclusive_min(), p1 = part.exclusive_max();
-    const BrickValues& face = plane[axis];
-    for (int64_t z = p0.z; z < p1.z; ++z)
-      for (int64_t y = p0.y; y < p1.y; ++y)
-        for (int64_t x = p0.x; x < p1.x; ++x) out[(z - p0.z) * sz + (y - p0.y) * sy + (x - p0.x)] = face[Offset(axis, x, y, z)];
-  }
 };
 
 class StoreImpl final : public Store {
@@ -191,12 +187,71 @@ class StoreImpl final : public Store {
     return health_;
   }
 
-  BrickKey DerivedKey(uint32_t kind, int level, Method method, Index3 brick) const override {
-    return CacheKey(uint64_t{kind} + 1, level, method, brick);
+  Result<ShardView> Shard(int level, Method method, Index3 shard) const override {
+    SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
+    method = EffectiveMethod(level, method);
+    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
+    if (!Box3::FromDims(grid.ShardCount()).Contains(shard))
+      return InvalidArgument("shard " + shard.ToString() + " is outside level " + std::to_string(level));
+    return detail::ShardViewAccess::Make(this, &grid, level, method, shard, FindSlot(level, shard),
+                                         GridIndex(method));
   }
-  std::shared_ptr<const CacheEntry> FindDerived(const BrickKey& key) const override { return opt_.cache->Find(key); }
-  void KeepDerived(const BrickKey& key, std::shared_ptr<const CacheEntry> derived) const override {
-    opt_.cache->Insert(key, std::move(derived));
+
+  // Reads the view's shard (ShardView::Load).
+  Status LoadView(ShardView* view, ReadStats* stats) const {
+    if (!view->stored() || view->loaded()) return Status::Ok();
+    ReadStats local;
+    SKYBRICK_ASSIGN_OR_RETURN(auto parsed, GetParsed(view->level(), view->index(), stats ? stats : &local));
+    detail::ShardViewAccess::SetParsed(view, parsed, parsed->vdb.get());
+    return Status::Ok();
+  }
+
+  std::shared_ptr<const Brick> CachedBrick(const ShardView& view, Index3 brick) const {
+    return FindBrick(CacheKey(0, view.level(), view.method(), brick));
+  }
+
+  // ShardView::ReadBrick: the brick and the bricks `with` decoded on a miss (GetBricks), the
+  // asked brick kept even if the cache is too small to hold it.
+  Result<std::shared_ptr<const Brick>> ReadBrickIn(const ShardView& view, Index3 brick, const std::vector<Index3>& with,
+                                                   ReadStats* stats) const {
+    const int level = view.level();
+    const Method method = view.method();
+    const LevelGrid& grid = view.grid();
+    if (!(grid.ShardOfBrick(brick) == view.index()) || !Box3::FromDims(grid.BrickCount()).Contains(brick))
+      return InvalidArgument("brick " + brick.ToString() + " is not in shard " + view.index().ToString() +
+                             " of level " + std::to_string(level));
+    std::vector<Index3> row;
+    const std::vector<Index3>* all = &with;
+    if (with.empty()) {
+      const Box3 sb = grid.ShardBox(view.index());
+      for (int64_t y = sb.inclusive_min().y / grid.brick; y <= (sb.exclusive_max().y - 1) / grid.brick; ++y)
+        for (int64_t x = sb.inclusive_min().x / grid.brick; x <= (sb.exclusive_max().x - 1) / grid.brick; ++x)
+          row.push_back({x, y, brick.z});
+      all = &row;
+    } else {
+      bool listed = false;
+      const Box3 bricks = Box3::FromDims(grid.BrickCount());
+      for (const Index3& b : with) {
+        if (!(grid.ShardOfBrick(b) == view.index()) || !bricks.Contains(b))
+          return InvalidArgument("brick " + b.ToString() + " is not in shard " + view.index().ToString() +
+                                 " of level " + std::to_string(level));
+        listed = listed || b == brick;
+      }
+      if (!listed) return InvalidArgument("brick " + brick.ToString() + " is not among the bricks to decode with it");
+    }
+    const BrickKey key = CacheKey(0, level, method, brick);
+    std::shared_ptr<const Brick> result;
+    ReadStats bulk;
+    Status st = GetBricks(level, method, *all, &bulk, [&](size_t i, const Brick* b) {
+      if ((*all)[i] == brick && b && !result) result = FindBrick(key);
+    }, /*keep=*/&result, brick);
+    if (!st.ok()) return st;
+    if (stats) {
+      stats->bricks_loaded += bulk.bricks_loaded;
+      stats->shards_opened += bulk.shards_opened;
+      if (result) ++stats->bricks_touched;
+    }
+    return result;
   }
 
   OpenShardStats open_shard_stats() const override {
@@ -302,209 +357,6 @@ class StoreImpl final : public Store {
     return err;
   }
 
-  Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
-                                                 ReadStats* stats) const override {
-    return ReadBrickWith(level, method, brick, nullptr, stats);
-  }
-
-  Result<std::shared_ptr<const Brick>> ReadBrickWith(int level, Method method, Index3 brick,
-                                                     const std::function<bool(Index3)>& wanted,
-                                                     ReadStats* stats) const override {
-    SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
-    method = EffectiveMethod(level, method);
-    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
-    if (!Box3::FromDims(grid.BrickCount()).Contains(brick))
-      return InvalidArgument("brick " + brick.ToString() + " is outside level " +
-                             std::to_string(level));
-    ReadStats local;
-    std::shared_ptr<const Brick> result;
-    const BrickKey key = CacheKey(0, level, method, brick);
-    if (auto hit = FindBrick(key)) {
-      ++local.bricks_touched;
-      result = hit;
-    } else {
-      // A miss decodes every stored brick of the shard that is not cached (one read, one parse):
-      // a renderer asking brick by brick would otherwise parse the same shard once per brick.
-      const Index3 s = grid.ShardOfBrick(brick);
-      std::vector<Index3> all;
-      const Box3 sb = grid.ShardBox(s);
-      for (int64_t y = sb.inclusive_min().y / grid.brick; y <= (sb.exclusive_max().y - 1) / grid.brick; ++y)
-        for (int64_t x = sb.inclusive_min().x / grid.brick; x <= (sb.exclusive_max().x - 1) / grid.brick; ++x)
-          if (!wanted || wanted({x, y, brick.z}) || Index3{x, y, brick.z} == brick) all.push_back({x, y, brick.z});
-      ReadStats bulk;
-      Status st = GetBricks(level, method, all, &bulk, [&](size_t i, const Brick* b) {
-        if (all[i] == brick && b && !result) result = FindBrick(key);
-      }, /*keep=*/&result, brick);
-      local.bricks_loaded = bulk.bricks_loaded;
-      local.shards_opened = bulk.shards_opened;
-      if (result) ++local.bricks_touched;
-      if (!st.ok()) return st;
-    }
-    if (stats) {
-      stats->bricks_touched += local.bricks_touched;
-      stats->bricks_loaded += local.bricks_loaded;
-      stats->shards_opened += local.shards_opened;
-    }
-    return result;
-  }
-
-  Result<bool> IsBrickStored(int level, Method method, Index3 brick,
-                             ReadStats* stats) const override {
-    SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
-    method = EffectiveMethod(level, method);
-    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
-    if (!Box3::FromDims(grid.BrickCount()).Contains(brick))
-      return InvalidArgument("brick " + brick.ToString() + " is outside level " +
-                             std::to_string(level));
-    const Index3 s = grid.ShardOfBrick(brick);
-    ShardSlot* slot = FindSlot(level, s);
-    if (!slot) return false;
-    if (!slot->occupancy_known.load(std::memory_order_acquire)) {
-      ReadStats local;
-      SKYBRICK_ASSIGN_OR_RETURN(auto parsed, GetParsed(level, s, &local));
-      if (stats) stats->shards_opened += local.shards_opened;
-    }
-    const auto& occ = slot->occupied[GridIndex(method)];
-    const int64_t lb = LocalBrick(grid, brick);
-    return lb < static_cast<int64_t>(occ.size()) && occ[static_cast<size_t>(lb)] != 0;
-  }
-
-  Status ReadPaddedBricks(int level, Method method, const std::vector<Index3>& bricks,
-                          const std::function<float*(size_t)>& begin,
-                          const std::function<void(size_t, uint32_t)>& end, ReadStats* stats) const override {
-    SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, method));
-    if (bricks.empty()) return Status::Ok();
-    method = EffectiveMethod(level, method);
-    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
-    const Index3 count = grid.BrickCount(), dims = grid.dims;
-    const Box3 all = Box3::FromDims(count);
-    const Index3 s = grid.ShardOfBrick(bricks.front());
-    for (const Index3& bi : bricks) {
-      if (!all.Contains(bi))
-        return InvalidArgument("brick " + bi.ToString() + " is outside level " + std::to_string(level));
-      if (!(grid.ShardOfBrick(bi) == s))
-        return InvalidArgument("bricks " + bricks.front().ToString() + " and " + bi.ToString() +
-                               " are in different shards");
-    }
-    ReadStats local;
-    ShardSlot* slot = FindSlot(level, s);
-    if (!slot) {  // a blank shard is not stored
-      for (size_t i = 0; i < bricks.size(); ++i) end(i, 0);
-      return Status::Ok();
-    }
-    const int g = GridIndex(method);
-    const int64_t b = grid.brick, p = b + 1;
-    auto stored_at = [&](const Index3& nb) -> bool {
-      if (!all.Contains(nb)) return false;
-      const Index3 t = grid.ShardOfBrick(nb);
-      ShardSlot* ts = FindSlot(level, t);
-      if (!ts || !ts->occupancy_known.load(std::memory_order_acquire)) return false;
-      const auto& occ = ts->occupied[g];
-      return !occ.empty() && occ[static_cast<size_t>(LocalBrick(grid, nb))] != 0;
-    };
-    // Blank bricks (the shard's topology, once known) cost no read.
-    std::shared_ptr<const ParsedShard> parsed;
-    if (!slot->occupancy_known.load(std::memory_order_acquire)) {
-      SKYBRICK_ASSIGN_OR_RETURN(parsed, GetParsed(level, s, &local));
-    }
-    std::vector<size_t> todo;
-    for (size_t i = 0; i < bricks.size(); ++i) {
-      if (stored_at(bricks[i])) todo.push_back(i);
-      else end(i, 0);
-    }
-    if (todo.empty()) {
-      if (stats) stats->shards_opened += local.shards_opened;
-      return Status::Ok();
-    }
-    if (!parsed) {
-      SKYBRICK_ASSIGN_OR_RETURN(parsed, GetParsed(level, s, &local));
-    }
-    auto face_axis = [](int k) { return (k & 4) ? 2 : (k & 2) ? 1 : 0; };
-    // Which shard brick nb lies in, as an offset from s (bit 0: +x, 1: +y, 2: +z; 0: s itself).
-    auto next_of = [&](const Index3& nb) {
-      const Index3 t = grid.ShardOfBrick(nb);
-      return static_cast<int>((t.x - s.x) | ((t.y - s.y) << 1) | ((t.z - s.z) << 2));
-    };
-    std::shared_ptr<const ShardFaces> faces[8];
-    std::vector<Index3> need[8];
-    for (size_t i : todo)
-      for (int m = 1; m < 8; ++m) {
-        const Index3 bi = bricks[i];
-        const Index3 nb{bi.x + (m & 1), bi.y + ((m >> 1) & 1), bi.z + (m >> 2)};
-        if (!all.Contains(nb)) continue;
-        if (const int k = next_of(nb)) need[k].push_back(nb);
-      }
-    for (int k = 1; k < 8; ++k) {
-      if (need[k].empty()) continue;
-      const Index3 t{s.x + (k & 1), s.y + ((k >> 1) & 1), s.z + (k >> 2)};
-      SKYBRICK_ASSIGN_OR_RETURN(faces[k], GetFaces(level, method, t, face_axis(k), need[k], &local));
-    }
-    const detail::VdbShard& vdb = *parsed->vdb;
-    std::atomic<int64_t> made{0};
-    tbb::this_task_arena::isolate([&] {
-      tbb::parallel_for(size_t{0}, todo.size(), [&](size_t j) {
-        const size_t i = todo[j];
-        const Index3 bi = bricks[i];
-        float* out = begin(i);
-        const Index3 o{bi.x * b, bi.y * b, bi.z * b};
-        // A brick at the level's upper edge: what lies beyond the level is NaN.
-        if (o.x + p > dims.x || o.y + p > dims.y || o.z + p > dims.z)
-          std::fill_n(out, static_cast<size_t>(p * p * p), kNaN);
-        uint32_t stored = 0;
-        for (int m = 0; m < 8; ++m) {
-          const Index3 d{m & 1, (m >> 1) & 1, m >> 2};
-          Index3 lo, hi;
-          for (int a = 0; a < 3; ++a) {
-            lo[a] = d[a] ? o[a] + b : o[a];
-            hi[a] = std::min(d[a] ? o[a] + b + 1 : o[a] + b, dims[a]);
-          }
-          const Box3 part(lo, hi);
-          if (part.IsEmpty()) continue;
-          float* at = out + ((lo.z - o.z) * p + (lo.y - o.y)) * p + (lo.x - o.x);
-          const Index3 nb{bi.x + d.x, bi.y + d.y, bi.z + d.z};
-          if (m != 0 && stored_at(nb)) stored |= 1u << m;
-          const int k = next_of(nb);
-          if (k == 0) {
-            vdb.DecodeBoxInto(g, grid, part, at, p, p * p);
-          } else if (faces[k]) {
-            faces[k]->CopyInto(face_axis(k), part, at, p, p * p);
-          } else {
-            const Index3 sh = part.shape();
-            for (int64_t z = 0; z < sh.z; ++z)
-              for (int64_t y = 0; y < sh.y; ++y) std::fill_n(at + (z * p + y) * p, static_cast<size_t>(sh.x), kNaN);
-          }
-        }
-        // Bit 0, as DecodeBrick's null: the brick itself holds a finite voxel.
-        const Index3 own = grid.BrickBox(bi).shape();
-        bool finite = false;
-        for (int64_t z = 0; z < own.z && !finite; ++z)
-          for (int64_t y = 0; y < own.y && !finite; ++y) {
-            const float* r = out + (z * p + y) * p;
-            for (int64_t x = 0; x < own.x; ++x)
-              if (r[x] == r[x]) {
-                finite = true;
-                break;
-              }
-          }
-        if (finite) {
-          stored |= 1u;
-          ++made;
-        }
-        end(i, finite ? stored : 0);
-      });
-    });
-    local.bricks_loaded += made;
-    local.bricks_touched += made;
-    if (stats) {
-      stats->bricks_touched += local.bricks_touched;
-      stats->bricks_loaded += local.bricks_loaded;
-      stats->shards_opened += local.shards_opened;
-    }
-    std::lock_guard<std::mutex> lock(shards_mu_);
-    TrimShards();
-    return Status::Ok();
-  }
-
  private:
   static Method EffectiveMethod(int level, Method m) {
     if (level == 0) return Method::kData;
@@ -531,16 +383,22 @@ class StoreImpl final : public Store {
     return it == map.end() ? nullptr : it->second.get();
   }
 
-  // The cache key of a brick: this store's number; the kind of entry (0: the decoded brick, k + 1:
-  // a user's derived kind k), the level and the grid; the brick's linear index in its level.
   // A decoded brick from the cache: only decoded bricks live under kind 0.
   std::shared_ptr<const Brick> FindBrick(const BrickKey& key) const {
     return std::static_pointer_cast<const Brick>(opt_.cache->Find(key));
   }
 
-  // The kind of the cache entries of shard faces (ShardFaces): beyond every derived kind (k + 1
-  // for a uint32_t k).
-  static constexpr uint64_t kFacesKind = uint64_t{1} << 36;
+  std::shared_ptr<const CacheEntry> FindDerivedEntry(uint32_t kind, int level, Method method, Index3 at) const override {
+    return opt_.cache->Find(CacheKey(kind, level, method, at));
+  }
+  void KeepDerivedEntry(uint32_t kind, int level, Method method, Index3 at,
+                        std::shared_ptr<const CacheEntry> entry) const override {
+    opt_.cache->Insert(CacheKey(kind, level, method, at), std::move(entry));
+  }
+
+  // The cache key of a brick: this store's number; the kind of entry (0: the decoded brick, k:
+  // a user's derived kind k, DerivedKind::id()), the level and the grid; the brick's linear index
+  // in its level (or another Index3 of the level's brick grid, for a derived kind).
   BrickKey CacheKey(uint64_t kind, int level, Method method, Index3 brick) const {
     const Index3 nb = grids_[static_cast<size_t>(level)].BrickCount();
     BrickKey k;
@@ -607,62 +465,6 @@ class StoreImpl final : public Store {
   void MarkOccupancy(const LevelGrid& grid, Index3 s, const ParsedShard& p, ShardSlot* slot) const {
     p.vdb->MarkOccupancy(grid, s, slot->occupied);
     slot->occupancy_known.store(true, std::memory_order_release);
-  }
-
-  // The lower faces of shard t's grid `method` (ShardFaces) with the parts on face `axis` of the
-  // bricks `nbs` (all in t) filled: from the cache, or with the missing parts decoded from the
-  // parsed shard into a copy that replaces the cached one. Null when the shard is not stored.
-  Result<std::shared_ptr<const ShardFaces>> GetFaces(int level, Method method, Index3 t, int axis,
-                                                     const std::vector<Index3>& nbs, ReadStats* stats) const {
-    if (!FindSlot(level, t)) return std::shared_ptr<const ShardFaces>();
-    const LevelGrid& grid = grids_[static_cast<size_t>(level)];
-    const int64_t per = grid.shard_xy / grid.brick;
-    BrickKey key = CacheKey(kFacesKind, level, method, {0, 0, 0});
-    key.words[2] = static_cast<uint64_t>(grid.ShardLinear(t));
-    auto have = std::static_pointer_cast<const ShardFaces>(opt_.cache->Find(key));
-    auto tile_of = [&](const Index3& nb) {
-      return ShardFaces::Tile(axis, nb.x - t.x * per, nb.y - t.y * per, per);
-    };
-    std::vector<Index3> missing;
-    for (const Index3& nb : nbs)
-      if (!have || !have->filled[axis][tile_of(nb)]) missing.push_back(nb);
-    if (missing.empty()) return have;
-    SKYBRICK_ASSIGN_OR_RETURN(auto parsed, GetParsed(level, t, stats));
-    std::shared_ptr<ShardFaces> f;
-    if (have) {
-      f = std::make_shared<ShardFaces>(*have);
-    } else {
-      f = std::make_shared<ShardFaces>();
-      f->box = grid.ShardBox(t);
-      f->per = per;
-      const Index3 sh = f->box.shape();
-      f->plane[0].resize(static_cast<size_t>(sh.y * sh.z));
-      f->plane[1].resize(static_cast<size_t>(sh.x * sh.z));
-      f->plane[2].resize(static_cast<size_t>(sh.x * sh.y));
-      f->filled[0].assign(static_cast<size_t>(per), 0);
-      f->filled[1].assign(static_cast<size_t>(per), 0);
-      f->filled[2].assign(static_cast<size_t>(per * per), 0);
-    }
-    const int g = GridIndex(method);
-    const Index3 lo = f->box.inclusive_min(), sh = f->box.shape();
-    for (const Index3& nb : missing) {
-      uint8_t& done = f->filled[axis][tile_of(nb)];
-      if (done) continue;
-      // The brick's first layer on `axis`: the part of the face it holds.
-      const Box3 bb = grid.BrickBox(nb);
-      Index3 hi = bb.exclusive_max();
-      hi[axis] = lo[axis] + 1;
-      const Box3 part(bb.inclusive_min(), hi);
-      const Index3 p0 = part.inclusive_min();
-      float* at = f->plane[axis].data() + f->Offset(axis, p0.x, p0.y, p0.z);
-      // Strides of the plane's layout in x, y, z terms.
-      const int64_t sy = axis == 0 ? 1 : axis == 1 ? 0 : sh.x;
-      const int64_t sz = axis == 0 ? sh.y : axis == 1 ? sh.x : 0;
-      parsed->vdb->DecodeBoxInto(g, grid, part, at, sy, sz);
-      done = 1;
-    }
-    opt_.cache->Insert(key, f);
-    return std::shared_ptr<const ShardFaces>(std::move(f));
   }
 
   // The parsed shard: from the open-shard LRU or read now (one reader per shard at a time).
@@ -837,7 +639,59 @@ class StoreImpl final : public Store {
   mutable StoreHealth health_;
 };
 
+// Every view is made by a StoreImpl (Store::Shard), the only Store there is.
+const StoreImpl& ImplOf(const ShardView& view) {
+  return *static_cast<const StoreImpl*>(detail::ShardViewAccess::Owner(view));
+}
+
 }  // namespace
+
+Status ShardView::Load(ReadStats* stats) { return ImplOf(*this).LoadView(this, stats); }
+
+void ShardView::DecodeInto(const BoxInto* parts, size_t n, int64_t sy, int64_t sz) const {
+  const int g = GridIndex(method_);
+  for (size_t i = 0; i < n; ++i) vdb_->DecodeBoxInto(g, *grid_, parts[i].box, parts[i].out, sy, sz);
+}
+
+std::shared_ptr<const Brick> ShardView::CachedBrick(Index3 brick) const { return ImplOf(*this).CachedBrick(*this, brick); }
+
+Result<std::shared_ptr<const Brick>> ShardView::ReadBrick(Index3 brick, const std::vector<Index3>& with,
+                                                          ReadStats* stats) const {
+  return ImplOf(*this).ReadBrickIn(*this, brick, with, stats);
+}
+
+namespace {
+// The view of the shard holding `brick`, after the level and brick checks ReadBrick and
+// IsBrickStored make.
+Result<ShardView> ShardOfBrick(const Store& store, int level, Method method, Index3 brick) {
+  const Manifest& m = store.manifest();
+  SKYBRICK_RETURN_IF_ERROR(CheckLevel(level, m.level_count()));
+  const LevelGrid grid{m.levels[static_cast<size_t>(level)].dims, m.brick, m.shard_xy};
+  if (!Box3::FromDims(grid.BrickCount()).Contains(brick))
+    return InvalidArgument("brick " + brick.ToString() + " is outside level " + std::to_string(level));
+  return store.Shard(level, method, grid.ShardOfBrick(brick));
+}
+}  // namespace
+
+Result<std::shared_ptr<const Brick>> Store::ReadBrick(int level, Method method, Index3 brick, ReadStats* stats) const {
+  SKYBRICK_ASSIGN_OR_RETURN(const ShardView view, ShardOfBrick(*this, level, method, brick));
+  if (auto hit = view.CachedBrick(brick)) {
+    if (stats) ++stats->bricks_touched;
+    return hit;
+  }
+  return view.ReadBrick(brick, {}, stats);
+}
+
+Result<bool> Store::IsBrickStored(int level, Method method, Index3 brick, ReadStats* stats) const {
+  SKYBRICK_ASSIGN_OR_RETURN(ShardView view, ShardOfBrick(*this, level, method, brick));
+  if (!view.stored()) return false;
+  if (!view.topology_known()) {
+    ReadStats local;
+    SKYBRICK_RETURN_IF_ERROR(view.Load(&local));
+    if (stats) stats->shards_opened += local.shards_opened;
+  }
+  return view.KnownStored(brick);
+}
 
 Result<std::shared_ptr<Store>> Store::Open(const std::string& path_text, StoreOptions options) {
   std::string path = path_text;

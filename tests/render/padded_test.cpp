@@ -1,5 +1,5 @@
-// The renderer's padded bricks, decoded by the store straight from the shards
-// (Store::ReadPaddedBricks), are those made from decoded bricks (MakePaddedBrick), bit for bit.
+// The renderer's padded bricks, decoded straight from the shards through the store's shard views
+// (ReadPaddedBricks), are those made from decoded bricks (MakePaddedBrick), bit for bit.
 #include <gtest/gtest.h>
 
 #include <cfloat>
@@ -39,11 +39,6 @@ Cube Extremes(Index3 dims) {
   return c;
 }
 
-struct Made {
-  std::vector<float> values;
-  uint32_t stored = 0;
-  bool begun = false, ended = false;
-};
 
 // Every brick of every level and grid: ReadPaddedBricks, shard by shard (in the given order of
 // shards, each shard's bricks in a random subset first, then all), against MakePaddedBrick.
@@ -71,26 +66,20 @@ void CompareAll(const Store& s, uint32_t seed) {
             std::shuffle(ask.begin(), ask.end(), rng);
             ask.resize((ask.size() + 1) / 2);
           }
-          std::vector<Made> made(ask.size());
+          // Given entries are written in place: each value must be overwritten.
+          std::vector<std::shared_ptr<detail::PaddedBrick>> made(ask.size());
+          for (auto& pb : made) {
+            pb = std::make_shared<detail::PaddedBrick>();
+            pb->values.assign(static_cast<size_t>(p) * p * p, 12345.f);
+          }
           ReadStats rs;
-          Status st = s.ReadPaddedBricks(
-              level, method, ask,
-              [&](size_t i) {
-                made[i].begun = true;
-                made[i].values.assign(static_cast<size_t>(p) * p * p, 12345.f);  // all overwritten
-                return made[i].values.data();
-              },
-              [&](size_t i, uint32_t stored) {
-                made[i].ended = true;
-                made[i].stored = stored;
-              },
-              &rs);
+          Status st = detail::ReadPaddedBricks(s, level, method, ask, &made, &rs);
           ASSERT_TRUE(st.ok()) << st.message();
+          ASSERT_EQ(made.size(), ask.size());
           for (size_t i = 0; i < ask.size(); ++i) {
             const Index3 bi = ask[i];
             SCOPED_TRACE("level " + std::to_string(level) + " grid " + MethodName(method) + " brick " + bi.ToString() +
                          " pass " + std::to_string(pass));
-            ASSERT_TRUE(made[i].ended);
             std::shared_ptr<const Brick> src[8];
             uint32_t want_stored = 0;
             for (int k = 0; k < 8; ++k) {
@@ -102,21 +91,20 @@ void CompareAll(const Store& s, uint32_t seed) {
               if (src[k]) want_stored |= 1u << k;
             }
             if (!src[0]) {
-              EXPECT_EQ(made[i].stored & 1u, 0u) << "a blank brick was said to hold a finite voxel";
+              EXPECT_EQ(made[i], nullptr) << "a blank brick was said to hold a finite voxel";
               continue;
             }
-            ASSERT_TRUE(made[i].begun);
-            EXPECT_EQ(made[i].stored, want_stored);
+            ASSERT_NE(made[i], nullptr);
+            // stored: the neighbours' bits; the brick's own (bit 0) is that it is there.
+            EXPECT_EQ(made[i]->stored, want_stored & ~1u);
             auto ref = detail::MakePaddedBrick(src, b);
             ASSERT_TRUE(ref.ok());
-            ASSERT_EQ((*ref)->values.size(), made[i].values.size());
-            EXPECT_EQ(std::memcmp((*ref)->values.data(), made[i].values.data(), made[i].values.size() * 4), 0)
+            ASSERT_EQ((*ref)->values.size(), made[i]->values.size());
+            EXPECT_EQ(std::memcmp((*ref)->values.data(), made[i]->values.data(), made[i]->values.size() * 4), 0)
                 << "values differ";
-            detail::PaddedBrick ours;
-            ours.values.assign(made[i].values.begin(), made[i].values.end());
-            detail::ComputeMajorant(&ours, b);
-            ASSERT_EQ(ours.cell_max.size(), (*ref)->cell_max.size());
-            EXPECT_EQ(std::memcmp(ours.cell_max.data(), (*ref)->cell_max.data(), ours.cell_max.size() * 4), 0);
+            ASSERT_EQ(made[i]->cells, (*ref)->cells);
+            ASSERT_EQ(made[i]->cell_max.size(), (*ref)->cell_max.size());
+            EXPECT_EQ(std::memcmp(made[i]->cell_max.data(), (*ref)->cell_max.data(), made[i]->cell_max.size() * 4), 0);
           }
         }
       }
@@ -154,8 +142,8 @@ TEST(PaddedBricks, when_bricks_of_two_shards_are_asked_at_once_then_it_is_refuse
   const std::string path = testing::IngestCube(t.path(), testing::MakeCube({32, 16, 8}, 3), "c");
   auto s = Store::Open(path);
   ASSERT_TRUE(s.ok());
-  Status st = (*s)->ReadPaddedBricks(0, Method::kData, {{0, 0, 0}, {3, 0, 0}}, [](size_t) -> float* { return nullptr; },
-                                     [](size_t, uint32_t) {});
+  std::vector<std::shared_ptr<detail::PaddedBrick>> made;
+  Status st = detail::ReadPaddedBricks(**s, 0, Method::kData, {{0, 0, 0}, {3, 0, 0}}, &made);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
 }
 

@@ -280,21 +280,23 @@ TEST(RenderSkip, when_a_brick_is_transparent_then_it_is_never_decoded) {
   // Read: brick (1, 1, 1) and the seven above it, whose first layers its padded brick holds.
   EXPECT_EQ(st.bricks_read, 8);
   EXPECT_EQ(st.bricks_read + st.bricks_skipped, 27);
-  // What the render made: the padded brick of (1, 1, 1) only, decoded by the store straight from
-  // the shards (Store::ReadPaddedBricks): no decoded brick is cached, and no other padded one.
+  // What the render made: the padded brick of (1, 1, 1) only, decoded straight from
+  // the shards (detail::ReadPaddedBricks): no decoded brick is cached, and no other padded one.
   // Bricks (0, 0, 0) and (0, 1, 1) sit beside the bright one (a bound dilated over neighbours
   // would have decoded them), yet their samples see only zeros.
-  const auto only_it = [](Index3) { return false; };  // decode nothing beside the brick asked for
+  const Manifest& m = s->manifest();
+  const LevelGrid grid{m.levels[0].dims, m.brick, m.shard_xy};
   EXPECT_EQ(st.bricks_decoded, 1);
   for (int64_t z = 0; z < 3; ++z)
     for (int64_t y = 0; y < 3; ++y)
       for (int64_t x = 0; x < 3; ++x) {
         const Index3 b{x, y, z};
         const bool bright = b == Index3{1, 1, 1};
-        EXPECT_EQ(s->FindDerived(s->DerivedKey(detail::kPaddedKind, 0, Method::kData, b)) != nullptr, bright)
-            << b.ToString();
-        ReadStats rs;
-        ASSERT_TRUE(s->ReadBrickWith(0, Method::kData, b, only_it, &rs).ok());
+        EXPECT_EQ(s->FindDerived(detail::kPaddedKind, 0, Method::kData, b) != nullptr, bright) << b.ToString();
+        auto view = s->Shard(0, Method::kData, grid.ShardOfBrick(b));
+        ASSERT_TRUE(view.ok());
+        ReadStats rs;  // decode nothing beside the brick asked for
+        ASSERT_TRUE(view->ReadBrick(b, {b}, &rs).ok());
         EXPECT_EQ(rs.bricks_loaded, 1) << b.ToString() << " was cached as a decoded brick by the render";
       }
   // The bright block shows; with everything hidden nothing is decoded at all.

@@ -1,6 +1,7 @@
 // A byte-bounded, thread-safe LRU cache of decoded bricks and of entries derived from them, shared
 // by every store a process opens. The cache knows nothing of its users: it holds entries that say
-// their size under opaque keys that their owners form (the stores; Store::DerivedKey for others).
+// their size under opaque keys that their owners form (the stores, for their decoded bricks and for the entries their users derive
+// from them: Store::FindDerived).
 #pragma once
 
 #include <cstdint>
@@ -30,7 +31,7 @@ struct Brick final : CacheEntry {
 };
 
 // An opaque key: the cache compares and hashes its words, nothing more. Its owner decides what
-// they mean (a store: its number, then the grid and brick; see Store::DerivedKey).
+// they mean (a store: its number, then the kind, grid and brick; see Store::FindDerived).
 struct BrickKey {
   uint64_t words[3] = {0, 0, 0};
   bool operator==(const BrickKey& o) const {

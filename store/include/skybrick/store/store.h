@@ -1,10 +1,12 @@
-// Reading a store: open it, describe it, and read any box of any level into a dense float array.
+// Reading a store: open it, describe it, read any box of any level into a dense float array, look
+// at one shard (ShardView), and keep entries derived from its bricks in its cache.
 #pragma once
 
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "skybrick/store/box.h"
@@ -12,6 +14,7 @@
 #include "skybrick/store/manifest.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/store/shard_source.h"
+#include "skybrick/store/shard_view.h"
 #include "skybrick/store/status.h"
 
 namespace skybrick {
@@ -53,6 +56,24 @@ struct OpenShardStats {
   int64_t bytes = 0;  // topology plus touched mapped bytes, estimated
 }; 
 
+// A kind of entry derived from a store's bricks (Store::FindDerived): entries of type T, a
+// CacheEntry. Define each kind once, as a constant with static storage: each gets its own number
+// when made, so no two users' kinds meet, and none meets the store's own entries.
+uint32_t NewDerivedKindId();  // store.cpp: 1, 2, ...
+template <class T>
+class DerivedKind {
+  static_assert(std::is_base_of_v<CacheEntry, T>, "a derived entry is a CacheEntry");
+
+ public:
+  DerivedKind() : id_(NewDerivedKindId()) {}
+  DerivedKind(const DerivedKind&) = delete;
+  DerivedKind& operator=(const DerivedKind&) = delete;
+  uint32_t id() const { return id_; }
+
+ private:
+  uint32_t id_;
+};
+
 class Store {
  public:
   virtual ~Store() = default;
@@ -75,46 +96,38 @@ class Store {
   virtual Status ReadBox(int level, Method method, const Box3& box, float* out,
                          ReadStats* stats = nullptr) const = 0;
 
-  // One decoded brick (null when blank). For renderers that sample bricks directly. Thread-safe.
-  // On a miss every stored brick of the brick's shard row that is not cached is decoded with it.
-  virtual Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
-                                                         ReadStats* stats = nullptr) const = 0;
-  // ReadBrick, decoding on a miss only those bricks of the shard row for which `wanted` is true
-  // (and the brick itself): for a caller that knows which bricks it will need (the renderer: the
-  // visible ones), so that nothing else is decoded. `wanted` is called from this thread.
-  virtual Result<std::shared_ptr<const Brick>> ReadBrickWith(int level, Method method, Index3 brick,
-                                                             const std::function<bool(Index3)>& wanted,
-                                                             ReadStats* stats = nullptr) const = 0;
+  // A view of shard `shard` (in shard coordinates of `level`) of grid `method` (at level 0 the
+  // data, whatever method says): whether it and its bricks are stored, its decoded bricks, its
+  // voxels decoded into the caller's memory (ShardView). Reads nothing: O(1). Thread-safe.
+  // Errors: InvalidArgument for a level or shard outside the store.
+  virtual Result<ShardView> Shard(int level, Method method, Index3 shard) const = 0;
 
-  // Bricks with a one-voxel apron, decoded straight from the shards into the caller's memory (no
-  // decoded brick is made or cached on the way: the renderer's padded bricks). For each bricks[i]
-  // (all in one shard), the (b + 1)^3 voxels [b bi, b bi + b] on each axis, x fastest, rows b + 1
-  // apart; NaN where blank or beyond the level. The apron comes from the next bricks, which may lie
-  // in the next shards: of those only the lower faces are decoded, once, and kept in the cache.
-  // begin(i) gives the memory for bricks[i] and is called only for bricks whose own shard topology
-  // holds something; end(i, stored) follows once it is written, where stored bit 0 says the brick
-  // itself holds a finite voxel and bit m (1..7) that the brick at offset (m & 1, m >> 1 & 1,
-  // m >> 2) is stored (its topology); end(i, 0) for a blank brick, with no begin. Both are called
-  // from any thread, in parallel. Errors: as ReadBox (DataLoss naming a damaged file).
-  virtual Status ReadPaddedBricks(int level, Method method, const std::vector<Index3>& bricks,
-                                  const std::function<float*(size_t)>& begin,
-                                  const std::function<void(size_t, uint32_t)>& end,
-                                  ReadStats* stats = nullptr) const = 0;
+  // One decoded brick (null when blank), from the cache or decoded with every other stored brick
+  // of its shard row that is not cached (ShardView::ReadBrick). Thread-safe. Errors:
+  // InvalidArgument for a level or brick outside the store; DataLoss naming a damaged file.
+  Result<std::shared_ptr<const Brick>> ReadBrick(int level, Method method, Index3 brick,
+                                                 ReadStats* stats = nullptr) const;
+  // Whether the brick holds any finite voxel, from the shard topology (no voxel data is decoded;
+  // the shard is parsed if no read has parsed it yet). Errors: as ReadBrick.
+  Result<bool> IsBrickStored(int level, Method method, Index3 brick, ReadStats* stats = nullptr) const;
 
-  // Entries derived from this store's bricks (the renderer's padded bricks, say), kept in the
-  // store's cache beside the decoded bricks so that both share one byte budget and one LRU order.
-  // The caller names its kind of entry with `kind` (any number it picks for itself; kinds never
-  // meet the decoded bricks' keys); the store and the cache know nothing of what an entry holds.
-  // DerivedKey: the key of that kind's entry for (level, method, brick); O(1). FindDerived: the
-  // cached entry or null (a miss is not an error: the caller makes it and keeps it). The entry
-  // found is the one kept under the key, so the caller may cast it back to its own type.
-  // Thread-safe.
-  virtual BrickKey DerivedKey(uint32_t kind, int level, Method method, Index3 brick) const = 0;
-  virtual std::shared_ptr<const CacheEntry> FindDerived(const BrickKey& key) const = 0;
-  virtual void KeepDerived(const BrickKey& key, std::shared_ptr<const CacheEntry> derived) const = 0;
-  // Whether the brick holds any finite voxel, from the shard topology (no voxel data is decoded).
-  virtual Result<bool> IsBrickStored(int level, Method method, Index3 brick,
-                                     ReadStats* stats = nullptr) const = 0;
+  // Entries that a user derives from this store's bricks (the renderer's padded bricks, say), kept
+  // in the store's cache beside the decoded bricks so that both share one byte budget and one LRU
+  // order. An entry is named by its kind (DerivedKind<T>: its type T and a number of its own), a
+  // level, a grid and `at` (a brick or shard index of the level: any Index3 of the level's brick
+  // grid); the store and the cache know nothing of what it holds. FindDerived: the entry kept
+  // under that name or null (a miss is not an error: the caller makes it and keeps it); as only
+  // KeepDerived with the same kind, hence a T, keeps it, it comes back as the T it was. O(1),
+  // thread-safe.
+  template <class T>
+  std::shared_ptr<const T> FindDerived(const DerivedKind<T>& kind, int level, Method method, Index3 at) const {
+    return std::static_pointer_cast<const T>(FindDerivedEntry(kind.id(), level, method, at));
+  }
+  template <class T>
+  void KeepDerived(const DerivedKind<T>& kind, int level, Method method, Index3 at,
+                   std::shared_ptr<const T> entry) const {
+    KeepDerivedEntry(kind.id(), level, method, at, std::move(entry));
+  }
 
   // Recomputes every file's size and CRC-32C and compares with the manifest, parses every shard and
   // checks its identity (store, level, shard), and looks for files the manifest does not list.
@@ -129,6 +142,13 @@ class Store {
 
   virtual CacheStats cache_stats() const = 0;
   virtual OpenShardStats open_shard_stats() const = 0;
+
+ private:
+  // The untyped halves of FindDerived and KeepDerived (kind: DerivedKind::id()).
+  virtual std::shared_ptr<const CacheEntry> FindDerivedEntry(uint32_t kind, int level, Method method,
+                                                             Index3 at) const = 0;
+  virtual void KeepDerivedEntry(uint32_t kind, int level, Method method, Index3 at,
+                                std::shared_ptr<const CacheEntry> entry) const = 0;
 };
 
 // The cube id of a store path: "/data/ngc6503.skyb" -> "ngc6503".
