@@ -107,6 +107,91 @@ TEST_F(StoreTest, when_a_request_is_outside_the_store_then_it_is_invalid_argumen
             StatusCode::kInvalidArgument);
 }
 
+bool SameOrBothNan(float a, float b) { return a == b || (std::isnan(a) && std::isnan(b)); }
+
+TEST_F(StoreTest, when_a_shard_is_viewed_then_its_topology_bricks_and_voxels_are_those_the_store_reads) {
+  auto s = Store::Open(store_path());
+  ASSERT_TRUE(s.ok());
+  const Store& store = **s;
+  // 40 x 36 x 20 in 8^3 bricks, shards of 16 x 16 x 8: 3 x 3 x 3 shards of 2 x 2 bricks.
+  EXPECT_EQ(store.Shard(9, Method::kMax, {0, 0, 0}).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store.Shard(0, Method::kData, {3, 0, 0}).status().code(), StatusCode::kInvalidArgument);
+  auto view = store.Shard(0, Method::kData, {0, 0, 0});
+  ASSERT_TRUE(view.ok());
+  EXPECT_TRUE(view->stored());
+  EXPECT_FALSE(view->topology_known()) << "opening a store parses no shard";
+  EXPECT_FALSE(view->KnownStored({1, 0, 0})) << "unknown topology says nothing is stored";
+  ReadStats st;
+  ASSERT_TRUE(view->Load(&st).ok());
+  EXPECT_EQ(st.shards_opened, 1);
+  EXPECT_TRUE(view->loaded());
+  EXPECT_TRUE(view->topology_known());
+  EXPECT_FALSE(view->KnownStored({0, 0, 0})) << "brick (0, 0, 0) is blank";
+  for (int64_t y = 0; y < 2; ++y)
+    for (int64_t x = 0; x < 2; ++x) {
+      auto stored = store.IsBrickStored(0, Method::kData, {x, y, 0});
+      ASSERT_TRUE(stored.ok());
+      EXPECT_EQ(view->KnownStored({x, y, 0}), *stored) << x << "," << y;
+    }
+  // The shard's box decoded in two parts, one call, into a 16 x 16 x 8 array: what ReadBox reads.
+  const Box3 box = view->box();
+  ASSERT_EQ(box.ToString(), Box3({0, 0, 0}, {16, 16, 8}).ToString());
+  std::vector<float> ours(16 * 16 * 8, 12345.f), ref(ours.size());
+  const BoxInto parts[2] = {{Box3({0, 0, 0}, {8, 16, 8}), ours.data()}, {Box3({8, 0, 0}, {16, 16, 8}), ours.data() + 8}};
+  view->DecodeInto(parts, 2, 16, 16 * 16);
+  ASSERT_TRUE(store.ReadBox(0, Method::kData, box, ref.data()).ok());
+  for (size_t i = 0; i < ours.size(); ++i) ASSERT_TRUE(SameOrBothNan(ours[i], ref[i])) << i;
+  // Decoded bricks: only those asked for with it, and a brick must be among them and in the shard.
+  auto next = store.Shard(0, Method::kData, {1, 0, 0});
+  ASSERT_TRUE(next.ok());
+  EXPECT_EQ(next->CachedBrick({2, 0, 0}), nullptr);
+  ReadStats rs;
+  auto brick = next->ReadBrick({2, 0, 0}, {{2, 0, 0}}, &rs);
+  ASSERT_TRUE(brick.ok()) << brick.status().message();
+  ASSERT_NE(*brick, nullptr);
+  EXPECT_EQ(rs.bricks_loaded, 1);
+  EXPECT_EQ(next->CachedBrick({2, 0, 0}), *brick);
+  EXPECT_EQ(next->CachedBrick({3, 0, 0}), nullptr) << "not asked for, not decoded";
+  for (int64_t z = 0; z < 8; ++z)
+    for (int64_t y = 0; y < 8; ++y)
+      for (int64_t x = 0; x < 8; ++x)
+        ASSERT_TRUE(SameOrBothNan((*brick)->values[static_cast<size_t>((z * 8 + y) * 8 + x)], cube_.at(16 + x, y, z)));
+  EXPECT_EQ(next->ReadBrick({2, 0, 0}, {{3, 0, 0}}).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(next->ReadBrick({0, 0, 0}, {}).status().code(), StatusCode::kInvalidArgument);
+}
+
+// A derived entry for the cache tests: it says its size.
+struct Note final : CacheEntry {
+  explicit Note(int v) : value(v) {}
+  int value;
+  size_t Bytes() const override { return sizeof(Note); }
+};
+
+TEST_F(StoreTest, when_derived_entries_are_kept_then_each_kind_and_store_finds_only_its_own) {
+  auto cache = std::make_shared<BrickCache>(int64_t{1} << 20);
+  StoreOptions opt;
+  opt.cache = cache;
+  auto s = Store::Open(store_path(), opt);
+  auto t = Store::Open(store_path(), opt);  // the same folder again, sharing the cache
+  ASSERT_TRUE(s.ok() && t.ok());
+  static const DerivedKind<Note> kOne, kOther;
+  EXPECT_NE(kOne.id(), kOther.id());
+  EXPECT_NE(kOne.id(), 0u) << "0 is the decoded bricks' kind";
+  (*s)->KeepDerived(kOne, 0, Method::kData, {1, 2, 0}, std::make_shared<const Note>(7));
+  auto found = (*s)->FindDerived(kOne, 0, Method::kData, {1, 2, 0});
+  ASSERT_NE(found, nullptr);
+  EXPECT_EQ(found->value, 7);
+  EXPECT_EQ((*s)->FindDerived(kOther, 0, Method::kData, {1, 2, 0}), nullptr);
+  EXPECT_EQ((*s)->FindDerived(kOne, 0, Method::kData, {2, 1, 0}), nullptr);
+  EXPECT_EQ((*t)->FindDerived(kOne, 0, Method::kData, {1, 2, 0}), nullptr) << "another store's entry";
+  // Grids: at level 0 every method is the data; above it max and mean are apart.
+  EXPECT_NE((*s)->FindDerived(kOne, 0, Method::kMax, {1, 2, 0}), nullptr);
+  (*s)->KeepDerived(kOne, 1, Method::kMax, {0, 0, 0}, std::make_shared<const Note>(8));
+  EXPECT_EQ((*s)->FindDerived(kOne, 1, Method::kMean, {0, 0, 0}), nullptr);
+  EXPECT_EQ((*s)->FindDerived(kOne, 1, Method::kMax, {0, 0, 0})->value, 8);
+  EXPECT_EQ((*s)->cache_stats().entries, 2);
+}
+
 std::string FirstShard(const Store& s) { return s.manifest().files.begin()->first; }
 
 TEST_F(StoreTest, when_a_file_is_missing_then_open_names_it) {
