@@ -1,7 +1,6 @@
 // GET|POST /api/v1/cubes/{id}/render and `skybrick render`: an image from the CPU ray caster
 // (render/ does the work; render/render_params.cpp parses the parameters).
 #include <cstdio>
-#include <map>
 #include <string>
 
 #include "skybrick/api/endpoint.h"
@@ -95,29 +94,6 @@ Status FormatFromOutput(const std::string& output, ParamMap* p) {
 std::unique_ptr<EndpointState> MakeEndpointState() { return std::make_unique<RenderState>(); }
 
 Endpoint RenderEndpoint() {
-  static const std::map<std::string, std::pair<const char*, const char*>> help = {
-      {"width", {"integer", "image width (default 1385)"}},
-      {"height", {"integer", "image height (default 500)"}},
-      {"eye", {"string", "camera position x,y,z (display space)"}},
-      {"center", {"string", "look-at point x,y,z"}},
-      {"up", {"string", "up vector x,y,z (default 0,0,1)"}},
-      {"fov", {"number", "vertical field of view, degrees (30)"}},
-      {"ortho", {"number", "orthographic: visible height"}},
-      {"scale", {"string", "per-axis display scale sx,sy,sz"}},
-      {"mode", {"string", "composite or mip"}},
-      {"colormap", {"string", "grey viridis inferno magma plasma"}},
-      {"vmin", {"number", "value at the colormap's start (robust min)"}},
-      {"vmax", {"number", "value at its end (robust max)"}},
-      {"stretch", {"string", "linear sqrt log asinh"}},
-      {"opacity", {"string", "per voxel at full value, or t:a,t:a,..."}},
-      {"background", {"string", "r,g,b in [0,1]"}},
-      {"crop", {"string", "x0:x1,y0:y1,z0:z1 level-0 voxels"}},
-      {"level", {"string", "auto or a pyramid level"}},
-      {"step", {"number", "sample step in voxels of the level (0.5)"}},
-      {"termination", {"number", "composite: stop below this transmittance (1e-3)"}},
-      {"method", {"string", "pyramid above level 0: max or mean"}},
-      {"format", {"string", "png jpeg exr (default: png; on the command line from -o)"}},
-      {"budget", {"number", "time budget, ms: with level auto, coarser step/level until the predicted time fits"}}};
   Endpoint e;
   e.name = "render";
   e.summary = "HQ render: an image from the CPU ray caster";
@@ -126,12 +102,8 @@ Endpoint RenderEndpoint() {
       "image as the server's /render (docs/http-api.md). The format follows -o's extension.";
   e.output = "image/png, image/jpeg or image/x-exr; X-Skybrick-Level, -Step, -Bricks-Read, -Bricks-Skipped, -Render-Ms, -Predicted-Ms";
   e.example = "--mode mip --colormap inferno -o mip.png";
-  for (const std::string& name : RenderParamNames()) {
-    auto it = help.find(name);
-    // The names are RenderParamNames()'s own strings (static): the spec points into them.
-    e.params.push_back({name.c_str(), it == help.end() ? "string" : it->second.first,
-                        it == help.end() ? "" : it->second.second});
-  }
+  // The parameters render/render_params.cpp parses, declared there once (their strings are static).
+  for (const RenderParamSpec& p : RenderParams()) e.params.push_back({p.name.c_str(), p.type.c_str(), p.help.c_str()});
   e.post = true;
   e.output_required = true;
   e.output_help = "Image file: .png, .jpg or .exr";

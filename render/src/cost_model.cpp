@@ -30,7 +30,7 @@ double RenderCostModel::Ms(const RenderCost& c, RenderMode mode, double pixels, 
     std::lock_guard<std::mutex> lock(mu_);
     ratio = ratio_[mi];
   }
-  // The coefficients of the mode's integrator (fitted by bench/render_cost.sh; median error 11-13 %,
+  // The coefficients of the mode's integrator (fitted by bench/render/render_cost.sh; median error 11-13 %,
   // from -37 % to +42 %: the skipping and early termination they do not foresee vary with the view).
   const detail::CostCoefficients& k = detail::ModeCost(mode);
   return ratio * 1e-6 * (k.ns_per_pixel * pixels + k.ns_per_run * c.runs + k.ns_per_sample * c.samples) /

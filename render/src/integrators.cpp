@@ -31,7 +31,7 @@ CompositeIntegrator::Setup CompositeIntegrator::Make(const ModeInputs& in, Brick
   // Lookup table over the linear normalised value u = (v - vmin) / (vmax - vmin) in 4096 steps:
   // the opacity of a whole segment of `step` voxels and the colour premultiplied by it, stretch
   // included. With the linear stretch the nearest entry is used (at most 1/8192 of the range
-  // away; it is measured against the exact formula in bench/render_trade); the other stretches are
+  // away; it is measured against the exact formula by bench/render/render_trade.cpp); the other stretches are
   // steep near vmin, so they interpolate between entries. The last, shorter segment of a ray uses
   // the exact formula.
   constexpr int kLut = 4096;

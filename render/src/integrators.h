@@ -20,7 +20,7 @@
 namespace skybrick::detail {
 
 // A mode's cost coefficients, in nanoseconds of one core, fitted on the project's machine
-// (bench/render_cost.sh; RenderCostModel): per started pixel (ray set-up, misses inside the crop's
+// (bench/render/render_cost.sh; RenderCostModel): per started pixel (ray set-up, misses inside the crop's
 // projected rectangle included), per brick run and per sample. The rays that meet the volume are
 // counted too, but the fit gives them no cost beyond their runs.
 struct CostCoefficients {

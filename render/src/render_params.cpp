@@ -3,16 +3,49 @@
 #include <algorithm>
 #include <cmath>
 
+#include "skybrick/render/render_mode.h"
 #include "skybrick/store/pyramid.h"
 #include "skybrick/core/units.h"
 
 namespace skybrick {
 
+const std::vector<RenderParamSpec>& RenderParams() {
+  static const std::vector<RenderParamSpec> params = [] {
+    std::string modes;
+    for (const RenderModeInfo& m : RenderModes()) modes += (modes.empty() ? "" : " or ") + std::string(m.name);
+    return std::vector<RenderParamSpec>{
+        {"width", "integer", "image width (default 1385)"},
+        {"height", "integer", "image height (default 500)"},
+        {"eye", "string", "camera position x,y,z (display space)"},
+        {"center", "string", "look-at point x,y,z"},
+        {"up", "string", "up vector x,y,z (default 0,0,1)"},
+        {"fov", "number", "vertical field of view, degrees (30)"},
+        {"ortho", "number", "orthographic: visible height"},
+        {"scale", "string", "per-axis display scale sx,sy,sz"},
+        {"mode", "string", modes + " (default " + RenderModes()[0].name + ")"},
+        {"colormap", "string", "grey viridis inferno magma plasma"},
+        {"vmin", "number", "value at the colormap's start (robust min)"},
+        {"vmax", "number", "value at its end (robust max)"},
+        {"stretch", "string", "linear sqrt log asinh"},
+        {"opacity", "string", "per voxel at full value, or t:a,t:a,..."},
+        {"background", "string", "r,g,b in [0,1]"},
+        {"crop", "string", "x0:x1,y0:y1,z0:z1 level-0 voxels"},
+        {"level", "string", "auto or a pyramid level"},
+        {"step", "number", "sample step in voxels of the level (0.5)"},
+        {"termination", "number", "composite: stop below this transmittance (1e-3)"},
+        {"method", "string", "pyramid above level 0: max or mean"},
+        {"format", "string", "png jpeg exr (default: png; on the command line from -o)"},
+        {"budget", "number", "time budget, ms: with level auto, coarser step/level until the predicted time fits"}};
+  }();
+  return params;
+}
+
 const std::vector<std::string>& RenderParamNames() {
-  static const std::vector<std::string> names = {
-      "width", "height", "eye",  "center", "up",      "fov",   "ortho", "scale",      "mode",
-      "colormap", "vmin", "vmax", "stretch", "opacity", "background", "crop", "level", "step",
-      "termination", "method", "format", "budget"};
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> n;
+    for (const RenderParamSpec& p : RenderParams()) n.push_back(p.name);
+    return n;
+  }();
   return names;
 }
 

@@ -4,7 +4,7 @@
 // (LoadVdbCodec, vdb_codec_loader.cpp), so commands that write no shard (--help, info, roi, serve)
 // never load OpenVDB and its libraries (~35 ms and ~30 MiB at start). Shards are read by the native
 // reader (shard_reader.h), which implements VdbShard without OpenVDB; the module's ParseShard is kept
-// as the reference that tests/store/shard_reader_test.cpp and bench/shard_read_bench.cpp compare
+// as the reference that tests/store/shard_reader_test.cpp and bench/store/shard_read_bench.cpp compare
 // the native reader with, brick for brick.
 // Same compiler and library on both sides: the types below cross as they are; no exception does.
 #pragma once

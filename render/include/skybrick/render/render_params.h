@@ -11,7 +11,14 @@
 
 namespace skybrick {
 
-// Every accepted name (docs/http-api.md describes each).
+// One render parameter: its name (query key and --name), JSON-schema type and a sentence.
+struct RenderParamSpec {
+  std::string name, type, help;
+};
+// Every accepted parameter, declared once: the parser takes these names, and the endpoint table
+// (api/) makes the route's, the command's and the OpenAPI document's parameters from them.
+const std::vector<RenderParamSpec>& RenderParams();
+// Their names, in order.
 const std::vector<std::string>& RenderParamNames();
 
 struct ParsedRender {
