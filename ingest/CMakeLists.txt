@@ -11,7 +11,8 @@ endforeach()
 pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
 
 add_library(skybrick_ingest src/raw_source.cpp src/fits_source.cpp src/plan.cpp src/progress.cpp src/scratch.cpp
-  src/comm.cpp src/ingest.cpp src/cube_axes.cpp src/radio_loader.cpp)
+  src/comm.cpp src/ingest.cpp src/cube_axes.cpp src/radio_loader.cpp src/input_formats.cpp src/stokes.cpp
+  src/stages.cpp src/statistics.cpp src/ranks.cpp)
 add_library(skybrick::ingest ALIAS skybrick_ingest)
 target_include_directories(skybrick_ingest PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_definitions(skybrick_ingest PRIVATE SKYBRICK_VERSION="${PROJECT_VERSION}")

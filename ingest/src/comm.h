@@ -9,7 +9,9 @@
 #pragma once
 
 #include <cstdint>
+#include <cstring>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace skybrick::detail {
@@ -37,6 +39,15 @@ class Comm {
   void MaxDouble(double* v);
   // Rank 0's `s` on every rank.
   void Broadcast(std::string* s);
+  // Rank 0's `*v` on every rank, for a plain struct (every rank runs the same binary, so its bytes
+  // mean the same on each).
+  template <typename T>
+  void BroadcastStruct(T* v) {
+    static_assert(std::is_trivially_copyable_v<T>, "BroadcastStruct copies bytes");
+    std::string bytes(reinterpret_cast<const char*>(v), sizeof(T));
+    Broadcast(&bytes);
+    std::memcpy(static_cast<void*>(v), bytes.data(), sizeof(T));
+  }
   // Every rank's `mine`, in rank order, on rank 0 (empty elsewhere).
   std::vector<std::string> Gather(const std::string& mine);
 

@@ -13,6 +13,7 @@
 #include "convert.h"
 #include "cube_axes.h"
 #include "mapped_file.h"
+#include "skybrick/ingest/input_format.h"
 #include "skybrick/ingest/source.h"
 
 namespace skybrick {
@@ -141,6 +142,9 @@ class FitsSource final : public VolumeSource {
       info_.stokes_names = detail::StokesNamesFromCards(info_.header_cards, stokes_axis_ + 1, naxes_[stokes_axis_]);
     SKYBRICK_RETURN_IF_ERROR(CheckSize(open_path));
     SetUpDirect(open_path);
+    // The stat of `path` (a .gz its compressed size) over the cube's voxels.
+    info_.bytes_per_voxel = std::max<int>(
+        1, static_cast<int>(info_.file_bytes / std::max<int64_t>(1, info_.dims.Volume())));
     return Status::Ok();
   }
 
@@ -374,5 +378,27 @@ Result<std::unique_ptr<VolumeSource>> OpenFitsSource(const std::string& path,
   SKYBRICK_RETURN_IF_ERROR(src->Open(path, options));
   return std::unique_ptr<VolumeSource>(std::move(src));
 }
+
+extern const InputFormat kFitsInput{
+    "FITS",
+    ".fits/.fit/.fts/.fz/.gz",
+    /*is_folder=*/false,
+    /*takes_dims=*/false,
+    /*takes_hdu=*/true,
+    /*takes_stokes=*/true,
+    IsFitsName,
+    // gzip has no random access: a .gz input is decompressed and read by rank 0 alone.
+    [](const std::string& path) {
+      return !(path.size() > 3 &&
+               (path.compare(path.size() - 3, 3, ".gz") == 0 || path.compare(path.size() - 3, 3, ".GZ") == 0));
+    },
+    [](const SourceOptions& o) {
+      FitsOptions fo;
+      fo.hdu = o.hdu;
+      fo.stokes = o.stokes;
+      fo.scratch_dir = o.scratch_dir;
+      return OpenFitsSource(o.path, fo);
+    },
+};
 
 }  // namespace skybrick

@@ -1,5 +1,5 @@
-// CASA, MIRIAD and HDF5 inputs: recognised here, opened by the radio sources module loaded on
-// first use (radio_module.h says why).
+// CASA, MIRIAD and HDF5 inputs: recognised here (their InputFormat entries), opened by the radio
+// sources module loaded on first use (radio_module.h says why).
 
 #include <algorithm>
 #include <cctype>
@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "radio_module.h"
+#include "skybrick/ingest/input_format.h"
 #include "skybrick/store/module.h"
 
 namespace skybrick {
@@ -82,5 +83,41 @@ Result<std::unique_ptr<VolumeSource>> OpenCasaSource(const std::string& path, co
 Result<std::unique_ptr<VolumeSource>> OpenHdf5Source(const std::string& path, const ImageOptions& options) {
   return Open(1, path, options);
 }
+
+namespace {
+
+ImageOptions ImageOptionsOf(const SourceOptions& o) {
+  ImageOptions io;
+  io.stokes = o.stokes;
+  io.memory_limit = o.memory_limit;
+  return io;
+}
+
+}  // namespace
+
+// CASA and HDF5 images are read by rank 0 alone (their readers are not tested in parallel).
+extern const InputFormat kCasaInput{
+    "CASA",
+    "a CASA image (no table.dat) or MIRIAD image",
+    /*is_folder=*/true,
+    /*takes_dims=*/false,
+    /*takes_hdu=*/false,
+    /*takes_stokes=*/true,
+    IsCasaImage,
+    /*reads_in_parallel=*/nullptr,
+    [](const SourceOptions& o) { return OpenCasaSource(o.path, ImageOptionsOf(o)); },
+};
+
+extern const InputFormat kHdf5Input{
+    "HDF5",
+    ".h5/.hdf5",
+    /*is_folder=*/false,
+    /*takes_dims=*/false,
+    /*takes_hdu=*/false,
+    /*takes_stokes=*/true,
+    IsHdf5Name,
+    /*reads_in_parallel=*/nullptr,
+    [](const SourceOptions& o) { return OpenHdf5Source(o.path, ImageOptionsOf(o)); },
+};
 
 }  // namespace skybrick

@@ -10,6 +10,7 @@
 
 #include "convert.h"
 #include "mapped_file.h"
+#include "skybrick/ingest/input_format.h"
 #include "skybrick/ingest/source.h"
 
 namespace skybrick {
@@ -187,9 +188,26 @@ Result<std::unique_ptr<VolumeSource>> OpenRawSource(const std::string& path, Ind
   info.type_name = RawTypeName(type);
   info.file_bytes = st.st_size;
   info.description = path;
+  info.bytes_per_voxel = RawTypeBytes(type);
   const bool little_host = true;  // x86-64 / aarch64 Linux
   const bool swap = big_endian == little_host;
   return std::unique_ptr<VolumeSource>(new RawSource(fd, std::move(info), type, swap));
 }
+
+// Raw takes every path no other format claims, so it is last in the table.
+extern const InputFormat kRawInput{
+    "raw",
+    "",
+    /*is_folder=*/false,
+    /*takes_dims=*/true,
+    /*takes_hdu=*/false,
+    /*takes_stokes=*/false,
+    [](const std::string&) { return true; },
+    [](const std::string&) { return true; },
+    [](const SourceOptions& o) -> Result<std::unique_ptr<VolumeSource>> {
+      if (!o.dims) return InvalidArgument(o.path + " is read as raw and needs --dims NX,NY,NZ");
+      return OpenRawSource(o.path, *o.dims, o.dtype, o.big_endian);
+    },
+};
 
 }  // namespace skybrick

@@ -1,5 +1,6 @@
 // FITS and raw input: every BITPIX with BSCALE/BZERO/BLANK, 4-D cubes, compressed files, the real
-// cubes, and bad files that must fail with one clear error and leave nothing behind.
+// cubes, and bad files that must fail with one clear error and leave nothing behind. The table of
+// input formats: which format a path is read as, and the messages made from the table.
 #include <fitsio.h>
 #include <gtest/gtest.h>
 
@@ -9,6 +10,7 @@
 
 #include "common/test_util.h"
 #include "skybrick/ingest/ingest.h"
+#include "skybrick/ingest/input_format.h"
 
 namespace skybrick {
 namespace {
@@ -371,6 +373,104 @@ TEST(Raw, when_float32_is_mapped_in_either_byte_order_or_fits_then_histograms_ag
     EXPECT_EQ(x.robust_max, m[0].robust_max);
     EXPECT_EQ(x.stats.finite, m[0].stats.finite);
   }
+}
+
+std::string DetectedName(const std::string& path) { return DetectInput(path).name; }
+
+TEST(InputFormats, when_a_path_is_detected_then_folders_go_to_folder_formats_first_then_names_decide) {
+  TempDir t;
+  namespace fs = std::filesystem;
+  // A folder holding a CASA table is a CASA image whatever its name says.
+  fs::create_directories(t / "casa.fits");
+  testing::WriteBytes(t / "casa.fits/table.dat", "x");
+  fs::create_directories(t / "miriad.h5");
+  testing::WriteBytes(t / "miriad.h5/header", "x");
+  testing::WriteBytes(t / "miriad.h5/image", "x");
+  fs::create_directories(t / "plain.fits");  // a folder that is no image: its name decides
+  EXPECT_EQ(DetectedName(t / "casa.fits"), "CASA");
+  EXPECT_EQ(DetectedName(t / "miriad.h5"), "CASA");
+  EXPECT_EQ(DetectedName(t / "plain.fits"), "FITS");
+  for (const char* name : {"c.fits", "c.FIT", "c.fts", "c.fz", "c.fits.gz", "c.h5.gz"})
+    EXPECT_EQ(DetectedName(t / name), "FITS") << name;
+  for (const char* name : {"c.h5", "c.HDF5", "c.fits.h5"}) EXPECT_EQ(DetectedName(t / name), "HDF5") << name;
+  for (const char* name : {"c.raw", "c.bin", "fits", "c.fits.tar"}) EXPECT_EQ(DetectedName(t / name), "raw") << name;
+  // Raw, which takes any path, is last; every name is distinct.
+  const auto& formats = InputFormats();
+  ASSERT_GE(formats.size(), 2u);
+  EXPECT_STREQ(formats.back()->name, "raw");
+  for (size_t i = 0; i < formats.size(); ++i)
+    for (size_t j = 0; j < i; ++j) EXPECT_STRNE(formats[i]->name, formats[j]->name);
+}
+
+TEST(InputFormats, when_options_do_not_fit_the_format_then_the_message_names_the_formats_that_take_them) {
+  TempDir t;
+  namespace fs = std::filesystem;
+  testing::WriteBytes(t / "c.raw", std::string(24, '\0'));
+  testing::WriteBytes(t / "c.fits", std::string(2880, ' '));
+  testing::WriteBytes(t / "c.h5", "x");
+  fs::create_directories(t / "folder");
+  auto message = [&](const std::string& in, auto set) {
+    IngestOptions o;
+    o.input = in;
+    o.output = t / "out.skyb";
+    o.progress = false;
+    set(o);
+    auto r = Ingest(o);
+    EXPECT_FALSE(fs::exists(t / "out.skyb"));
+    return r.ok() ? std::string("ok") : r.status().message();
+  };
+  auto none = [](IngestOptions&) {};
+  EXPECT_EQ(message(t / "c.raw", none),
+            t / "c.raw is read as raw (not .fits/.fit/.fts/.fz/.gz/.h5/.hdf5) and needs --dims NX,NY,NZ");
+  EXPECT_EQ(message(t / "c.fits", [](IngestOptions& o) { o.dims = Index3{2, 3, 1}; }),
+            "--dims is for raw input; FITS, CASA and HDF5 images carry their own");
+  EXPECT_EQ(message(t / "c.raw", [](IngestOptions& o) { o.dims = Index3{2, 3, 1}, o.hdu = 1; }),
+            "--hdu and --stokes are for FITS, CASA and HDF5 input");
+  EXPECT_EQ(message(t / "c.raw", [](IngestOptions& o) { o.dims = Index3{2, 3, 1}, o.stokes = 0; }),
+            "--hdu and --stokes are for FITS, CASA and HDF5 input");
+  EXPECT_EQ(message(t / "c.h5", [](IngestOptions& o) { o.hdu = 0; }), "--hdu is for FITS input");
+  EXPECT_EQ(message(t / "c.raw", [](IngestOptions& o) { o.stokes_name = "I"; }),
+            "--stokes is for FITS, CASA and HDF5 input");
+  EXPECT_EQ(message(t / "folder", none), t / "folder is a folder but not a CASA image (no table.dat) or MIRIAD image");
+  EXPECT_EQ(message(t / "missing.fits", none), "input " + t / "missing.fits does not exist");
+  IngestOptions o;
+  o.input = t / "missing.raw";
+  o.output = t / "out.skyb";
+  o.progress = false;
+  EXPECT_EQ(Ingest(o).status().code(), StatusCode::kNotFound);
+}
+
+TEST(InputFormats, when_opened_through_OpenSource_then_each_format_reads_with_its_options) {
+  TempDir t;
+  std::vector<uint16_t> v(2 * 3 * 4);
+  for (size_t i = 0; i < v.size(); ++i) v[i] = static_cast<uint16_t>(i * 1000);
+  testing::WriteBytes(t / "c.raw", std::string(reinterpret_cast<const char*>(v.data()), v.size() * 2));
+  SourceOptions o;
+  o.path = t / "c.raw";
+  o.dims = Index3{2, 3, 4};
+  o.dtype = RawType::kU16;
+  auto raw = OpenSource(o);
+  ASSERT_TRUE(raw.ok()) << raw.status().message();
+  EXPECT_EQ((*raw)->info().type_name, "u16");
+  EXPECT_EQ((*raw)->info().bytes_per_voxel, 2);
+  std::vector<float> planes(24);
+  ASSERT_TRUE((*raw)->ReadPlanes(0, 4, planes.data()).ok());
+  EXPECT_EQ(planes[23], 23000.f);
+  o.dims.reset();
+  EXPECT_FALSE(OpenSource(o).ok());  // raw needs its shape
+
+  SourceOptions f;
+  f.path = std::string(SKYBRICK_SHARED_DATA) + "/l1448_13co.fits";
+  f.dims = Index3{1, 1, 1};  // not a FITS option: ignored by OpenSource (CheckSourceOptions refuses it)
+  auto fits = OpenSource(f);
+  ASSERT_TRUE(fits.ok()) << fits.status().message();
+  EXPECT_EQ((*fits)->info().dims, (Index3{105, 105, 53}));
+  EXPECT_EQ((*fits)->info().bytes_per_voxel,
+            static_cast<int>(std::filesystem::file_size(f.path) / (105 * 105 * 53)));
+  EXPECT_EQ(CheckSourceOptions(DetectInput(f.path), f).message(),
+            "--dims is for raw input; FITS, CASA and HDF5 images carry their own");
+  f.dims.reset();
+  EXPECT_TRUE(CheckSourceOptions(DetectInput(f.path), f).ok());
 }
 
 }  // namespace

@@ -1,4 +1,5 @@
-// Input cubes: raw binary files and FITS images, read in whole z-planes as float32 with NaN blanks.
+// Input cubes: raw binary files, FITS, CASA/MIRIAD and HDF5 images, read as float32 with NaN blanks.
+// Ingest opens them through OpenSource (input_format.h), which picks the format.
 #pragma once
 
 #include <cstdint>
@@ -28,6 +29,9 @@ struct SourceInfo {
   // `--stokes all` and `--stokes NAME`.
   std::vector<std::string> stokes_names;
   int64_t reader_bytes = 0;     // memory the reader holds besides the caller's buffers (a tile cache)
+  // Bytes of the input per voxel as the plan counts them (its input buffers): the file's over the
+  // voxels for raw and FITS, 4 for readers that hand out float32 from their own cache.
+  int bytes_per_voxel = 4;
 };
 
 class VolumeSource {
