@@ -1,4 +1,5 @@
-// `skybrick ingest`: a raw or FITS cube to a bricked OpenVDB store with an exact max/mean pyramid.
+// `skybrick ingest`: a cube in any input format (raw, FITS, CASA/MIRIAD, HDF5; input_format.h) to a
+// bricked OpenVDB store with an exact max/mean pyramid.
 #pragma once
 
 #include <cstdint>
