@@ -1,7 +1,7 @@
 // The radio sources module's one exported entry point (see radio_module.h).
 #include "radio_module.h"
 
-extern "C" __attribute__((visibility("default"))) int skybrick_open_radio_source_v1(
+extern "C" __attribute__((visibility("default"))) int skybrick_open_radio_source_v2(
     int kind, const char* path, const skybrick::ImageOptions* options, skybrick::VolumeSource** out,
     std::string* error) {
   try {

@@ -10,7 +10,9 @@
 
 #include "skybrick/ingest/source.h"
 
-#define SKYBRICK_RADIO_SOURCES_ENTRY_NAME "skybrick_open_radio_source_v1"
+// The version names the layout of what crosses the seam (SourceInfo, ImageOptions): v2 since
+// SourceInfo::bytes_per_voxel, so a stale v1 module is refused at load rather than misread.
+#define SKYBRICK_RADIO_SOURCES_ENTRY_NAME "skybrick_open_radio_source_v2"
 #define SKYBRICK_RADIO_SOURCES_FILE "libskybrick_radio_sources.so"
 
 extern "C" {
