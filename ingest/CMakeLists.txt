@@ -10,7 +10,12 @@ endforeach()
 # libhdf5 (Debian libhdf5-dev, the serial build) reads IDIA-schema HDF5 images.
 pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
 
-add_library(skybrick_ingest src/raw_source.cpp src/fits_source.cpp src/plan.cpp src/progress.cpp src/scratch.cpp
+# The input formats' readers: every src/*_source.cpp (CONFIGURE_DEPENDS: a new format's file is
+# picked up without editing this list) but the radio module's, which load casacore and libhdf5.
+file(GLOB SKYBRICK_INPUT_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/*_source.cpp")
+set(SKYBRICK_RADIO_READERS "${CMAKE_CURRENT_SOURCE_DIR}/src/casa_source.cpp" "${CMAKE_CURRENT_SOURCE_DIR}/src/hdf5_source.cpp")
+list(REMOVE_ITEM SKYBRICK_INPUT_SOURCES ${SKYBRICK_RADIO_READERS})
+add_library(skybrick_ingest SHARED ${SKYBRICK_INPUT_SOURCES} src/plan.cpp src/progress.cpp src/scratch.cpp
   src/comm.cpp src/ingest.cpp src/cube_axes.cpp src/radio_loader.cpp src/input_formats.cpp src/stokes.cpp
   src/stages.cpp src/statistics.cpp src/ranks.cpp)
 add_library(skybrick::ingest ALIAS skybrick_ingest)
@@ -24,8 +29,7 @@ target_link_libraries(skybrick_ingest
 # such an input is opened (src/radio_loader.cpp), so that no other command pays for casacore's
 # libraries and static initialisers. It is written beside libskybrick_ingest (found there first);
 # installs put it beside the executable or in ../lib/skybrick/.
-add_library(skybrick_radio_sources MODULE src/radio_module.cpp src/casa_source.cpp src/hdf5_source.cpp
-  src/cube_axes.cpp)
+add_library(skybrick_radio_sources MODULE src/radio_module.cpp ${SKYBRICK_RADIO_READERS} src/cube_axes.cpp)
 target_include_directories(skybrick_radio_sources PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(skybrick_radio_sources SYSTEM PRIVATE ${CASACORE_INCLUDE_DIR})
 target_link_libraries(skybrick_radio_sources PRIVATE skybrick::store ${SKYBRICK_CASACORE_LIBRARIES}

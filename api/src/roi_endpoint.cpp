@@ -1,6 +1,7 @@
 // GET|POST /api/v1/cubes/{id}/roi and `skybrick roi`: a box at the finest level that fits a byte
 // budget (or at a given level), in NumPy, FITS, f32, u8 or zfp (lod/roi_request.h does the work).
 #include <cstdio>
+#include <iterator>
 #include <string>
 
 #include "skybrick/api/endpoint.h"
@@ -69,6 +70,13 @@ Result<EndpointPlan> Plan(const EndpointCube& cube, const ParamMap& p, const End
   return out;
 }
 
+// The roi command has always taken an option given an empty value as not given (--box '' is the
+// whole cube).
+Status DropEmpty(const std::string&, ParamMap* p) {
+  for (auto it = p->begin(); it != p->end();) it = it->second.empty() ? p->erase(it) : std::next(it);
+  return Status::Ok();
+}
+
 }  // namespace
 
 Endpoint RoiEndpoint() {
@@ -100,6 +108,7 @@ Endpoint RoiEndpoint() {
                         {"X-Skybrick-Bricks-Decoded", "bricks decoded (not found in the cache)"},
                         {"ETag", "the answer's version"}};
   e.content_types = {"application/x-npy", "application/fits", "application/octet-stream", "application/x-skybrick-zfp"};
+  e.command_line_defaults = DropEmpty;
   e.plan = Plan;
   return e;
 }

@@ -8,13 +8,24 @@ namespace skybrick {
 
 namespace fs = std::filesystem;
 
-// Each defined in its own file: raw_source.cpp, fits_source.cpp, radio_loader.cpp (CASA/MIRIAD and
-// HDF5, opened by the radio sources module).
-extern const InputFormat kFitsInput, kCasaInput, kHdf5Input, kRawInput;
+// The one registration point: each k<Name>Input is defined in its own file (fits_source.cpp,
+// raw_source.cpp; CASA/MIRIAD and HDF5 in radio_loader.cpp, read by the radio sources module), in
+// the order messages list them. A new format is one line here; raw, which claims every path, last.
+#define SKYBRICK_INPUT_FORMATS(X)              \
+  X(Fits)                                      \
+  X(Casa)                                      \
+  X(Hdf5)                                      \
+  /* a new one: a line above this one */       \
+  X(Raw)
+
+#define SKYBRICK_DECLARE_INPUT(Name) extern const InputFormat k##Name##Input;
+SKYBRICK_INPUT_FORMATS(SKYBRICK_DECLARE_INPUT)
+#undef SKYBRICK_DECLARE_INPUT
 
 const std::vector<const InputFormat*>& InputFormats() {
-  // The order messages list them in; raw, which claims every path, last.
-  static const std::vector<const InputFormat*> formats = {&kFitsInput, &kCasaInput, &kHdf5Input, &kRawInput};
+#define SKYBRICK_LIST_INPUT(Name) &k##Name##Input,
+  static const std::vector<const InputFormat*> formats = {SKYBRICK_INPUT_FORMATS(SKYBRICK_LIST_INPUT)};
+#undef SKYBRICK_LIST_INPUT
   return formats;
 }
 

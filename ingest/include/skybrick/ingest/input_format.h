@@ -1,8 +1,7 @@
 // Input formats: one table of the formats `skybrick ingest` reads, each with its name, how a path is
 // recognised as it, the options it takes and its open function; one factory, OpenSource, that opens
 // any of them. Adding a format is one file, ingest/src/<name>_source.cpp, that defines its reader and
-// its InputFormat, plus its entry in the table (ingest/src/input_formats.cpp) and the file in
-// ingest/CMakeLists.txt; detection, the option checks and their messages, --stokes, the MPI split
+// its InputFormat k<Name>Input, plus one line in the table (ingest/src/input_formats.cpp); detection, the option checks and their messages, --stokes, the MPI split
 // and the manifest all follow from the entry.
 #pragma once
 
