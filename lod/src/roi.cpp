@@ -1,5 +1,7 @@
 #include "skybrick/lod/roi.h"
 
+#include "skybrick/store/slabs.h"
+
 #include <algorithm>
 #include <limits>
 
@@ -56,15 +58,10 @@ Status ReadRoiInto(const Store& store, const RoiRequest& req, float* out, Roi* r
                sh = roi->box_level.shape();
   const int64_t per_layer = ((hi.x - 1) / b - lo.x / b + 1) * ((hi.y - 1) / b - lo.y / b + 1);
   const int64_t layers = std::max<int64_t>(1, (64 + per_layer - 1) / per_layer);
-  for (int64_t z = lo.z; z < hi.z;) {
-    if (IsCancelled(req.cancel)) return ResourceExhausted(req.cancel->Reason());
-    const int64_t z_end = std::min(hi.z, (z / b + layers) * b);
-    const Box3 slab({lo.x, lo.y, z}, {hi.x, hi.y, z_end});
-    float* dst = out + (z - lo.z) * sh.x * sh.y;
-    SKYBRICK_RETURN_IF_ERROR(store.ReadBox(req.level, roi->method, slab, dst, &roi->stats));
-    z = z_end;
-  }
-  return Status::Ok();
+  return ForEachSlab(roi->box_level, b, SlabPlan{layers, 0}, req.cancel, [&](const Box3& slab) {
+    float* dst = out + (slab.inclusive_min().z - lo.z) * sh.x * sh.y;
+    return store.ReadBox(req.level, roi->method, slab, dst, &roi->stats);
+  });
 }
 
 Result<Roi> ReadRoi(const Store& store, const RoiRequest& req) {

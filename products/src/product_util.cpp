@@ -7,6 +7,7 @@
 #include "skybrick/lod/formats.h"
 #include "skybrick/render/render.h"
 #include "skybrick/store/pyramid.h"
+#include "skybrick/store/slabs.h"
 #include "skybrick/core/units.h"
 
 namespace skybrick::products_detail {
@@ -223,22 +224,13 @@ Status CheckChannels(Index3 d, int64_t z0, int64_t z1) {
 // chunk: a cancelled read stops with ResourceExhausted and the token's reason.
 Status ForEachChunk(const Store& store, int level, Method method, const Box3& box, ReadStats* stats,
                     const CancelToken* cancel, const std::function<void(const Box3&, const float*)>& fn) {
-  const int64_t b = store.manifest().brick;
-  const Index3 lo = box.inclusive_min(), hi = box.exclusive_max(), sh = box.shape();
   std::vector<float> buf;
-  for (int64_t z = lo.z; z < hi.z;) {
-    const int64_t z_end = std::min(hi.z, (z / b + 1) * b);
-    const int64_t rows = std::max<int64_t>(1, std::min<int64_t>(sh.y, kChunkVoxels / std::max<int64_t>(1, sh.x * (z_end - z))));
-    for (int64_t y = lo.y; y < hi.y; y += rows) {
-      const Box3 c({lo.x, y, z}, {hi.x, std::min(hi.y, y + rows), z_end});
-      if (IsCancelled(cancel)) return ResourceExhausted(cancel->Reason());
-      buf.resize(static_cast<size_t>(c.Volume()));
-      SKYBRICK_RETURN_IF_ERROR(store.ReadBox(level, method, c, buf.data(), stats));
-      fn(c, buf.data());
-    }
-    z = z_end;
-  }
-  return Status::Ok();
+  return ForEachSlab(box, store.manifest().brick, SlabPlan{1, kChunkVoxels}, cancel, [&](const Box3& c) -> Status {
+    buf.resize(static_cast<size_t>(c.Volume()));
+    SKYBRICK_RETURN_IF_ERROR(store.ReadBox(level, method, c, buf.data(), stats));
+    fn(c, buf.data());
+    return Status::Ok();
+  });
 }
 
 // |v(z1) - v(z0)| in m/s at continuous level-0 z0, z1: radio velocity where the spectral axis
