@@ -253,15 +253,13 @@ const ProductSpec& MomentProduct() {
       "a moment map (0, 1 or 2) over a channel range",
       "the map; X-Skybrick-Unit",
       "--order 0 --clip 0.5 -o mom0.fits",
-      WithColour({{"order", "integer", "0 (default), 1 or 2"},
+      WithColour(WithSpectral({{"order", "integer", "0 (default), 1 or 2"},
                    {"box", "string", "x0:x1,y0:y1 (default the whole plane)"},
                    {"channels", "string", "z0:z1 level-0 channels"},
                    {"clip", "number", "only voxels above this value"},
                    {"level", "integer", "pyramid level (default 0)"},
                    {"method", "string", "max or mean above level 0"},
-                   {"format", "string", "fits (default), png, npy or f32"},
-                   {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
-        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}}),
+                   {"format", "string", "fits (default), png, npy or f32"}})),
       {},
       Run};
   return spec;

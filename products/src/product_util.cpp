@@ -161,6 +161,12 @@ const std::vector<ParamSpec> kColour = {
 
 }  // namespace
 
+std::vector<ParamSpec> WithSpectral(std::vector<ParamSpec> p) {
+  p.push_back({"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"});
+  p.push_back({"restfreq", "number", "rest frequency in Hz, replacing the header's"});
+  return p;
+}
+
 std::vector<ParamSpec> WithColour(std::vector<ParamSpec> p) {
   p.insert(p.end(), kColour.begin(), kColour.end());
   return p;

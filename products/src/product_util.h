@@ -44,6 +44,9 @@ Result<std::unique_ptr<WorldCoordinates>> SpectralWorld(const Manifest& m, const
 // spectral=native|freq|vrad|vopt|wave and restfreq= (Hz), checked against the cube's WCS.
 Result<SpectralOptions> SpectralParams(const ParamMap& p, const Manifest& m);
 
+// The spectral parameters' specs (spectral, restfreq), appended to a product's own.
+std::vector<ParamSpec> WithSpectral(std::vector<ParamSpec> p);
+
 // ---- Colour (PNG answers) -------------------------------------------------------------------
 // The colour parameters' specs (colormap, vmin, vmax, stretch), appended to a product's own.
 std::vector<ParamSpec> WithColour(std::vector<ParamSpec> p);

@@ -294,14 +294,12 @@ const ProductSpec& PvProduct() {
       "a position-velocity slice along a polyline",
       "the slice: positions along u, channels along v",
       "--path '10,10;90,80' --width 3 -o pv.fits",
-      WithColour({{"path", "string", "x0,y0;x1,y1;... level-0 coordinates (required)"},
+      WithColour(WithSpectral({{"path", "string", "x0,y0;x1,y1;... level-0 coordinates (required)"},
                    {"width", "number", "level-0 voxels across the path (default 1)"},
                    {"channels", "string", "z0:z1 level-0 channels"},
                    {"level", "integer", "pyramid level (default 0)"},
                    {"method", "string", "max or mean above level 0"},
-                   {"format", "string", "fits (default), png, npy or f32"},
-                   {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
-        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}}),
+                   {"format", "string", "fits (default), png, npy or f32"}})),
       {},
       Run};
   return spec;

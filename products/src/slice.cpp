@@ -155,14 +155,12 @@ const ProductSpec& SliceProduct() {
       "an axis-aligned plane or rectangle at a level",
       "the plane; X-Skybrick-Shape, X-Skybrick-Box",
       "--axis x --index 40 --format fits -o slice.fits",
-      WithColour({{"axis", "string", "x, y or z (default z)"},
+      WithColour(WithSpectral({{"axis", "string", "x, y or z (default z)"},
                    {"index", "integer", "level-0 index along the axis (required)"},
                    {"level", "integer", "pyramid level (default 0)"},
                    {"rect", "string", "u0:u1,v0:v1 level-0 range of the plane"},
                    {"method", "string", "max or mean above level 0"},
-                   {"format", "string", "png (default), fits (WCS of both axes and the plane's), npy or f32"},
-                   {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
-        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}}),
+                   {"format", "string", "png (default), fits (WCS of both axes and the plane's), npy or f32"}})),
       {},
       Run};
   return spec;

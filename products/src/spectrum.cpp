@@ -256,7 +256,7 @@ const ProductSpec& SpectrumProduct() {
       "a spectrum along z: a point, or mean/sum/max over a box or circle",
       "{level,stat,channels,values,counts,world:{type,unit,values,radio_velocity_m_s}} or CSV",
       "--circle 52,52,4 --stat sum --format csv",
-      {{"x", "integer", "point: level-0 x (with y)"},
+      WithSpectral({{"x", "integer", "point: level-0 x (with y)"},
         {"y", "integer", "point: level-0 y (with x)"},
         {"box", "string", "x0:x1,y0:y1 footprint"},
         {"circle", "string", "cx,cy,r in level-0 voxel coordinates"},
@@ -264,9 +264,7 @@ const ProductSpec& SpectrumProduct() {
         {"stat", "string", "mean (default), sum or max"},
         {"level", "integer", "pyramid level (default 0)"},
         {"method", "string", "max or mean above level 0"},
-        {"format", "string", "json (default) or csv"},
-        {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
-        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}},
+        {"format", "string", "json (default) or csv"}}),
       {},
       Run};
   return spec;

@@ -79,13 +79,11 @@ const ProductSpec& ValueProduct() {
       "the value at a voxel and its world coordinates",
       "{x,y,z,level,value,unit,world:{frame,ra_deg,dec_deg,ra_hms,dec_dms,spectral:{type,unit,value},radio_velocity_m_s}}",
       "--x 10 --y 20 --z 5",
-      {{"x", "integer", "level-0 voxel index (required)"},
+      WithSpectral({{"x", "integer", "level-0 voxel index (required)"},
         {"y", "integer", "level-0 voxel index (required)"},
         {"z", "integer", "level-0 voxel index (required)"},
         {"level", "integer", "read the value at this level (default 0)"},
-        {"method", "string", "max or mean above level 0 (default mean)"},
-        {"spectral", "string", "native (default), freq, vrad, vopt or wave: the spectral axis as (wcslib)"},
-        {"restfreq", "number", "rest frequency in Hz, replacing the header's"}},
+        {"method", "string", "max or mean above level 0 (default mean)"}}),
       {},
       Run};
   return spec;
