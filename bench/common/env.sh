@@ -1,10 +1,10 @@
 # Sourced by every script under bench/ (`. "$(dirname "$0")/../common/env.sh"`, after `set -euo
 # pipefail`): sets root (the repository), bin (its release build, where the bench programs are
-# bench/<name> and the server cmd/skybrick) and out_dir (bench/out/, each script's tables, not
+# bench/<name> and the server cmd/skybrick; SKYBRICK_BUILD=DIR names another build) and out_dir (bench/out/, each script's tables, not
 # committed), whichever subfolder the script is in; and answers -h / --help with the script's
 # header comment.
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
-bin="$root/build/release"
+bin=${SKYBRICK_BUILD:-$root/build/release}
 out_dir="$root/bench/out"
 case ${1:-} in
   -h | --help)
