@@ -33,14 +33,16 @@ std::string CubeId(const std::string& path) {
 void AddEndpoints(CLI::App& app, std::map<CLI::App*, Runner>* runners) {
   for (const Endpoint& e : Endpoints()) {
     CLI::App* sub = app.add_subcommand(e.name, e.summary);
+    sub->group("Cube commands (the server's routes)");
     auto a = std::make_shared<EndpointArgs>();
     a->output = e.output_required ? "" : "-";
     std::vector<ParamSpec> specs = e.path_params;
     specs.insert(specs.end(), e.params.begin(), e.params.end());
     a->values.resize(specs.size());
     a->flags.resize(specs.size());
-    sub->description(e.description + "\nOutput: " + e.output + "\nExample: skybrick " + e.name + " cube.skyb " +
-                     e.example);
+    // The command list shows the one-line summary; the command's own --help the whole text.
+    sub->description(e.summary);
+    sub->footer(e.description + "\nOutput: " + e.output + "\nExample: skybrick " + e.name + " cube.skyb " + e.example);
     sub->add_option("STORE", a->store, "Store folder")->required();
     for (size_t i = 0; i < specs.size(); ++i) {
       const std::string opt = std::string("--") + specs[i].name;
