@@ -12,8 +12,11 @@ endif()
 option(SKYBRICK_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(SKYBRICK_FUZZ "Build the libFuzzer targets (clang; use the fuzz preset)" OFF)
 option(SKYBRICK_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(SKYBRICK_WERROR "Warnings are errors (scripts/test.sh turns it on; a build for use leaves it off)" OFF)
 
-# Debian ships FindOpenVDB.cmake outside CMake's default module path.
+# Debian ships FindOpenVDB.cmake outside CMake's default module path. It also sets BUILD_SHARED_LIBS
+# ON as a side effect; nothing of ours depends on that: every library says its kind
+# (skybrick_library, cmake/skybrick_library.cmake).
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
 find_package(OpenVDB REQUIRED)
 find_package(TBB REQUIRED)
@@ -25,8 +28,10 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(CFITSIO REQUIRED IMPORTED_TARGET cfitsio)
 
 add_library(skybrick_warnings INTERFACE)
-target_compile_options(skybrick_warnings INTERFACE -Wall -Wextra -Wconversion -Wno-sign-conversion)
+target_compile_options(skybrick_warnings INTERFACE -Wall -Wextra -Wconversion -Wno-sign-conversion
+  $<$<BOOL:${SKYBRICK_WERROR}>:-Werror>)
 add_library(skybrick::warnings ALIAS skybrick_warnings)
+include(cmake/skybrick_library.cmake)
 
 if(SKYBRICK_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
@@ -44,8 +49,14 @@ add_subdirectory(products)
 add_subdirectory(httpd)
 add_subdirectory(cmd)
 add_subdirectory(bench)
+# Made with a bare add_library in products/ and httpd/ (shared through BUILD_SHARED_LIBS) until
+# those folders call skybrick_library themselves.
+foreach(lib skybrick_products skybrick_httpd skybrick_accept_guard)
+  skybrick_install_library(${lib})
+endforeach()
 
 if(SKYBRICK_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+skybrick_check_libraries()

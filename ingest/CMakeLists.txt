@@ -10,26 +10,25 @@ endforeach()
 # libhdf5 (Debian libhdf5-dev, the serial build) reads IDIA-schema HDF5 images.
 pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
 
-add_library(skybrick_ingest src/raw_source.cpp src/fits_source.cpp src/plan.cpp src/progress.cpp src/scratch.cpp
+skybrick_library(skybrick_ingest SHARED src/raw_source.cpp src/fits_source.cpp src/plan.cpp src/progress.cpp src/scratch.cpp
   src/comm.cpp src/ingest.cpp src/cube_axes.cpp src/radio_loader.cpp)
-add_library(skybrick::ingest ALIAS skybrick_ingest)
 target_include_directories(skybrick_ingest PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_definitions(skybrick_ingest PRIVATE SKYBRICK_VERSION="${PROJECT_VERSION}")
 target_link_libraries(skybrick_ingest
   PUBLIC skybrick::lod skybrick::store
-  PRIVATE PkgConfig::CFITSIO ZLIB::ZLIB TBB::tbb skybrick::warnings ${CMAKE_DL_LIBS})
+  PRIVATE PkgConfig::CFITSIO ZLIB::ZLIB TBB::tbb ${CMAKE_DL_LIBS})
 
 # The CASA/MIRIAD and HDF5 readers live in a module that the ingest library loads with dlopen when
 # such an input is opened (src/radio_loader.cpp), so that no other command pays for casacore's
 # libraries and static initialisers. It is written beside libskybrick_ingest (found there first);
-# installs put it beside the executable or in ../lib/skybrick/.
-add_library(skybrick_radio_sources MODULE src/radio_module.cpp src/casa_source.cpp src/hdf5_source.cpp
+# installs put it beside the executable or in ../lib/skybrick/ (cmake/skybrick_library.cmake).
+skybrick_library(skybrick_radio_sources MODULE src/radio_module.cpp src/casa_source.cpp src/hdf5_source.cpp
   src/cube_axes.cpp)
 target_include_directories(skybrick_radio_sources PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(skybrick_radio_sources SYSTEM PRIVATE ${CASACORE_INCLUDE_DIR})
 target_link_libraries(skybrick_radio_sources PRIVATE skybrick::store ${SKYBRICK_CASACORE_LIBRARIES}
-  PkgConfig::HDF5 skybrick::warnings)
-set_target_properties(skybrick_radio_sources PROPERTIES PREFIX "lib" CXX_VISIBILITY_PRESET hidden)
+  PkgConfig::HDF5)
+set_target_properties(skybrick_radio_sources PROPERTIES CXX_VISIBILITY_PRESET hidden)
 add_dependencies(skybrick_ingest skybrick_radio_sources)
 target_compile_definitions(skybrick_ingest PRIVATE
   SKYBRICK_RADIO_SOURCES_BUILD_PATH="$<TARGET_FILE:skybrick_radio_sources>")

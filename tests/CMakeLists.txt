@@ -90,6 +90,12 @@ else()
   message(WARNING "node or chromium not found: the browser test is not built (scripts/install-deps.sh installs them)")
 endif()
 add_subdirectory(fuzz)
+# `cmake --install` into a temporary prefix, then the installed binary from another directory
+# (tests/install/install_test.sh). It installs the whole build: not for a build of a few targets.
+add_test(NAME Install.prefix_binary_runs_from_any_directory
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${CMAKE_BINARY_DIR} $<TARGET_FILE:skybrick>
+          ${PROJECT_SOURCE_DIR})
+set_tests_properties(Install.prefix_binary_runs_from_any_directory PROPERTIES TIMEOUT 120)
 # The native shard reader against OpenVDB's parse (store/src/shard_reader.h, vdb_codec.h: private).
 skybrick_test(shard_reader_test store/shard_reader_test.cpp)
 target_include_directories(shard_reader_test PRIVATE ${PROJECT_SOURCE_DIR}/store/src)
