@@ -1,5 +1,7 @@
 #include "skybrick/store/brick_cache.h"
 
+#include "skybrick/store/status.h"
+
 namespace skybrick {
 
 std::shared_ptr<const CacheEntry> BrickCache::Find(const BrickKey& key) {
@@ -34,6 +36,11 @@ void BrickCache::Insert(const BrickKey& key, std::shared_ptr<const CacheEntry> e
     lru_.pop_back();
     ++evictions_;
   }
+  // The index and the list hold the same entries, and the byte count is theirs and within the
+  // budget: a drift here would let the cache grow past its budget or evict what it should keep.
+  SKYBRICK_CHECK_EQ(index_.size(), lru_.size());
+  SKYBRICK_CHECK_LE(int64_t{0}, bytes_);
+  SKYBRICK_CHECK_LE(bytes_, capacity_);
 }
 
 void BrickCache::Demote(const BrickKey& key) {

@@ -6,6 +6,8 @@
 #include <mutex>
 #include <unordered_map>
 
+#include "skybrick/store/status.h"
+
 namespace skybrick {
 namespace {
 
@@ -114,6 +116,9 @@ void BrickMemoryFree(void* p, size_t bytes) noexcept {
   Pool& pool = ThePool();
   std::lock_guard<std::mutex> lock(pool.mu);
   pool.stats.in_use -= static_cast<int64_t>(size);
+  // Each block comes back once, with the size it was taken with (BrickAllocator passes it): more
+  // freed than taken means a block sits twice in the free lists, to be handed to two bricks.
+  SKYBRICK_CHECK_LE(int64_t{0}, pool.stats.in_use);
   // Kept resident for the next block of its class. Not given back with MADV_DONTNEED: in a region
   // marked for huge pages, khugepaged (max_ptes_none 511 here) collapses any 2 MiB range that
   // still holds one live block back into a whole huge page, so released pages came back while the

@@ -262,6 +262,10 @@ class StoreImpl final : public Store {
     std::mutex err_mu;
     Status err;
     auto copy_brick = [&](Index3 bi, const Brick* brick) {
+      // Every decoded brick is brick^3 values (edges NaN-filled), whichever decoder or cache entry
+      // it came from. Its memory is mostly the brick pool's (brick_memory.h), where
+      // AddressSanitizer sees no bounds: the rows read below are checked here, once per brick.
+      if (brick) SKYBRICK_CHECK_EQ(brick->values.size(), static_cast<size_t>(b) * b * b);
       const Box3 part = grid.BrickBox(bi).Intersect(box);
       const Index3 bo{bi.x * b, bi.y * b, bi.z * b};
       const Index3 lo = part.inclusive_min(), hi = part.exclusive_max();
