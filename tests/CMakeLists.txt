@@ -16,7 +16,9 @@ function(skybrick_test name)
   target_link_libraries(${name} PRIVATE skybrick_test_util skybrick::ingest skybrick::products skybrick::lod
     skybrick::store PkgConfig::CFITSIO GTest::gtest_main)
   add_dependencies(${name} skybrick)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # Label "unit": the cases scripts/sanitize.sh runs in the sanitizer build (the GoogleTest ones).
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LABELS unit)
+  set_property(GLOBAL APPEND PROPERTY SKYBRICK_UNIT_TESTS ${name})
 endfunction()
 
 skybrick_test(store_test store/geometry_test.cpp store/manifest_cache_test.cpp store/store_test.cpp
@@ -99,3 +101,7 @@ set_tests_properties(Install.prefix_binary_runs_from_any_directory PROPERTIES TI
 # The native shard reader against OpenVDB's parse (store/src/shard_reader.h, vdb_codec.h: private).
 skybrick_test(shard_reader_test store/shard_reader_test.cpp)
 target_include_directories(shard_reader_test PRIVATE ${PROJECT_SOURCE_DIR}/store/src)
+# Every GoogleTest executable, for scripts/sanitize.sh (which builds only these and what they need).
+get_property(SKYBRICK_UNIT_TEST_TARGETS GLOBAL PROPERTY SKYBRICK_UNIT_TESTS)
+add_custom_target(unit_tests)
+add_dependencies(unit_tests ${SKYBRICK_UNIT_TEST_TARGETS})
