@@ -35,9 +35,10 @@ function(skybrick_install_library target)
   set_property(GLOBAL APPEND PROPERTY SKYBRICK_LIBRARIES ${target})
 endfunction()
 
-# Fails the configure step when a shared library or module of ours (a target named skybrick_*) was
-# made with a bare add_library: it would not be installed, and the installed binary would not start.
-# Called once at the end of the top-level CMakeLists.txt.
+# Fails the configure step when a library of ours (a target named skybrick_*, outside tests/) was
+# made with a bare add_library: it would not be installed (the installed binary would not start), or
+# it would be static or shared depending on what some Find module set. Called once at the end of the
+# top-level CMakeLists.txt.
 function(skybrick_check_libraries)
   get_property(known GLOBAL PROPERTY SKYBRICK_LIBRARIES)
   set(dirs "${PROJECT_SOURCE_DIR}")
@@ -45,10 +46,15 @@ function(skybrick_check_libraries)
     list(POP_FRONT dirs dir)
     get_property(subdirs DIRECTORY "${dir}" PROPERTY SUBDIRECTORIES)
     list(APPEND dirs ${subdirs})
+    string(FIND "${dir}/" "${PROJECT_SOURCE_DIR}/tests/" in_tests)
+    if(in_tests EQUAL 0)
+      continue()  # the tests' own helpers (skybrick_test_util) are static on purpose
+    endif()
     get_property(targets DIRECTORY "${dir}" PROPERTY BUILDSYSTEM_TARGETS)
     foreach(t IN LISTS targets)
       get_target_property(type ${t} TYPE)
-      if(t MATCHES "^skybrick_" AND type MATCHES "^(SHARED|MODULE)_LIBRARY$" AND NOT t IN_LIST known)
+      if(t MATCHES "^skybrick_" AND type MATCHES "^(SHARED|MODULE|STATIC|OBJECT)_LIBRARY$"
+         AND NOT t IN_LIST known)
         message(FATAL_ERROR "${t} (${dir}) is a ${type} made with add_library: make it with "
                             "skybrick_library(${t} SHARED|MODULE ...) (cmake/skybrick_library.cmake) so it is installed")
       endif()
