@@ -10,23 +10,21 @@ add_custom_command(OUTPUT "${SKYBRICK_WEB_CPP}"
 # One concept a file (src/server_impl.h lists them): lifecycle, request hooks, routes, metrics text,
 # the reserved lane, and the guards, parameters, auth, CORS, conditional requests and access log
 # they call; transport.cpp and connection_guard.cpp hold all of the coupling to httplib's loop.
-add_library(skybrick_httpd SHARED src/server.cpp src/request_hooks.cpp src/routes.cpp src/metrics_text.cpp
+skybrick_library(skybrick_httpd SHARED src/server.cpp src/request_hooks.cpp src/routes.cpp src/metrics_text.cpp
   src/reserved_lane.cpp src/request_guard.cpp src/request_params.cpp src/auth.cpp src/cors.cpp src/conditional.cpp
   src/access_log.cpp src/metrics.cpp src/http_status.cpp src/openapi.cpp src/connection_guard.cpp
   src/cube_registry.cpp src/transport.cpp "${SKYBRICK_WEB_CPP}")
-add_library(skybrick::httpd ALIAS skybrick_httpd)
 target_include_directories(skybrick_httpd PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(skybrick_httpd
   PUBLIC skybrick::api skybrick::products skybrick::render skybrick::lod skybrick::store
-  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json skybrick::warnings ${CMAKE_DL_LIBS})
+  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
 # cpp-httplib listens with a backlog of 5: under a burst of new connections the kernel drops SYNs
 # (TcpExtListenOverflows) and those clients wait a full 1 s retransmit (the soak's 1.02 s maxima).
 # Every target that includes httplib.h with the server sees the same value (PUBLIC).
 target_compile_definitions(skybrick_httpd PUBLIC CPPHTTPLIB_LISTEN_BACKLOG=1024)
 # The accept(2) interposer (src/accept_guard.cpp), a library of its own: only the skybrick
 # executable and the guard's tests link it, so no other program's accept() is taken over.
-add_library(skybrick_accept_guard SHARED src/accept_guard.cpp)
-add_library(skybrick::accept_guard ALIAS skybrick_accept_guard)
+skybrick_library(skybrick_accept_guard SHARED src/accept_guard.cpp)
 target_include_directories(skybrick_accept_guard PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(skybrick_accept_guard PUBLIC skybrick::httpd PRIVATE PkgConfig::HTTPLIB ${CMAKE_DL_LIBS})
