@@ -3,7 +3,7 @@
 #
 #   SHARED  a library the executable links (skybrick_store ...): alias skybrick::<name> (the target's
 #           name without "skybrick_"), the warnings, installed to lib/skybrick/ with RPATH $ORIGIN.
-#   MODULE  a plug-in loaded with dlopen (store/src/module.cpp): file lib<target>.so, no alias, the
+#   MODULE  a plug-in loaded with dlopen (core/src/module.cpp): file lib<target>.so, no alias, the
 #           warnings, installed to lib/skybrick/ too, beside the library that loads it (the first
 #           place LoadModuleEntry looks after $SKYBRICK_..., then <exe>/../lib/skybrick/).
 #
