@@ -52,11 +52,6 @@ add_subdirectory(api)
 add_subdirectory(httpd)
 add_subdirectory(cmd)
 add_subdirectory(bench)
-# Made with a bare add_library in products/ and httpd/ (shared through BUILD_SHARED_LIBS) until
-# those folders call skybrick_library themselves.
-foreach(lib skybrick_products skybrick_httpd skybrick_accept_guard)
-  skybrick_install_library(${lib})
-endforeach()
 
 if(SKYBRICK_BUILD_TESTS)
   enable_testing()
