@@ -22,7 +22,9 @@ void AddEndpoints(CLI::App& app, std::map<CLI::App*, Runner>* runners);
 
 // "skybrick <cmd>: error: <message>" on stderr; returns 1.
 int Fail(const std::string& command, const std::string& message);
-// The bytes to `path`, or stdout for "-"; written under PATH.partial and renamed (no half file).
+// The bytes to `path`, or stdout for "-". A regular file (or a new one) is written under PATH.partial
+// and renamed over (no half file); a device or FIFO is written into, never replaced; a symbolic
+// link stays a link (its target is written); a folder is refused.
 Status WriteOutput(const std::string& path, const std::string& bytes);
 
 }  // namespace skybrick::cmd

@@ -1,6 +1,7 @@
 #include "request_params.h"
 
 #include <algorithm>
+#include <set>
 #include <nlohmann/json.hpp>
 
 namespace skybrick::detail {
@@ -57,7 +58,19 @@ Result<std::map<std::string, std::string>> RequestParams(const httplib::Request&
     if (req.body.size() > static_cast<size_t>(kMaxJsonBodyBytes))
       return OutOfRange("the JSON body is " + std::to_string(req.body.size()) + " bytes, above this server's limit of " +
                         std::to_string(kMaxJsonBodyBytes));
-    json j = json::parse(req.body, nullptr, false);
+    // A key given twice would silently take its last value: refused, as a parameter given twice is.
+    std::set<std::string> keys;
+    std::string twice;
+    json j = json::parse(
+        req.body,
+        [&](int depth, json::parse_event_t event, json& parsed) {
+          if (event == json::parse_event_t::key && depth == 1 && parsed.is_string() &&
+              !keys.insert(parsed.get<std::string>()).second && twice.empty())
+            twice = parsed.get<std::string>();
+          return true;
+        },
+        false);
+    if (!twice.empty() && !j.is_discarded()) return InvalidArgument("parameter '" + twice + "' is given twice");
     if (j.is_discarded() || !j.is_object()) return InvalidArgument("the request body is not a JSON object");
     for (auto it = j.begin(); it != j.end(); ++it) {
       std::string v;

@@ -55,9 +55,13 @@ std::string PrintableCard(std::string card) {
   return card;
 }
 
-std::string StokesCodeName(int code) {
+std::string StokesCodeName(double value, int64_t plane) {
   static const char* kPositive[] = {"I", "Q", "U", "V"};
   static const char* kNegative[] = {"RR", "LL", "RL", "LR", "XX", "YY", "XY", "YX"};
+  // Rounded in double and range-checked before any integer conversion (CRVAL4 = 1e18 named a
+  // plane "S-1486618624": an out-of-range conversion).
+  if (!std::isfinite(value) || !(std::abs(value) < 1e15)) return "P" + std::to_string(plane + 1);
+  const long long code = std::llround(value);
   if (code >= 1 && code <= 4) return kPositive[code - 1];
   if (code <= -1 && code >= -8) return kNegative[-code - 1];
   return "S" + std::to_string(code);
@@ -108,7 +112,7 @@ std::vector<std::string> StokesNamesFromCards(const std::vector<std::string>& ca
   std::vector<std::string> names;
   for (int64_t i = 0; i < n; ++i) {
     const double code = crval + (static_cast<double>(i + 1) - crpix) * cdelt;
-    names.push_back(StokesCodeName(static_cast<int>(std::lround(code))));
+    names.push_back(StokesCodeName(code, i));
   }
   return names;
 }

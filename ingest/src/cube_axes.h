@@ -24,8 +24,10 @@ struct CubeAxes {
 Result<CubeAxes> ChooseCubeAxes(const std::string& path, const std::vector<int64_t>& lengths,
                                 int stokes_axis, int stokes);
 
-// The FITS name of Stokes code `code` (1 I, 2 Q, 3 U, 4 V, -1 RR ... -8 YX); "S<code>" otherwise.
-std::string StokesCodeName(int code);
+// The FITS name of Stokes code `code` (1 I, 2 Q, 3 U, 4 V, -1 RR ... -8 YX); "S<code>" for another
+// whole number; "P<plane + 1>" (the plane's 1-based number) for a code that is not a finite number
+// within +-1e15 (a damaged or foreign axis: no integer conversion of it is made).
+std::string StokesCodeName(double code, int64_t plane);
 
 // The names of the `n` planes of FITS axis `axis` (1-based) from its CRVAL/CDELT/CRPIX cards in
 // `cards`, e.g. {"I", "Q", "U", "V"}.

@@ -76,6 +76,15 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
   out.count.assign(static_cast<size_t>(nz), 0);
   const Method method = req.level == 0 ? Method::kData : req.method;
   ReadStats rs;
+  // A voxel is inside when its centre's squared distance is within r^2; far from the origin (a
+  // centre or radius past 1e150) those squares overflow to inf and every voxel passed (inf > inf is
+  // false), so there the distances are taken in units of the radius.
+  const bool scaled = std::max({std::abs(req.cx), std::abs(req.cy), req.radius}) > 1e150;
+  auto outside = [&](double px, double py) {
+    if (!scaled) return (px - req.cx) * (px - req.cx) + (py - req.cy) * (py - req.cy) > req.radius * req.radius;
+    const double u = (px - req.cx) / req.radius, w = (py - req.cy) / req.radius;
+    return u * u + w * w > 1;
+  };
   SKYBRICK_RETURN_IF_ERROR(ForEachChunk(store, req.level, method, boxL, &rs, req.cancel, [&](const Box3& c, const float* v) {
     const Index3 lo = c.inclusive_min(), sh = c.shape();
     for (int64_t z = 0; z < sh.z; ++z)
@@ -84,7 +93,7 @@ Result<Spectrum> ReadSpectrum(const Store& store, const SpectrumRequest& req) {
           if (req.shape == SpectrumRequest::Shape::kCircle) {
             // Level voxel centre in level-0 coordinates.
             const double px = (static_cast<double>(lo.x + x) + 0.5) * f, py = (static_cast<double>(lo.y + y) + 0.5) * f;
-            if ((px - req.cx) * (px - req.cx) + (py - req.cy) * (py - req.cy) > req.radius * req.radius) continue;
+            if (outside(px, py)) continue;
           }
           const float val = v[static_cast<size_t>((z * sh.y + y) * sh.x + x)];
           if (val != val) continue;

@@ -5,6 +5,7 @@
 #include <signal.h>
 #include <sys/wait.h>
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -12,6 +13,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <iterator>
 #include <thread>
 
 #include "common/test_util.h"
@@ -70,6 +73,49 @@ TEST(Cli, when_input_is_bad_then_exit_1_with_one_line_and_nothing_left) {
     EXPECT_NE(err.find(c.needle), std::string::npos) << c.args << ": " << err;
   }
   EXPECT_EQ(testing::ListDir(t.path()), (std::vector<std::string>{"c.raw", "junk.fits"}));
+}
+
+TEST(Cli, when_output_is_a_fifo_link_or_folder_then_it_is_written_into_or_refused_never_replaced) {
+  TempDir t;
+  const std::string store = t / "s.skyb";
+  ASSERT_EQ(RunSkybrick("ingest " + std::string(SKYBRICK_SHARED_DATA) + "/l1448_13co.fits " + store + " -q"), 0);
+  const std::string args = "stats " + store + " --box 0:10,0:10,0:5";
+  std::string expect;
+  ASSERT_EQ(RunSkybrick(args, nullptr, &expect), 0);
+  ASSERT_FALSE(expect.empty());
+  // A FIFO (as /dev/null is a device): written into; it stays a FIFO (a rename over it as root
+  // once replaced the system's /dev/null with a regular file).
+  const std::string fifo = t / "pipe";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  std::string got;
+  std::thread reader([&] {
+    std::ifstream in(fifo, std::ios::binary);
+    got.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  });
+  EXPECT_EQ(RunSkybrick(args + " -o " + fifo), 0);
+  reader.join();
+  EXPECT_EQ(got, expect);
+  struct stat st;
+  ASSERT_EQ(lstat(fifo.c_str(), &st), 0);
+  EXPECT_TRUE(S_ISFIFO(st.st_mode));
+  // A symbolic link stays a link; its target gets the bytes.
+  testing::WriteBytes(t / "target.json", "old");
+  ASSERT_EQ(symlink((t / "target.json").c_str(), (t / "link.json").c_str()), 0);
+  EXPECT_EQ(RunSkybrick(args + " -o " + t / "link.json"), 0);
+  ASSERT_EQ(lstat((t / "link.json").c_str(), &st), 0);
+  EXPECT_TRUE(S_ISLNK(st.st_mode));
+  EXPECT_EQ(testing::ReadBytes(t / "target.json"), expect);
+  // A folder: one error line, exit 1, the folder untouched.
+  std::filesystem::create_directory(t / "dir");
+  std::string err;
+  EXPECT_EQ(RunSkybrick(args + " -o " + t / "dir", &err), 1);
+  EXPECT_NE(err.find("is a folder"), std::string::npos) << err;
+  EXPECT_EQ(Lines(err), 1) << err;
+  EXPECT_TRUE(std::filesystem::is_directory(t / "dir"));
+  // A regular file is replaced whole (written beside it and renamed), no .partial left.
+  EXPECT_EQ(RunSkybrick(args + " -o " + t / "plain.json"), 0);
+  EXPECT_EQ(testing::ReadBytes(t / "plain.json"), expect);
+  EXPECT_FALSE(std::filesystem::exists(t / "plain.json.partial"));
 }
 
 TEST(Cli, when_store_exists_then_ingest_refuses_without_force_and_replaces_with_it) {

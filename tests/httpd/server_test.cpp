@@ -358,6 +358,9 @@ TEST_F(ServerTest, when_input_is_bad_then_4xx_json_quotes_the_value) {
   ExpectError(c.Get("/no/such/route"), 404, "no route");
   ExpectError(c.Post("/api/v1/cubes/synth/roi", "{not json", "application/json"), 400, "JSON");
   ExpectError(c.Post("/api/v1/cubes/synth/roi", "[1,2]", "application/json"), 400, "JSON");
+  // A key given twice in the body would silently take its last value.
+  ExpectError(c.Post("/api/v1/cubes/synth/roi", R"({"level": 0, "format": "f32", "level": 1})", "application/json"), 400,
+              "parameter 'level' is given twice");
   auto post = c.Post("/api/v1/cubes/synth/roi", R"({"box": "0:8,0:8,0:8", "level": 0, "format": "f32"})",
                      "application/json");
   ASSERT_EQ(post->status, 200) << post->body;

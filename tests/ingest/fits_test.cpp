@@ -151,6 +151,31 @@ TEST(Fits, when_stokes_axis_is_longer_than_1_then_stokes_option_selects_the_plan
   EXPECT_FALSE(IngestFile(t / "c.fits", t / "d.skyb", 3).ok());
 }
 
+// A Stokes axis whose codes are not numbers an int holds (CRVAL4 = 1e18 named a plane
+// "S-1486618624": an out-of-range conversion): its planes are named by their 1-based numbers; whole
+// codes outside I..V and RR..YX keep "S<code>".
+TEST(Fits, when_stokes_codes_are_out_of_range_then_planes_are_named_by_number_without_overflow) {
+  TempDir t;
+  std::vector<double> v(4 * 3 * 2 * 3, 1.0);
+  testing::FitsSpec spec;
+  spec.naxes = {4, 3, 2, 3};
+  spec.string_keys = {{"CTYPE4", "STOKES"}};
+  spec.number_keys = {{"CRVAL4", 1e18}, {"CDELT4", 1}, {"CRPIX4", 1}};
+  testing::WriteFits(t / "huge.fits", spec, v);
+  IngestOptions o;
+  o.input = t / "huge.fits";
+  o.output = t / "huge.skyb";
+  auto names = ListStokes(o);
+  ASSERT_TRUE(names.ok()) << names.status().message();
+  EXPECT_EQ(*names, (std::vector<std::string>{"P1", "P2", "P3"}));
+  spec.number_keys = {{"CRVAL4", 5}, {"CDELT4", 1}, {"CRPIX4", 1}};
+  testing::WriteFits(t / "five.fits", spec, v);
+  o.input = t / "five.fits";
+  names = ListStokes(o);
+  ASSERT_TRUE(names.ok()) << names.status().message();
+  EXPECT_EQ(*names, (std::vector<std::string>{"S5", "S6", "S7"}));
+}
+
 // Issue 17c: --stokes 0 on a 3-D FITS was accepted, while CASA and HDF5 refuse it.
 TEST(Fits, when_a_3d_image_is_given_stokes_0_then_it_is_refused_as_casa_and_hdf5_do) {
   TempDir t;

@@ -208,6 +208,26 @@ TEST(Products, when_a_box_or_circle_spectrum_is_read_then_mean_sum_and_max_match
     EXPECT_NEAR(sp->value[static_cast<size_t>(z)], sum, 1e-9 * std::max(1.0, std::abs(sum)));
     EXPECT_EQ(sp->count[static_cast<size_t>(z)], n);
   }
+  // A circle far away whose squared distances overflow (1e200^2 = inf; inf > inf is false, and
+  // every voxel of every channel once passed): no voxel centre lies within it.
+  SpectrumRequest far = q;
+  far.cx = far.cy = far.radius = 1e200;
+  auto none = ReadSpectrum(*s, far);
+  ASSERT_TRUE(none.ok()) << none.status().message();
+  for (size_t k = 0; k < none->count.size(); ++k) {
+    EXPECT_EQ(none->count[k], 0) << k;
+    EXPECT_TRUE(std::isnan(none->value[k])) << k;
+  }
+  // ... and one as far whose radius reaches the cube: every voxel centre is within it.
+  far.radius = 2e200;
+  auto all = ReadSpectrum(*s, far);
+  ASSERT_TRUE(all.ok()) << all.status().message();
+  for (int64_t z = 0; z < 23; ++z) {
+    int64_t n = 0;
+    for (int64_t y = 0; y < 29; ++y)
+      for (int64_t x = 0; x < 37; ++x) n += !std::isnan(c.at(x, y, z));
+    EXPECT_EQ(all->count[static_cast<size_t>(z)], n);
+  }
   // Bad footprints.
   q.cx = -50;
   EXPECT_FALSE(ReadSpectrum(*s, q).ok());
