@@ -123,6 +123,11 @@ std::vector<std::shared_ptr<const Cube>> ServerImpl::CurrentCubes() {
 void ServerImpl::Reply(Res& res, const Status& st) {
   const int code = detail::HttpStatusOf(st.code());
   res.status = code;
+  // An error is never cached: an answer that failed after its conditional check (a render's camera
+  // refused in the run, a read's damage) had its ETag and a day's Cache-Control set already.
+  res.headers.erase("ETag");
+  res.headers.erase("Cache-Control");
+  res.set_header("Cache-Control", "no-store");
   if (code == 503) res.set_header("Retry-After", "1");
   res.set_content(detail::ErrorJson(code, st.message()), "application/json");
 }

@@ -81,7 +81,8 @@ class ServerImpl final : public Server {
   // read whose error an answer did not pass on): the store's Health is the last word.
   std::shared_ptr<const Cube> Current(std::shared_ptr<const Cube> cube);
   std::vector<std::shared_ptr<const Cube>> CurrentCubes();
-  // An error as JSON with its HTTP status (503 with Retry-After).
+  // An error as JSON with its HTTP status (503 with Retry-After), never cacheable (no ETag,
+  // Cache-Control: no-store).
   static void Reply(Res& res, const Status& st);
   // An error while reading `cube`. DataLoss marks the cube damaged (its later requests get 500 at
   // once), unless the store was replaced on disk meanwhile: then it is re-opened and this request

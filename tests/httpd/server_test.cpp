@@ -358,6 +358,13 @@ TEST_F(ServerTest, when_input_is_bad_then_4xx_json_quotes_the_value) {
   ExpectError(c.Get("/no/such/route"), 404, "no route");
   ExpectError(c.Post("/api/v1/cubes/synth/roi", "{not json", "application/json"), 400, "JSON");
   ExpectError(c.Post("/api/v1/cubes/synth/roi", "[1,2]", "application/json"), 400, "JSON");
+  // An error is never cached: a render whose camera the renderer refuses (after the conditional
+  // check) carried the answer's ETag and a day's Cache-Control.
+  auto cam = c.Get("/api/v1/cubes/synth/render?width=16&height=16&eye=0,0,10&center=0,0,0&up=0,0,1");
+  ASSERT_TRUE(cam);
+  EXPECT_EQ(cam->status, 400) << cam->body;
+  EXPECT_FALSE(cam->has_header("ETag"));
+  EXPECT_EQ(cam->get_header_value("Cache-Control"), "no-store");
   // A key given twice in the body would silently take its last value.
   ExpectError(c.Post("/api/v1/cubes/synth/roi", R"({"level": 0, "format": "f32", "level": 1})", "application/json"), 400,
               "parameter 'level' is given twice");
