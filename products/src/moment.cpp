@@ -198,11 +198,11 @@ Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query, const Can
   a.headers.push_back({"X-Skybrick-Shape", std::to_string(mm.width) + "," + std::to_string(mm.height)});
   a.headers.push_back({"X-Skybrick-Box", mm.box0.ToString()});
   a.headers.push_back({"X-Skybrick-Unit", mm.unit});
+  FitsImage img;
   if (format == "png") {
     SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(mm.values, mm.width, mm.height, tf));
     a.type = "image/png";
   } else if (format == "fits") {
-    FitsImage img;
     img.naxes = {mm.width, mm.height};
     img.values = &mm.values;
     // x and y binned; the channels integrated (whole level blocks, clipped at the cube's edge) as
@@ -231,10 +231,11 @@ Result<Answer> ExecuteMoment(const Store& s, const MomentQuery& query, const Can
       img.extra.push_back({"SKYCLIP", std::string(buf) + (std::string(buf).find_first_of(".eE") == std::string::npos ? ".0" : ""),
                            "only voxels above this value", false});
     }
-    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, mm.values, mm.width, mm.height, kPlaneAnswers, &img, 0, &a));
-  } else {
-    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, mm.values, mm.width, mm.height, kPlaneAnswers, nullptr, 0, &a));
   }
+  // Every format but PNG is a raster of the encoder registry (FITS with the header made above).
+  if (format != "png")
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, mm.values, mm.width, mm.height, kPlaneAnswers,
+                                         format == "fits" ? &img : nullptr, 0, &a));
   return a;
 }
 

@@ -226,11 +226,11 @@ Result<Answer> ExecutePv(const Store& s, const PvQuery& query, const CancelToken
   a.headers.push_back({"X-Skybrick-Bricks-Read", std::to_string(pv.bricks_read)});
   a.headers.push_back({"X-Skybrick-Shape", std::to_string(pv.width) + "," + std::to_string(pv.height)});
   a.headers.push_back({"X-Skybrick-Level", std::to_string(pv.level)});
+  FitsImage img;
   if (format == "png") {
     SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(pv.values, pv.width, pv.height, tf));
     a.type = "image/png";
   } else if (format == "fits") {
-    FitsImage img;
     img.naxes = {pv.width, pv.height};
     img.values = &pv.values;
     FitsImage spectral;
@@ -272,10 +272,11 @@ Result<Answer> ExecutePv(const Store& s, const PvQuery& query, const CancelToken
                  {"SKYPATH", pts.substr(0, 60), "PV path, level-0 x,y points (0-based)", true}};
     std::snprintf(buf, sizeof buf, "%.9g", q.width);
     img.history.push_back(std::string("skybrick PV slice: width ") + buf + " level-0 voxels, path " + pts.substr(0, 40));
-    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pv.values, pv.width, pv.height, kPlaneAnswers, &img, 0, &a));
-  } else {
-    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pv.values, pv.width, pv.height, kPlaneAnswers, nullptr, 0, &a));
   }
+  // Every format but PNG is a raster of the encoder registry (FITS with the header made above).
+  if (format != "png")
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pv.values, pv.width, pv.height, kPlaneAnswers,
+                                         format == "fits" ? &img : nullptr, 0, &a));
   return a;
 }
 

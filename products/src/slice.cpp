@@ -104,12 +104,12 @@ Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q) {
   a.headers.push_back({"X-Skybrick-Shape", std::to_string(pl.width) + "," + std::to_string(pl.height)});
   a.headers.push_back({"X-Skybrick-Box", pl.box0.ToString()});
   a.headers.push_back({"X-Skybrick-Level", std::to_string(level)});
+  FitsImage img;
   if (format == "png") {
     SKYBRICK_ASSIGN_OR_RETURN(a.body, ColourPng(pl.values, pl.width, pl.height, tf));
     a.type = "image/png";
   } else if (format == "fits") {
     const int ua = axis == 0 ? 1 : 0, va = axis == 2 ? 1 : 2;
-    FitsImage img;
     img.naxes = {pl.width, pl.height};
     img.values = &pl.values;
     // The plane's own axes binned from its first voxel; its normal axis as a degenerate third WCS
@@ -133,10 +133,11 @@ Result<Answer> ExecuteSlice(const Store& s, const SliceQuery& q) {
                  {"SKYMETH", level == 0 ? "data" : MethodName(method), "skybrick pyramid: data, max or mean", true},
                  {"SKYBOX", pl.box0.ToString(), "level-0 voxels covered, 0-based half-open", true},
                  {"SKYPLANE", std::string(1, "xyz"[axis]) + "=" + std::to_string(index), "the plane's normal axis and level-0 index", true}};
-    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pl.values, pl.width, pl.height, kPlaneAnswers, &img, 0, &a));
-  } else {
-    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pl.values, pl.width, pl.height, kPlaneAnswers, nullptr, 0, &a));
   }
+  // Every format but PNG is a raster of the encoder registry (FITS with the header made above).
+  if (format != "png")
+    SKYBRICK_RETURN_IF_ERROR(EncodePlane(format, pl.values, pl.width, pl.height, kPlaneAnswers,
+                                         format == "fits" ? &img : nullptr, 0, &a));
   return a;
 }
 
